@@ -1,0 +1,45 @@
+# Set-up and the two commands of the README. As root on Debian/Ubuntu the
+# system packages Open3D needs are installed with apt-get; otherwise they are
+# listed for you to install.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+APT_PKGS := libusb-1.0-0 libgl1 libegl1 libgomp1 libvulkan1 mesa-vulkan-drivers
+TRAJECTORY ?= trajectories/tunnel.yaml
+OUT ?= out/tunnel
+
+.PHONY: walk test setup system-deps bench clean
+
+walk: setup
+	$(PY) -m mine_o3d.walk --trajectory $(TRAJECTORY) --out $(OUT) --overwrite
+
+test: setup
+	$(PY) -m pytest
+
+bench: setup
+	$(PY) bench/labels.py --trajectory $(TRAJECTORY)
+
+setup: system-deps $(VENV)/.installed
+
+system-deps:
+	@missing=""; for p in $(APT_PKGS); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing system packages:$$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
+	  elif command -v dpkg-query >/dev/null; then \
+	    echo "Open3D needs these Debian packages:$$missing"; \
+	    echo "install them with: sudo apt-get install$$missing"; exit 1; \
+	  fi; \
+	fi
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $@
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

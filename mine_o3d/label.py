@@ -1,0 +1,86 @@
+"""The only user of Open3D's RaycastingScene: cast(world_from_camera) → Labels.
+
+One scene per scene variation, built once (the BVH is built on the first
+cast and reused while only the camera moves). Geometry goes in relative to the
+scene's float64 ``local_origin`` so Open3D's float32 keeps millimetre-free
+precision far from the origin.
+
+Rays go through grid-cell centres ``(c + 0.5, r + 0.5)`` of an M×N grid that
+spans the camera's field of view; the camera-frame directions are cached with
+z = 1, so ``t_hit`` is z-depth (metres along the optical axis), exactly as
+``RaycastingScene.create_rays_pinhole`` would give.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+
+from .classes import BY_NAME
+from .types import Intrinsics, Labels, Scene
+
+INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
+
+
+def grid_directions(intr: Intrinsics, cols: int, rows: int) -> np.ndarray:
+    """(rows, cols, 3) float64 camera-frame ray directions with z = 1 through the
+    centres of a cols × rows grid covering the image."""
+    k = intr.scaled(cols, rows)
+    x = (np.arange(cols) + 0.5 - k.cx) / k.fx
+    y = (np.arange(rows) + 0.5 - k.cy) / k.fy
+    d = np.empty((rows, cols, 3))
+    d[..., 0] = x[None, :]
+    d[..., 1] = y[:, None]
+    d[..., 2] = 1.0
+    return d
+
+
+class Labeller:
+    """Raycast labels for one scene.
+
+    scene : the built scene; intr : image intrinsics; grid : (cols, rows)
+    normals : also return world-frame face normals (only when asked)
+    """
+
+    def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False):
+        self.origin = np.asarray(scene.local_origin, dtype=np.float64)
+        self.cols, self.rows = grid
+        self.want_normals = normals
+        self._rs = o3d.t.geometry.RaycastingScene()
+        inst, cls = [], []
+        for obj in scene.objects:
+            v = o3d.core.Tensor((obj.mesh.vertices - self.origin).astype(np.float32))
+            f = o3d.core.Tensor(obj.mesh.triangles.astype(np.uint32))
+            gid = self._rs.add_triangles(v, f)
+            assert gid == len(inst)  # geometry ids are assigned in order from 0
+            inst.append(obj.id)
+            cls.append(BY_NAME[obj.class_name].id)
+        # index len(objects) stands for a miss (INVALID_ID is clipped onto it)
+        self._lut_instance = np.array(inst + [0], dtype=np.uint16)
+        self._lut_class = np.array(cls + [0], dtype=np.uint8)
+        self._n = len(inst)
+        self._dirs = grid_directions(intr, self.cols, self.rows).reshape(-1, 3).astype(np.float32)
+        self._rays = np.empty((self.rows * self.cols, 6), dtype=np.float32)
+
+    def rays(self, world_from_camera: np.ndarray) -> np.ndarray:
+        """(rows·cols, 6) float32 rays in the local frame for this pose."""
+        r = world_from_camera[:3, :3].astype(np.float32)
+        self._rays[:, :3] = (world_from_camera[:3, 3] - self.origin).astype(np.float32)
+        np.matmul(self._dirs, r.T, out=self._rays[:, 3:])
+        return self._rays
+
+    def cast_raw(self, rays: np.ndarray) -> dict:
+        return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays))
+
+    def cast(self, world_from_camera: np.ndarray) -> Labels:
+        ans = self.cast_raw(self.rays(world_from_camera))
+        gid = ans["geometry_ids"].numpy().reshape(self.rows, self.cols)
+        idx = np.minimum(gid, self._n)
+        depth = ans["t_hit"].numpy().reshape(self.rows, self.cols).copy()
+        normals = ans["primitive_normals"].numpy().reshape(self.rows, self.cols, 3).copy() if self.want_normals else None
+        return Labels(
+            instance=self._lut_instance[idx],
+            class_id=self._lut_class[idx],
+            depth=depth,
+            normals=normals,
+        )

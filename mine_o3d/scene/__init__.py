@@ -1,0 +1,1 @@
+"""Scene construction: tunnel profile and sweep, equipment assets, placement rules."""

@@ -1,0 +1,76 @@
+"""Config → Scene: centreline, tunnel surfaces and placed equipment.
+
+Random streams: every object draws from its own generator seeded by
+``SeedSequence(seed, spawn_key=(variation, STREAM_SCENE, entry, k))``, so
+changing the walk, another entry's count or the frame count never reshuffles
+what is already there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import Centreline
+from ..types import Scene, SceneObject
+from .placement import WALKWAY, ColliderSet, place_object, walkway_colliders
+from .tunnel import check_bends, profile_from_config, tunnel_meshes
+
+STREAM_SCENE = 1
+STREAM_TRAJECTORY = 2
+
+STUFF_IDS = {"floor": 1, "wall": 2, "roof": 3}
+FIRST_THING_ID = 4
+# Valves need their pipes, and big floor items are easier to fit first.
+_ORDER = {"pipe": 0, "heat_exchanger": 1, "centrifugal_pump": 2, "induction_motor": 3, "ladder": 4, "valve": 5}
+
+
+def rng_for(seed: int, *key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
+
+
+def build_scene(cfg, variation: int = 0) -> Scene:
+    """Build scene variation ``variation`` of a validated :class:`Config`."""
+    centre = Centreline(np.array(cfg.tunnel.centreline, dtype=np.float64))
+    samples = centre.sample(cfg.tunnel.sample_spacing)
+    profile = profile_from_config(cfg.tunnel.profile)
+    check_bends(samples, profile, centre)
+    objects: list[SceneObject] = []
+    for name, mesh in tunnel_meshes(samples, profile, cfg.tunnel.texture_scale_m).items():
+        objects.append(SceneObject(STUFF_IDS[name], name, name, mesh))
+
+    colliders = ColliderSet()
+    tr = cfg.trajectory
+    colliders.add(
+        walkway_colliders(samples, tr.lateral_offset, 0.35 + tr.step.bob_lateral_m, tr.eye_height + tr.step.bob_vertical_m + 0.25),
+        WALKWAY,
+        "walkway",
+    )
+    pipes: list = []
+    next_id = FIRST_THING_ID
+    order = sorted(range(len(cfg.objects)), key=lambda i: (_ORDER[cfg.objects[i].cls], i))
+    counts: dict[str, int] = {}
+    for i in order:
+        entry = cfg.objects[i]
+        for k in range(entry.count):
+            rng = rng_for(cfg.seed, variation, STREAM_SCENE, i, k)
+            placed = place_object(
+                rng, entry, f"objects[{i}] #{k + 1}", samples, profile, colliders, pipes, next_id, cfg.tunnel.sample_spacing
+            )
+            counts[entry.cls] = counts.get(entry.cls, 0) + 1
+            name = f"{entry.cls}_{counts[entry.cls]:03d}"
+            colliders.add(placed.colliders, next_id, f"{entry.cls}#{next_id}")
+            objects.append(
+                SceneObject(next_id, entry.cls, name, placed.mesh, placed.colliders, dict(placed.params, config_entry=i))
+            )
+            next_id += 1
+    lo, hi = samples.position.min(0), samples.position.max(0)
+    origin = np.round((lo + hi) / 2)
+    return Scene(
+        name=f"scene_{variation:03d}",
+        objects=tuple(objects),
+        local_origin=origin,
+        samples=samples,
+        profile=profile,
+        seed_entropy=int(cfg.seed),
+        variation=variation,
+    )

@@ -1,0 +1,308 @@
+"""Rule-based placement in tunnel coordinates (station, side, height) with
+oriented-box collision tests.
+
+Rules, one per class:
+
+* pipe — a run along a wall at a height, following the bends, flanged, on wall
+  brackets; with probability ``pass_through`` an end turns into the rock
+  (those parts may leave the tunnel);
+* valve — on a placed pipe (may overlap its host pipe, nothing else);
+* ladder — against a wall, on the floor, brackets into the rock;
+* motor / pump / heat exchanger — on the floor beside a wall.
+
+Everything else must stay inside the tunnel opening, keep ``clearance`` from
+every other solid and out of the walkway (the box the walking camera sweeps).
+Candidates are drawn, tested and rejected a bounded number of times.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PlacementError
+from ..geometry import FrameSamples, rotation_minimising_normals
+from ..types import OBB, Mesh
+from . import assets
+from .primitives import box, box_obb, circle, cylinder, ellipsoid, place, sweep
+from .tunnel import Profile
+
+WALKWAY = -1  # owner id of the walkway colliders
+
+
+class ColliderSet:
+    """All placed oriented boxes, stacked for vectorised separating-axis tests."""
+
+    def __init__(self) -> None:
+        self.centers = np.zeros((0, 3))
+        self.axes = np.zeros((0, 3, 3))
+        self.halves = np.zeros((0, 3))
+        self.owners = np.zeros((0,), dtype=np.int64)
+        self.labels: dict[int, str] = {WALKWAY: "walkway"}
+
+    def add(self, obbs, owner: int, label: str) -> None:
+        if not obbs:
+            return
+        self.centers = np.vstack([self.centers, [o.center for o in obbs]])
+        self.axes = np.concatenate([self.axes, np.stack([o.axes for o in obbs])])
+        self.halves = np.vstack([self.halves, [o.half for o in obbs]])
+        self.owners = np.concatenate([self.owners, np.full(len(obbs), owner)])
+        self.labels[owner] = label
+
+    def first_hit(self, obbs, clearance: float, ignore: tuple[int, ...] = ()) -> int | None:
+        """Owner id of a placed solid that one of ``obbs`` comes within
+        ``clearance`` of, or None."""
+        if len(self.centers) == 0:
+            return None
+        keep = ~np.isin(self.owners, ignore)
+        if not keep.any():
+            return None
+        cb, bx, hb, ow = self.centers[keep], self.axes[keep], self.halves[keep], self.owners[keep]
+        rb = np.linalg.norm(hb, axis=1)
+        for o in obbs:
+            near = np.linalg.norm(cb - o.center, axis=1) <= rb + np.linalg.norm(o.half) + clearance
+            if not near.any():
+                continue
+            hit = obb_overlap(o, cb[near], bx[near], hb[near], clearance)
+            if hit.any():
+                return int(ow[near][np.argmax(hit)])
+        return None
+
+
+def obb_overlap(a: OBB, cb: np.ndarray, bx: np.ndarray, hb: np.ndarray, clearance: float = 0.0) -> np.ndarray:
+    """Separating-axis test of one box against m boxes; (m,) bool, True = the
+    boxes come closer than ``clearance``.
+
+    cb : (m, 3) centres; bx : (m, 3, 3) unit axes as columns; hb : (m, 3) half extents.
+    """
+    m = len(cb)
+    a_rows = a.axes.T  # (3, 3): row i is box A's i-th axis
+    b_rows = bx.transpose(0, 2, 1)  # (m, 3, 3)
+    cross = np.cross(a_rows[None, :, None, :], b_rows[:, None, :, :]).reshape(m, 9, 3)
+    axes = np.concatenate([np.broadcast_to(a_rows, (m, 3, 3)), b_rows, cross], axis=1)  # (m, 15, 3)
+    norm = np.linalg.norm(axes, axis=2)
+    valid = norm > 1e-9
+    axes = axes / np.where(valid, norm, 1.0)[:, :, None]
+    dist = np.abs(np.einsum("mkj,mj->mk", axes, cb - a.center))
+    ra = np.abs(axes @ a.axes) @ a.half  # (m, 15)
+    rb = np.einsum("mki,mi->mk", np.abs(np.einsum("mkj,mji->mki", axes, bx)), hb)
+    separated = valid & (dist > ra + rb + clearance)
+    return ~separated.any(axis=1)
+
+
+# ---------------------------------------------------------------- pipes
+@dataclass(frozen=True)
+class PipeRun:
+    owner: int
+    side: int  # +1 left wall, -1 right wall
+    radius: float
+    s0: float
+    s1: float
+    positions: np.ndarray
+    tangents: np.ndarray
+
+
+def _side_sign(rng: np.random.Generator, side: str) -> int:
+    if side == "left":
+        return 1
+    if side == "right":
+        return -1
+    return 1 if rng.random() < 0.5 else -1
+
+
+def _station_range(cfg_range, length: float, need: float = 0.0) -> tuple[float, float]:
+    lo, hi = (0.0, length) if cfg_range is None else (max(0.0, cfg_range[0]), min(length, cfg_range[1]))
+    return lo, hi - need
+
+
+def build_pipe(rng, samples: FrameSamples, profile: Profile, placement, size, spacing: float):
+    """A flanged pipe run along a wall. Returns (mesh, colliders, PipeRun fields, params) or None."""
+    side = _side_sign(rng, placement.side)
+    length = float(rng.uniform(*size.length))
+    lo, hi = _station_range(placement.station, samples.length)
+    length = min(length, hi - lo)
+    if length < 1.0:
+        return None
+    s0 = float(rng.uniform(lo, hi - length)) if hi - length > lo else lo
+    s1 = s0 + length
+    r = float(rng.uniform(*size.diameter)) / 2
+    z = float(rng.uniform(*placement.height))
+    gap = float(rng.uniform(*placement.wall_gap))
+    wall = float(profile.half_width(np.array(z + r)))
+    y = side * (wall - gap - r)
+    st = np.unique(np.concatenate([np.arange(s0, s1, min(spacing, 0.5)), [s1]]))
+    pos, t, n, b = samples.frame_at(st)
+    path = pos + y * n + z * b
+    tang = np.gradient(path, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    nrm = rotation_minimising_normals(path, tang)
+    bin_ = np.cross(tang, nrm)
+    through = [rng.random() < placement.pass_through for _ in range(2)]
+    parts = [sweep(path, nrm, bin_, circle(r, 20), closed=True, caps=True)]
+    colliders = []
+    # colliders: one box per ~1 m chunk, covering flanges and the chord's sag
+    idx = np.unique(np.concatenate([np.arange(0, len(path), max(1, int(1.0 / min(spacing, 0.5)))), [len(path) - 1]]))
+    for i0, i1 in zip(idx[:-1], idx[1:]):
+        chunk = path[i0 : i1 + 1]
+        ax = chunk[-1] - chunk[0]
+        half_len = np.linalg.norm(ax) / 2
+        ax = ax / max(2 * half_len, 1e-12)
+        ctr = (chunk[0] + chunk[-1]) / 2
+        rel = chunk - ctr
+        sag = np.max(np.linalg.norm(rel - np.outer(rel @ ax, ax), axis=1))
+        m = place(ax, ctr)
+        colliders.append(OBB(ctr, m[:3, :3], np.array([1.6 * r + sag, 1.6 * r + sag, half_len + r])))
+    # flanges at joints, brackets to the wall
+    flange_gap = float(rng.uniform(*size.flange_spacing))
+    for sf in np.arange(s0 + flange_gap / 2, s1 - 0.2, flange_gap):
+        k = int(np.argmin(np.abs(st - sf)))
+        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k])))
+        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k] + 0.06 * tang[k])))
+    for sb in np.arange(s0 + 1.0, s1 - 0.5, 3.0):
+        k = int(np.argmin(np.abs(st - sb)))
+        into = side * n[k]
+        half = (0.03, gap / 2 + r / 2 + 0.02, 0.03)
+        c = path[k] + into * (r / 2 + gap / 2 + 0.02)
+        m = np.eye(4)
+        m[:3, :3] = np.stack([tang[k], into, np.cross(tang[k], into)], -1)
+        m[:3, 3] = c
+        parts.append(box(half).transformed(m))
+        colliders.append(box_obb(half, pass_through=True).transformed(m))
+    for end, go in zip((0, len(path) - 1), through):
+        if not go:
+            continue
+        into = side * n[end]
+        stub = gap + r + 0.6
+        ctr = path[end] + into * stub / 2
+        parts.append(ellipsoid((r, r, r), 16, 8).transformed(place(into, path[end])))
+        parts.append(cylinder(r, stub, 20).transformed(place(into, ctr)))
+        colliders.append(OBB(ctr, place(into, ctr)[:3, :3], np.array([r, r, stub / 2]), pass_through=True))
+    run = dict(side=side, radius=r, s0=s0, s1=s1, positions=path, tangents=tang)
+    params = {"diameter": 2 * r, "length": length, "height": z, "side": "left" if side > 0 else "right",
+              "pass_through": [bool(x) for x in through]}
+    return Mesh.merge(parts), tuple(colliders), run, params
+
+
+# ---------------------------------------------------------------- placement
+def inside_tunnel(obbs, samples: FrameSamples, profile: Profile, tol: float = 2e-3) -> bool:
+    """All corners of every non-pass-through box lie inside the opening."""
+    corners = [o.corners() for o in obbs if not o.pass_through]
+    if not corners:
+        return True
+    local = samples.to_local(np.vstack(corners))
+    within = (local[:, 0] >= 0) & (local[:, 0] <= samples.length)
+    return bool(np.all(within & profile.contains(local[:, 1], local[:, 2], margin=-tol)))
+
+
+def walkway_colliders(samples: FrameSamples, lateral: float, half_width: float, height: float) -> list[OBB]:
+    st = np.arange(0.0, samples.length + 1e-9, 1.0)
+    st = np.append(st, samples.length) if st[-1] < samples.length else st
+    out = []
+    mid = (st[:-1] + st[1:]) / 2
+    pos, t, n, b = samples.frame_at(mid)
+    for i in range(len(mid)):
+        ctr = pos[i] + lateral * n[i] + (height / 2) * b[i]
+        half = (st[i + 1] - st[i]) / 2 + 0.05
+        out.append(OBB(ctr, np.stack([t[i], n[i], b[i]], -1), np.array([half, half_width, height / 2])))
+    return out
+
+
+@dataclass(frozen=True)
+class Placed:
+    class_name: str
+    mesh: Mesh
+    colliders: tuple[OBB, ...]
+    params: dict
+
+
+def _frame_on_wall(samples, s, side):
+    pos, t, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+    x = t if side > 0 else -t
+    y = side * n
+    return pos, np.stack([x, y, b], -1), n, b
+
+
+def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, colliders: ColliderSet,
+                 pipes: list[PipeRun], owner: int, spacing: float) -> Placed:
+    """Draw candidates for one object until one satisfies every rule."""
+    cls, pl = entry.cls, entry.placement
+    failures: Counter = Counter()
+    for _ in range(pl.max_tries):
+        ignore: tuple[int, ...] = ()
+        run = None
+        if cls == "pipe":
+            built = build_pipe(rng, samples, profile, pl, entry.size, spacing)
+            if built is None:
+                failures["station range shorter than 1 m"] += 1
+                continue
+            mesh, obbs, run, params = built
+        elif cls == "valve":
+            hosts = [p for p in pipes if pl.side == "either" or p.side == (1 if pl.side == "left" else -1)]
+            if not hosts:
+                raise PlacementError(f"{key}: a valve needs a pipe on the {pl.side} wall, and none was placed; add one or change side")
+            host = hosts[int(rng.integers(len(hosts)))]
+            lo, hi = _station_range(pl.station, samples.length)
+            lo, hi = max(lo, host.s0 + 0.5), min(hi, host.s1 - 0.5)
+            if hi <= lo:
+                failures["station range outside every host pipe"] += 1
+                continue
+            s = float(rng.uniform(lo, hi))
+            frac = (s - host.s0) / (host.s1 - host.s0)
+            k = int(round(frac * (len(host.positions) - 1)))
+            asset = assets.valve(rng, entry.size, host.radius)
+            _, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+            x = host.tangents[k]
+            up = b if rng.random() < 0.5 else -host.side * n
+            z = up - (up @ x) * x
+            z /= np.linalg.norm(z)
+            m = np.eye(4)
+            m[:3, :3] = np.stack([x, np.cross(z, x), z], -1)
+            m[:3, 3] = host.positions[k]
+            mesh = asset.mesh.transformed(m)
+            obbs = tuple(o.transformed(m) for o in asset.colliders)
+            params = dict(asset.params, host=host.owner)
+            ignore = (host.owner,)
+        else:
+            side = _side_sign(rng, pl.side)
+            lo, hi = _station_range(pl.station, samples.length)
+            s = float(rng.uniform(lo, hi))
+            gap = float(rng.uniform(*pl.wall_gap))
+            pos, rot, n, b = _frame_on_wall(samples, s, side)
+            if cls == "ladder":
+                asset = assets.ladder(rng, entry.size)
+                br_mesh, br_obbs = assets.ladder_brackets(asset.params["width"], asset.params["height"], gap)
+                local_mesh = Mesh.merge([asset.mesh, br_mesh])
+                local_obbs = asset.colliders + br_obbs
+                offset = profile.width / 2 - gap
+            else:
+                asset = assets.FLOOR_ASSETS[cls](rng, entry.size)
+                # centre the footprint on the local origin
+                lo_v, hi_v = asset.mesh.vertices.min(0), asset.mesh.vertices.max(0)
+                shift = np.eye(4)
+                shift[:2, 3] = -(lo_v[:2] + hi_v[:2]) / 2
+                local_mesh = asset.mesh.transformed(shift)
+                local_obbs = tuple(o.transformed(shift) for o in asset.colliders)
+                offset = profile.width / 2 - gap - (hi_v[1] - lo_v[1]) / 2
+            m = np.eye(4)
+            m[:3, :3] = rot
+            m[:3, 3] = pos + side * offset * n
+            mesh = local_mesh.transformed(m)
+            obbs = tuple(o.transformed(m) for o in local_obbs)
+            params = dict(asset.params, station=s, side="left" if side > 0 else "right")
+        if not inside_tunnel(obbs, samples, profile):
+            failures["stays inside the tunnel"] += 1
+            continue
+        hit = colliders.first_hit(obbs, pl.clearance, ignore)
+        if hit is not None:
+            failures[f"no overlap with the {colliders.labels[hit].split('#')[0]}"] += 1
+            continue
+        if run is not None:
+            pipes.append(PipeRun(owner=owner, **run))
+        return Placed(cls, mesh, obbs, params)
+    rule, n = failures.most_common(1)[0] if failures else ("unknown", 0)
+    raise PlacementError(
+        f"{key}: could not place a {cls} in {pl.max_tries} tries; {n} failed the rule '{rule}'; "
+        "lower count, widen placement.station or shrink size"
+    )

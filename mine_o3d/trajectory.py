@@ -1,0 +1,107 @@
+"""Walking-head camera poses as functions of time.
+
+A walker moves along the centreline at ``speed_mps`` from ``start_station``,
+eyes at ``eye_height`` above the floor, ``lateral_offset`` left of the centre.
+Steps add a vertical bob (once per step) and a lateral sway (once per stride,
+two steps). Yaw, pitch and roll are each a damped oscillator driven by white
+noise,
+
+    dθ = θ' dt,   dθ' = (−ω² θ − 2ζω θ') dt + q dW,
+
+stepped with its exact discretisation (x ← Φ x + w, Φ = exp(A Δt),
+Cov w = P∞ − Φ P∞ Φᵀ), which is unconditionally stable: any ω Δt and ζ give
+a bounded process whose stationary standard deviation is the configured angle.
+
+Angles act in the camera frame (OpenCV: x right, y down, z forward):
+positive yaw turns left, positive pitch looks up, positive roll turns the
+image clockwise. Poses are world_from_camera.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .errors import ConfigError, GeometryError
+from .geometry import FrameSamples, camera_rotation, rot_x, rot_y, rot_z
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """times (n,) seconds; stations (n,) metres; world_from_camera (n, 4, 4)."""
+
+    times: np.ndarray
+    stations: np.ndarray
+    world_from_camera: np.ndarray
+
+
+def oscillator_transition(omega: float, zeta: float, dt: float, std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact one-step transition Φ (2, 2) and noise factor L (2, 2), L Lᵀ = Cov w,
+    of the stationary damped oscillator with angle standard deviation ``std``."""
+    a = np.array([[0.0, 1.0], [-omega * omega, -2.0 * zeta * omega]])
+    phi = expm(a * dt)
+    phi[~np.isfinite(phi)] = 0.0
+    p_inf = np.diag([std * std, (omega * std) ** 2])
+    q = p_inf - phi @ p_inf @ phi.T
+    q = (q + q.T) / 2
+    w, v = np.linalg.eigh(q)
+    l = v * np.sqrt(np.clip(w, 0.0, None))
+    return phi, l
+
+
+def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+    """(n, k) angles for k independent processes with standard deviations ``std`` (k,),
+    started from the stationary distribution."""
+    std = np.asarray(std, dtype=np.float64)
+    out = np.zeros((n, len(std)))
+    for j, sd in enumerate(std):
+        if sd == 0:
+            continue
+        phi, l = oscillator_transition(omega, zeta, dt, sd)
+        x = np.array([sd, omega * sd]) * rng.standard_normal(2)
+        noise = rng.standard_normal((n, 2))
+        for i in range(n):
+            out[i, j] = x[0]
+            x = phi @ x + l @ noise[i]
+    return out
+
+
+def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, frames: int | None = None) -> Trajectory:
+    """Poses for ``frames`` (default: the config's) frames of the walk."""
+    tr = cfg_traj
+    n = tr.frames if frames is None else frames
+    dt = 1.0 / tr.fps
+    t = np.arange(n) * dt
+    s = tr.start_station + tr.speed_mps * t
+    end_margin = 0.5
+    if s[-1] > samples.length - end_margin:
+        fit = int(np.floor((samples.length - end_margin - tr.start_station) / max(tr.speed_mps * dt, 1e-12))) + 1
+        raise ConfigError(
+            f"trajectory.frames: {n} frames at {tr.speed_mps} m/s and {tr.fps} fps walk past the end of the "
+            f"{samples.length:.1f} m tunnel; use at most {max(fit, 0)} frames, a lower speed or a higher fps"
+        )
+    pos, tan, nrm, bin_ = samples.frame_at(s)
+    phase = 2 * np.pi * tr.step.frequency_hz * t
+    bob = tr.step.bob_vertical_m * np.cos(phase)
+    sway = tr.step.bob_lateral_m * np.sin(phase / 2)
+    lateral = tr.lateral_offset + sway
+    up = tr.eye_height + bob
+    centre = pos + lateral[:, None] * nrm + up[:, None] * bin_
+    if not np.all(profile.contains(lateral, up, margin=0.05)):
+        raise GeometryError(
+            "trajectory: the head leaves the tunnel opening; lower trajectory.eye_height or trajectory.lateral_offset"
+        )
+    h = tr.head
+    ang = head_angles(rng, n, dt, np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg]), 2 * np.pi * h.natural_frequency_hz, h.damping)
+    poses = np.empty((n, 4, 4))
+    for i in range(n):
+        base = camera_rotation(tan[i], bin_[i])
+        r = base @ rot_y(-ang[i, 0]) @ rot_x(ang[i, 1]) @ rot_z(ang[i, 2])
+        poses[i] = np.eye(4)
+        poses[i, :3, :3] = r
+        poses[i, :3, 3] = centre[i]
+    if not np.all(np.isfinite(poses)):
+        raise GeometryError("trajectory: a pose came out non-finite; please report this config")
+    return Trajectory(times=t, stations=s, world_from_camera=poses)

@@ -1,0 +1,56 @@
+"""CLI: ``python -m mine_o3d.walk --trajectory FILE [--out DIR] [--frames N] [--seed S]``.
+
+Parses arguments, runs the pipeline, prints a summary. Exit status: 0 on
+success, 2 on bad input (config, output directory, impossible geometry).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import MineO3DError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mine_o3d.walk", description=__doc__.split("\n\n")[0])
+    p.add_argument("--trajectory", required=True, help="scene + walk YAML (e.g. trajectories/tunnel.yaml)")
+    p.add_argument("--out", default=None, help="output directory (default: out/<trajectory name>)")
+    p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
+    p.add_argument("--seed", type=int, default=None, help="override seed")
+    p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from .config import load_config
+    from .pipeline import run
+
+    overrides = {}
+    if args.frames is not None:
+        overrides["trajectory.frames"] = args.frames
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    out = Path(args.out) if args.out else Path("out") / Path(args.trajectory).stem
+    try:
+        cfg = load_config(args.trajectory, overrides)
+        summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory)
+    except MineO3DError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: nothing was written to the output directory", file=sys.stderr)
+        return 130
+    print(f"wrote {summary.frames} frames to {summary.out}")
+    print("instances (scene) / annotations (frames) per class:")
+    for name in sorted(set(summary.instances_per_class) | set(summary.annotations_per_class)):
+        print(f"  {name:18s} {summary.instances_per_class.get(name, 0):5d} {summary.annotations_per_class.get(name, 0):7d}")
+    print("seconds per stage: " + ", ".join(f"{k} {v:.2f}" for k, v in summary.seconds.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

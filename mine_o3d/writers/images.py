@@ -1,0 +1,43 @@
+"""PNG writers that refuse values they cannot store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import OutputError
+
+
+def write_png(path: Path, image: np.ndarray, compression: int = 1) -> None:
+    """uint8 (H, W) / (H, W, 3 RGB) or uint16 (H, W) PNG. RGB is converted to
+    OpenCV's BGR order here and nowhere else."""
+    if image.dtype not in (np.uint8, np.uint16):
+        raise OutputError(f"{path}: PNG needs uint8 or uint16 data, got {image.dtype}")
+    data = image[..., ::-1] if image.ndim == 3 else image
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), np.ascontiguousarray(data), [cv2.IMWRITE_PNG_COMPRESSION, compression]):
+        raise OutputError(f"{path}: could not write the PNG")
+
+
+def encode_depth(depth: np.ndarray, scale: float, max_depth_m: float) -> np.ndarray:
+    """z-depth in metres (inf = miss) → uint16 at ``scale`` units per metre.
+
+    0 means no hit or beyond ``max_depth_m``. Never wraps: a value that would
+    not fit raises (the config check keeps max_depth_m · scale ≤ 65535).
+    """
+    d = np.asarray(depth, dtype=np.float64)
+    if np.isnan(d).any():
+        raise OutputError("depth contains NaN; refusing to write it")
+    valid = np.isfinite(d) & (d > 0) & (d <= max_depth_m)
+    q = np.where(valid, np.rint(d * scale), 0.0)
+    if q.max(initial=0) > 65535:
+        raise OutputError(f"depth {q.max() / scale:.3f} m does not fit uint16 at scale {scale}; lower max_depth_m")
+    return q.astype(np.uint16)
+
+
+def panoptic_rgb(segment_map: np.ndarray) -> np.ndarray:
+    """COCO panoptic PNG colours: id = R + 256·G + 256²·B."""
+    s = segment_map.astype(np.uint32)
+    return np.stack([s & 255, (s >> 8) & 255, (s >> 16) & 255], axis=-1).astype(np.uint8)

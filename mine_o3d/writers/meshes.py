@@ -1,0 +1,39 @@
+"""Scene geometry export: one PLY per instance in world coordinates (float64
+vertices, readable by ``open3d.io.read_triangle_mesh``) and an index."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from ..classes import BY_NAME
+from ..errors import OutputError
+from ..types import Scene
+
+
+def write_meshes(folder: Path, scene: Scene) -> list[dict]:
+    folder.mkdir(parents=True, exist_ok=True)
+    index = []
+    for obj in scene.objects:
+        m = o3d.geometry.TriangleMesh(
+            o3d.utility.Vector3dVector(obj.mesh.vertices),
+            o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)),
+        )
+        name = f"{obj.id:04d}_{obj.name}.ply"
+        if not o3d.io.write_triangle_mesh(str(folder / name), m, write_ascii=False, compressed=False,
+                                          write_vertex_normals=False, write_vertex_colors=False,
+                                          write_triangle_uvs=False, print_progress=False):
+            raise OutputError(f"{folder / name}: Open3D could not write the mesh")
+        info = BY_NAME[obj.class_name]
+        index.append({
+            "id": obj.id,
+            "name": obj.name,
+            "class": obj.class_name,
+            "category_id": info.id,
+            "isthing": info.isthing,
+            "file": f"meshes/{name}",
+            "triangles": int(len(obj.mesh.triangles)),
+        })
+    return index

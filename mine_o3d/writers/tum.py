@@ -1,0 +1,46 @@
+"""TUM RGB-D style text files: groundtruth.txt and depth.txt / rgb.txt.
+
+groundtruth.txt: ``timestamp tx ty tz qx qy qz qw``, the camera-to-world pose
+of the OpenCV optical frame, world coordinates in metres (float64, 9 decimals).
+Written by us because Open3D's TUM writer drops the first pose and keeps 6
+decimals.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import quat_from_matrix
+
+
+def write_groundtruth(path: Path, times: np.ndarray, world_from_camera: np.ndarray) -> None:
+    lines = [
+        "# ground truth trajectory (mine_o3d): camera-to-world, OpenCV optical frame",
+        "# timestamp tx ty tz qx qy qz qw",
+    ]
+    for t, m in zip(times, world_from_camera):
+        q = quat_from_matrix(m[:3, :3])
+        x, y, z = m[:3, 3]
+        lines.append(f"{t:.6f} {x:.9f} {y:.9f} {z:.9f} {q[0]:.9f} {q[1]:.9f} {q[2]:.9f} {q[3]:.9f}")
+    path.write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
+def write_file_list(path: Path, kind: str, times: np.ndarray, files: list[str]) -> None:
+    lines = [f"# {kind} images (mine_o3d)", "# timestamp filename"]
+    lines += [f"{t:.6f} {f}" for t, f in zip(times, files)]
+    path.write_text("\n".join(lines) + "\n", encoding="ascii")
+
+
+def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(times (n,), poses (n, 4, 4)) from a TUM trajectory file."""
+    from ..geometry import matrix_from_quat
+
+    rows = [l.split() for l in Path(path).read_text().splitlines() if l.strip() and not l.startswith("#")]
+    arr = np.array(rows, dtype=np.float64)
+    poses = np.tile(np.eye(4), (len(arr), 1, 1))
+    for i, r in enumerate(arr):
+        poses[i, :3, :3] = matrix_from_quat(r[4:8])
+        poses[i, :3, 3] = r[1:4]
+    return arr[:, 0], poses

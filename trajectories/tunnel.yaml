@@ -1,0 +1,64 @@
+# mine_o3d default walk: a ~100 m arched haulage drive with a bend to the left
+# and a ramp, equipped with all six classes. Units: metres, degrees, seconds.
+# Every key is documented in docs/config.md; unknown keys are errors.
+version: 1
+seed: 7
+variations: 1
+
+camera:
+  width: 640
+  height: 480
+  hfov_deg: 90
+  grid: null            # [columns, rows] of the ray grid; null = image size
+  max_depth_m: 60
+  depth_scale: 1000     # depth PNG units per metre (1000 = mm, up to 65.5 m)
+
+tunnel:
+  centreline:           # floor centre line through these control points
+    - [0, 0, 0]
+    - [25, 0, 0]
+    - [50, 6, 0.8]
+    - [72, 19, 2.2]
+    - [98, 27, 2.6]
+  profile:
+    shape: arched       # arched | rectangular
+    width: 5.0
+    height: 4.5
+    wall_height: 3.0    # springline of the arch
+  sample_spacing: 0.25
+
+objects:
+  - class: pipe
+    count: 4
+    placement: {side: either, height: [1.9, 2.7], pass_through: 0.5}
+    size: {diameter: [0.12, 0.3], length: [25, 45]}
+  - class: valve
+    count: 6
+  - class: ladder
+    count: 4
+  - class: induction_motor
+    count: 4
+  - class: heat_exchanger
+    count: 2
+  - class: centrifugal_pump
+    count: 4
+
+trajectory:
+  frames: 100
+  fps: 1.5
+  speed_mps: 1.2
+  start_station: 2.0
+  eye_height: 1.65
+  lateral_offset: 0.0
+  step: {frequency_hz: 1.8, bob_vertical_m: 0.02, bob_lateral_m: 0.015}
+  head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
+
+outputs:
+  labels: true
+  depth: true
+  normals: false
+  coco: true
+  panoptic: true
+  polygons: false       # true: polygons for hole-free masks, RLE for the rest
+  meshes: true
+  min_area_px: 4
