@@ -88,7 +88,7 @@ class _Placement(_Ranged):
 
 class PipePlacement(_Placement):
     height: FloatRange = [1.6, 2.6]
-    wall_gap: FloatRange = [0.05, 0.15]
+    wall_gap: FloatRange = [0.15, 0.3]
     pass_through: float = Field(0.5, ge=0, le=1, description="probability that a run ends by turning into the wall")
 
 

@@ -198,8 +198,13 @@ class Centreline:
         d1 = self._eval(seg, u, 1)
         d2 = self._eval(seg, u, 2)
         speed = np.linalg.norm(d1, axis=1)
-        if np.any(speed <= 1e-12):
-            raise GeometryError("tunnel.centreline: the spline has a stationary point; remove repeated points")
+        bad = np.flatnonzero(speed <= 1e-9 * max(self.length, 1.0))
+        if len(bad):
+            k = self.control_point_near(float(s[bad[0]]))
+            raise GeometryError(
+                f"tunnel.centreline[{k}]: the centreline turns back on itself here (a 180° reversal); "
+                "a tunnel cannot do that: add a control point to the side to make a bend"
+            )
         t = d1 / speed[:, None]
         curv = (d2 - np.sum(d2 * t, axis=1, keepdims=True) * t) / (speed**2)[:, None]
         normal = rotation_minimising_normals(pos - self.origin, t)

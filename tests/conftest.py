@@ -1,0 +1,44 @@
+"""Shared fixtures: a tiny but complete config (all six classes, short tunnel)."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import yaml
+
+TINY = {
+    "version": 1,
+    "seed": 3,
+    "variations": 1,
+    "camera": {"width": 96, "height": 72, "hfov_deg": 90, "max_depth_m": 60, "depth_scale": 1000},
+    "tunnel": {
+        "centreline": [[0, 0, 0], [12, 0, 0], [24, 3, 0.5], [34, 8, 1.0]],
+        "profile": {"shape": "arched", "width": 5.0, "height": 4.5, "wall_height": 3.0},
+        "sample_spacing": 0.25,
+    },
+    "objects": [
+        {"class": "pipe", "count": 2, "size": {"length": [10, 20]}},
+        {"class": "valve", "count": 2},
+        {"class": "ladder", "count": 1},
+        {"class": "induction_motor", "count": 1},
+        {"class": "heat_exchanger", "count": 1},
+        {"class": "centrifugal_pump", "count": 1},
+    ],
+    "trajectory": {"frames": 6, "fps": 1.0, "speed_mps": 1.2, "start_station": 1.0},
+}
+
+
+@pytest.fixture
+def tiny_dict():
+    return copy.deepcopy(TINY)
+
+
+@pytest.fixture
+def write_cfg(tmp_path):
+    def _write(data, name="tiny.yaml"):
+        p = tmp_path / name
+        p.write_text(yaml.safe_dump(data), encoding="utf-8")
+        return p
+
+    return _write

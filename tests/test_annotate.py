@@ -1,0 +1,119 @@
+"""Polygon and RLE round trips on hand-made masks."""
+
+import numpy as np
+import pytest
+from pycocotools import mask as mask_utils
+
+from mine_o3d.annotate import annotate, signed_area, trace, upsample_nearest
+
+
+def decode(seg, h, w):
+    if isinstance(seg, list):
+        return mask_utils.decode(mask_utils.merge(mask_utils.frPyObjects(seg, h, w)))
+    return mask_utils.decode(seg)
+
+
+def masks():
+    h, w = 20, 24
+    out = {}
+    m = np.zeros((h, w), np.uint16)
+    m[3:9, 4:12] = 5
+    out["square"] = m
+    m = np.zeros((h, w), np.uint16)
+    m[2:15, 3:6] = 5
+    m[12:15, 3:14] = 5
+    out["L"] = m
+    m = np.zeros((h, w), np.uint16)
+    m[4:16, 4:16] = 5
+    m[8:12, 8:12] = 0
+    out["donut"] = m
+    m = np.zeros((h, w), np.uint16)
+    m[2:10, 2:8] = 5
+    m[2:10, 8:14] = 6  # touching neighbour
+    out["touching"] = m
+    m = np.zeros((h, w), np.uint16)
+    m[10, 1:23] = 5  # one-pixel-wide rung
+    out["line"] = m
+    m = np.zeros((h, w), np.uint16)
+    m[2:18, 2:22] = 5
+    m[:, 7] = 0  # occluder columns split it in three
+    m[:, 15:17] = 0
+    out["split3"] = m
+    m = np.zeros((h, w), np.uint16)
+    for i in range(8):
+        m[2 + i, 2 + i] = 5  # diagonal: one 8-connected piece
+    out["diagonal"] = m
+    return out
+
+
+@pytest.mark.parametrize("name", list(masks()))
+def test_rle_round_trip_is_exact(name):
+    m = masks()[name]
+    h, w = m.shape
+    ids = [int(i) for i in np.unique(m) if i]
+    anns = annotate(m, ids, w, h, polygons=False, min_area=1)
+    assert [a.instance_id for a in anns] == ids
+    for a in anns:
+        d = decode(a.segmentation, h, w)
+        np.testing.assert_array_equal(d, (m == a.instance_id).astype(np.uint8))
+        assert a.area == int((m == a.instance_id).sum())
+        x, y, bw, bh = a.bbox_xywh
+        ys, xs = np.nonzero(m == a.instance_id)
+        assert (x, y, x + bw - 1, y + bh - 1) == (xs.min(), ys.min(), xs.max(), ys.max())
+
+
+@pytest.mark.parametrize("name", [n for n in masks() if n != "donut"])
+def test_polygons_decode_to_the_same_pixels(name):
+    m = masks()[name]
+    h, w = m.shape
+    ids = [int(i) for i in np.unique(m) if i]
+    for a in annotate(m, ids, w, h, polygons=True, min_area=1):
+        assert isinstance(a.segmentation, list)
+        np.testing.assert_array_equal(decode(a.segmentation, h, w), (m == a.instance_id).astype(np.uint8))
+
+
+def test_donut_keeps_its_hole_and_falls_back_to_rle():
+    m = masks()["donut"]
+    lines = trace(m == 5)
+    assert len(lines.outer) == 1 and len(lines.holes) == 1
+    # outer clockwise (positive shoelace in image coordinates), hole counter-clockwise
+    assert signed_area(lines.outer[0]) == pytest.approx(144.0)
+    assert signed_area(lines.holes[0]) == pytest.approx(-16.0)
+    (a,) = annotate(m, [5], 24, 20, polygons=True, min_area=1)
+    assert isinstance(a.segmentation, dict)  # RLE: polygons cannot hold holes
+    np.testing.assert_array_equal(decode(a.segmentation, 20, 24), (m == 5).astype(np.uint8))
+
+
+def test_split_instance_gives_every_piece_and_counts_them():
+    m = masks()["split3"]
+    lines = trace(m == 5)
+    assert len(lines.outer) == 3
+    assert all(signed_area(p) > 0 for p in lines.outer)
+    (a,) = annotate(m, [5], 24, 20, polygons=True, min_area=1)
+    assert a.num_pieces == 3 and len(a.segmentation) == 3
+
+
+def test_one_pixel_line_has_its_full_area():
+    lines = trace(masks()["line"] == 5)
+    assert len(lines.outer) == 1
+    assert signed_area(lines.outer[0]) == pytest.approx(22.0)
+
+
+def test_min_area_drops_small_instances():
+    m = np.zeros((10, 10), np.uint16)
+    m[1, 1] = 4
+    m[3:6, 3:6] = 7
+    anns = annotate(m, [4, 7], 10, 10, polygons=False, min_area=4)
+    assert [a.instance_id for a in anns] == [7]
+
+
+def test_upsample_uses_pixel_centres_and_polygons_scale_with_the_grid():
+    g = np.zeros((4, 4), np.uint16)
+    g[1:3, 1:3] = 9
+    img = upsample_nearest(g, 8, 8)
+    expect = np.zeros((8, 8), np.uint16)
+    expect[2:6, 2:6] = 9
+    np.testing.assert_array_equal(img, expect)
+    (a,) = annotate(g, [9], 8, 8, polygons=True, min_area=1)
+    np.testing.assert_array_equal(decode(a.segmentation, 8, 8), (expect == 9).astype(np.uint8))
+    assert a.area == 16 and a.bbox_xywh == (2, 2, 4, 4)

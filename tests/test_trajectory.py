@@ -1,0 +1,45 @@
+import numpy as np
+import pytest
+
+from mine_o3d.config import parse_config
+from mine_o3d.errors import ConfigError
+from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+from mine_o3d.trajectory import head_angles, oscillator_transition, walk
+
+
+def test_walk_is_deterministic_finite_and_inside(tiny_dict):
+    cfg = parse_config(tiny_dict)
+    scene = build_scene(cfg)
+    a = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    b = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
+    assert np.all(np.isfinite(a.world_from_camera))
+    r = a.world_from_camera[:, :3, :3]
+    np.testing.assert_allclose(r @ r.transpose(0, 2, 1), np.tile(np.eye(3), (len(r), 1, 1)), atol=1e-12)
+    local = scene.samples.to_local(a.world_from_camera[:, :3, 3])
+    assert np.allclose(local[:, 2], cfg.trajectory.eye_height, atol=0.05)
+    assert np.all(scene.profile.contains(local[:, 1], local[:, 2], margin=0.05))
+    # looking roughly forward: optical axis within 30° of the tangent
+    _, t, _, _ = scene.samples.frame_at(a.stations)
+    assert np.all(np.sum(r[:, :, 2] * t, axis=1) > np.cos(np.radians(30)))
+
+
+def test_walking_past_the_end_is_a_config_error(tiny_dict):
+    tiny_dict["trajectory"]["frames"] = 1000
+    cfg = parse_config(tiny_dict)
+    scene = build_scene(cfg)
+    with pytest.raises(ConfigError, match=r"trajectory\.frames: 1000 frames .* use at most \d+ frames"):
+        walk(cfg.trajectory, scene.samples, scene.profile, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("omega_dt,zeta", [(1e-3, 0.05), (1.0, 0.8), (1e3, 0.05), (1e3, 20.0), (10.0, 20.0)])
+def test_head_process_stable_and_matches_stationary_variance(omega_dt, zeta):
+    dt = 0.1
+    omega = omega_dt / dt
+    std = 0.05
+    phi, l = oscillator_transition(omega, zeta, dt, std)
+    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(l))
+    x = head_angles(np.random.default_rng(1), 40000, dt, np.array([std]), omega, zeta)[:, 0]
+    assert np.all(np.isfinite(x)) and np.abs(x).max() < 10 * std
+    if omega_dt >= 0.5:  # slow processes need far longer runs to average
+        assert np.var(x) == pytest.approx(std**2, rel=0.1)
