@@ -53,16 +53,49 @@ def _closure_lattice(mask: np.ndarray) -> np.ndarray:
 def _outer_outlines(mask: np.ndarray) -> list[np.ndarray]:
     """Corner-lattice outer outlines of every 8-connected piece, (k, 2) (x, y)."""
     lat = _closure_lattice(mask)
-    contours, hierarchy = cv2.findContours(lat, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    contours, hierarchy = cv2.findContours(lat, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     out = []
     for c, h in zip(contours, hierarchy[0] if hierarchy is not None else []):
         if h[3] != -1:  # a hole of the closure: traced separately below
             continue
-        pts = c[:, 0, :].astype(np.float64) / 2.0
+        pts = _simplify(_restore_corners(c[:, 0, :].astype(np.int64))).astype(np.float64) / 2.0
         if signed_area(pts) < 0:
             pts = pts[::-1]
         out.append(pts)
     return out
+
+
+def _restore_corners(p: np.ndarray) -> np.ndarray:
+    """Put back the pixel corners the 8-connected follower cuts.
+
+    Border points of the closure are pixel edges (one odd lattice coordinate)
+    and corners (both even); the follower may step diagonally from one edge
+    point to the next, skipping the corner between them. The skipped point is
+    the one of the two candidates whose coordinates are both even.
+    """
+    if len(p) < 2:
+        return p
+    q = np.roll(p, -1, axis=0)
+    d = q - p
+    diag = (np.abs(d[:, 0]) == 1) & (np.abs(d[:, 1]) == 1)
+    if not diag.any():
+        return p
+    a = np.stack([q[:, 0], p[:, 1]], -1)  # (x_next, y_cur)
+    b = np.stack([p[:, 0], q[:, 1]], -1)  # (x_cur, y_next)
+    a_even = (a[:, 0] % 2 == 0) & (a[:, 1] % 2 == 0)
+    mid = np.where(a_even[:, None], a, b)
+    idx = np.flatnonzero(diag)
+    return np.insert(p, idx + 1, mid[idx], axis=0)
+
+
+def _simplify(p: np.ndarray) -> np.ndarray:
+    """Drop points where the outline goes straight on (exact, no tolerance)."""
+    if len(p) < 4:
+        return p
+    prev = p - np.roll(p, 1, axis=0)
+    nxt = np.roll(p, -1, axis=0) - p
+    turn = (prev[:, 0] * nxt[:, 1] - prev[:, 1] * nxt[:, 0] != 0) | (np.sum(prev * nxt, axis=1) <= 0)
+    return p[turn]
 
 
 def signed_area(pts: np.ndarray) -> float:

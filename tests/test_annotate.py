@@ -117,3 +117,14 @@ def test_upsample_uses_pixel_centres_and_polygons_scale_with_the_grid():
     (a,) = annotate(g, [9], 8, 8, polygons=True, min_area=1)
     np.testing.assert_array_equal(decode(a.segmentation, 8, 8), (expect == 9).astype(np.uint8))
     assert a.area == 16 and a.bbox_xywh == (2, 2, 4, 4)
+
+
+@pytest.mark.parametrize("name", ["diagonal", "L", "split3", "touching"])
+def test_polygons_on_a_coarse_grid_decode_exactly_at_image_size(name):
+    # the 8-connected follower cuts corners diagonally; the outline must not
+    g = masks()[name]
+    h, w = g.shape
+    ids = [int(i) for i in np.unique(g) if i]
+    for a in annotate(g, ids, 2 * w, 2 * h, polygons=True, min_area=1):
+        truth = (upsample_nearest(g, 2 * w, 2 * h) == a.instance_id).astype(np.uint8)
+        np.testing.assert_array_equal(decode(a.segmentation, 2 * h, 2 * w), truth)

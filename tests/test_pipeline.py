@@ -1,0 +1,177 @@
+"""End to end on a tiny config: files that other tools read, and read back."""
+
+import copy
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import open3d as o3d
+import pytest
+from pycocotools import mask as mask_utils
+from pycocotools.coco import COCO
+
+from mine_o3d.annotate import upsample_nearest
+from mine_o3d.config import parse_config
+from mine_o3d.errors import OutputError
+from mine_o3d.pipeline import run
+
+from .conftest import TINY
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "out"
+    run(parse_config(copy.deepcopy(TINY)), out)
+    return out
+
+
+def read(path):
+    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+
+
+def test_layout(dataset):
+    s = dataset / "scenes" / "scene_000"
+    for rel in ["dataset.json", "annotations/instances.json", "annotations/panoptic.json"]:
+        assert (dataset / rel).is_file(), rel
+    for rel in ["camera.json", "groundtruth.txt", "depth.txt", "meshes/instances.json"]:
+        assert (s / rel).is_file(), rel
+    assert len(list((s / "labels").glob("*.png"))) == 6
+    assert len(list((s / "classes").glob("*.png"))) == 6
+    assert len(list((s / "depth").glob("*.png"))) == 6
+    assert len(list((dataset / "panoptic").glob("*.png"))) == 6
+    lab = read(s / "labels" / "000000.png")
+    assert lab.dtype == np.uint16 and lab.shape == (72, 96)
+    cam = json.loads((s / "camera.json").read_text())
+    assert cam["cx"] == 48.0 and cam["opencv"]["cx"] == 47.5
+    man = json.loads((dataset / "dataset.json").read_text())
+    assert man["counts"]["frames"] == 6 and man["versions"]["open3d"] == o3d.__version__
+    assert not [p for p in dataset.parent.iterdir() if ".partial-" in p.name]
+
+
+def test_coco_loads_and_decodes_exactly(dataset):
+    coco = COCO(str(dataset / "annotations" / "instances.json"))
+    assert len(coco.getImgIds()) == 6 and len(coco.getAnnIds()) > 0
+    assert sorted(coco.getCatIds()) == [1, 2, 3, 4, 5, 6]
+    for ann in coco.loadAnns(coco.getAnnIds()):
+        img = coco.loadImgs(ann["image_id"])[0]
+        lab = read(dataset / img["label_file"])
+        np.testing.assert_array_equal(coco.annToMask(ann), (lab == ann["instance_id"]).astype(np.uint8))
+        assert ann["area"] == int((lab == ann["instance_id"]).sum()) and ann["iscrowd"] == 0
+
+
+def test_panoptic_id_rule(dataset):
+    pan = json.loads((dataset / "annotations" / "panoptic.json").read_text())
+    cats = {c["id"]: c for c in pan["categories"]}
+    assert {c["name"] for c in cats.values() if not c["isthing"]} == {"floor", "wall", "roof"}
+    images = {im["id"]: im for im in pan["images"]}
+    inst = {im["id"]: im for im in json.loads((dataset / "annotations" / "instances.json").read_text())["images"]}
+    for ann in pan["annotations"]:
+        rgb = cv2.cvtColor(read(dataset / "panoptic" / ann["file_name"]), cv2.COLOR_BGR2RGB).astype(np.uint32)
+        ids = rgb[..., 0] + 256 * rgb[..., 1] + 256 * 256 * rgb[..., 2]
+        assert ids.shape == (images[ann["image_id"]]["height"], images[ann["image_id"]]["width"])
+        lab = read(dataset / inst[ann["image_id"]]["label_file"])
+        segs = {s["id"]: s for s in ann["segments_info"]}
+        assert set(np.unique(ids)) - {0} == set(segs)
+        for sid, s in segs.items():
+            assert s["category_id"] in cats
+            assert s["area"] == int((ids == sid).sum()) == int((lab == sid).sum())
+
+
+def test_recast_with_plain_open3d_reproduces_labels(dataset):
+    s = dataset / "scenes" / "scene_000"
+    cam = json.loads((s / "camera.json").read_text())
+    index = json.loads((s / "meshes" / "instances.json").read_text())
+    origin = np.array(cam["local_origin"])
+    rs = o3d.t.geometry.RaycastingScene()
+    gid_to_inst = []
+    for rec in index["instances"]:
+        m = o3d.io.read_triangle_mesh(str(s / rec["file"]))
+        v = np.asarray(m.vertices) - origin
+        rs.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(np.asarray(m.triangles).astype(np.uint32)))
+        gid_to_inst.append(rec["id"])
+    lut = np.array(gid_to_inst + [0], dtype=np.int64)
+    K = np.array([[cam["fx"], 0, cam["cx"]], [0, cam["fy"], cam["cy"]], [0, 0, 1.0]])
+    rows = [l.split() for l in (s / "groundtruth.txt").read_text().splitlines() if not l.startswith("#")]
+    from scipy.spatial.transform import Rotation
+
+    for f, r in enumerate(rows):
+        vals = np.array(r[1:], dtype=np.float64)
+        pose = np.eye(4)
+        pose[:3, :3] = Rotation.from_quat(vals[3:7]).as_matrix()  # scipy: (x, y, z, w)
+        pose[:3, 3] = vals[:3] - origin
+        rays = rs.create_rays_pinhole(o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(pose)), cam["width"], cam["height"])
+        ans = rs.cast_rays(rays)
+        gid = ans["geometry_ids"].numpy().astype(np.int64)
+        inst = lut[np.minimum(gid, len(gid_to_inst))]
+        lab = read(s / "labels" / f"{f:06d}.png")
+        assert (inst == lab).mean() >= 0.999
+        depth = read(s / "depth" / f"{f:06d}.png").astype(np.float64) / cam["depth_scale"]
+        t = ans["t_hit"].numpy()
+        ok = depth > 0
+        assert np.abs(t[ok] - depth[ok]).max() <= 1.0 / cam["depth_scale"]
+
+
+def test_same_seed_identical_bytes_other_seed_differs(dataset, tmp_path):
+    out2 = tmp_path / "again"
+    run(parse_config(copy.deepcopy(TINY)), out2)
+    for rel in ["annotations/instances.json", "annotations/panoptic.json", "scenes/scene_000/labels/000003.png",
+                "scenes/scene_000/depth/000003.png", "scenes/scene_000/groundtruth.txt"]:
+        assert (dataset / rel).read_bytes() == (out2 / rel).read_bytes(), rel
+    other = copy.deepcopy(TINY)
+    other["seed"] = 11
+    out3 = tmp_path / "other"
+    run(parse_config(other), out3)
+    assert (dataset / "annotations/instances.json").read_bytes() != (out3 / "annotations/instances.json").read_bytes()
+
+
+def test_refuses_non_empty_out_unless_overwrite(tmp_path):
+    out = tmp_path / "busy"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 1
+    with pytest.raises(OutputError, match="not empty; pass --overwrite"):
+        run(parse_config(cfg), out)
+    assert (out / "keep.txt").read_text() == "mine"
+    run(parse_config(cfg), out, overwrite=True)
+    assert not (out / "keep.txt").exists() and (out / "dataset.json").exists()
+
+
+def test_coarse_grid_and_polygons(tmp_path):
+    cfg = copy.deepcopy(TINY)
+    cfg["camera"]["grid"] = [48, 36]
+    cfg["outputs"] = {"polygons": True, "panoptic": False, "meshes": False, "depth": False}
+    out = tmp_path / "grid"
+    run(parse_config(cfg), out)
+    assert not (out / "panoptic").exists() and not (out / "scenes/scene_000/depth").exists()
+    coco = COCO(str(out / "annotations" / "instances.json"))
+    n_poly = 0
+    for ann in coco.loadAnns(coco.getAnnIds()):
+        img = coco.loadImgs(ann["image_id"])[0]
+        grid = read(out / img["label_file"])
+        assert grid.shape == (36, 48)
+        truth = upsample_nearest(grid, 96, 72) == ann["instance_id"]
+        m = coco.annToMask(ann).astype(bool)
+        if isinstance(ann["segmentation"], list):
+            n_poly += 1
+            if truth.sum() > 100:
+                assert (m & truth).sum() / (m | truth).sum() >= 0.98
+        else:
+            np.testing.assert_array_equal(m, truth)
+    assert n_poly > 0
+
+
+def test_cli_end_to_end(tmp_path, write_cfg):
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 2
+    p = write_cfg(cfg)
+    out = tmp_path / "cli"
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out), "--no-progress"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "wrote 2 frames" in r.stdout and "seconds per stage" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--overwrite" in r.stderr
