@@ -59,14 +59,21 @@ class Labeller:
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
         self._n = len(inst)
-        self._dirs = grid_directions(intr, self.cols, self.rows).reshape(-1, 3).astype(np.float32)
+        dirs = grid_directions(intr, self.cols, self.rows).astype(np.float32)
+        self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
         self._rays = np.empty((self.rows * self.cols, 6), dtype=np.float32)
 
     def rays(self, world_from_camera: np.ndarray) -> np.ndarray:
         """(rows·cols, 6) float32 rays in the local frame for this pose."""
         r = world_from_camera[:3, :3].astype(np.float32)
         self._rays[:, :3] = (world_from_camera[:3, 3] - self.origin).astype(np.float32)
-        np.matmul(self._dirs, r.T, out=self._rays[:, 3:])
+        # Elementwise on purpose: a BLAS matmul here leaves OpenBLAS threads
+        # spinning on both cores while Open3D's raycast threads start (measured:
+        # +15 ms per 640x480 cast on 2 cores).
+        # d(row, col) = x_col·R[:, 0] + y_row·R[:, 1] + R[:, 2]  (camera z = 1)
+        grid = self._rays.reshape(self.rows, self.cols, 6)
+        for j in range(3):  # inner loops run along the columns, not over xyz
+            np.add((self._x * r[j, 0])[None, :], (self._y * r[j, 1] + r[j, 2])[:, None], out=grid[..., 3 + j])
         return self._rays
 
     def cast_raw(self, rays: np.ndarray) -> dict:

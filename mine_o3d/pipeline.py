@@ -40,6 +40,39 @@ class Timer:
         return t1
 
 
+class BackgroundWriter:
+    """Encodes and writes PNGs on one thread while the next frame is cast
+    (OpenCV releases the GIL). At most ``depth`` writes wait; the first error
+    is raised in the caller's thread."""
+
+    def __init__(self, depth: int = 16):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mine_o3d-writer")
+        self._pending: list = []
+        self._depth = depth
+
+    def submit(self, fn, *args) -> None:
+        self._pending.append(self._pool.submit(fn, *args))
+        while len(self._pending) > self._depth:
+            self._pending.pop(0).result()
+
+    def drain(self) -> None:
+        while self._pending:
+            self._pending.pop(0).result()
+
+    def __enter__(self) -> "BackgroundWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        try:
+            if exc_type is None:
+                self.drain()
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        return False
+
+
 @dataclass(frozen=True)
 class RunSummary:
     out: Path
@@ -93,7 +126,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     ann_counts: Counter = Counter()
     inst_counts: Counter = Counter()
     frames_total = 0
-    with StagedDir(out, overwrite) as tmp:
+    with StagedDir(out, overwrite) as tmp, BackgroundWriter() as writer:
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
         for v in range(cfg.variations):
             t0 = time.perf_counter()
@@ -111,16 +144,18 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 if BY_NAME[obj.class_name].isthing:
                     inst_counts[obj.class_name] += 1
             depth_files = []
+            loop_start = time.perf_counter()
             for f, (ts, pose) in enumerate(zip(traj.times, traj.world_from_camera)):
                 t0 = time.perf_counter()
                 labels = labeller.cast(pose)
                 t0 = timer.add("raycast", t0)
                 stem = f"{f:06d}"
                 if o.labels:
-                    write_png(sdir / "labels" / f"{stem}.png", labels.instance, o.png_compression)
-                    write_png(sdir / "classes" / f"{stem}.png", labels.class_id, o.png_compression)
+                    writer.submit(write_png, sdir / "labels" / f"{stem}.png", labels.instance, o.png_compression)
+                    writer.submit(write_png, sdir / "classes" / f"{stem}.png", labels.class_id, o.png_compression)
                 if o.depth:
-                    write_png(sdir / "depth" / f"{stem}.png", encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m), o.png_compression)
+                    depth_png = encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m)
+                    writer.submit(write_png, sdir / "depth" / f"{stem}.png", depth_png, o.png_compression, "depth")
                     depth_files.append(f"depth/{stem}.png")
                 if o.normals:
                     (sdir / "normals").mkdir(exist_ok=True)
@@ -142,11 +177,13 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 if o.panoptic:
                     seg, info = panoptic_segments(upsample_nearest(labels.instance, W, H), category_of, o.min_area_px)
                     name = f"{scene.name}_{stem}.png"
-                    write_png(tmp / "panoptic" / name, panoptic_rgb(seg), o.png_compression)
+                    writer.submit(write_png, tmp / "panoptic" / name, panoptic_rgb(seg), o.png_compression)
                     coco.add_panoptic(image_id, name, info)
                     t0 = timer.add("panoptic", t0)
                 frames_total += 1
                 bar.update(1)
+            writer.drain()
+            timer.add("frame_loop", loop_start)
             t0 = time.perf_counter()
             write_json(sdir / "camera.json", camera_record(cfg, intr, scene), indent=2)
             write_groundtruth(sdir / "groundtruth.txt", traj.times, traj.world_from_camera)

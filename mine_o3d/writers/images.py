@@ -10,14 +10,26 @@ import numpy as np
 from ..errors import OutputError
 
 
-def write_png(path: Path, image: np.ndarray, compression: int = 1) -> None:
+# Measured at 640x480 (bench/labels.py's machine): the SUB filter with zlib's
+# RLE strategy encodes label maps in ~1 ms at 4-5 KB, 3-4x faster than
+# OpenCV's default adaptive filtering; depth compresses best with SUB + default.
+_PARAMS = {
+    "label": (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE),
+    "depth": (cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_DEFAULT),
+}
+
+
+def write_png(path: Path, image: np.ndarray, compression: int = 1, kind: str = "label") -> None:
     """uint8 (H, W) / (H, W, 3 RGB) or uint16 (H, W) PNG. RGB is converted to
-    OpenCV's BGR order here and nowhere else."""
+    OpenCV's BGR order here and nowhere else. ``kind`` picks the PNG filter
+    ("label" for piecewise-constant maps, "depth" for smooth ones); the pixels
+    are lossless either way."""
     if image.dtype not in (np.uint8, np.uint16):
         raise OutputError(f"{path}: PNG needs uint8 or uint16 data, got {image.dtype}")
     data = image[..., ::-1] if image.ndim == 3 else image
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), np.ascontiguousarray(data), [cv2.IMWRITE_PNG_COMPRESSION, compression]):
+    params = [cv2.IMWRITE_PNG_COMPRESSION, compression, *_PARAMS[kind]]
+    if not cv2.imwrite(str(path), np.ascontiguousarray(data), params):
         raise OutputError(f"{path}: could not write the PNG")
 
 
@@ -39,5 +51,5 @@ def encode_depth(depth: np.ndarray, scale: float, max_depth_m: float) -> np.ndar
 
 def panoptic_rgb(segment_map: np.ndarray) -> np.ndarray:
     """COCO panoptic PNG colours: id = R + 256·G + 256²·B."""
-    s = segment_map.astype(np.uint32)
-    return np.stack([s & 255, (s >> 8) & 255, (s >> 16) & 255], axis=-1).astype(np.uint8)
+    s = np.ascontiguousarray(segment_map, dtype="<u4")
+    return s.view(np.uint8).reshape(*s.shape, 4)[..., :3]

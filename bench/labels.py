@@ -1,0 +1,82 @@
+"""Label-pipeline throughput vs raw Open3D cast_rays on the same rays.
+
+    python bench/labels.py [--trajectory trajectories/tunnel.yaml] [--frames 60]
+
+For each grid (256x256 and 640x480 by default) it builds the bundled scene,
+walks the configured trajectory and prints:
+
+* raw: frames/s of ``RaycastingScene.cast_rays`` alone on pre-built rays for
+  the same poses (the ceiling);
+* pipeline: frames/s of the per-frame work of ``mine_o3d.pipeline.run``
+  (rays -> id/class/depth maps -> COCO RLE + panoptic -> PNG files), from the
+  run's own per-stage timers;
+* their ratio (target >= 0.7).
+
+Figures depend on the machine: run it where you quote it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mine_o3d.config import load_config
+from mine_o3d.label import Labeller
+from mine_o3d.pipeline import intrinsics_of, run
+from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+from mine_o3d.trajectory import walk
+
+PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic")
+
+
+def raw_fps(cfg, rounds: int = 3) -> float:
+    scene = build_scene(cfg)
+    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    lab = Labeller(scene, intrinsics_of(cfg), cfg.grid)
+    rays = [lab.rays(p).copy() for p in traj.world_from_camera]
+    lab.cast_raw(rays[0])  # BVH build
+    best = np.inf
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for r in rays:
+            lab.cast_raw(r)
+        best = min(best, time.perf_counter() - t0)
+    return len(rays) / best
+
+
+def pipeline_fps(cfg, rounds: int = 3) -> tuple[float, dict]:
+    best, stages = np.inf, {}
+    for _ in range(rounds):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = run(cfg, Path(tmp) / "out")
+        per_frame = s.seconds["frame_loop"]  # wall time of the frame loop, writes drained
+        if per_frame < best:
+            best, stages = per_frame, s.seconds
+    return s.frames / best, {k: 1000 * stages.get(k, 0.0) / s.frames for k in PER_FRAME}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--trajectory", default="trajectories/tunnel.yaml")
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--grids", default="256x256,640x480")
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    print(f"{'grid':>9} | {'raw cast_rays f/s':>17} | {'pipeline f/s':>12} | {'ratio':>5} | per-frame ms: " + ", ".join(PER_FRAME))
+    for g in args.grids.split(","):
+        cols, rows = (int(v) for v in g.split("x"))
+        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "camera.grid": [cols, rows],
+                                            "camera.width": cols, "camera.height": rows})
+        raw = raw_fps(cfg)
+        fps, ms = pipeline_fps(cfg)
+        print(f"{g:>9} | {raw:17.1f} | {fps:12.1f} | {fps / raw:5.2f} | " + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME))
+
+
+if __name__ == "__main__":
+    main()
