@@ -19,6 +19,7 @@ from . import __version__
 from .annotate import annotate, panoptic_segments, upsample_nearest
 from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
+from .errors import ConfigError
 from .label import Labeller
 from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
@@ -132,7 +133,10 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             t0 = time.perf_counter()
             scene = build_scene(cfg, v)
             t0 = timer.add("scene", t0)
-            traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, v, STREAM_TRAJECTORY))
+            try:
+                traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, v, STREAM_TRAJECTORY))
+            except ConfigError as err:  # name the file, as load-time errors do
+                raise ConfigError(f"{config_path}: {err}" if config_path else str(err)) from None
             t0 = timer.add("trajectory", t0)
             labeller = Labeller(scene, intr, (cols, rows), normals=o.normals)
             t0 = timer.add("raycast_setup", t0)

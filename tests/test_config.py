@@ -94,3 +94,12 @@ def test_cli_bad_config_exits_2_and_leaves_nothing(tiny_dict, write_cfg, tmp_pat
     assert len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
     assert not [q for q in tmp_path.iterdir() if q.name.startswith(".out")]
+
+
+def test_cli_walk_past_the_end_names_file_and_key(tmp_path):
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", "trajectories/tunnel.yaml",
+                        "--frames", "500", "--out", str(out), "--no-progress"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "trajectories/tunnel.yaml: trajectory.frames: 500 frames" in r.stderr and "use at most" in r.stderr
+    assert not out.exists()
