@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import yaml
@@ -21,7 +22,7 @@ def expect_error(write_cfg, data, pattern):
 
 
 def test_bundled_trajectory_loads():
-    cfg = load_config("trajectories/tunnel.yaml")
+    cfg = load_config(Path(__file__).resolve().parents[1] / "trajectories" / "tunnel.yaml")
     assert {o.cls for o in cfg.objects} == {"pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump"}
     assert cfg.grid == (640, 480)
 
@@ -99,7 +100,8 @@ def test_cli_bad_config_exits_2_and_leaves_nothing(tiny_dict, write_cfg, tmp_pat
 def test_cli_walk_past_the_end_names_file_and_key(tmp_path):
     out = tmp_path / "o"
     r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", "trajectories/tunnel.yaml",
-                        "--frames", "500", "--out", str(out), "--no-progress"], capture_output=True, text=True)
+                        "--frames", "500", "--out", str(out), "--no-progress"], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[1])
     assert r.returncode == 2
     assert "trajectories/tunnel.yaml: trajectory.frames: 500 frames" in r.stderr and "use at most" in r.stderr
     assert not out.exists()
