@@ -309,19 +309,3 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
-
-
-def se3(r: np.ndarray, t: np.ndarray) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, :3] = r
-    m[:3, 3] = t
-    return m
-
-
-def se3_inverse(m: np.ndarray) -> np.ndarray:
-    r, t = m[:3, :3], m[:3, 3]
-    return se3(r.T, -r.T @ t)
-
-
-def transform_points(m: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return p @ m[:3, :3].T + m[:3, 3]

@@ -126,9 +126,6 @@ class Scene:
     seed_entropy: int
     variation: int
 
-    def by_id(self) -> dict[int, SceneObject]:
-        return {o.id: o for o in self.objects}
-
 
 @dataclass(frozen=True)
 class Labels:

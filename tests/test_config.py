@@ -5,7 +5,6 @@ import sys
 from pathlib import Path
 
 import pytest
-import yaml
 
 from mine_o3d.config import load_config
 from mine_o3d.errors import ConfigError

@@ -9,7 +9,6 @@ import cv2
 import numpy as np
 import open3d as o3d
 import pytest
-from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
 from mine_o3d.annotate import upsample_nearest

@@ -31,16 +31,3 @@ def write_file_list(path: Path, kind: str, times: np.ndarray, files: list[str]) 
     lines = [f"# {kind} images (mine_o3d)", "# timestamp filename"]
     lines += [f"{t:.6f} {f}" for t, f in zip(times, files)]
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
-
-
-def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(times (n,), poses (n, 4, 4)) from a TUM trajectory file."""
-    from ..geometry import matrix_from_quat
-
-    rows = [l.split() for l in Path(path).read_text().splitlines() if l.strip() and not l.startswith("#")]
-    arr = np.array(rows, dtype=np.float64)
-    poses = np.tile(np.eye(4), (len(arr), 1, 1))
-    for i, r in enumerate(arr):
-        poses[i, :3, :3] = matrix_from_quat(r[4:8])
-        poses[i, :3, 3] = r[1:4]
-    return arr[:, 0], poses
