@@ -12,6 +12,8 @@ walks the configured trajectory and prints:
   run's own per-stage timers;
 * their ratio (target >= 0.7).
 
+Raw and pipeline rounds alternate (5 each) and medians are printed.
+
 Figures depend on the machine: run it where you quote it.
 """
 
@@ -35,30 +37,26 @@ from mine_o3d.trajectory import walk
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic")
 
 
-def raw_fps(cfg, rounds: int = 3) -> float:
+def measure(cfg, rounds: int = 5) -> tuple[float, float, dict]:
+    """Median frames/s of raw cast_rays and of the pipeline, in interleaved
+    rounds so that drift of a shared machine hits both alike."""
     scene = build_scene(cfg)
     traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
     lab = Labeller(scene, intrinsics_of(cfg), cfg.grid)
     rays = [lab.rays(p).copy() for p in traj.world_from_camera]
     lab.cast_raw(rays[0])  # BVH build
-    best = np.inf
+    raw, pipe, stages = [], [], []
     for _ in range(rounds):
         t0 = time.perf_counter()
         for r in rays:
             lab.cast_raw(r)
-        best = min(best, time.perf_counter() - t0)
-    return len(rays) / best
-
-
-def pipeline_fps(cfg, rounds: int = 3) -> tuple[float, dict]:
-    best, stages = np.inf, {}
-    for _ in range(rounds):
+        raw.append(len(rays) / (time.perf_counter() - t0))
         with tempfile.TemporaryDirectory() as tmp:
             s = run(cfg, Path(tmp) / "out")
-        per_frame = s.seconds["frame_loop"]  # wall time of the frame loop, writes drained
-        if per_frame < best:
-            best, stages = per_frame, s.seconds
-    return s.frames / best, {k: 1000 * stages.get(k, 0.0) / s.frames for k in PER_FRAME}
+        pipe.append(s.frames / s.seconds["frame_loop"])  # wall time of the frame loop, writes drained
+        stages.append({k: 1000 * s.seconds.get(k, 0.0) / s.frames for k in PER_FRAME})
+    mid = int(np.argsort(pipe)[len(pipe) // 2])
+    return float(np.median(raw)), float(np.median(pipe)), stages[mid]
 
 
 def main() -> None:
@@ -73,8 +71,7 @@ def main() -> None:
         cols, rows = (int(v) for v in g.split("x"))
         cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "camera.grid": [cols, rows],
                                             "camera.width": cols, "camera.height": rows})
-        raw = raw_fps(cfg)
-        fps, ms = pipeline_fps(cfg)
+        raw, fps, ms = measure(cfg)
         print(f"{g:>9} | {raw:17.1f} | {fps:12.1f} | {fps / raw:5.2f} | " + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME))
 
 

@@ -23,7 +23,6 @@ import numpy as np
 from pycocotools import mask as mask_utils
 from scipy import ndimage
 
-_EIGHT = np.ones((3, 3), dtype=bool)
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
 
@@ -128,38 +127,65 @@ def trace(mask: np.ndarray, offset: tuple[float, float] = (0.0, 0.0)) -> Outline
 
 
 def count_pieces(mask: np.ndarray) -> int:
-    return int(ndimage.label(mask, structure=_EIGHT)[1])
+    """Number of 8-connected pieces of a binary mask."""
+    n, _ = cv2.connectedComponents(np.ascontiguousarray(mask, dtype=np.uint8), connectivity=8)
+    return int(n) - 1  # label 0 is the background
 
 
 # ---------------------------------------------------------------- COCO
-def rle_from_runs(instance_map: np.ndarray, ids: np.ndarray) -> dict[int, dict]:
-    """Compressed COCO RLE for every id in ``ids`` from one pass over the map.
+class Runs:
+    """Column-major runs of equal ids in an (H, W) id map, split at column
+    boundaries: one pass over the image gives every id's area, bounding box
+    and COCO RLE (COCO RLE is column-major, starting with background).
 
-    COCO RLE counts alternate background/foreground run lengths over the
-    image in column-major order, starting with background.
+    starts, lengths, values, cols : (k,) per run.
     """
-    h, w = instance_map.shape
-    flat = np.asarray(instance_map).ravel(order="F")
-    change = np.flatnonzero(flat[1:] != flat[:-1]) + 1
-    starts = np.concatenate([[0], change])
-    ends = np.concatenate([change, [flat.size]])
-    vals = flat[starts]
-    order = np.argsort(vals, kind="stable")
-    vals_sorted = vals[order]
-    out = {}
-    for i in ids:
-        lo, hi = np.searchsorted(vals_sorted, [i, i + 1])
-        sel = order[lo:hi]
-        s, e = starts[sel], ends[sel]
+
+    def __init__(self, id_map: np.ndarray):
+        h, w = id_map.shape
+        self.shape = (h, w)
+        flat = np.ascontiguousarray(id_map.T).ravel()  # column-major order
+        change = flat[1:] != flat[:-1]
+        change[h - 1 :: h] = True  # runs never cross into the next column
+        starts = np.concatenate([[0], np.flatnonzero(change) + 1])
+        self.starts = starts
+        self.lengths = np.diff(np.append(starts, flat.size))
+        self.values = flat[starts].astype(np.int64)
+        self.cols = starts // h
+        n = int(self.values.max(initial=0)) + 1
+        self.area = np.bincount(self.values, weights=self.lengths, minlength=n).astype(np.int64)
+        row0 = starts - self.cols * h
+        big = np.iinfo(np.int64).max
+        self._min = np.full((n, 2), big)
+        self._max = np.full((n, 2), -1)
+        np.minimum.at(self._min, (self.values, 0), self.cols)
+        np.minimum.at(self._min, (self.values, 1), row0)
+        np.maximum.at(self._max, (self.values, 0), self.cols)
+        np.maximum.at(self._max, (self.values, 1), row0 + self.lengths - 1)
+        self._order = np.argsort(self.values, kind="stable")
+        self._sorted = self.values[self._order]
+
+    def bbox_xywh(self, i: int) -> tuple[int, int, int, int]:
+        (x0, y0), (x1, y1) = self._min[i], self._max[i]
+        return int(x0), int(y0), int(x1 - x0 + 1), int(y1 - y0 + 1)
+
+    def rle(self, i: int) -> dict:
+        """Compressed COCO RLE of id ``i`` (pycocotools' own string encoding)."""
+        h, w = self.shape
+        lo, hi = np.searchsorted(self._sorted, [i, i + 1])
+        sel = self._order[lo:hi]  # ascending start (stable sort of ascending starts)
+        s, e = self.starts[sel], self.starts[sel] + self.lengths[sel]
+        # merge runs split only at column boundaries
+        joined = np.concatenate([[True], s[1:] != e[:-1]])
+        s, e = s[joined], np.append(e[np.flatnonzero(joined)[1:] - 1], e[-1])
         counts = np.empty(2 * len(s) + 1, dtype=np.int64)
         counts[0] = s[0]
         counts[1:-1:2] = e - s
         counts[2:-1:2] = s[1:] - e[:-1]
-        counts[-1] = flat.size - e[-1]
+        counts[-1] = h * w - e[-1]
         rle = mask_utils.frPyObjects({"counts": counts.tolist(), "size": [h, w]}, h, w)
         rle["counts"] = rle["counts"].decode("ascii")
-        out[int(i)] = rle
-    return out
+        return rle
 
 
 @dataclass(frozen=True)
@@ -172,7 +198,7 @@ class InstanceAnnotation:
 
 
 def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, polygons: bool,
-             min_area: int) -> list[InstanceAnnotation]:
+             min_area: int, runs: Runs | None = None) -> list[InstanceAnnotation]:
     """COCO annotations for ``ids`` of a (rows, cols) instance grid, in the
     pixels of a ``width × height`` image.
 
@@ -182,20 +208,18 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
     (c·W/cols, r·H/rows)); masks with holes keep RLE, since COCO polygons
     cannot hold holes (pycocotools unions the parts).
     min_area : instances with fewer image pixels are left out.
+    runs : the image map's :class:`Runs`, if the caller already has them.
     """
     rows, cols = grid_map.shape
     image_map = upsample_nearest(grid_map, width, height)
-    slices = ndimage.find_objects(image_map)
-    areas = np.bincount(image_map.ravel(), minlength=len(slices) + 1)
-    keep = [i for i in ids if 0 < i < len(areas) and areas[i] >= min_area]
-    rles = rle_from_runs(image_map, np.array(keep, dtype=image_map.dtype)) if keep else {}
-    grid_slices = ndimage.find_objects(grid_map) if polygons else None
+    runs = Runs(image_map) if runs is None else runs
+    keep = [i for i in ids if 0 < i < len(runs.area) and runs.area[i] >= min_area]
+    grid_slices = ndimage.find_objects(grid_map) if polygons and keep else None
     scale = np.array([width / cols, height / rows])
     out = []
     for i in keep:
-        sl = slices[i - 1]
-        y0, x0 = sl[0].start, sl[1].start
-        seg: object = rles[i]
+        x0, y0, bw, bh = runs.bbox_xywh(i)
+        seg: object = runs.rle(i)
         if polygons:
             gs = grid_slices[i - 1]
             lines = trace(grid_map[gs] == i, (gs[1].start, gs[0].start))
@@ -203,41 +227,34 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
                 seg = [[round(float(v), 4) for v in (p * scale).ravel()] for p in lines.outer]
             pieces = len(lines.outer)
         else:
-            pieces = count_pieces(image_map[sl] == i)
-        out.append(
-            InstanceAnnotation(
-                instance_id=int(i),
-                area=int(areas[i]),
-                bbox_xywh=(int(x0), int(y0), int(sl[1].stop - x0), int(sl[0].stop - y0)),
-                num_pieces=pieces,
-                segmentation=seg,
-            )
-        )
+            pieces = count_pieces(image_map[y0 : y0 + bh, x0 : x0 + bw] == i)
+        out.append(InstanceAnnotation(int(i), int(runs.area[i]), (x0, y0, bw, bh), pieces, seg))
     return out
 
 
-def panoptic_segments(image_map: np.ndarray, category_of: dict[int, int], min_area: int) -> tuple[np.ndarray, list[dict]]:
+def panoptic_segments(image_map: np.ndarray, category_of: dict[int, int], min_area: int,
+                      runs: Runs | None = None) -> tuple[np.ndarray, list[dict]]:
     """COCO panoptic segments of an image-resolution id map (H, W).
 
     Segment ids are the scene's instance ids (stuff surfaces included);
     segments under ``min_area`` pixels become void (0). Returns the segment
     map and ``segments_info`` sorted by id.
     """
-    areas = np.bincount(image_map.ravel())
-    small = np.flatnonzero((areas > 0) & (areas < min_area))
+    runs = Runs(image_map) if runs is None else runs
+    present = np.flatnonzero(runs.area)
+    small = present[(present > 0) & (runs.area[present] < min_area)]
     seg = image_map
     if len(small):
         seg = np.where(np.isin(image_map, small), 0, image_map).astype(image_map.dtype)
-    slices = ndimage.find_objects(seg)
     info = []
-    for i, sl in enumerate(slices, start=1):
-        if sl is None:
+    for i in present:
+        if i == 0 or runs.area[i] < min_area:
             continue
         info.append({
-            "id": i,
-            "category_id": category_of[i],
-            "area": int(areas[i]),
-            "bbox": [int(sl[1].start), int(sl[0].start), int(sl[1].stop - sl[1].start), int(sl[0].stop - sl[0].start)],
+            "id": int(i),
+            "category_id": category_of[int(i)],
+            "area": int(runs.area[i]),
+            "bbox": list(runs.bbox_xywh(int(i))),
             "iscrowd": 0,
         })
     return seg, info

@@ -55,7 +55,7 @@ class Labeller:
             assert gid == len(inst)  # geometry ids are assigned in order from 0
             inst.append(obj.id)
             cls.append(BY_NAME[obj.class_name].id)
-        # index len(objects) stands for a miss (INVALID_ID is clipped onto it)
+        # the last entry stands for a miss (INVALID_ID is clipped onto it)
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
         self._n = len(inst)
@@ -82,12 +82,12 @@ class Labeller:
     def cast(self, world_from_camera: np.ndarray) -> Labels:
         ans = self.cast_raw(self.rays(world_from_camera))
         gid = ans["geometry_ids"].numpy().reshape(self.rows, self.cols)
-        idx = np.minimum(gid, self._n)
         depth = ans["t_hit"].numpy().reshape(self.rows, self.cols).copy()
         normals = ans["primitive_normals"].numpy().reshape(self.rows, self.cols, 3).copy() if self.want_normals else None
         return Labels(
-            instance=self._lut_instance[idx],
-            class_id=self._lut_class[idx],
+            # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
+            instance=np.take(self._lut_instance, gid, mode="clip"),
+            class_id=np.take(self._lut_class, gid, mode="clip"),
             depth=depth,
             normals=normals,
         )

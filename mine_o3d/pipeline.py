@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .annotate import annotate, panoptic_segments, upsample_nearest
+from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
 from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
 from .errors import ConfigError
@@ -141,7 +141,12 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             labeller = Labeller(scene, intr, (cols, rows), normals=o.normals)
             t0 = timer.add("raycast_setup", t0)
             sdir = tmp / "scenes" / scene.name
-            sdir.mkdir(parents=True)
+            for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals)):
+                if wanted:
+                    (sdir / sub).mkdir(parents=True)
+            sdir.mkdir(parents=True, exist_ok=True)
+            if o.panoptic:
+                (tmp / "panoptic").mkdir(exist_ok=True)
             category_of = {obj.id: BY_NAME[obj.class_name].id for obj in scene.objects}
             thing_ids = [obj.id for obj in scene.objects if BY_NAME[obj.class_name].isthing]
             for obj in scene.objects:
@@ -162,7 +167,6 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                     writer.submit(write_png, sdir / "depth" / f"{stem}.png", depth_png, o.png_compression, "depth")
                     depth_files.append(f"depth/{stem}.png")
                 if o.normals:
-                    (sdir / "normals").mkdir(exist_ok=True)
                     np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
                 t0 = timer.add("write_maps", t0)
                 if o.coco or o.panoptic:
@@ -172,14 +176,17 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                         label_file=f"scenes/{scene.name}/labels/{stem}.png" if o.labels else None,
                         depth_file=f"scenes/{scene.name}/depth/{stem}.png" if o.depth else None,
                     )
+                if o.coco or o.panoptic:
+                    image_map = upsample_nearest(labels.instance, W, H)
+                    runs = Runs(image_map)
                 if o.coco:
-                    for ann in annotate(labels.instance, thing_ids, W, H, polygons=o.polygons, min_area=o.min_area_px):
+                    for ann in annotate(labels.instance, thing_ids, W, H, polygons=o.polygons, min_area=o.min_area_px, runs=runs):
                         cat = category_of[ann.instance_id]
                         coco.add_annotation(image_id, cat, ann)
                         ann_counts[CLASSES[cat - 1].name] += 1
                     t0 = timer.add("annotate", t0)
                 if o.panoptic:
-                    seg, info = panoptic_segments(upsample_nearest(labels.instance, W, H), category_of, o.min_area_px)
+                    seg, info = panoptic_segments(image_map, category_of, o.min_area_px, runs)
                     name = f"{scene.name}_{stem}.png"
                     writer.submit(write_png, tmp / "panoptic" / name, panoptic_rgb(seg), o.png_compression)
                     coco.add_panoptic(image_id, name, info)

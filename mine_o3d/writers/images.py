@@ -20,14 +20,14 @@ _PARAMS = {
 
 
 def write_png(path: Path, image: np.ndarray, compression: int = 1, kind: str = "label") -> None:
-    """uint8 (H, W) / (H, W, 3 RGB) or uint16 (H, W) PNG. RGB is converted to
+    """uint8 (H, W) / (H, W, 3 RGB) or uint16 (H, W) PNG into an existing
+    folder. RGB is converted to
     OpenCV's BGR order here and nowhere else. ``kind`` picks the PNG filter
     ("label" for piecewise-constant maps, "depth" for smooth ones); the pixels
     are lossless either way."""
     if image.dtype not in (np.uint8, np.uint16):
         raise OutputError(f"{path}: PNG needs uint8 or uint16 data, got {image.dtype}")
     data = image[..., ::-1] if image.ndim == 3 else image
-    path.parent.mkdir(parents=True, exist_ok=True)
     params = [cv2.IMWRITE_PNG_COMPRESSION, compression, *_PARAMS[kind]]
     if not cv2.imwrite(str(path), np.ascontiguousarray(data), params):
         raise OutputError(f"{path}: could not write the PNG")
@@ -39,11 +39,15 @@ def encode_depth(depth: np.ndarray, scale: float, max_depth_m: float) -> np.ndar
     0 means no hit or beyond ``max_depth_m``. Never wraps: a value that would
     not fit raises (the config check keeps max_depth_m · scale ≤ 65535).
     """
-    d = np.asarray(depth, dtype=np.float64)
+    d = np.asarray(depth)
     if np.isnan(d).any():
         raise OutputError("depth contains NaN; refusing to write it")
-    valid = np.isfinite(d) & (d > 0) & (d <= max_depth_m)
-    q = np.where(valid, np.rint(d * scale), 0.0)
+    # float64 arithmetic: exact rounding of every float32 depth (the product of
+    # a float32 and the scale is exact in float64 for scale ≤ 2^29)
+    q = d.astype(np.float64)
+    q *= scale
+    q[~((d > 0) & (d <= max_depth_m))] = 0.0  # misses (inf), beyond range
+    np.rint(q, out=q)
     if q.max(initial=0) > 65535:
         raise OutputError(f"depth {q.max() / scale:.3f} m does not fit uint16 at scale {scale}; lower max_depth_m")
     return q.astype(np.uint16)
