@@ -208,7 +208,20 @@ class TrajectoryConfig(_Strict):
     head: HeadConfig = HeadConfig()
 
 
+class LightingConfig(_Ranged):
+    """Underground lighting, drawn per scene variation (Filament's physical units)."""
+
+    cap_lamp_intensity: FloatRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), candela-like units")
+    lamp_spacing_m: FloatRange = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls")
+    lamp_intensity: FloatRange = Field([0.5e7, 4.0e7], description="tunnel lamp intensity, per lamp")
+    lamp_kelvin: FloatRange = Field([2700.0, 6000.0], description="colour temperature per lamp")
+    ambient: FloatRange = Field([1.0e4, 4.0e4], description="indirect (ambient) light intensity")
+    dim_probability: float = Field(0.3, ge=0, le=1, description="chance that a variation is dim (all lights × dim_factor)")
+    dim_factor: float = Field(0.35, gt=0, le=1)
+
+
 class OutputsConfig(_Strict):
+    rgb: bool = Field(False, description="render RGB with Open3D's offscreen renderer")
     labels: bool = True
     depth: bool = True
     normals: bool = False
@@ -228,6 +241,7 @@ class Config(_Strict):
     tunnel: TunnelConfig
     objects: list[ObjectConfig] = []
     trajectory: TrajectoryConfig = TrajectoryConfig()
+    lighting: LightingConfig = LightingConfig()
     outputs: OutputsConfig = OutputsConfig()
 
     @property

@@ -21,7 +21,7 @@ from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
 from .errors import ConfigError
 from .label import Labeller
-from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+from .scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
 from .types import Intrinsics, Scene
 from .writers.coco import CocoBuilder
@@ -127,6 +127,11 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     ann_counts: Counter = Counter()
     inst_counts: Counter = Counter()
     frames_total = 0
+    renderer = None
+    if o.rgb:  # started only when RGB is asked for; fails early with the fix in the message
+        from .render import get_renderer
+
+        renderer = get_renderer(W, H)
     with StagedDir(out, overwrite) as tmp, BackgroundWriter() as writer:
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
         for v in range(cfg.variations):
@@ -140,8 +145,16 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             t0 = timer.add("trajectory", t0)
             labeller = Labeller(scene, intr, (cols, rows), normals=o.normals)
             t0 = timer.add("raycast_setup", t0)
+            if renderer is not None:
+                from .render import plan_lighting
+                from .scene.materials import scene_looks
+
+                looks_rng = rng_for(cfg.seed, v, STREAM_LOOKS)
+                renderer.load(scene, scene_looks(looks_rng, scene), plan_lighting(cfg.lighting, scene, looks_rng))
+                t0 = timer.add("render_setup", t0)
             sdir = tmp / "scenes" / scene.name
-            for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals)):
+            for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals),
+                                ("rgb", o.rgb)):
                 if wanted:
                     (sdir / sub).mkdir(parents=True)
             sdir.mkdir(parents=True, exist_ok=True)
@@ -152,7 +165,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             for obj in scene.objects:
                 if BY_NAME[obj.class_name].isthing:
                     inst_counts[obj.class_name] += 1
-            depth_files = []
+            depth_files, rgb_files = [], []
             loop_start = time.perf_counter()
             for f, (ts, pose) in enumerate(zip(traj.times, traj.world_from_camera)):
                 t0 = time.perf_counter()
@@ -169,6 +182,11 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 if o.normals:
                     np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
                 t0 = timer.add("write_maps", t0)
+                if renderer is not None:
+                    rgb = renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+                    writer.submit(write_png, sdir / "rgb" / f"{stem}.png", rgb, o.png_compression, "depth")
+                    rgb_files.append(f"rgb/{stem}.png")
+                    t0 = timer.add("render", t0)
                 if o.coco or o.panoptic:
                     image_id = coco.add_image(
                         file_name=f"scenes/{scene.name}/rgb/{stem}.png",
@@ -200,6 +218,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             write_groundtruth(sdir / "groundtruth.txt", traj.times, traj.world_from_camera)
             if o.depth:
                 write_file_list(sdir / "depth.txt", "depth", traj.times, depth_files)
+            if o.rgb:
+                write_file_list(sdir / "rgb.txt", "color", traj.times, rgb_files)
             if o.meshes:
                 index = write_meshes(sdir / "meshes", scene)
                 write_json(sdir / "meshes" / "instances.json", {"local_origin": scene.local_origin.tolist(), "instances": index}, indent=2)

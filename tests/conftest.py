@@ -1,4 +1,7 @@
-"""Shared fixtures: a tiny but complete config (all six classes, short tunnel)."""
+"""Shared fixtures: a tiny but complete config (all six classes, short tunnel).
+
+Every test that renders uses TINY's image size: Open3D allows one offscreen
+renderer per process, and its size is fixed when it starts."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ TINY = {
     "version": 1,
     "seed": 3,
     "variations": 1,
-    "camera": {"width": 96, "height": 72, "hfov_deg": 90, "max_depth_m": 60, "depth_scale": 1000},
+    "camera": {"width": 128, "height": 96, "hfov_deg": 90, "max_depth_m": 60, "depth_scale": 1000},
     "tunnel": {
         "centreline": [[0, 0, 0], [12, 0, 0], [24, 3, 0.5], [34, 8, 1.0]],
         "profile": {"shape": "arched", "width": 5.0, "height": 4.5, "wall_height": 3.0},

@@ -41,9 +41,9 @@ def test_layout(dataset):
     assert len(list((s / "depth").glob("*.png"))) == 6
     assert len(list((dataset / "panoptic").glob("*.png"))) == 6
     lab = read(s / "labels" / "000000.png")
-    assert lab.dtype == np.uint16 and lab.shape == (72, 96)
+    assert lab.dtype == np.uint16 and lab.shape == (96, 128)
     cam = json.loads((s / "camera.json").read_text())
-    assert cam["cx"] == 48.0 and cam["opencv"]["cx"] == 47.5
+    assert cam["cx"] == 64.0 and cam["opencv"]["cx"] == 63.5
     man = json.loads((dataset / "dataset.json").read_text())
     assert man["counts"]["frames"] == 6 and man["versions"]["open3d"] == o3d.__version__
     assert not [p for p in dataset.parent.iterdir() if ".partial-" in p.name]
@@ -140,7 +140,7 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
 
 def test_coarse_grid_and_polygons(tmp_path):
     cfg = copy.deepcopy(TINY)
-    cfg["camera"]["grid"] = [48, 36]
+    cfg["camera"]["grid"] = [64, 48]
     cfg["outputs"] = {"polygons": True, "panoptic": False, "meshes": False, "depth": False}
     out = tmp_path / "grid"
     run(parse_config(cfg), out)
@@ -150,8 +150,8 @@ def test_coarse_grid_and_polygons(tmp_path):
     for ann in coco.loadAnns(coco.getAnnIds()):
         img = coco.loadImgs(ann["image_id"])[0]
         grid = read(out / img["label_file"])
-        assert grid.shape == (36, 48)
-        truth = upsample_nearest(grid, 96, 72) == ann["instance_id"]
+        assert grid.shape == (48, 64)
+        truth = upsample_nearest(grid, 128, 96) == ann["instance_id"]
         m = coco.annToMask(ann).astype(bool)
         if isinstance(ann["segmentation"], list):
             n_poly += 1

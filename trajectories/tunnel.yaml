@@ -54,6 +54,7 @@ trajectory:
   head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
 
 outputs:
+  rgb: true             # render RGB (Open3D offscreen, CPU); false: labels only
   labels: true
   depth: true
   normals: false

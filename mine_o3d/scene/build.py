@@ -17,6 +17,7 @@ from .tunnel import check_bends, profile_from_config, tunnel_meshes
 
 STREAM_SCENE = 1
 STREAM_TRAJECTORY = 2
+STREAM_LOOKS = 3
 
 STUFF_IDS = {"floor": 1, "wall": 2, "roof": 3}
 FIRST_THING_ID = 4

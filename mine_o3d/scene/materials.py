@@ -1,0 +1,84 @@
+"""Procedural looks: seeded noise textures for rock, shotcrete and mud, and
+painted or rusted metal per equipment class. Renderer-agnostic: a Look is an
+albedo image plus PBR scalars; mine_o3d.render turns it into Open3D materials.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+TEXTURE_SIZE = 256
+
+# Plausible paint colours per class (linear-ish sRGB 0-1); one is drawn per scene.
+PAINTS = {
+    "pipe": [(0.15, 0.35, 0.15), (0.55, 0.45, 0.10), (0.12, 0.22, 0.45), (0.45, 0.45, 0.45)],
+    "valve": [(0.55, 0.08, 0.06), (0.15, 0.15, 0.55), (0.10, 0.10, 0.10)],
+    "ladder": [(0.75, 0.62, 0.10), (0.62, 0.62, 0.60)],
+    "induction_motor": [(0.10, 0.25, 0.50), (0.35, 0.40, 0.42), (0.15, 0.35, 0.20)],
+    "heat_exchanger": [(0.55, 0.56, 0.55), (0.25, 0.40, 0.30), (0.70, 0.68, 0.60)],
+    "centrifugal_pump": [(0.12, 0.20, 0.55), (0.55, 0.10, 0.08), (0.25, 0.45, 0.30)],
+}
+
+
+@dataclass(frozen=True)
+class Look:
+    albedo: np.ndarray  # (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 sRGB
+    roughness: float
+    metallic: float
+
+
+def fractal_noise(rng: np.random.Generator, size: int = TEXTURE_SIZE, octaves: int = 5) -> np.ndarray:
+    """Tileable-enough value noise in [0, 1], (size, size) float32."""
+    out = np.zeros((size, size), np.float32)
+    amp, total = 1.0, 0.0
+    for k in range(octaves):
+        cells = 4 * 2**k
+        grid = rng.random((cells, cells)).astype(np.float32)
+        grid = np.pad(grid, 1, mode="wrap")
+        up = cv2.resize(grid, (size + 2 * size // cells, size + 2 * size // cells), interpolation=cv2.INTER_CUBIC)
+        o = size // cells
+        out += amp * up[o : o + size, o : o + size]
+        total += amp
+        amp *= 0.55
+    out /= total
+    return np.clip((out - out.min()) / max(float(np.ptp(out)), 1e-6), 0, 1)
+
+
+def _tint(noise: np.ndarray, dark, light) -> np.ndarray:
+    dark, light = np.asarray(dark, np.float32), np.asarray(light, np.float32)
+    rgb = dark + noise[..., None] * (light - dark)
+    return (np.clip(rgb, 0, 1) * 255).astype(np.uint8)
+
+
+def stuff_look(rng: np.random.Generator, name: str) -> Look:
+    n = fractal_noise(rng)
+    if name == "floor":  # wet mud and gravel
+        grit = (rng.random(n.shape) > 0.97).astype(np.float32) * 0.3
+        return Look(_tint(np.clip(n + grit, 0, 1), (0.10, 0.08, 0.06), (0.38, 0.31, 0.24)), 0.9, 0.0)
+    shade = rng.uniform(0.8, 1.1)
+    if rng.random() < 0.5:  # shotcrete: light grey, fine
+        fine = fractal_noise(rng, octaves=2) * 0.25
+        return Look(_tint(np.clip(0.6 * n + fine, 0, 1), (0.30 * shade,) * 3, (0.62 * shade, 0.60 * shade, 0.57 * shade)), 0.95, 0.0)
+    # bare rock: darker, brown-grey, strong contrast
+    return Look(_tint(n**1.4, (0.08, 0.07, 0.06), (0.45 * shade, 0.40 * shade, 0.34 * shade)), 0.85, 0.0)
+
+
+def thing_look(rng: np.random.Generator, class_name: str) -> Look:
+    paints = PAINTS[class_name]
+    base = np.asarray(paints[int(rng.integers(len(paints)))], np.float32)
+    n = fractal_noise(rng)
+    rust_amount = rng.uniform(0.0, 0.5)
+    rust = np.clip((fractal_noise(rng) - (1 - rust_amount)) * 4, 0, 1)[..., None]
+    grime = 0.75 + 0.25 * n[..., None]
+    rgb = base * grime * (1 - rust) + np.array([0.35, 0.16, 0.06], np.float32) * rust * (0.6 + 0.4 * n[..., None])
+    return Look((np.clip(rgb, 0, 1) * 255).astype(np.uint8), float(rng.uniform(0.35, 0.7)), float(rng.uniform(0.1, 0.5)))
+
+
+def scene_looks(rng: np.random.Generator, scene) -> dict[int, Look]:
+    """A look per object of ``scene`` (instance id → Look): the tunnel surfaces
+    and every piece of equipment get their own texture draw."""
+    stuff = {"floor", "wall", "roof"}
+    return {o.id: (stuff_look(rng, o.class_name) if o.class_name in stuff else thing_look(rng, o.class_name)) for o in scene.objects}
