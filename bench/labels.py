@@ -69,7 +69,7 @@ def main() -> None:
     print(f"{'grid':>9} | {'raw cast_rays f/s':>17} | {'pipeline f/s':>12} | {'ratio':>5} | per-frame ms: " + ", ".join(PER_FRAME))
     for g in args.grids.split(","):
         cols, rows = (int(v) for v in g.split("x"))
-        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "camera.grid": [cols, rows],
+        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "camera.grid": [cols, rows], "outputs.rgb": False,
                                             "camera.width": cols, "camera.height": rows})
         raw, fps, ms = measure(cfg)
         print(f"{g:>9} | {raw:17.1f} | {fps:12.1f} | {fps / raw:5.2f} | " + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME))

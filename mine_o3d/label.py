@@ -20,6 +20,7 @@ from .classes import BY_NAME
 from .types import Intrinsics, Labels, Scene
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
+MAX_RAYS_PER_CAST = 1 << 20
 
 
 def grid_directions(intr: Intrinsics, cols: int, rows: int) -> np.ndarray:
@@ -61,33 +62,48 @@ class Labeller:
         self._n = len(inst)
         dirs = grid_directions(intr, self.cols, self.rows).astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
-        self._rays = np.empty((self.rows * self.cols, 6), dtype=np.float32)
+        # Large grids are cast in bands of rows so that rays and results stay
+        # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
+        self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
+        self._rays = np.empty((self.band_rows * self.cols, 6), dtype=np.float32)
 
-    def rays(self, world_from_camera: np.ndarray) -> np.ndarray:
-        """(rows·cols, 6) float32 rays in the local frame for this pose."""
+    def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> np.ndarray:
+        """(rows·cols, 6) float32 rays in the local frame for this pose, for
+        grid rows ``row0 … row0 + rows`` (default: the first band)."""
+        rows = self.band_rows if rows is None else rows
         r = world_from_camera[:3, :3].astype(np.float32)
-        self._rays[:, :3] = (world_from_camera[:3, 3] - self.origin).astype(np.float32)
+        buf = self._rays[: rows * self.cols]
+        buf[:, :3] = (world_from_camera[:3, 3] - self.origin).astype(np.float32)
         # Elementwise on purpose: a BLAS matmul here leaves OpenBLAS threads
         # spinning on both cores while Open3D's raycast threads start (measured:
         # +15 ms per 640x480 cast on 2 cores).
         # d(row, col) = x_col·R[:, 0] + y_row·R[:, 1] + R[:, 2]  (camera z = 1)
-        grid = self._rays.reshape(self.rows, self.cols, 6)
+        grid = buf.reshape(rows, self.cols, 6)
+        y = self._y[row0 : row0 + rows]
         for j in range(3):  # inner loops run along the columns, not over xyz
-            np.add((self._x * r[j, 0])[None, :], (self._y * r[j, 1] + r[j, 2])[:, None], out=grid[..., 3 + j])
-        return self._rays
+            np.add((self._x * r[j, 0])[None, :], (y * r[j, 1] + r[j, 2])[:, None], out=grid[..., 3 + j])
+        return buf
 
     def cast_raw(self, rays: np.ndarray) -> dict:
         return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays))
 
     def cast(self, world_from_camera: np.ndarray) -> Labels:
-        ans = self.cast_raw(self.rays(world_from_camera))
-        gid = ans["geometry_ids"].numpy().reshape(self.rows, self.cols)
-        depth = ans["t_hit"].numpy().reshape(self.rows, self.cols).copy()
-        normals = ans["primitive_normals"].numpy().reshape(self.rows, self.cols, 3).copy() if self.want_normals else None
-        return Labels(
+        if not np.all(np.isfinite(world_from_camera)):
+            raise ValueError("pose must be finite")
+        shape = (self.rows, self.cols)
+        instance = np.empty(shape, np.uint16)
+        class_id = np.empty(shape, np.uint8)
+        depth = np.empty(shape, np.float32)
+        normals = np.empty((*shape, 3), np.float32) if self.want_normals else None
+        for row0 in range(0, self.rows, self.band_rows):
+            n = min(self.band_rows, self.rows - row0)
+            ans = self.cast_raw(self.rays(world_from_camera, row0, n))
+            band = slice(row0, row0 + n)
+            gid = ans["geometry_ids"].numpy().reshape(n, self.cols)
             # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
-            instance=np.take(self._lut_instance, gid, mode="clip"),
-            class_id=np.take(self._lut_class, gid, mode="clip"),
-            depth=depth,
-            normals=normals,
-        )
+            np.take(self._lut_instance, gid, mode="clip", out=instance[band])
+            np.take(self._lut_class, gid, mode="clip", out=class_id[band])
+            depth[band] = ans["t_hit"].numpy().reshape(n, self.cols)
+            if normals is not None:
+                normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
+        return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)

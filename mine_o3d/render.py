@@ -30,7 +30,7 @@ from .errors import MineO3DError
 from .scene.materials import Look
 from .types import Intrinsics, Scene
 
-NEAR_M = 0.01
+NEAR_M = 0.001  # 1 mm: a camera 1 cm from a wall still sees it (the raycaster has no near plane)
 
 
 @contextlib.contextmanager
