@@ -97,11 +97,13 @@ def check_bends(samples: FrameSamples, profile: Profile, centreline, key: str = 
     worst = int(np.argmin(rate.min(axis=1)))
     if rate.min() <= 0.05:
         kappa = float(np.hypot(kn[worst], kb[worst]))
+        # the sweep folds where radius < (offset of a profile corner toward the bend centre) / 0.95
+        reach = float(np.max(corners[:, 0] * kn[worst] + corners[:, 1] * kb[worst])) / max(kappa, 1e-12)
         cp = centreline.control_point_near(samples.s[worst])
         raise GeometryError(
             f"{key}[{cp}]: the bend near station {samples.s[worst]:.1f} m has radius "
             f"{1 / max(kappa, 1e-12):.2f} m, tighter than this profile allows "
-            f"(≥ {1.06 * max(profile.width / 2, profile.height) :.2f} m for width {profile.width} m, height {profile.height} m); "
+            f"(≥ {reach / 0.95:.2f} m for width {profile.width} m, height {profile.height} m); "
             "move the control points apart or soften the turn"
         )
 
