@@ -53,6 +53,7 @@ class CameraConfig(_Strict):
     grid: Annotated[list[Annotated[int, Field(ge=1, le=8192)]], Field(min_length=2, max_length=2)] | None = Field(
         None, description="[columns, rows] of the ray grid; null = image size"
     )
+    supersample: int = Field(1, ge=1, le=8, description="s×s rays per grid cell, majority label (and coverage)")
     max_depth_m: float = Field(60.0, gt=0, le=1e4, description="depth beyond this is written as 0")
     depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre")
 
@@ -225,6 +226,7 @@ class OutputsConfig(_Strict):
     labels: bool = True
     depth: bool = True
     normals: bool = False
+    coverage: bool = Field(False, description="soft labels: uint8 share of supersamples on the label (needs camera.supersample > 1)")
     coco: bool = True
     panoptic: bool = True
     polygons: bool = Field(False, description="COCO polygons for hole-free masks instead of RLE")
@@ -393,8 +395,10 @@ def _cross_checks(cfg: Config, path: str) -> None:
         for i, o in enumerate(cfg.objects):
             if o.cls == "valve" and o.count > 0:
                 raise config_error(path, f"objects[{i}].class", "valves sit on pipes, but no pipe is configured; add a pipe entry")
+    if cfg.outputs.coverage and cfg.camera.supersample == 1:
+        raise config_error(path, "outputs.coverage", "needs camera.supersample > 1 (with one ray per cell the coverage is 0 or 1)")
     gx, gy = cfg.grid
-    if gx * gy > 4096 * 4096:
+    if gx * gy * cfg.camera.supersample**2 > 4096 * 4096:
         raise config_error(path, "camera.grid", f"{gx}×{gy} rays per frame exceeds the 4096×4096 limit")
 
 

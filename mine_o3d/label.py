@@ -43,9 +43,13 @@ class Labeller:
     normals : also return world-frame face normals (only when asked)
     """
 
-    def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False):
+    def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
+                 supersample: int = 1):
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)
-        self.cols, self.rows = grid
+        self.out_cols, self.out_rows = grid
+        self.supersample = supersample
+        # with supersampling, s×s rays per output cell through its sub-cell centres
+        self.cols, self.rows = grid[0] * supersample, grid[1] * supersample
         self.want_normals = normals
         self._rs = o3d.t.geometry.RaycastingScene()
         inst, cls = [], []
@@ -59,6 +63,9 @@ class Labeller:
         # the last entry stands for a miss (INVALID_ID is clipped onto it)
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
+        order = np.argsort(self._lut_instance, kind="stable")  # instance id → class, for reduced maps
+        self._lut_instance_sorted = self._lut_instance[order]
+        self._lut_class_by_sorted = self._lut_class[order]
         self._n = len(inst)
         dirs = grid_directions(intr, self.cols, self.rows).astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
@@ -106,4 +113,40 @@ class Labeller:
             depth[band] = ans["t_hit"].numpy().reshape(n, self.cols)
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
-        return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)
+        if self.supersample == 1:
+            return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)
+        return self._reduce(instance, depth, normals)
+
+    def _reduce(self, instance, depth, normals) -> Labels:
+        """Majority instance per output cell; depth (and normal) averaged over
+        the samples of that instance; ``coverage`` = its share of the samples."""
+        s, h, w = self.supersample, self.out_rows, self.out_cols
+        mode, cover = majority(instance, s)
+        idx = np.searchsorted(self._lut_instance_sorted, mode)
+        class_id = self._lut_class_by_sorted[idx]
+        same = instance.reshape(h, s, w, s) == mode[:, None, :, None]
+        d = np.where(same, depth.reshape(h, s, w, s), 0.0).sum(axis=(1, 3)) / np.maximum(same.sum(axis=(1, 3)), 1)
+        d = np.where(mode > 0, d, np.inf).astype(np.float32)
+        nrm = None
+        if normals is not None:
+            nrm = np.where(same[..., None], normals.reshape(h, s, w, s, 3), 0.0).sum(axis=(1, 3))
+            nrm = (nrm / np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)).astype(np.float32)
+        return Labels(instance=mode, class_id=class_id, depth=d, normals=nrm, coverage=cover)
+
+
+def majority(ids_hi: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """(H·s, W·s) sample ids → (H, W) majority id and (H, W) float32 coverage
+    (the majority's share of the s² samples; ties go to the smaller id)."""
+    hs, ws = ids_hi.shape
+    h, w = hs // s, ws // s
+    if s == 1:
+        return ids_hi, np.ones(ids_hi.shape, np.float32)
+    blocks = ids_hi.reshape(h, s, w, s).transpose(0, 2, 1, 3).reshape(h, w, s * s)
+    srt = np.sort(blocks, axis=-1)
+    counts = np.zeros(srt.shape, np.int16)
+    for k in range(s * s):  # occurrences of each sorted sample in its block
+        counts += srt == srt[..., k : k + 1]
+    j = counts.argmax(axis=-1)  # first maximum in sorted order: the smaller id on ties
+    mode = np.take_along_axis(srt, j[..., None], axis=-1)[..., 0]
+    cover = np.take_along_axis(counts, j[..., None], axis=-1)[..., 0].astype(np.float32) / (s * s)
+    return mode, cover

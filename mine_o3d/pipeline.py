@@ -103,7 +103,8 @@ def camera_record(cfg: Config, intr: Intrinsics, scene: Scene) -> dict:
         "K": intr.matrix.tolist(),
         "opencv": {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx - 0.5, "cy": intr.cy - 0.5, "K": intr.opencv_matrix.tolist()},
         "hfov_deg": cfg.camera.hfov_deg,
-        "grid": {"cols": cols, "rows": rows, "fx": g.fx, "fy": g.fy, "cx": g.cx, "cy": g.cy, "K": g.matrix.tolist()},
+        "grid": {"cols": cols, "rows": rows, "fx": g.fx, "fy": g.fy, "cx": g.cx, "cy": g.cy, "K": g.matrix.tolist(),
+                 "supersample": cfg.camera.supersample},
         "depth_scale": cfg.camera.depth_scale,
         "depth_unit": "uint16 PNG value / depth_scale = z-depth in metres along the optical axis; 0 = no hit or beyond max_depth_m",
         "max_depth_m": cfg.camera.max_depth_m,
@@ -143,7 +144,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             except ConfigError as err:  # name the file, as load-time errors do
                 raise ConfigError(f"{config_path}: {err}" if config_path else str(err)) from None
             t0 = timer.add("trajectory", t0)
-            labeller = Labeller(scene, intr, (cols, rows), normals=o.normals)
+            labeller = Labeller(scene, intr, (cols, rows), normals=o.normals, supersample=cfg.camera.supersample)
             t0 = timer.add("raycast_setup", t0)
             if renderer is not None:
                 from .render import plan_lighting
@@ -154,7 +155,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 t0 = timer.add("render_setup", t0)
             sdir = tmp / "scenes" / scene.name
             for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals),
-                                ("rgb", o.rgb)):
+                                ("rgb", o.rgb), ("coverage", o.coverage)):
                 if wanted:
                     (sdir / sub).mkdir(parents=True)
             sdir.mkdir(parents=True, exist_ok=True)
@@ -181,6 +182,9 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                     depth_files.append(f"depth/{stem}.png")
                 if o.normals:
                     np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
+                if o.coverage:
+                    cover = np.rint(labels.coverage * 255).astype(np.uint8)
+                    writer.submit(write_png, sdir / "coverage" / f"{stem}.png", cover, o.png_compression, "depth")
                 t0 = timer.add("write_maps", t0)
                 if renderer is not None:
                     rgb = renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)

@@ -135,9 +135,11 @@ class Labels:
     class_id : (rows, cols) uint8 class ids, 0 = miss
     depth : (rows, cols) float32 z-depth in metres along the optical axis, inf = miss
     normals : (rows, cols, 3) float32 world-frame unit face normals, or None
+    coverage : (rows, cols) float32 share of the supersamples that hit ``instance``, or None
     """
 
     instance: np.ndarray
     class_id: np.ndarray
     depth: np.ndarray
     normals: np.ndarray | None = None
+    coverage: np.ndarray | None = None

@@ -1,0 +1,84 @@
+"""Label fidelity: an exact supersampled reference and the label variants we
+compare with it (grid size, grid→image mapping, tracer, simplification).
+
+The reference casts s×s rays per image pixel through sub-pixel centres
+``(x + (i + ½)/s, y + (j + ½)/s)`` and keeps, per pixel, the majority instance
+(ties → the smaller id) and its coverage fraction.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from pycocotools import mask as mask_utils
+from skimage import measure
+
+from .annotate import trace, upsample_nearest
+from .label import majority
+
+
+def reference(labeller_hi, world_from_camera: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """Majority instance map and coverage from a Labeller built with an
+    (W·s, H·s) grid (its cell centres are the sub-pixel sample points)."""
+    return majority(labeller_hi.cast(world_from_camera).instance, s)
+
+
+# ---------------------------------------------------------------- variants
+def polygons_package(mask: np.ndarray) -> tuple[list[np.ndarray], bool]:
+    """Our pixel-edge outlines: (outer polygons in (x, y), has_holes)."""
+    lines = trace(mask)
+    return lines.outer, bool(lines.holes)
+
+
+def polygons_opencv(mask: np.ndarray) -> tuple[list[np.ndarray], bool]:
+    """cv2.findContours on pixel centres (CHAIN_APPROX_SIMPLE), outer borders."""
+    cs, hier = cv2.findContours(mask.astype(np.uint8), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    outer = [c[:, 0, :].astype(np.float64) for c, h in zip(cs, hier[0]) if h[3] == -1] if cs else []
+    holes = bool(cs) and any(h[3] != -1 for h in hier[0])
+    return outer, holes
+
+
+def polygons_skimage(mask: np.ndarray) -> tuple[list[np.ndarray], bool]:
+    """skimage.measure.find_contours at level 0.5 (sub-pixel, pixel centres), (row, col) → (x, y)."""
+    padded = np.pad(mask.astype(np.float32), 1)
+    cs = measure.find_contours(padded, 0.5)
+    return [c[:, ::-1] - 1.0 for c in cs], False  # holes are not told apart from pieces
+
+
+TRACERS = {"package": polygons_package, "opencv": polygons_opencv, "skimage": polygons_skimage}
+
+
+def simplify(poly: np.ndarray, tol_px: float) -> np.ndarray:
+    if tol_px <= 0 or len(poly) < 4:
+        return poly
+    return cv2.approxPolyDP(poly.astype(np.float32)[:, None, :], tol_px, True)[:, 0, :].astype(np.float64)
+
+
+def decode_polygons(polys: list[np.ndarray], h: int, w: int) -> np.ndarray:
+    flat = [p.ravel().tolist() for p in polys if len(p) >= 3]
+    if not flat:
+        return np.zeros((h, w), bool)
+    return mask_utils.decode(mask_utils.merge(mask_utils.frPyObjects(flat, h, w))).astype(bool)
+
+
+def variant_mask(grid_map: np.ndarray, i: int, width: int, height: int, *, mapping: str,
+                 tracer: str = "package", tol_px: float = 0.0) -> tuple[np.ndarray, dict]:
+    """The image-size mask that a label variant yields for instance ``i``.
+
+    mapping : "rle" (nearest upsampling of the grid, exact RLE) or "polygon"
+        (trace on the grid, scale to the image, decode as COCO does).
+    Returns the mask and {'segmentation': what would be written}.
+    """
+    rows, cols = grid_map.shape
+    if mapping == "rle":
+        m = upsample_nearest(grid_map, width, height) == i
+        rle = mask_utils.encode(np.asfortranarray(m.astype(np.uint8)))
+        rle["counts"] = rle["counts"].decode("ascii")
+        return m, {"segmentation": rle}
+    polys, _ = TRACERS[tracer](grid_map == i)
+    scale = np.array([width / cols, height / rows])
+    if tracer != "package":  # pixel-centre tracers: centres sit at +0.5 in image coordinates
+        polys = [(p + 0.5) for p in polys]
+    polys = [simplify(p * scale, tol_px) for p in polys]
+    m = decode_polygons(polys, height, width)
+    return m, {"segmentation": [[round(float(v), 2) for v in p.ravel()] for p in polys]}
