@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 APT_PKGS := libusb-1.0-0 libgl1 libegl1 libgomp1 libvulkan1 mesa-vulkan-drivers libgl1-mesa-dri
+# the test suite also opens the headless pose viewer's HTML in Chromium
+TEST_APT_PKGS := chromium
 TRAJECTORY ?= trajectories/tunnel.yaml
 OUT ?= out/tunnel
 
@@ -14,6 +16,7 @@ walk: setup
 	$(PY) -m mine_o3d.walk --trajectory $(TRAJECTORY) --out $(OUT) --overwrite
 
 test: setup
+	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(TEST_APT_PKGS)"
 	$(PY) -m pytest
 
 bench: setup

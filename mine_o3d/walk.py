@@ -21,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="override seed")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ (python -m mine_o3d.stats OUT writes it later)")
     return p
 
 
@@ -38,6 +39,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(args.trajectory, overrides)
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory)
+        if cfg.outputs.coco and not args.no_stats:
+            from . import stats
+
+            stats.write(summary.out, stats.compute(summary.out))
+        from .preview import contact_sheet
+
+        contact_sheet(summary.out)
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -1,0 +1,84 @@
+"""Looking at labels: class-coloured overlays with outlines and names, and
+the contact sheet of the first frames (OUT/previews/)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .classes import BY_ID, CLASSES
+
+_PALETTE = np.zeros((256, 3), np.float32)
+for _c in CLASSES:
+    _PALETTE[_c.id] = _c.color
+
+
+def shaded_depth(depth_m: np.ndarray, far_m: float = 40.0) -> np.ndarray:
+    """(H, W) z-depth in metres (0 or inf = none) → (H, W, 3) uint8 RGB, near bright."""
+    d = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, far_m)
+    g = (255 * np.clip(1 - np.log1p(d) / np.log1p(far_m), 0, 1)).astype(np.uint8)
+    return cv2.cvtColor(cv2.applyColorMap(g, cv2.COLORMAP_INFERNO), cv2.COLOR_BGR2RGB)
+
+
+def overlay(rgb: np.ndarray, instance: np.ndarray, class_id: np.ndarray, min_px: int = 150) -> np.ndarray:
+    """RGB (H, W, 3) with things tinted by class, outlined and named. Label maps
+    at another resolution are mapped to the image by nearest pixel centres."""
+    from .annotate import upsample_nearest
+
+    h, w = rgb.shape[:2]
+    instance = upsample_nearest(instance, w, h)
+    class_id = upsample_nearest(class_id, w, h)
+    thing = (class_id > 0) & (class_id <= 6)
+    out = rgb.astype(np.float32)
+    out[thing] = 0.45 * out[thing] + 0.55 * _PALETTE[class_id[thing]]
+    out = np.clip(out, 0, 255).astype(np.uint8)
+    for i in np.unique(instance[thing]):
+        m = (instance == i).astype(np.uint8)
+        if m.sum() < min_px:
+            continue
+        contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(out, contours, -1, (255, 255, 255), 1)
+        x, y, _, _ = cv2.boundingRect(max(contours, key=cv2.contourArea))  # name the largest piece
+        name = BY_ID[int(class_id[instance == i][0])].name
+        cv2.putText(out, name, (x, max(10, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int = 320) -> Path | None:
+    """OUT/previews/contact_sheet.png from the first ``frames`` frames of the
+    first scene: RGB where it exists, else shaded depth, with label overlays."""
+    import json
+
+    scenes = sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []
+    if not scenes or not (scenes[0] / "labels").is_dir():
+        return None
+    s = scenes[0]
+    cam = json.loads((s / "camera.json").read_text())
+    tiles = []
+    for lp in sorted((s / "labels").glob("*.png"))[:frames]:
+        inst = cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
+        cls = cv2.imread(str(s / "classes" / lp.name), cv2.IMREAD_UNCHANGED)
+        rgb_path, depth_path = s / "rgb" / lp.name, s / "depth" / lp.name
+        if rgb_path.is_file():
+            base = cv2.cvtColor(cv2.imread(str(rgb_path)), cv2.COLOR_BGR2RGB)
+        elif depth_path.is_file():
+            d = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED).astype(np.float64) / cam["depth_scale"]
+            base = cv2.resize(shaded_depth(d), (cam["width"], cam["height"]), interpolation=cv2.INTER_NEAREST)
+        else:
+            base = np.full((cam["height"], cam["width"], 3), 40, np.uint8)
+        tile = overlay(base, inst, cls)
+        th = int(round(tile.shape[0] * tile_width / tile.shape[1]))
+        tile = cv2.resize(tile, (tile_width, th), interpolation=cv2.INTER_AREA)
+        cv2.putText(tile, lp.stem, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    if not tiles:
+        return None
+    while len(tiles) % columns:
+        tiles.append(np.zeros_like(tiles[0]))
+    sheet = np.vstack([np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)])
+    path = out / "previews" / "contact_sheet.png"
+    path.parent.mkdir(exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    return path

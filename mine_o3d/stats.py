@@ -1,0 +1,178 @@
+"""Dataset statistics: ``python -m mine_o3d.stats OUT`` writes OUT/stats/.
+
+Per class: annotation count, total area and mean area (the source paper's
+three charts), COCO size buckets, pieces per instance and distance from the
+camera; per frame: instances visible; along the tunnel: which stations the
+camera covered. Everything is read back from the dataset's own files
+(instances.json through pycocotools, label and depth PNGs, groundtruth.txt).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .classes import BY_ID, THING_NAMES
+from .errors import MineO3DError, OutputError
+from .writers.files import write_json
+
+SIZE_BUCKETS = (("small", 0, 32**2), ("medium", 32**2, 96**2), ("large", 96**2, float("inf")))  # COCO's
+
+
+def compute(out: Path) -> dict:
+    """Statistics of the dataset in ``out`` as a JSON-ready dict."""
+    from pycocotools.coco import COCO
+
+    ann_file = out / "annotations" / "instances.json"
+    if not ann_file.is_file():
+        raise OutputError(f"{ann_file}: not found; stats need a dataset written with outputs.coco: true")
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
+        coco = COCO(str(ann_file))
+    per_class: dict[str, dict] = {}
+    dist: dict[str, list] = defaultdict(list)
+    pieces: dict[str, list] = defaultdict(list)
+    areas: dict[str, list] = defaultdict(list)
+    per_frame = []
+    cameras: dict[str, dict] = {}
+    for img in coco.loadImgs(sorted(coco.getImgIds())):
+        anns = coco.loadAnns(coco.getAnnIds(imgIds=img["id"]))
+        per_frame.append({"image_id": img["id"], "scene": img.get("scene"), "frame": img.get("frame"), "instances": len(anns)})
+        lab = dep = None
+        dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
+        if dpath and lpath and (out / dpath).is_file() and (out / lpath).is_file():
+            if scene not in cameras:
+                cameras[scene] = json.loads((out / "scenes" / scene / "camera.json").read_text())
+            dep = cv2.imread(str(out / dpath), cv2.IMREAD_UNCHANGED).astype(np.float64) / cameras[scene]["depth_scale"]
+            lab = cv2.imread(str(out / lpath), cv2.IMREAD_UNCHANGED)
+        for a in anns:
+            name = BY_ID[a["category_id"]].name
+            areas[name].append(a["area"])
+            pieces[name].append(a.get("num_pieces", 1))
+            if lab is not None:  # label and depth maps are at grid resolution, like each other
+                m = (lab == a["instance_id"]) & (dep > 0)
+                if m.any():
+                    dist[name].append(float(np.median(dep[m])))
+    for name in THING_NAMES:
+        a = np.array(areas.get(name, []), dtype=np.float64)
+        buckets = {b: int(((a >= lo) & (a < hi)).sum()) for b, lo, hi in SIZE_BUCKETS}
+        per_class[name] = {
+            "count": int(len(a)),
+            "total_area": int(a.sum()),
+            "mean_area": float(a.mean()) if len(a) else 0.0,
+            "size_buckets": buckets,
+            "mean_pieces": float(np.mean(pieces[name])) if pieces.get(name) else 0.0,
+            "multi_piece": int(np.sum(np.array(pieces.get(name, [])) > 1)),
+            "median_distance_m": float(np.median(dist[name])) if dist.get(name) else None,
+        }
+    coverage = []
+    for sdir in sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []:
+        gt = sdir / "groundtruth.txt"
+        if gt.is_file():
+            rows = np.loadtxt(gt, comments="#", ndmin=2)
+            step = np.linalg.norm(np.diff(rows[:, 1:4], axis=0), axis=1)
+            coverage.append({"scene": sdir.name, "frames": int(len(rows)),
+                             "path_length_m": float(step.sum()), "mean_step_m": float(step.mean()) if len(step) else 0.0})
+    vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
+    return {
+        "images": len(per_frame),
+        "annotations": int(sum(c["count"] for c in per_class.values())),
+        "per_class": per_class,
+        "per_frame": {"mean_instances": float(vis.mean()), "max_instances": int(vis.max()),
+                      "frames_without_instances": int((vis == 0).sum()), "instances": [f["instances"] for f in per_frame]},
+        "trajectory": coverage,
+    }
+
+
+def write(out: Path, stats: dict) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .classes import BY_NAME
+
+    sdir = out / "stats"
+    sdir.mkdir(exist_ok=True)
+    per = stats["per_class"]
+    names = list(per)
+    colors = [np.array(BY_NAME[n].color) / 255 for n in names]
+    charts = (("count", "annotations"), ("total_area", "total area (px)"), ("mean_area", "mean area (px)"))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
+    for ax, (key, title) in zip(axes, charts):
+        vals = [per[n][key] for n in names]
+        ax.bar(range(len(names)), vals, color=colors)
+        ax.set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+        ax.set_title(title)
+        for i, v in enumerate(vals):
+            ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=7)
+    fig.suptitle("Per class: count, total area, mean area")
+    fig.tight_layout()
+    fig.savefig(sdir / "per_class.png")
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
+    bottom = np.zeros(len(names))
+    for b, _, _ in SIZE_BUCKETS:
+        v = np.array([per[n]["size_buckets"][b] for n in names], dtype=float)
+        axes[0].bar(range(len(names)), v, bottom=bottom, label=b)
+        bottom += v
+    axes[0].set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+    axes[0].set_title("COCO size buckets")
+    axes[0].legend(fontsize=8)
+    d = [per[n]["median_distance_m"] or 0 for n in names]
+    axes[1].bar(range(len(names)), d, color=colors)
+    axes[1].set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+    axes[1].set_title("median distance from camera (m)")
+    axes[2].plot(stats["per_frame"]["instances"], lw=1)
+    axes[2].set_title("instances visible per frame")
+    axes[2].set_xlabel("image")
+    fig.tight_layout()
+    fig.savefig(sdir / "distributions.png")
+    plt.close(fig)
+
+    write_json(sdir / "stats.json", stats, indent=2)
+    lines = ["# Dataset statistics", "", f"{stats['images']} images, {stats['annotations']} annotations.", "",
+             "| class | count | total area px | mean area px | small / medium / large | mean pieces | median distance m |",
+             "|---|---|---|---|---|---|---|"]
+    for n in names:
+        c = per[n]
+        sb = c["size_buckets"]
+        md = "–" if c["median_distance_m"] is None else f"{c['median_distance_m']:.1f}"
+        lines.append(f"| {n} | {c['count']} | {c['total_area']:,} | {c['mean_area']:,.0f} | {sb['small']} / {sb['medium']} / {sb['large']} | {c['mean_pieces']:.2f} | {md} |")
+    pf = stats["per_frame"]
+    lines += ["", f"Instances visible per frame: mean {pf['mean_instances']:.1f}, max {pf['max_instances']}, "
+              f"{pf['frames_without_instances']} frames without any."]
+    for t in stats["trajectory"]:
+        lines.append(f"Trajectory {t['scene']}: {t['frames']} frames over {t['path_length_m']:.1f} m ({t['mean_step_m']:.2f} m per frame).")
+    lines += ["", "![per class](per_class.png)", "", "![distributions](distributions.png)", ""]
+    (sdir / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    return sdir
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mine_o3d.stats", description="Write OUT/stats/ for a mine_o3d dataset.")
+    p.add_argument("out", help="dataset directory written by mine_o3d.walk")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    try:
+        if not (out / "dataset.json").is_file():
+            raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
+        sdir = write(out, compute(out))
+    except MineO3DError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"wrote {sdir}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

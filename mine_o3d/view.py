@@ -1,0 +1,234 @@
+"""``python -m mine_o3d.view --trajectory FILE``: see where the camera goes.
+
+With a display: an Open3D window with the tunnel and equipment coloured by
+class, the walking path and a frustum at every pose; N / P step through the
+poses (the view jumps to that camera and a second window shows its labels
+over the image), Q quits. Without a display (or with --headless): writes
+``overview.png`` (bird's eye and oblique views, rendered offscreen) and a
+self-contained ``scene.html`` (plotly) with the scene, path and frustums.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .classes import BY_NAME
+from .errors import MineO3DError
+
+FRUSTUM_SCALE_M = 0.6
+
+
+def frustum_corners(intr, world_from_camera: np.ndarray, scale: float = FRUSTUM_SCALE_M) -> np.ndarray:
+    """(5, 3) world points: apex (camera centre), then the image corners at depth ``scale``."""
+    k = intr.matrix
+    px = np.array([[0, 0], [intr.width, 0], [intr.width, intr.height], [0, intr.height]], dtype=float)
+    rays = np.column_stack([(px[:, 0] - k[0, 2]) / k[0, 0], (px[:, 1] - k[1, 2]) / k[1, 1], np.ones(4)]) * scale
+    pts = np.vstack([np.zeros(3), rays])
+    return pts @ world_from_camera[:3, :3].T + world_from_camera[:3, 3]
+
+
+FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
+
+
+def load(trajectory: str, frames: int | None):
+    from .config import load_config
+    from .pipeline import intrinsics_of
+    from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+    from .trajectory import walk
+
+    cfg = load_config(trajectory, {"trajectory.frames": frames} if frames else None)
+    scene = build_scene(cfg)
+    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    return cfg, scene, traj, intrinsics_of(cfg)
+
+
+# ---------------------------------------------------------------- HTML (plotly)
+def write_html(path: Path, scene, traj, intr) -> int:
+    """Self-contained plotly page; returns the number of frustums drawn."""
+    import plotly.graph_objects as go
+
+    o = scene.local_origin
+    data = []
+    for obj in scene.objects:
+        if obj.class_name == "roof":
+            continue
+        v = obj.mesh.vertices - o
+        t = obj.mesh.triangles
+        r, g, b = BY_NAME[obj.class_name].color
+        data.append(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=t[:, 0], j=t[:, 1], k=t[:, 2],
+                              color=f"rgb({r},{g},{b})", opacity=0.35 if obj.class_name in ("floor", "wall") else 1.0,
+                              name=obj.name, hoverinfo="name", flatshading=True))
+    p = traj.world_from_camera[:, :3, 3] - o
+    data.append(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", line={"color": "black", "width": 4}, name="path"))
+    for k, pose in enumerate(traj.world_from_camera):
+        c = frustum_corners(intr, pose) - o
+        xs, ys, zs = [], [], []
+        for a, b in FRUSTUM_EDGES:
+            xs += [c[a, 0], c[b, 0], None]
+            ys += [c[a, 1], c[b, 1], None]
+            zs += [c[a, 2], c[b, 2], None]
+        data.append(go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", line={"color": "crimson", "width": 2},
+                                 name=f"frustum {k}", showlegend=False, hoverinfo="name"))
+    fig = go.Figure(data=data)
+    fig.update_layout(scene={"aspectmode": "data"}, margin={"l": 0, "r": 0, "t": 30, "b": 0},
+                      title=f"{scene.name}: {len(traj.times)} poses (local frame, origin {o.tolist()})")
+    # After plotting, the page names itself after what it drew (read by the Chromium test).
+    post = ("var gd = document.getElementById('{plot_id}');"
+            "var n = gd.data.filter(function (t) { return (t.name || '').indexOf('frustum') === 0; }).length;"
+            "var gl = document.querySelectorAll('canvas').length;"
+            "document.title = 'frustums:' + n + ' canvases:' + gl;")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.write_html(str(path), include_plotlyjs=True, full_html=True, post_script=post)
+    return len(traj.times)
+
+
+# ---------------------------------------------------------------- PNG (offscreen)
+def overview_geometries(scene, traj, intr, skip=("roof",)):
+    import open3d as o3d
+
+    o = scene.local_origin
+    out = []
+    for obj in scene.objects:
+        if obj.class_name in skip:
+            continue
+        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(obj.mesh.vertices - o),
+                                      o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)))
+        m.compute_vertex_normals()
+        m.paint_uniform_color(np.array(BY_NAME[obj.class_name].color) / 255.0)
+        out.append((obj.name, m, "mesh"))
+    p = traj.world_from_camera[:, :3, 3] - o
+    path = o3d.geometry.LineSet(o3d.utility.Vector3dVector(p), o3d.utility.Vector2iVector(np.column_stack([np.arange(len(p) - 1), np.arange(1, len(p))])))
+    path.paint_uniform_color([0.05, 0.05, 0.05])
+    out.append(("path", path, "line"))
+    pts, lines = [], []
+    for pose in traj.world_from_camera:
+        c = frustum_corners(intr, pose) - o
+        base = len(pts) * 5
+        pts.append(c)
+        lines += [(base + a, base + b) for a, b in FRUSTUM_EDGES]
+    fr = o3d.geometry.LineSet(o3d.utility.Vector3dVector(np.vstack(pts)), o3d.utility.Vector2iVector(np.array(lines)))
+    fr.paint_uniform_color([0.85, 0.1, 0.2])
+    out.append(("frustums", fr, "line"))
+    return out
+
+
+def write_overview_png(path: Path, scene, traj, intr, size=(900, 600)) -> None:
+    import cv2
+    import open3d as o3d
+    from open3d.visualization import rendering
+
+    from .render import _quiet_fds
+
+    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Warning)
+    with _quiet_fds():
+        r = rendering.OffscreenRenderer(*size)
+    try:
+        lit, line = rendering.MaterialRecord(), rendering.MaterialRecord()
+        lit.shader = "defaultLit"
+        line.shader = "unlitLine"
+        line.line_width = 2.0
+        for name, g, kind in overview_geometries(scene, traj, intr, skip=("roof", "wall")):
+            r.scene.add_geometry(name, g, lit if kind == "mesh" else line)
+        r.scene.set_background([1, 1, 1, 1])
+        r.scene.scene.set_sun_light([-0.3, -0.4, -1.0], [1, 1, 1], 90000)
+        r.scene.scene.enable_sun_light(True)
+        p = traj.world_from_camera[:, :3, 3] - scene.local_origin
+        lo, hi = p.min(0), p.max(0)
+        centre = (lo + hi) / 2
+        extent = float(np.max(hi - lo)) + 10
+        views = []
+        for eye, up in ((centre + [0, 0, 1.25 * extent], [0, 1, 0]), (centre + np.array([-0.45, -0.55, 0.4]) * extent, [0, 0, 1])):
+            r.setup_camera(45.0, centre.astype(np.float32), np.asarray(eye, np.float32), np.asarray(up, np.float32))
+            views.append(np.asarray(r.render_to_image()))
+        sheet = np.hstack(views)
+        cv2.putText(sheet, "bird's eye", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+        cv2.putText(sheet, f"oblique - {len(traj.times)} poses, path black, frustums red", (size[0] + 10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    finally:
+        r.scene.clear_geometry()
+        del r
+
+
+# ---------------------------------------------------------------- interactive
+def interactive(scene, traj, intr, cfg) -> None:  # pragma: no cover - needs a desktop
+    import open3d as o3d
+
+    from .label import Labeller
+    from .preview import overlay, shaded_depth
+
+    vis = o3d.visualization.VisualizerWithKeyCallback()
+    vis.create_window("mine_o3d poses", intr.width, intr.height)
+    for _, g, _ in overview_geometries(scene, traj, intr):
+        vis.add_geometry(g)
+    lab = Labeller(scene, intr, cfg.grid)
+    side = o3d.visualization.Visualizer()
+    side.create_window("labels", intr.width, intr.height, left=intr.width + 20)
+    state = {"i": 0, "img": None}
+
+    def show(v):
+        pose = traj.world_from_camera[state["i"]].copy()
+        pose[:3, 3] -= scene.local_origin
+        params = v.get_view_control().convert_to_pinhole_camera_parameters()
+        params.extrinsic = np.linalg.inv(pose)
+        v.get_view_control().convert_from_pinhole_camera_parameters(params, allow_arbitrary=True)
+        labels = lab.cast(traj.world_from_camera[state["i"]])
+        img = o3d.geometry.Image(np.ascontiguousarray(overlay(shaded_depth(labels.depth), labels.instance, labels.class_id)))
+        if state["img"] is not None:
+            side.remove_geometry(state["img"])
+        side.add_geometry(img)
+        state["img"] = img
+        print(f"pose {state['i']}: t = {traj.times[state['i']]:.2f} s, station {traj.stations[state['i']]:.1f} m")
+        return True
+
+    def step(d):
+        def cb(v):
+            state["i"] = (state["i"] + d) % len(traj.times)
+            return show(v)
+        return cb
+
+    vis.register_key_callback(ord("N"), step(1))
+    vis.register_key_callback(ord("P"), step(-1))
+    show(vis)
+    while vis.poll_events():
+        vis.update_renderer()
+        side.poll_events()
+        side.update_renderer()
+    vis.destroy_window()
+    side.destroy_window()
+
+
+def has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m mine_o3d.view", description="View the sampled poses of a trajectory.")
+    p.add_argument("--trajectory", required=True)
+    p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
+    p.add_argument("--out", default=None, help="where the headless PNG and HTML go (default out/view/<name>)")
+    p.add_argument("--headless", action="store_true", help="write the PNG and HTML even when a display exists")
+    args = p.parse_args(argv)
+    try:
+        cfg, scene, traj, intr = load(args.trajectory, args.frames)
+        if has_display() and not args.headless:
+            interactive(scene, traj, intr, cfg)
+            return 0
+        out = Path(args.out) if args.out else Path("out") / "view" / Path(args.trajectory).stem
+        n = write_html(out / "scene.html", scene, traj, intr)
+        write_overview_png(out / "overview.png", scene, traj, intr)
+    except MineO3DError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"no display: wrote {out / 'overview.png'} and {out / 'scene.html'} ({n} frustums)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Seeing the data: headless pose overview (PNG + HTML checked in Chromium),
+previews and dataset statistics."""
+
+import copy
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import pytest
+from pycocotools.coco import COCO
+
+from mine_o3d import stats
+from mine_o3d.classes import BY_NAME
+from mine_o3d.config import parse_config
+from mine_o3d.pipeline import run
+from mine_o3d.preview import contact_sheet
+
+from .conftest import TINY
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write_cfg):
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 7
+    p = write_cfg(cfg)
+    out = tmp_path / "view"
+    env = dict(os.environ)
+    env.pop("DISPLAY", None)
+    env.pop("WAYLAND_DISPLAY", None)
+    # its own process: the overview needs an offscreen renderer of another size
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p), "--out", str(out)],
+                       capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "no display" in r.stdout
+    png = cv2.imread(str(out / "overview.png"))
+    assert png is not None and png.shape[1] > png.shape[0] and png.std() > 5
+    html = out / "scene.html"
+    assert html.stat().st_size > 1_000_000  # plotly.js is embedded: opens offline
+    exe = chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("Chromium is missing in CI: `make test` installs the Debian package chromium")
+        pytest.skip("Chromium not installed (make test installs it)")
+    with tempfile.TemporaryDirectory() as profile:
+        dom = subprocess.run(
+            [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--enable-unsafe-swiftshader", "--virtual-time-budget=30000",
+             "--dump-dom", html.as_uri()],
+            capture_output=True, text=True, timeout=180,
+        ).stdout
+    assert "<title>frustums:7 canvases:" in dom
+    assert "canvases:0" not in dom  # the WebGL scene was created
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("st") / "out"
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 4
+    run(parse_config(cfg), out)
+    return out
+
+
+def test_stats_agree_with_pycocotools(small_dataset):
+    sdir = stats.write(small_dataset, stats.compute(small_dataset))
+    data = json.loads((sdir / "stats.json").read_text())
+    coco = COCO(str(small_dataset / "annotations" / "instances.json"))
+    for name, c in data["per_class"].items():
+        ids = coco.getAnnIds(catIds=[BY_NAME[name].id])
+        anns = coco.loadAnns(ids)
+        assert c["count"] == len(ids)
+        assert c["total_area"] == sum(a["area"] for a in anns)
+        assert sum(c["size_buckets"].values()) == len(ids)
+    assert data["images"] == len(coco.getImgIds())
+    assert sum(data["per_frame"]["instances"]) == len(coco.getAnnIds())
+    for f in ("per_class.png", "distributions.png", "summary.md"):
+        assert (sdir / f).is_file()
+    assert "| pipe |" in (sdir / "summary.md").read_text()
+
+
+def test_contact_sheet(small_dataset):
+    path = contact_sheet(small_dataset, frames=4, columns=2, tile_width=160)
+    img = cv2.imread(str(path))
+    assert img.shape == (2 * 120, 2 * 160, 3)
+
+
+def test_stats_cli_rejects_a_non_dataset(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.stats", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "not a mine_o3d dataset" in r.stderr
