@@ -204,7 +204,8 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
         "recall = the variant's mask overlaps the",
         "reference at all; thin = max inscribed width < 3 px. ms = mean per frame of rays + maps +",
         "tracing/encoding (all instances); KB = annotation bytes per frame as JSON.",
-        "Pareto-optimal rows (no variant both faster and better) are marked ★.",
+        "Pareto-optimal rows (no variant both faster and better) are marked ★. Polygon rows keep every",
+        "piece but drop holes, as COCO polygons must (the pipeline writes RLE for masks with holes).",
         "",
         "![fidelity](fidelity.png)",
         "",
@@ -240,7 +241,7 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
         f"256×256 traced (pixel-centre border following, OpenCV) and scaled to {W}×{H}: mean IoU "
         f"{src['mean_iou']:.4f}, thin-object recall {f3(src['recall_thin'])}, at {src['ms']:.1f} ms per frame; "
         f"256×256 with nearest upsampling and RLE: {src_rle['mean_iou']:.4f} at {src_rle['ms']:.1f} ms. "
-        f"Against the default that is {img['mean_iou'] - src['mean_iou']:+.4f} IoU lost "
+        f"Against the default that is {img['mean_iou'] - src['mean_iou']:.4f} mean IoU lost "
         f"for {img['ms'] - src['ms']:.1f} ms saved per frame.",
         "",
     ]
