@@ -6,7 +6,9 @@ Only the outputs the config asks for are computed and written.
 
 from __future__ import annotations
 
+import os
 import platform
+import shutil
 import sys
 import time
 from collections import Counter, defaultdict
@@ -19,7 +21,7 @@ from . import __version__
 from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
 from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
-from .errors import ConfigError
+from .errors import ConfigError, OutputError
 from .label import Labeller
 from .scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
@@ -113,127 +115,291 @@ def camera_record(cfg: Config, intr: Intrinsics, scene: Scene) -> dict:
     }
 
 
+class SceneWork:
+    """Everything one scene variation needs to make frames, built once per
+    process (in a worker, once per variation it is given)."""
+
+    def __init__(self, cfg: Config, v: int, config_path: str | None, *, render: bool):
+        t0 = time.perf_counter()
+        self.timer = Timer()
+        self.cfg, self.v = cfg, v
+        self.intr = intrinsics_of(cfg)
+        self.scene = build_scene(cfg, v)
+        t0 = self.timer.add("scene", t0)
+        try:
+            self.traj = walk(cfg.trajectory, self.scene.samples, self.scene.profile, rng_for(cfg.seed, v, STREAM_TRAJECTORY))
+        except ConfigError as err:  # name the file, as load-time errors do
+            raise ConfigError(f"{config_path}: {err}" if config_path else str(err)) from None
+        t0 = self.timer.add("trajectory", t0)
+        self.category_of = {obj.id: BY_NAME[obj.class_name].id for obj in self.scene.objects}
+        self.thing_ids = [obj.id for obj in self.scene.objects if BY_NAME[obj.class_name].isthing]
+        self._render = render
+        self.labeller = None
+        self.renderer = None
+
+    def start(self) -> None:
+        """Raycasting scene (and renderer) — only where frames are made."""
+        if self.labeller is not None:
+            return
+        cfg, o = self.cfg, self.cfg.outputs
+        t0 = time.perf_counter()
+        self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample)
+        t0 = self.timer.add("raycast_setup", t0)
+        if self._render:
+            from .render import get_renderer, plan_lighting
+            from .scene.materials import scene_looks
+
+            self.renderer = get_renderer(self.intr.width, self.intr.height)
+            looks_rng = rng_for(cfg.seed, self.v, STREAM_LOOKS)
+            self.renderer.load(self.scene, scene_looks(looks_rng, self.scene), plan_lighting(cfg.lighting, self.scene, looks_rng))
+            self.timer.add("render_setup", t0)
+
+    def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> dict:
+        """Make frame ``f``: files go to ``tmp``; returns its record (COCO
+        entries without ids, which are given in frame order at the merge)."""
+        cfg, o, intr, timer = self.cfg, self.cfg.outputs, self.intr, self.timer
+        W, H = intr.width, intr.height
+        name = self.scene.name
+        sdir = tmp / "scenes" / name
+        stem = f"{f:06d}"
+        ts, pose = self.traj.times[f], self.traj.world_from_camera[f]
+        files = []
+
+        def put(rel: str, image, kind: str = "label") -> None:
+            writer.submit(write_png, tmp / rel, image, o.png_compression, kind)
+            files.append(rel)
+
+        t0 = time.perf_counter()
+        labels = self.labeller.cast(pose)
+        t0 = timer.add("raycast", t0)
+        if o.labels:
+            put(f"scenes/{name}/labels/{stem}.png", labels.instance)
+            put(f"scenes/{name}/classes/{stem}.png", labels.class_id)
+        if o.depth:
+            put(f"scenes/{name}/depth/{stem}.png", encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m), "depth")
+        if o.normals:
+            np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
+            files.append(f"scenes/{name}/normals/{stem}.npy")
+        if o.coverage:
+            put(f"scenes/{name}/coverage/{stem}.png", np.rint(labels.coverage * 255).astype(np.uint8), "depth")
+        t0 = timer.add("write_maps", t0)
+        if self.renderer is not None:
+            put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0), "depth")
+            t0 = timer.add("render", t0)
+        record = {"version": RECORD_VERSION, "scene": name, "variation": self.v, "frame": f}
+        if o.coco or o.panoptic:
+            record["image"] = {
+                "file_name": f"scenes/{name}/rgb/{stem}.png", "width": W, "height": H, "scene": name, "frame": f,
+                "timestamp": round(float(ts), 6),
+                "label_file": f"scenes/{name}/labels/{stem}.png" if o.labels else None,
+                "depth_file": f"scenes/{name}/depth/{stem}.png" if o.depth else None,
+            }
+            image_map = upsample_nearest(labels.instance, W, H)
+            runs = Runs(image_map)
+        if o.coco:
+            record["annotations"] = [
+                {"category_id": self.category_of[a.instance_id], "segmentation": a.segmentation, "area": a.area,
+                 "bbox": list(a.bbox_xywh), "iscrowd": 0, "instance_id": a.instance_id, "num_pieces": a.num_pieces}
+                for a in annotate(labels.instance, self.thing_ids, W, H, polygons=o.polygons, min_area=o.min_area_px, runs=runs)
+            ]
+            t0 = timer.add("annotate", t0)
+        if o.panoptic:
+            seg, info = panoptic_segments(image_map, self.category_of, o.min_area_px, runs)
+            pname = f"{name}_{stem}.png"
+            put(f"panoptic/{pname}", panoptic_rgb(seg))
+            record["panoptic"] = {"file_name": pname, "segments_info": info}
+            timer.add("panoptic", t0)
+        record["files"] = files
+        return record
+
+    def write_scene_files(self, tmp: Path) -> None:
+        cfg, o, traj, scene = self.cfg, self.cfg.outputs, self.traj, self.scene
+        sdir = tmp / "scenes" / scene.name
+        for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals),
+                            ("rgb", o.rgb), ("coverage", o.coverage)):
+            if wanted:
+                (sdir / sub).mkdir(parents=True, exist_ok=True)
+        sdir.mkdir(parents=True, exist_ok=True)
+        if o.panoptic:
+            (tmp / "panoptic").mkdir(exist_ok=True)
+        stems = [f"{f:06d}.png" for f in range(len(traj.times))]
+        write_json(sdir / "camera.json", camera_record(cfg, self.intr, scene), indent=2)
+        write_groundtruth(sdir / "groundtruth.txt", traj.times, traj.world_from_camera)
+        if o.depth:
+            write_file_list(sdir / "depth.txt", "depth", traj.times, [f"depth/{s}" for s in stems])
+        if o.rgb:
+            write_file_list(sdir / "rgb.txt", "color", traj.times, [f"rgb/{s}" for s in stems])
+        if o.meshes:
+            index = write_meshes(sdir / "meshes", scene)
+            write_json(sdir / "meshes" / "instances.json", {"local_origin": scene.local_origin.tolist(), "instances": index}, indent=2)
+
+
+RECORD_VERSION = 1
+CHUNK_FRAMES = 25  # frames per unit of work (a worker builds its scene once per unit)
+_WORK_CACHE: dict = {}
+
+
+def _record_path(tmp: Path, scene: str, f: int) -> Path:
+    return tmp / "records" / scene / f"{f:06d}.json"
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_path: str | None, key: str) -> dict:
+    """Make ``frames`` of variation ``v`` into ``tmp`` and commit each with a
+    record (written last, atomically): the unit of work of every backend."""
+    work = _WORK_CACHE.get((key, v))
+    if work is None:
+        _WORK_CACHE.clear()  # one scene at a time per process
+        work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
+    work.start()
+    records = []
+    with BackgroundWriter() as writer:
+        for f in frames:
+            records.append(work.frame(f, tmp, writer))
+    for rec in records:  # files are complete: commit
+        rec["config_hash"] = key
+        rec["sha256"] = {rel: _sha256(tmp / rel) for rel in rec["files"]}
+        path = _record_path(tmp, rec["scene"], rec["frame"])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        part = path.with_suffix(".part")
+        write_json(part, rec)
+        os.replace(part, path)
+    seconds = dict(work.timer.seconds)
+    work.timer.seconds.clear()
+    return {"frames": len(records), "seconds": seconds}
+
+
+def _worker(args) -> dict:
+    cfg_data, tmp, v, frames, config_path, key = args
+    from .config import parse_config
+
+    return process_frames(parse_config(cfg_data, config_path or "<config>"), Path(tmp), v, frames, config_path, key)
+
+
+def _valid_record(tmp: Path, scene: str, f: int, key: str) -> dict | None:
+    """The frame's record if it and every file it lists are intact, else None."""
+    import json
+
+    path = _record_path(tmp, scene, f)
+    try:
+        rec = json.loads(path.read_text(encoding="utf-8"))
+        if rec.get("version") != RECORD_VERSION or rec.get("config_hash") != key:
+            return None
+        for rel, digest in rec["sha256"].items():
+            if _sha256(tmp / rel) != digest:
+                return None
+        return rec
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def config_key(cfg: Config) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(resolved_dict(cfg), sort_keys=True).encode()).hexdigest()[:16]
+
+
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool = False,
-        config_path: str | None = None) -> RunSummary:
-    """Generate the dataset described by ``cfg`` into ``out`` (atomically)."""
+        config_path: str | None = None, workers: int = 1, resume: bool = False) -> RunSummary:
+    """Generate the dataset described by ``cfg`` into ``out``.
+
+    The dataset is made in ``<parent>/.<name>.partial`` and renamed to ``out``
+    at the end. Frames are units of work committed one by one (a record under
+    ``records/``), so ``resume=True`` after a crash or a kill continues where
+    it stopped, skipping frames whose files verify. ``workers`` > 1 makes
+    frames in that many spawned processes; ids are given in frame order at the
+    merge, so the output is byte-identical whatever the number of workers.
+    """
     from tqdm import tqdm
 
     out = Path(out)
     o = cfg.outputs
-    intr = intrinsics_of(cfg)
-    cols, rows = cfg.grid
-    W, H = intr.width, intr.height
+    if workers < 1:
+        raise OutputError(f"workers must be ≥ 1, got {workers}")
     timer = Timer()
-    coco = CocoBuilder(__version__, cfg.seed)
-    ann_counts: Counter = Counter()
-    inst_counts: Counter = Counter()
-    frames_total = 0
-    renderer = None
-    if o.rgb:  # started only when RGB is asked for; fails early with the fix in the message
+    key = config_key(cfg)
+    if o.rgb and workers == 1:  # started only when RGB is asked for; fails early with the fix in the message
         from .render import get_renderer
 
-        renderer = get_renderer(W, H)
-    with StagedDir(out, overwrite) as tmp, BackgroundWriter() as writer:
-        bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
+        get_renderer(cfg.camera.width, cfg.camera.height)
+    with StagedDir(out, overwrite, resume=resume) as tmp:
+        works, todo, done = [], [], {}
         for v in range(cfg.variations):
             t0 = time.perf_counter()
-            scene = build_scene(cfg, v)
-            t0 = timer.add("scene", t0)
-            try:
-                traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, v, STREAM_TRAJECTORY))
-            except ConfigError as err:  # name the file, as load-time errors do
-                raise ConfigError(f"{config_path}: {err}" if config_path else str(err)) from None
-            t0 = timer.add("trajectory", t0)
-            labeller = Labeller(scene, intr, (cols, rows), normals=o.normals, supersample=cfg.camera.supersample)
-            t0 = timer.add("raycast_setup", t0)
-            if renderer is not None:
-                from .render import plan_lighting
-                from .scene.materials import scene_looks
+            w = SceneWork(cfg, v, config_path, render=False)
+            w.write_scene_files(tmp)
+            timer.add("scene_files", t0)
+            for k, sec in w.timer.seconds.items():
+                timer.seconds[k] += sec
+            works.append(w)
+            for f in range(len(w.traj.times)):
+                rec = _valid_record(tmp, w.scene.name, f, key) if resume else None
+                if rec is None:
+                    todo.append((v, f))
+                else:
+                    done[(v, f)] = rec
+        units = []
+        for v in range(cfg.variations):
+            fs = [f for vv, f in todo if vv == v]
+            units += [(v, fs[i : i + CHUNK_FRAMES]) for i in range(0, len(fs), CHUNK_FRAMES)]
+        bar = tqdm(total=len(todo) + len(done), initial=len(done), unit="frame", disable=not progress, dynamic_ncols=True)
+        loop_start = time.perf_counter()
+        if workers == 1 or len(units) <= 1:
+            for v, fs in units:
+                for f in fs:  # one frame at a time so the bar moves
+                    res = process_frames(cfg, tmp, v, [f], config_path, key)
+                    for k, sec in res["seconds"].items():
+                        timer.seconds[k] += sec
+                    bar.update(1)
+        else:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
 
-                looks_rng = rng_for(cfg.seed, v, STREAM_LOOKS)
-                renderer.load(scene, scene_looks(looks_rng, scene), plan_lighting(cfg.lighting, scene, looks_rng))
-                t0 = timer.add("render_setup", t0)
-            sdir = tmp / "scenes" / scene.name
-            for sub, wanted in (("labels", o.labels), ("classes", o.labels), ("depth", o.depth), ("normals", o.normals),
-                                ("rgb", o.rgb), ("coverage", o.coverage)):
-                if wanted:
-                    (sdir / sub).mkdir(parents=True)
-            sdir.mkdir(parents=True, exist_ok=True)
-            if o.panoptic:
-                (tmp / "panoptic").mkdir(exist_ok=True)
-            category_of = {obj.id: BY_NAME[obj.class_name].id for obj in scene.objects}
-            thing_ids = [obj.id for obj in scene.objects if BY_NAME[obj.class_name].isthing]
-            for obj in scene.objects:
+            data = resolved_dict(cfg)
+            # spawn: forking while a renderer is alive hangs the children; workers are
+            # recycled after a bounded number of units (the renderer degrades past ~50k frames)
+            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=200) as pool:
+                jobs = [pool.submit(_worker, (data, str(tmp), v, fs, config_path, key)) for v, fs in units]
+                for job in jobs:
+                    res = job.result()
+                    for k, sec in res["seconds"].items():
+                        timer.seconds[k] += sec
+                    bar.update(res["frames"])
+        timer.add("frame_loop", loop_start)
+        bar.close()
+
+        t0 = time.perf_counter()
+        coco = CocoBuilder(__version__, cfg.seed)
+        ann_counts: Counter = Counter()
+        inst_counts: Counter = Counter()
+        for w in works:
+            for obj in w.scene.objects:
                 if BY_NAME[obj.class_name].isthing:
                     inst_counts[obj.class_name] += 1
-            depth_files, rgb_files = [], []
-            loop_start = time.perf_counter()
-            for f, (ts, pose) in enumerate(zip(traj.times, traj.world_from_camera)):
-                t0 = time.perf_counter()
-                labels = labeller.cast(pose)
-                t0 = timer.add("raycast", t0)
-                stem = f"{f:06d}"
-                if o.labels:
-                    writer.submit(write_png, sdir / "labels" / f"{stem}.png", labels.instance, o.png_compression)
-                    writer.submit(write_png, sdir / "classes" / f"{stem}.png", labels.class_id, o.png_compression)
-                if o.depth:
-                    depth_png = encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m)
-                    writer.submit(write_png, sdir / "depth" / f"{stem}.png", depth_png, o.png_compression, "depth")
-                    depth_files.append(f"depth/{stem}.png")
-                if o.normals:
-                    np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
-                if o.coverage:
-                    cover = np.rint(labels.coverage * 255).astype(np.uint8)
-                    writer.submit(write_png, sdir / "coverage" / f"{stem}.png", cover, o.png_compression, "depth")
-                t0 = timer.add("write_maps", t0)
-                if renderer is not None:
-                    rgb = renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
-                    writer.submit(write_png, sdir / "rgb" / f"{stem}.png", rgb, o.png_compression, "depth")
-                    rgb_files.append(f"rgb/{stem}.png")
-                    t0 = timer.add("render", t0)
-                if o.coco or o.panoptic:
-                    image_id = coco.add_image(
-                        file_name=f"scenes/{scene.name}/rgb/{stem}.png",
-                        width=W, height=H, scene=scene.name, frame=f, timestamp=round(float(ts), 6),
-                        label_file=f"scenes/{scene.name}/labels/{stem}.png" if o.labels else None,
-                        depth_file=f"scenes/{scene.name}/depth/{stem}.png" if o.depth else None,
-                    )
-                if o.coco or o.panoptic:
-                    image_map = upsample_nearest(labels.instance, W, H)
-                    runs = Runs(image_map)
-                if o.coco:
-                    for ann in annotate(labels.instance, thing_ids, W, H, polygons=o.polygons, min_area=o.min_area_px, runs=runs):
-                        cat = category_of[ann.instance_id]
-                        coco.add_annotation(image_id, cat, ann)
-                        ann_counts[CLASSES[cat - 1].name] += 1
-                    t0 = timer.add("annotate", t0)
-                if o.panoptic:
-                    seg, info = panoptic_segments(image_map, category_of, o.min_area_px, runs)
-                    name = f"{scene.name}_{stem}.png"
-                    writer.submit(write_png, tmp / "panoptic" / name, panoptic_rgb(seg), o.png_compression)
-                    coco.add_panoptic(image_id, name, info)
-                    t0 = timer.add("panoptic", t0)
+        frames_total = 0
+        for v, w in enumerate(works):
+            for f in range(len(w.traj.times)):
+                rec = done.get((v, f)) or _read_record(tmp, w.scene.name, f)
                 frames_total += 1
-                bar.update(1)
-            writer.drain()
-            timer.add("frame_loop", loop_start)
-            t0 = time.perf_counter()
-            write_json(sdir / "camera.json", camera_record(cfg, intr, scene), indent=2)
-            write_groundtruth(sdir / "groundtruth.txt", traj.times, traj.world_from_camera)
-            if o.depth:
-                write_file_list(sdir / "depth.txt", "depth", traj.times, depth_files)
-            if o.rgb:
-                write_file_list(sdir / "rgb.txt", "color", traj.times, rgb_files)
-            if o.meshes:
-                index = write_meshes(sdir / "meshes", scene)
-                write_json(sdir / "meshes" / "instances.json", {"local_origin": scene.local_origin.tolist(), "instances": index}, indent=2)
-            timer.add("scene_files", t0)
-        bar.close()
-        t0 = time.perf_counter()
+                if "image" not in rec:
+                    continue
+                image_id = coco.add_image(**rec["image"])
+                for a in rec.get("annotations", []):
+                    coco.add_record_annotation(image_id, a)
+                    ann_counts[CLASSES[a["category_id"] - 1].name] += 1
+                if "panoptic" in rec:
+                    coco.add_panoptic(image_id, rec["panoptic"]["file_name"], rec["panoptic"]["segments_info"])
         if o.coco:
             write_json(tmp / "annotations" / "instances.json", coco.instances_json())
         if o.panoptic:
             write_json(tmp / "annotations" / "panoptic.json", coco.panoptic_json())
+        shutil.rmtree(tmp / "records")
         timer.add("coco_files", t0)
         seconds = {k: round(v, 4) for k, v in timer.seconds.items()}
         import open3d
@@ -260,3 +426,9 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         }
         write_json(tmp / "dataset.json", manifest, indent=2)
     return RunSummary(out, frames_total, dict(ann_counts), dict(inst_counts), seconds)
+
+
+def _read_record(tmp: Path, scene: str, f: int) -> dict:
+    import json
+
+    return json.loads(_record_path(tmp, scene, f).read_text(encoding="utf-8"))

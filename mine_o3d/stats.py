@@ -167,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
         if not (out / "dataset.json").is_file():
             raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
         sdir = write(out, compute(out))
+        from .preview import contact_sheet
+
+        contact_sheet(out)
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -20,8 +20,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
     p.add_argument("--seed", type=int, default=None, help="override seed")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    p.add_argument("--workers", type=int, default=1, help="processes making frames (output identical for any N)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run into the same --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ (python -m mine_o3d.stats OUT writes it later)")
+    p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ and OUT/previews/ (python -m mine_o3d.stats OUT writes them later)")
     return p
 
 
@@ -38,14 +40,15 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out) if args.out else Path("out") / Path(args.trajectory).stem
     try:
         cfg = load_config(args.trajectory, overrides)
-        summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory)
-        if cfg.outputs.coco and not args.no_stats:
+        summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,
+                      workers=args.workers, resume=args.resume)
+        if not args.no_stats:
             from . import stats
+            from .preview import contact_sheet
 
-            stats.write(summary.out, stats.compute(summary.out))
-        from .preview import contact_sheet
-
-        contact_sheet(summary.out)
+            if cfg.outputs.coco:
+                stats.write(summary.out, stats.compute(summary.out))
+            contact_sheet(summary.out)
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -46,7 +46,7 @@ def test_layout(dataset):
     assert cam["cx"] == 64.0 and cam["opencv"]["cx"] == 63.5
     man = json.loads((dataset / "dataset.json").read_text())
     assert man["counts"]["frames"] == 6 and man["versions"]["open3d"] == o3d.__version__
-    assert not [p for p in dataset.parent.iterdir() if ".partial-" in p.name]
+    assert not [p for p in dataset.parent.iterdir() if ".partial" in p.name]
 
 
 def test_coco_loads_and_decodes_exactly(dataset):

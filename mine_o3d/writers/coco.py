@@ -41,6 +41,10 @@ class CocoBuilder:
             "num_pieces": ann.num_pieces,
         })
 
+    def add_record_annotation(self, image_id: int, ann: dict) -> None:
+        """An annotation dict as a frame record holds it (no ids yet)."""
+        self.annotations.append(dict(ann, id=len(self.annotations) + 1, image_id=image_id))
+
     def add_panoptic(self, image_id: int, file_name: str, segments: list[dict]) -> None:
         self.panoptic.append({"image_id": image_id, "file_name": file_name, "segments_info": segments})
 

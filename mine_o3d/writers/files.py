@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 from ..errors import OutputError
@@ -24,26 +23,30 @@ def check_target(out: Path, overwrite: bool) -> None:
 
 
 class StagedDir:
-    """Context manager: yields a temporary directory beside ``out``; on success
-    it replaces ``out``, on any exception it is removed."""
+    """Context manager: yields the staging directory ``<parent>/.<name>.partial``
+    beside ``out``; on success it replaces ``out``. On an error it is removed;
+    on Ctrl-C (or a kill) it stays, for ``resume``. Without ``resume`` a stale
+    one from an earlier run is cleared first."""
 
-    def __init__(self, out: Path, overwrite: bool):
+    def __init__(self, out: Path, overwrite: bool, resume: bool = False):
         self.out = Path(out).absolute()
         self.overwrite = overwrite
-        self.path: Path | None = None
+        self.resume = resume
+        self.path = self.out.with_name(f".{self.out.name}.partial")
 
     def __enter__(self) -> Path:
         check_target(self.out, self.overwrite)
         self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.path = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.partial-", dir=self.out.parent))
+        if self.path.exists() and not self.resume:
+            shutil.rmtree(self.path)
+        self.path.mkdir(exist_ok=True)
         return self.path
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        assert self.path is not None
         if exc_type is not None:
-            shutil.rmtree(self.path, ignore_errors=True)
+            if not issubclass(exc_type, KeyboardInterrupt):
+                shutil.rmtree(self.path, ignore_errors=True)
             return False
-        os.chmod(self.path, 0o755)  # mkdtemp makes it 0700
         if self.out.exists():
             old = self.out.with_name(f".{self.out.name}.old-{os.getpid()}")
             os.rename(self.out, old)

@@ -1,0 +1,83 @@
+"""Workers and resume: the output does not depend on how it was made."""
+
+import copy
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mine_o3d.config import parse_config
+from mine_o3d.pipeline import run
+
+from .conftest import TINY
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tree_bytes(root: Path) -> dict:
+    skip = {"dataset.json"}  # holds the seconds per stage
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name not in skip}
+
+
+def cfg_frames(n: int) -> dict:
+    c = copy.deepcopy(TINY)
+    c["trajectory"]["frames"] = n
+    c["trajectory"]["fps"] = 2.0
+    return c
+
+
+def test_two_workers_give_identical_bytes(tmp_path):
+    cfg = parse_config(cfg_frames(30))  # two units of work
+    run(cfg, tmp_path / "one", workers=1)
+    run(cfg, tmp_path / "two", workers=2)
+    a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_gives_identical_bytes(tmp_path, write_cfg):
+    p = write_cfg(cfg_frames(26))
+    ref = tmp_path / "ref"
+    run(parse_config(cfg_frames(26)), ref)
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out), "--no-progress", "--no-stats"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    records = tmp_path / ".killed.partial" / "records" / "scene_000"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not records.is_dir() or len(list(records.glob("*.json"))) < 5):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list(records.glob("*.json")))
+    assert 5 <= done < 26 and not out.exists()
+    r = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    a, b = tree_bytes(ref), tree_bytes(out)
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_resume_redoes_a_damaged_frame(tmp_path):
+    cfg = parse_config(cfg_frames(3))
+    out = tmp_path / "o"
+    staged = tmp_path / ".o.partial"
+    # simulate an interrupted run: make it, then put it back as a partial with one file damaged
+    run(cfg, out)
+    ref = tree_bytes(out)
+    from mine_o3d import pipeline
+
+    staged.mkdir()
+    w = pipeline.SceneWork(cfg, 0, None, render=False)
+    w.write_scene_files(staged)
+    pipeline.process_frames(cfg, staged, 0, [0, 1, 2], None, pipeline.config_key(cfg))
+    (staged / "scenes/scene_000/labels/000001.png").write_bytes(b"broken")
+    import shutil
+
+    shutil.rmtree(out)
+    run(cfg, out, resume=True)
+    assert tree_bytes(out) == ref
