@@ -54,7 +54,7 @@ class CameraConfig(_Strict):
         None, description="[columns, rows] of the ray grid; null = image size"
     )
     supersample: int = Field(1, ge=1, le=8, description="s×s rays per grid cell, majority label (and coverage)")
-    max_depth_m: float = Field(60.0, gt=0, le=1e4, description="depth beyond this is written as 0")
+    max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range: hits beyond this z-depth are misses in every map")
     depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre")
 
 
@@ -74,6 +74,9 @@ class TunnelConfig(_Strict):
     profile: ProfileConfig = ProfileConfig()
     sample_spacing: float = Field(0.25, ge=0.01, le=5.0, description="metres between sweep rings")
     texture_scale_m: float = Field(2.0, gt=0, description="metres per texture repeat (UVs)")
+    cull_segment_m: float | None = Field(
+        25.0, gt=0, description="raycast only the stretches of this length the camera can see within max_depth_m; null = all"
+    )
 
 
 # ---------------------------------------------------------------- objects

@@ -9,6 +9,7 @@ Quaternions are ``(x, y, z, w)`` with ``w >= 0``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,17 +64,20 @@ class FrameSamples:
         b = np.cross(t, n)
         return pos, t, n, b
 
+    @functools.cached_property
+    def _tree(self):
+        from scipy.spatial import cKDTree  # scipy comes with scikit-image
+
+        return cKDTree(self.position)
+
     def to_local(self, points: np.ndarray) -> np.ndarray:
         """World points (m, 3) → tunnel coordinates (m, 3): station, lateral (left +), up.
 
         Uses the nearest sample and the frame there; exact on straight runs and
         accurate to O(spacing² · curvature) in bends.
         """
-        from scipy.spatial import cKDTree  # scipy comes with scikit-image
-
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        tree = cKDTree(self.position)
-        _, i = tree.query(points)
+        _, i = self._tree.query(points)
         d = points - self.position[i]
         along = np.sum(d * self.tangent[i], axis=1)
         return np.stack(

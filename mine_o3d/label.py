@@ -44,35 +44,65 @@ class Labeller:
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
-                 supersample: int = 1):
+                 supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None):
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)
         self.out_cols, self.out_rows = grid
         self.supersample = supersample
         # with supersampling, s×s rays per output cell through its sub-cell centres
         self.cols, self.rows = grid[0] * supersample, grid[1] * supersample
         self.want_normals = normals
-        self._rs = o3d.t.geometry.RaycastingScene()
-        inst, cls = [], []
-        for obj in scene.objects:
-            v = o3d.core.Tensor((obj.mesh.vertices - self.origin).astype(np.float32))
-            f = o3d.core.Tensor(obj.mesh.triangles.astype(np.uint32))
-            gid = self._rs.add_triangles(v, f)
-            assert gid == len(inst)  # geometry ids are assigned in order from 0
-            inst.append(obj.id)
-            cls.append(BY_NAME[obj.class_name].id)
-        # the last entry stands for a miss (INVALID_ID is clipped onto it)
-        self._lut_instance = np.array(inst + [0], dtype=np.uint16)
-        self._lut_class = np.array(cls + [0], dtype=np.uint8)
-        order = np.argsort(self._lut_instance, kind="stable")  # instance id → class, for reduced maps
-        self._lut_instance_sorted = self._lut_instance[order]
-        self._lut_class_by_sorted = self._lut_class[order]
-        self._n = len(inst)
-        dirs = grid_directions(intr, self.cols, self.rows).astype(np.float32)
+        self.max_range = max_range
+        self._verts = [(obj.mesh.vertices - self.origin).astype(np.float32) for obj in scene.objects]
+        self._tris = [obj.mesh.triangles.astype(np.uint32) for obj in scene.objects]
+        self._obj_instance = np.array([obj.id for obj in scene.objects], dtype=np.uint16)
+        self._obj_class = np.array([BY_NAME[obj.class_name].id for obj in scene.objects], dtype=np.uint8)
+        all_inst = np.append(self._obj_instance, np.uint16(0))
+        order = np.argsort(all_inst, kind="stable")  # instance id → class, for reduced maps
+        self._lut_instance_sorted = all_inst[order]
+        self._lut_class_by_sorted = np.append(self._obj_class, np.uint8(0))[order]
+        dirs = grid_directions(intr, self.cols, self.rows)
+        self.cull = None
+        if cull_segment is not None:
+            if max_range is None or scene.samples is None:
+                raise ValueError("culling needs max_range and a scene with a centreline")
+            ray_reach = float(np.linalg.norm(dirs, axis=-1).max()) * max_range  # z-depth → distance
+            self.cull = SegmentPlan(scene, cull_segment, ray_reach)
+            self._window = None
+        else:
+            self._build(list(range(len(scene.objects))), None)
+        dirs = dirs.astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
         # Large grids are cast in bands of rows so that rays and results stay
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
         self._rays = np.empty((self.band_rows * self.cols, 6), dtype=np.float32)
+
+    def _build(self, objects: list[int], tri_sel: dict | None) -> None:
+        """A RaycastingScene of ``objects`` (indices), all of each object's
+        triangles or those in ``tri_sel[index]``; the BVH is built on the next cast."""
+        self._rs = o3d.t.geometry.RaycastingScene()
+        inst, cls = [], []
+        for i in objects:
+            tris = self._tris[i] if tri_sel is None else self._tris[i][tri_sel[i]]
+            if len(tris) == 0:
+                continue
+            gid = self._rs.add_triangles(o3d.core.Tensor(self._verts[i]), o3d.core.Tensor(tris))
+            assert gid == len(inst)  # geometry ids are assigned in order from 0
+            inst.append(self._obj_instance[i])
+            cls.append(self._obj_class[i])
+        # the last entry stands for a miss (INVALID_ID is clipped onto it)
+        self._lut_instance = np.array(inst + [0], dtype=np.uint16)
+        self._lut_class = np.array(cls + [0], dtype=np.uint8)
+
+    def _ensure_window(self, world_from_camera: np.ndarray) -> None:
+        lo, hi = self.cull.window(world_from_camera[:3, 3])
+        if self._window is not None and self._window[0] <= lo and hi <= self._window[1]:
+            return
+        lo, hi = max(lo - 1, 0), hi + 1  # one segment of slack each way: fewer rebuilds
+        objects, sel = self.cull.select(lo, hi)
+        self._build(objects, sel)
+        self._window = (lo, hi)
+        self.rebuilds = getattr(self, "rebuilds", 0) + 1
 
     def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> np.ndarray:
         """(rows·cols, 6) float32 rays in the local frame for this pose, for
@@ -97,6 +127,8 @@ class Labeller:
     def cast(self, world_from_camera: np.ndarray) -> Labels:
         if not np.all(np.isfinite(world_from_camera)):
             raise ValueError("pose must be finite")
+        if self.cull is not None:
+            self._ensure_window(world_from_camera)
         shape = (self.rows, self.cols)
         instance = np.empty(shape, np.uint16)
         class_id = np.empty(shape, np.uint8)
@@ -108,9 +140,13 @@ class Labeller:
             band = slice(row0, row0 + n)
             gid = ans["geometry_ids"].numpy().reshape(n, self.cols)
             # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
+            t_hit = ans["t_hit"].numpy().reshape(n, self.cols)
+            if self.max_range is not None:  # the view range: hits beyond it are misses in every map
+                gid = np.where(t_hit <= self.max_range, gid, INVALID_ID)
+                t_hit = np.where(t_hit <= self.max_range, t_hit, np.float32(np.inf))
             np.take(self._lut_instance, gid, mode="clip", out=instance[band])
             np.take(self._lut_class, gid, mode="clip", out=class_id[band])
-            depth[band] = ans["t_hit"].numpy().reshape(n, self.cols)
+            depth[band] = t_hit
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
         if self.supersample == 1:
@@ -150,3 +186,45 @@ def majority(ids_hi: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
     mode = np.take_along_axis(srt, j[..., None], axis=-1)[..., 0]
     cover = np.take_along_axis(counts, j[..., None], axis=-1)[..., 0].astype(np.float32) / (s * s)
     return mode, cover
+
+
+class SegmentPlan:
+    """The scene cut into stretches of ``length`` metres of station, per
+    object and triangle, and the window of stretches a camera can see.
+
+    A hit within ``reach`` metres (straight line) of the camera lies inside
+    the tunnel along a segment that stays in the opening, so its station is
+    within reach / min(sweep rate) of the camera's: the sweep rate
+    1 − (y κ·N + z κ·B) bounds how fast station changes with distance.
+    """
+
+    def __init__(self, scene: Scene, length: float, reach: float):
+        samples, profile = scene.samples, scene.profile
+        self.samples, self.length = samples, float(length)
+        kn = np.sum(samples.curvature * samples.normal, axis=1)
+        kb = np.sum(samples.curvature * samples.binormal, axis=1)
+        hw, h = profile.width / 2, profile.height
+        corners = np.array([[hw, 0.0], [-hw, 0.0], [hw, h], [-hw, h]])
+        rate = 1.0 - (corners[None, :, 0] * kn[:, None] + corners[None, :, 1] * kb[:, None])
+        self.half = reach / max(float(rate.min()), 0.05) + length  # + one stretch for station estimates
+        self.n = int(np.ceil(samples.length / length)) + 1
+        self.pieces = []  # per object: {segment: triangle indices}
+        for obj in scene.objects:
+            centroid = obj.mesh.vertices[obj.mesh.triangles].mean(axis=1)
+            seg = np.clip((samples.to_local(centroid)[:, 0] // length).astype(np.int64), 0, self.n - 1)
+            order = np.argsort(seg, kind="stable")
+            bounds = np.searchsorted(seg[order], np.arange(self.n + 1))
+            self.pieces.append({k: order[bounds[k] : bounds[k + 1]] for k in range(self.n) if bounds[k + 1] > bounds[k]})
+
+    def window(self, position: np.ndarray) -> tuple[int, int]:
+        s = float(self.samples.to_local(position[None, :])[0, 0])
+        return int(max((s - self.half) // self.length, 0)), int(min((s + self.half) // self.length, self.n - 1))
+
+    def select(self, lo: int, hi: int) -> tuple[list[int], dict]:
+        objects, sel = [], {}
+        for i, pieces in enumerate(self.pieces):
+            parts = [pieces[k] for k in range(lo, hi + 1) if k in pieces]
+            if parts:
+                objects.append(i)
+                sel[i] = np.sort(np.concatenate(parts))
+        return objects, sel

@@ -143,7 +143,8 @@ class SceneWork:
             return
         cfg, o = self.cfg, self.cfg.outputs
         t0 = time.perf_counter()
-        self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample)
+        self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample,
+                                 max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m)
         t0 = self.timer.add("raycast_setup", t0)
         if self._render:
             from .render import get_renderer, plan_lighting

@@ -81,3 +81,28 @@ def test_resume_redoes_a_damaged_frame(tmp_path):
     shutil.rmtree(out)
     run(cfg, out, resume=True)
     assert tree_bytes(out) == ref
+
+
+def test_culled_and_unculled_labels_are_identical():
+    from mine_o3d.label import Labeller
+    from mine_o3d.pipeline import intrinsics_of
+    from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+    from mine_o3d.trajectory import walk
+
+    c = cfg_frames(50)
+    c["camera"]["max_depth_m"] = 8.0  # a short view range so that culling really drops geometry
+    cfg = parse_config(c)
+    scene = build_scene(cfg)
+    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    intr = intrinsics_of(cfg)
+    full = Labeller(scene, intr, cfg.grid, max_range=8.0)
+    culled = Labeller(scene, intr, cfg.grid, max_range=8.0, cull_segment=3.0)
+    seen_partial = False
+    for pose in traj.world_from_camera:
+        a, b = full.cast(pose), culled.cast(pose)
+        assert (a.instance == b.instance).all()
+        assert (a.class_id == b.class_id).all()
+        assert ((a.depth == b.depth) | (~(a.depth < 1e9) & ~(b.depth < 1e9))).all()
+        lo, hi = culled._window
+        seen_partial |= (hi - lo + 1) < culled.cull.n
+    assert culled.rebuilds > 1 and seen_partial
