@@ -1,0 +1,125 @@
+"""Throughput and scale, labels only: frames/s against tunnel length (with
+culling), speed-up with 1 and 2 workers, and RSS over a long run.
+
+    python bench/scale.py lengths [--lengths 100,1000,10000] [--frames 150]
+    python bench/scale.py workers [--frames 120]
+    python bench/scale.py rss [--frames 10000]
+
+Tunnels are generated: a gently winding, climbing centreline with control
+points every 50 m and the bundled trajectory's equipment mix per 100 m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import platform
+import resource
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mine_o3d.config import parse_config  # noqa: E402
+from mine_o3d.pipeline import run  # noqa: E402
+
+
+def tunnel_config(length_m: float, frames: int, fps: float = 1.5) -> dict:
+    base = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
+    cfg = copy.deepcopy(base)
+    n = max(2, int(length_m // 50) + 1)
+    x = np.linspace(0, length_m, n)
+    pts = np.stack([x, 8.0 * np.sin(x / 90.0), 0.02 * x + 1.5 * np.sin(x / 140.0)], axis=1)
+    cfg["tunnel"]["centreline"] = pts.round(3).tolist()
+    per100 = length_m / 100.0
+    for o in cfg["objects"]:
+        o["count"] = max(1, int(round(o.get("count", 1) * per100)))
+    cfg["outputs"] = {"rgb": False, "meshes": False}
+    cfg["trajectory"]["frames"] = frames
+    cfg["trajectory"]["fps"] = fps
+    return cfg
+
+
+def rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def frames_per_s(cfg_dict: dict, workers: int = 1) -> tuple[float, dict]:
+    """Frames/s of the frame loop, less the one-off raycast set-up (scene cut
+    into stretches) that it contains; BVH rebuilds as the walk advances count."""
+    cfg = parse_config(cfg_dict)
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run(cfg, Path(tmp) / "o", workers=workers)
+    steady = s.seconds["frame_loop"] - (s.seconds.get("raycast_setup", 0.0) if workers == 1 else 0.0)
+    return s.frames / steady, s.seconds
+
+
+def cmd_lengths(args) -> None:
+    print(f"{'tunnel m':>9} | {'triangles':>9} | {'scene s':>7} | {'set-up s':>8} | {'frames/s':>8}")
+    for length in (float(v) for v in args.lengths.split(",")):
+        c = tunnel_config(length, args.frames)
+        from mine_o3d.scene.build import build_scene
+
+        tris = sum(len(o.mesh.triangles) for o in build_scene(parse_config(c)).objects)
+        fps, sec = frames_per_s(c)
+        print(f"{length:9.0f} | {tris:9d} | {sec['scene']:7.1f} | {sec.get('raycast_setup', 0):8.1f} | {fps:8.1f}", flush=True)
+
+
+def cmd_workers(args) -> None:
+    c = tunnel_config(100.0, args.frames, fps=3.0)
+    one, _ = frames_per_s(c, 1)
+    two, _ = frames_per_s(c, 2)
+    print(f"workers 1: {one:.1f} frames/s; workers 2: {two:.1f} frames/s; speed-up {two / one:.2f}x on {os.cpu_count()} cores")
+
+
+def cmd_rss(args) -> None:
+    length = args.frames * 1.2 / 1.5 + 20  # 0.8 m per frame
+    c = tunnel_config(length, args.frames)
+    samples, stop = [], threading.Event()
+
+    def sample():
+        while not stop.is_set():
+            samples.append((time.perf_counter(), rss_mb()))
+            time.sleep(1.0)
+
+    th = threading.Thread(target=sample, daemon=True)
+    t0 = time.perf_counter()
+    th.start()
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run(parse_config(c), Path(tmp) / "o")
+    stop.set()
+    th.join()
+    total = time.perf_counter() - t0
+    rss = np.array([r for _, r in samples])
+    q = [float(np.max(rss[: max(1, int(len(rss) * f))])) for f in (0.1, 0.5, 0.9, 1.0)]
+    print(f"{s.frames} frames over a {length:.0f} m tunnel in {total:.0f} s ({s.frames / s.seconds['frame_loop']:.1f} frames/s in the loop)")
+    print(f"RSS max so far at 10% / 50% / 90% / 100% of the run: {q[0]:.0f} / {q[1]:.0f} / {q[2]:.0f} / {q[3]:.0f} MB; "
+          f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("lengths")
+    a.add_argument("--lengths", default="100,1000,10000")
+    a.add_argument("--frames", type=int, default=150)
+    b = sub.add_parser("workers")
+    b.add_argument("--frames", type=int, default=120)
+    c = sub.add_parser("rss")
+    c.add_argument("--frames", type=int, default=10000)
+    args = ap.parse_args()
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    {"lengths": cmd_lengths, "workers": cmd_workers, "rss": cmd_rss}[args.cmd](args)
+
+
+if __name__ == "__main__":
+    main()
