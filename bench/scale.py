@@ -66,7 +66,7 @@ def frames_per_s(cfg_dict: dict, workers: int = 1) -> tuple[float, dict]:
 def cmd_lengths(args) -> None:
     print(f"{'tunnel m':>9} | {'triangles':>9} | {'scene s':>7} | {'set-up s':>8} | {'frames/s':>8}")
     for length in (float(v) for v in args.lengths.split(",")):
-        c = tunnel_config(length, args.frames)
+        c = tunnel_config(length, args.frames, fps=3.0)
         from mine_o3d.scene.build import build_scene
 
         tris = sum(len(o.mesh.triangles) for o in build_scene(parse_config(c)).objects)

@@ -55,10 +55,12 @@ class BackgroundWriter:
         self._pending: list = []
         self._depth = depth
 
-    def submit(self, fn, *args) -> None:
-        self._pending.append(self._pool.submit(fn, *args))
+    def submit(self, fn, *args):
+        fut = self._pool.submit(fn, *args)
+        self._pending.append(fut)
         while len(self._pending) > self._depth:
             self._pending.pop(0).result()
+        return fut
 
     def drain(self) -> None:
         while self._pending:
@@ -155,19 +157,20 @@ class SceneWork:
             self.renderer.load(self.scene, scene_looks(looks_rng, self.scene), plan_lighting(cfg.lighting, self.scene, looks_rng))
             self.timer.add("render_setup", t0)
 
-    def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> dict:
+    def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> tuple[dict, list]:
         """Make frame ``f``: files go to ``tmp``; returns its record (COCO
-        entries without ids, which are given in frame order at the merge)."""
+        entries without ids, which are given in frame order at the merge) and
+        the futures of its file writes."""
         cfg, o, intr, timer = self.cfg, self.cfg.outputs, self.intr, self.timer
         W, H = intr.width, intr.height
         name = self.scene.name
         sdir = tmp / "scenes" / name
         stem = f"{f:06d}"
         ts, pose = self.traj.times[f], self.traj.world_from_camera[f]
-        files = []
+        files, futures = [], []
 
         def put(rel: str, image, kind: str = "label") -> None:
-            writer.submit(write_png, tmp / rel, image, o.png_compression, kind)
+            futures.append(writer.submit(write_png, tmp / rel, image, o.png_compression, kind))
             files.append(rel)
 
         t0 = time.perf_counter()
@@ -211,7 +214,7 @@ class SceneWork:
             record["panoptic"] = {"file_name": pname, "segments_info": info}
             timer.add("panoptic", t0)
         record["files"] = files
-        return record
+        return record, futures
 
     def write_scene_files(self, tmp: Path) -> None:
         cfg, o, traj, scene = self.cfg, self.cfg.outputs, self.traj, self.scene
@@ -250,19 +253,21 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_path: str | None, key: str) -> dict:
-    """Make ``frames`` of variation ``v`` into ``tmp`` and commit each with a
-    record (written last, atomically): the unit of work of every backend."""
+def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_path: str | None, key: str,
+                   on_frame=None) -> dict:
+    """Make ``frames`` of variation ``v`` into ``tmp``, committing each frame
+    with a record (written last, atomically) as soon as its files are on disk:
+    the unit of work of every backend. ``on_frame()`` is called per commit."""
     work = _WORK_CACHE.get((key, v))
     if work is None:
         _WORK_CACHE.clear()  # one scene at a time per process
         work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
     work.start()
-    records = []
-    with BackgroundWriter() as writer:
-        for f in frames:
-            records.append(work.frame(f, tmp, writer))
-    for rec in records:  # files are complete: commit
+    waiting: list = []
+
+    def commit(rec: dict, futures: list) -> None:
+        for fut in futures:
+            fut.result()  # raises a write error here
         rec["config_hash"] = key
         rec["sha256"] = {rel: _sha256(tmp / rel) for rel in rec["files"]}
         path = _record_path(tmp, rec["scene"], rec["frame"])
@@ -270,9 +275,20 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
         part = path.with_suffix(".part")
         write_json(part, rec)
         os.replace(part, path)
+        if on_frame is not None:
+            on_frame()
+
+    with BackgroundWriter() as writer:
+        for f in frames:
+            waiting.append(work.frame(f, tmp, writer))
+            while waiting and all(fut.done() for fut in waiting[0][1]):
+                commit(*waiting.pop(0))
+        writer.drain()
+        while waiting:
+            commit(*waiting.pop(0))
     seconds = dict(work.timer.seconds)
     work.timer.seconds.clear()
-    return {"frames": len(records), "seconds": seconds}
+    return {"frames": len(frames), "seconds": seconds}
 
 
 def _worker(args) -> dict:
@@ -353,11 +369,9 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         loop_start = time.perf_counter()
         if workers == 1 or len(units) <= 1:
             for v, fs in units:
-                for f in fs:  # one frame at a time so the bar moves
-                    res = process_frames(cfg, tmp, v, [f], config_path, key)
-                    for k, sec in res["seconds"].items():
-                        timer.seconds[k] += sec
-                    bar.update(1)
+                res = process_frames(cfg, tmp, v, fs, config_path, key, on_frame=lambda: bar.update(1))
+                for k, sec in res["seconds"].items():
+                    timer.seconds[k] += sec
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
