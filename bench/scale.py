@@ -75,7 +75,7 @@ def cmd_lengths(args) -> None:
 
 
 def cmd_workers(args) -> None:
-    c = tunnel_config(100.0, args.frames, fps=3.0)
+    c = tunnel_config(args.frames * 0.4 + 20, args.frames, fps=3.0)
     one, _ = frames_per_s(c, 1)
     two, _ = frames_per_s(c, 2)
     print(f"workers 1: {one:.1f} frames/s; workers 2: {two:.1f} frames/s; speed-up {two / one:.2f}x on {os.cpu_count()} cores")
@@ -113,7 +113,7 @@ def main() -> None:
     a.add_argument("--lengths", default="100,1000,10000")
     a.add_argument("--frames", type=int, default=150)
     b = sub.add_parser("workers")
-    b.add_argument("--frames", type=int, default=120)
+    b.add_argument("--frames", type=int, default=400)
     c = sub.add_parser("rss")
     c.add_argument("--frames", type=int, default=10000)
     args = ap.parse_args()

@@ -254,11 +254,12 @@ def _sha256(path: Path) -> str:
 
 
 def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_path: str | None, key: str,
-                   on_frame=None) -> dict:
+                   on_frame=None, work: "SceneWork | None" = None) -> dict:
     """Make ``frames`` of variation ``v`` into ``tmp``, committing each frame
     with a record (written last, atomically) as soon as its files are on disk:
-    the unit of work of every backend. ``on_frame()`` is called per commit."""
-    work = _WORK_CACHE.get((key, v))
+    the unit of work of every backend. ``on_frame()`` is called per commit;
+    ``work`` is the variation's SceneWork when the caller has it already."""
+    work = work or _WORK_CACHE.get((key, v))
     if work is None:
         _WORK_CACHE.clear()  # one scene at a time per process
         work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
@@ -323,7 +324,7 @@ def config_key(cfg: Config) -> str:
 
 
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool = False,
-        config_path: str | None = None, workers: int = 1, resume: bool = False) -> RunSummary:
+        config_path: str | None = None, workers: int = 1, resume: bool = False, backend: str = "local") -> RunSummary:
     """Generate the dataset described by ``cfg`` into ``out``.
 
     The dataset is made in ``<parent>/.<name>.partial`` and renamed to ``out``
@@ -332,6 +333,9 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     it stopped, skipping frames whose files verify. ``workers`` > 1 makes
     frames in that many spawned processes; ids are given in frame order at the
     merge, so the output is byte-identical whatever the number of workers.
+    ``backend="ray"`` sends the same units of work to Ray tasks (a local
+    cluster of ``workers`` CPUs unless one is already connected; on several
+    machines OUT's parent must be a shared filesystem).
     """
     from tqdm import tqdm
 
@@ -339,21 +343,24 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     o = cfg.outputs
     if workers < 1:
         raise OutputError(f"workers must be ≥ 1, got {workers}")
+    if backend not in ("local", "ray"):
+        raise OutputError(f"backend must be 'local' or 'ray', got {backend!r}")
     timer = Timer()
     key = config_key(cfg)
-    if o.rgb and workers == 1:  # started only when RGB is asked for; fails early with the fix in the message
+    if o.rgb and workers == 1 and backend == "local":  # started only when RGB is asked for; fails early with the fix in the message
         from .render import get_renderer
 
         get_renderer(cfg.camera.width, cfg.camera.height)
     with StagedDir(out, overwrite, resume=resume) as tmp:
         works, todo, done = [], [], {}
         for v in range(cfg.variations):
-            t0 = time.perf_counter()
-            w = SceneWork(cfg, v, config_path, render=False)
-            w.write_scene_files(tmp)
-            timer.add("scene_files", t0)
+            w = SceneWork(cfg, v, config_path, render=o.rgb)  # the renderer starts only if frames are made here
             for k, sec in w.timer.seconds.items():
                 timer.seconds[k] += sec
+            w.timer.seconds.clear()
+            t0 = time.perf_counter()
+            w.write_scene_files(tmp)
+            timer.add("scene_files", t0)
             works.append(w)
             for f in range(len(w.traj.times)):
                 rec = _valid_record(tmp, w.scene.name, f, key) if resume else None
@@ -367,9 +374,14 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             units += [(v, fs[i : i + CHUNK_FRAMES]) for i in range(0, len(fs), CHUNK_FRAMES)]
         bar = tqdm(total=len(todo) + len(done), initial=len(done), unit="frame", disable=not progress, dynamic_ncols=True)
         loop_start = time.perf_counter()
-        if workers == 1 or len(units) <= 1:
+        if backend == "ray":
+            for res in _run_on_ray(units, resolved_dict(cfg), tmp, config_path, key, workers):
+                for k, sec in res["seconds"].items():
+                    timer.seconds[k] += sec
+                bar.update(res["frames"])
+        elif workers == 1 or len(units) <= 1:
             for v, fs in units:
-                res = process_frames(cfg, tmp, v, fs, config_path, key, on_frame=lambda: bar.update(1))
+                res = process_frames(cfg, tmp, v, fs, config_path, key, on_frame=lambda: bar.update(1), work=works[v])
                 for k, sec in res["seconds"].items():
                     timer.seconds[k] += sec
         else:
@@ -441,6 +453,20 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         }
         write_json(tmp / "dataset.json", manifest, indent=2)
     return RunSummary(out, frames_total, dict(ann_counts), dict(inst_counts), seconds)
+
+
+def _run_on_ray(units, data, tmp: Path, config_path, key, workers: int):
+    """Yield unit results from Ray tasks, in submission order."""
+    try:
+        import ray
+    except ImportError:
+        raise OutputError("backend 'ray' needs Ray: pip install 'mine_o3d[ray]' (or ray), or use --backend local") from None
+    if not ray.is_initialized():
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    task = ray.remote(num_cpus=1, max_calls=200)(_worker)  # max_calls recycles workers, as the local pool does
+    refs = [task.remote((data, str(tmp), v, fs, config_path, key)) for v, fs in units]
+    for ref in refs:
+        yield ray.get(ref)
 
 
 def _read_record(tmp: Path, scene: str, f: int) -> dict:

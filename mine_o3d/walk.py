@@ -22,6 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--workers", type=int, default=1, help="processes making frames (output identical for any N)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run into the same --out")
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="where units of work run: local processes, or Ray tasks (pip install ray)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ and OUT/previews/ (python -m mine_o3d.stats OUT writes them later)")
     return p
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg = load_config(args.trajectory, overrides)
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,
-                      workers=args.workers, resume=args.resume)
+                      workers=args.workers, resume=args.resume, backend=args.backend)
         if not args.no_stats:
             from . import stats
             from .preview import contact_sheet

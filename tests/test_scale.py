@@ -106,3 +106,16 @@ def test_culled_and_unculled_labels_are_identical():
         lo, hi = culled._window
         seen_partial |= (hi - lo + 1) < culled.cull.n
     assert culled.rebuilds > 1 and seen_partial
+
+
+def test_ray_backend_merges_into_the_same_dataset(tmp_path):
+    ray = pytest.importorskip("ray") if not os.environ.get("CI") else __import__("ray")
+    cfg = parse_config(cfg_frames(30))
+    run(cfg, tmp_path / "local", workers=1)
+    try:
+        run(cfg, tmp_path / "ray", workers=2, backend="ray")
+    finally:
+        ray.shutdown()
+    a, b = tree_bytes(tmp_path / "local"), tree_bytes(tmp_path / "ray")
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
