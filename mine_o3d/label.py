@@ -21,6 +21,9 @@ from .types import Intrinsics, Labels, Scene
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
 MAX_RAYS_PER_CAST = 1 << 20
+# Raycast threads (0 = Open3D's default, every core). A process among N
+# workers sets cores // N so that workers do not fight over the cores.
+CAST_THREADS = 0
 
 
 def grid_directions(intr: Intrinsics, cols: int, rows: int) -> np.ndarray:
@@ -122,7 +125,7 @@ class Labeller:
         return buf
 
     def cast_raw(self, rays: np.ndarray) -> dict:
-        return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays))
+        return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=CAST_THREADS)
 
     def cast(self, world_from_camera: np.ndarray) -> Labels:
         if not np.all(np.isfinite(world_from_camera)):

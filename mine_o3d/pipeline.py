@@ -154,7 +154,8 @@ class SceneWork:
 
             self.renderer = get_renderer(self.intr.width, self.intr.height)
             looks_rng = rng_for(cfg.seed, self.v, STREAM_LOOKS)
-            self.renderer.load(self.scene, scene_looks(looks_rng, self.scene), plan_lighting(cfg.lighting, self.scene, looks_rng))
+            self.renderer.load(self.scene, scene_looks(looks_rng, self.scene), plan_lighting(cfg.lighting, self.scene, looks_rng),
+                               plan=self.labeller.cull)
             self.timer.add("render_setup", t0)
 
     def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> tuple[dict, list]:
@@ -188,6 +189,8 @@ class SceneWork:
             put(f"scenes/{name}/coverage/{stem}.png", np.rint(labels.coverage * 255).astype(np.uint8), "depth")
         t0 = timer.add("write_maps", t0)
         if self.renderer is not None:
+            if self.labeller.cull is not None:  # the stretches the raycast used for this pose
+                self.renderer.show_window(*self.labeller._window)
             put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0), "depth")
             t0 = timer.add("render", t0)
         record = {"version": RECORD_VERSION, "scene": name, "variation": self.v, "frame": f}
@@ -293,9 +296,11 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
 
 
 def _worker(args) -> dict:
-    cfg_data, tmp, v, frames, config_path, key = args
+    cfg_data, tmp, v, frames, config_path, key, threads = args
+    from . import label
     from .config import parse_config
 
+    label.CAST_THREADS = threads
     return process_frames(parse_config(cfg_data, config_path or "<config>"), Path(tmp), v, frames, config_path, key)
 
 
@@ -392,7 +397,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             # spawn: forking while a renderer is alive hangs the children; workers are
             # recycled after a bounded number of units (the renderer degrades past ~50k frames)
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=200) as pool:
-                jobs = [pool.submit(_worker, (data, str(tmp), v, fs, config_path, key)) for v, fs in units]
+                threads = max(1, (os.cpu_count() or 1) // workers)
+                jobs = [pool.submit(_worker, (data, str(tmp), v, fs, config_path, key, threads)) for v, fs in units]
                 for job in jobs:
                     res = job.result()
                     for k, sec in res["seconds"].items():
@@ -464,7 +470,7 @@ def _run_on_ray(units, data, tmp: Path, config_path, key, workers: int):
     if not ray.is_initialized():
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
     task = ray.remote(num_cpus=1, max_calls=200)(_worker)  # max_calls recycles workers, as the local pool does
-    refs = [task.remote((data, str(tmp), v, fs, config_path, key)) for v, fs in units]
+    refs = [task.remote((data, str(tmp), v, fs, config_path, key, 1)) for v, fs in units]  # one CPU per task
     for ref in refs:
         yield ray.get(ref)
 

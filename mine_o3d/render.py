@@ -30,6 +30,7 @@ from .errors import MineO3DError
 from .scene.materials import Look
 from .types import Intrinsics, Scene
 
+MAX_LAMPS = 200  # Filament's scene holds a bounded number of lights
 NEAR_M = 0.001  # 1 mm: a camera 1 cm from a wall still sees it (the raycaster has no near plane)
 
 
@@ -63,6 +64,7 @@ class Light:
     position: np.ndarray  # world, metres
     color: tuple[float, float, float]
     intensity: float
+    station: float = 0.0  # metres along the centreline, for culling
 
 
 @dataclass(frozen=True)
@@ -110,6 +112,8 @@ class Renderer:
         self._id_names: list[str] = []
         self._lights: list[str] = []
         self._scene: Scene | None = None
+        self._lamp_names: list[str] = []
+        self._plan = None
         self._cap_intensity = 0.0
         view = self._r.scene.view
         view.set_post_processing(False)  # no tone-mapped blur across edges; IDs exact
@@ -121,47 +125,103 @@ class Renderer:
         self._r.scene.scene.enable_sun_light(False)
 
     # ------------------------------------------------------------ scene
-    def load(self, scene: Scene, looks: dict[int, Look], lighting: Lighting) -> None:
-        """Swap in a scene: its geometry with materials, and its lights."""
+    def load(self, scene: Scene, looks: dict[int, Look], lighting: Lighting, plan=None) -> None:
+        """Swap in a scene: its geometry with materials, and its lights.
+
+        plan : a label.SegmentPlan to cull by; then each object goes in as one
+        piece per stretch, and :meth:`show_window` picks what is drawn (and
+        which tunnel lamps are lit: Filament holds a bounded number of lights).
+        """
         import open3d as o3d
 
         rs = self._r.scene
         self._clear()
         origin = scene.local_origin
-        for obj in scene.objects:
-            m = o3d.geometry.TriangleMesh(
-                o3d.utility.Vector3dVector(obj.mesh.vertices - origin),
-                o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)),
-            )
-            m.compute_vertex_normals()
-            if obj.mesh.uvs is not None:
-                m.triangle_uvs = o3d.utility.Vector2dVector(obj.mesh.uvs[obj.mesh.triangles].reshape(-1, 2))
+        self._plan, self._lighting, self._shown, self._lamp_names = plan, lighting, set(), []
+        self._scene = scene
+        self._pieces: dict[int, list[str]] = {}
+        for i, obj in enumerate(scene.objects):
+            v = obj.mesh.vertices - origin
+            t = obj.mesh.triangles
+            full = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t.astype(np.int32)))
+            full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
             look = looks[obj.id]
             mat = self._rendering.MaterialRecord()
             mat.shader = "defaultLit"
             mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(look.albedo))
             mat.base_roughness = look.roughness
             mat.base_metallic = look.metallic
-            name = f"obj{obj.id}"
-            rs.add_geometry(name, m, mat)
-            self._names.append(name)
+            if plan is None:
+                if obj.mesh.uvs is not None:
+                    full.triangle_uvs = o3d.utility.Vector2dVector(obj.mesh.uvs[t].reshape(-1, 2))
+                name = f"obj{obj.id}"
+                rs.add_geometry(name, full, mat)
+                self._names.append(name)
+                continue
+            normals = np.asarray(full.vertex_normals)
+            for k, tri_idx in plan.pieces[i].items():
+                sub = t[tri_idx]
+                used, inverse = np.unique(sub, return_inverse=True)
+                m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v[used]),
+                                              o3d.utility.Vector3iVector(inverse.reshape(-1, 3).astype(np.int32)))
+                m.vertex_normals = o3d.utility.Vector3dVector(normals[used])
+                if obj.mesh.uvs is not None:
+                    m.triangle_uvs = o3d.utility.Vector2dVector(obj.mesh.uvs[sub].reshape(-1, 2))
+                name = f"obj{obj.id}_s{k}"
+                rs.add_geometry(name, m, mat)
+                rs.show_geometry(name, False)
+                self._names.append(name)
+                self._pieces.setdefault(k, []).append(name)
         rs.scene.enable_indirect_light(True)
         rs.scene.set_indirect_light_intensity(lighting.ambient)
-        for k, lamp in enumerate(lighting.lamps):
-            name = f"lamp{k}"
-            rs.scene.add_point_light(name, list(lamp.color), list(lamp.position - origin), lamp.intensity, 25.0, False)
-            self._lights.append(name)
+        if plan is None:
+            if len(lighting.lamps) > MAX_LAMPS:
+                raise RenderUnavailable(
+                    f"{len(lighting.lamps)} tunnel lamps exceed what the renderer holds at once ({MAX_LAMPS}); "
+                    "set tunnel.cull_segment_m so that only nearby lamps are lit"
+                )
+            self._set_lamps(lighting.lamps)
         rs.scene.add_spot_light("caplamp", list(lighting.cap_lamp_color), [0.0, 0.0, 0.0], [0.0, 0.0, 1.0],
                                 lighting.cap_lamp_intensity, 40.0, np.radians(12), np.radians(35), False)
         self._lights.append("caplamp")
-        self._scene = scene
+
+    def _set_lamps(self, lamps) -> None:
+        rs = self._r.scene
+        for n in self._lamp_names:
+            rs.scene.remove_light(n)
+            self._lights.remove(n)
+        self._lamp_names = []
+        for lamp in lamps[:MAX_LAMPS]:
+            name = f"lamp{len(self._lamp_names)}"
+            pos = lamp.position - self._scene.local_origin
+            rs.scene.add_point_light(name, list(lamp.color), list(pos), lamp.intensity, 25.0, False)
+            self._lamp_names.append(name)
+            self._lights.append(name)
+
+    def show_window(self, lo: int, hi: int) -> None:
+        """Draw the stretches lo…hi (and light their lamps); hide the rest."""
+        if self._plan is None:
+            return
+        want = set(range(lo, hi + 1))
+        if want == self._shown:
+            return
+        rs = self._r.scene
+        for k in self._shown - want:
+            for n in self._pieces.get(k, []):
+                rs.show_geometry(n, False)
+        for k in want - self._shown:
+            for n in self._pieces.get(k, []):
+                rs.show_geometry(n, True)
+        self._shown = want
+        a, b = lo * self._plan.length, (hi + 1) * self._plan.length
+        self._set_lamps([lamp for lamp in self._lighting.lamps if a <= lamp.station <= b])
 
     def _clear(self) -> None:
         rs = self._r.scene
         for n in self._lights:
             rs.scene.remove_light(n)
         rs.clear_geometry()
-        self._names, self._id_names, self._lights = [], [], []
+        self._names, self._id_names, self._lights, self._lamp_names = [], [], [], []
 
     # ------------------------------------------------------------ views
     def _camera(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float) -> None:
@@ -273,7 +333,7 @@ def plan_lighting(cfg, scene: Scene, rng: np.random.Generator) -> Lighting:
     while s < samples.length - 1.0:
         p, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
         lamps.append(Light("point", p + side * y * n + z * b, kelvin_to_rgb(rng.uniform(*cfg.lamp_kelvin)),
-                           dim * float(rng.uniform(*cfg.lamp_intensity))))
+                           dim * float(rng.uniform(*cfg.lamp_intensity)), s))
         s += float(rng.uniform(*cfg.lamp_spacing_m))
         side = -side
     return Lighting(

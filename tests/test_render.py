@@ -97,3 +97,23 @@ def test_labels_only_never_starts_the_renderer(tmp_path, write_cfg):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_culled_renderer_draws_the_same_image(rendered_scene):
+    from mine_o3d.label import SegmentPlan
+
+    cfg, scene, traj, intr, r = rendered_scene
+    rng = rng_for(cfg.seed, 0, STREAM_LOOKS)
+    looks, lighting = scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng)
+    pose = traj.world_from_camera[2]
+    whole = r.render(intr, pose).astype(int)
+    plan = SegmentPlan(scene, 4.0, 200.0)
+    try:
+        r.load(scene, looks, lighting, plan=plan)
+        r.show_window(0, plan.n - 1)
+        pieces = r.render(intr, pose).astype(int)
+        assert np.abs(pieces - whole).mean() < 0.5
+        r.show_window(0, 0)  # only the first 4 m: most of the view is gone
+        assert r.render(intr, pose).mean() < whole.mean()
+    finally:
+        r.load(scene, looks, lighting)
