@@ -5,8 +5,9 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 APT_PKGS := libusb-1.0-0 libgl1 libegl1 libgomp1 libvulkan1 mesa-vulkan-drivers libgl1-mesa-dri
-# the test suite also opens the headless pose viewer's HTML in Chromium
-TEST_APT_PKGS := chromium
+# the test suite also opens the headless pose viewer's HTML in Chromium and
+# the interactive viewer on a virtual X display
+TEST_APT_PKGS := chromium xvfb x11-utils
 TRAJECTORY ?= trajectories/tunnel.yaml
 OUT ?= out/tunnel
 

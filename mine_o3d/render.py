@@ -34,6 +34,17 @@ MAX_LAMPS = 200  # Filament's scene holds a bounded number of lights
 NEAR_M = 0.001  # 1 mm: a camera 1 cm from a wall still sees it (the raycaster has no near plane)
 
 
+def ensure_runtime_dir() -> str | None:
+    """Mesa complains on stderr without XDG_RUNTIME_DIR: give it a private one.
+    Returns the directory made (to remove at exit), or None."""
+    if os.environ.get("XDG_RUNTIME_DIR"):
+        return None
+    path = tempfile.mkdtemp(prefix="mine_o3d-xdg-")
+    os.environ["XDG_RUNTIME_DIR"] = path
+    atexit.register(shutil.rmtree, path, True)
+    return path
+
+
 @contextlib.contextmanager
 def _quiet_fds():
     """Send the process's stdout/stderr file descriptors to a temporary file
@@ -89,9 +100,7 @@ class Renderer:
 
     def __init__(self, width: int, height: int):
         os.environ.setdefault("EGL_PLATFORM", "surfaceless")  # Open3D 0.19 headless EGL
-        if not os.environ.get("XDG_RUNTIME_DIR"):  # Mesa complains on stderr without one
-            self._xdg = tempfile.mkdtemp(prefix="mine_o3d-xdg-")
-            os.environ["XDG_RUNTIME_DIR"] = self._xdg
+        self._xdg = ensure_runtime_dir()
         try:
             import open3d as o3d
             from open3d.visualization import rendering
@@ -292,8 +301,7 @@ class Renderer:
         if getattr(self, "_r", None) is not None:
             self._clear()
             self._r = None
-        if getattr(self, "_xdg", None):
-            shutil.rmtree(self._xdg, ignore_errors=True)
+
 
 
 _RENDERER: Renderer | None = None

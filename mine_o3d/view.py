@@ -157,12 +157,14 @@ def write_overview_png(path: Path, scene, traj, intr, size=(900, 600)) -> None:
 
 
 # ---------------------------------------------------------------- interactive
-def interactive(scene, traj, intr, cfg) -> None:  # pragma: no cover - needs a desktop
+def interactive(scene, traj, intr, cfg) -> None:  # tested under Xvfb
     import open3d as o3d
 
     from .label import Labeller
     from .preview import overlay, shaded_depth
+    from .render import ensure_runtime_dir
 
+    ensure_runtime_dir()
     vis = o3d.visualization.VisualizerWithKeyCallback()
     vis.create_window("mine_o3d poses", intr.width, intr.height)
     for _, g, _ in overview_geometries(scene, traj, intr):

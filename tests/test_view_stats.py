@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -98,3 +99,36 @@ def test_contact_sheet(small_dataset):
 def test_stats_cli_rejects_a_non_dataset(tmp_path):
     r = subprocess.run([sys.executable, "-m", "mine_o3d.stats", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "not a mine_o3d dataset" in r.stderr
+
+
+def test_interactive_viewer_opens_its_windows_on_a_desktop(tmp_path, write_cfg):
+    xvfb, xwininfo = shutil.which("Xvfb"), shutil.which("xwininfo")
+    if not (xvfb and xwininfo):
+        if os.environ.get("CI"):
+            pytest.fail("Xvfb/xwininfo missing in CI: `make test` installs xvfb and x11-utils")
+        pytest.skip("Xvfb not installed (make test installs it)")
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 3
+    p = write_cfg(cfg)
+    display = f":{70 + os.getpid() % 200}"
+    server = subprocess.Popen([xvfb, display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    viewer = None
+    try:
+        time.sleep(1.5)
+        env = dict(os.environ, DISPLAY=display)
+        viewer = subprocess.Popen([sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p)], cwd=ROOT, env=env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        names = ""
+        deadline = time.time() + 90
+        while time.time() < deadline and viewer.poll() is None:
+            names = subprocess.run([xwininfo, "-root", "-tree"], env=env, capture_output=True, text=True).stdout
+            if '"mine_o3d poses"' in names and '"labels"' in names:
+                break
+            time.sleep(0.5)
+        assert '"mine_o3d poses"' in names and '"labels"' in names, (viewer.poll(), names[-500:])
+    finally:
+        if viewer is not None:
+            viewer.kill()
+            viewer.wait()
+        server.kill()
+        server.wait()
