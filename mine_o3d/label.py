@@ -70,8 +70,9 @@ class Labeller:
                 raise ValueError("culling needs max_range and a scene with a centreline")
             ray_reach = float(np.linalg.norm(dirs, axis=-1).max()) * max_range  # z-depth → distance
             self.cull = SegmentPlan(scene, cull_segment, ray_reach)
-            self._window = None
-        else:
+        self.window: tuple[int, int] | None = None  # stretches in the raycast scene (culling)
+        self.rebuilds = 0
+        if self.cull is None:
             self._build(list(range(len(scene.objects))), None)
         dirs = dirs.astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
@@ -99,13 +100,13 @@ class Labeller:
 
     def _ensure_window(self, world_from_camera: np.ndarray) -> None:
         lo, hi = self.cull.window(world_from_camera[:3, 3])
-        if self._window is not None and self._window[0] <= lo and hi <= self._window[1]:
+        if self.window is not None and self.window[0] <= lo and hi <= self.window[1]:
             return
         lo, hi = max(lo - 1, 0), hi + 1  # one segment of slack each way: fewer rebuilds
         objects, sel = self.cull.select(lo, hi)
         self._build(objects, sel)
-        self._window = (lo, hi)
-        self.rebuilds = getattr(self, "rebuilds", 0) + 1
+        self.window = (lo, hi)
+        self.rebuilds += 1
 
     def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> np.ndarray:
         """(rows·cols, 6) float32 rays in the local frame for this pose, for

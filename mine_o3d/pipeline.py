@@ -190,7 +190,7 @@ class SceneWork:
         t0 = timer.add("write_maps", t0)
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
-                self.renderer.show_window(*self.labeller._window)
+                self.renderer.show_window(*self.labeller.window)
             put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0), "depth")
             t0 = timer.add("render", t0)
         record = {"version": RECORD_VERSION, "scene": name, "variation": self.v, "frame": f}

@@ -103,7 +103,7 @@ def test_culled_and_unculled_labels_are_identical():
         assert (a.instance == b.instance).all()
         assert (a.class_id == b.class_id).all()
         assert ((a.depth == b.depth) | (~(a.depth < 1e9) & ~(b.depth < 1e9))).all()
-        lo, hi = culled._window
+        lo, hi = culled.window
         seen_partial |= (hi - lo + 1) < culled.cull.n
     assert culled.rebuilds > 1 and seen_partial
 
