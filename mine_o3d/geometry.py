@@ -313,3 +313,12 @@ def matrix_from_quat(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+def se3_inverse_batch(m: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) rigid transforms → their inverses (Rᵀ, −Rᵀt), exactly orthogonal."""
+    out = np.tile(np.eye(4), (len(m), 1, 1))
+    rt = np.transpose(m[:, :3, :3], (0, 2, 1))
+    out[:, :3, :3] = rt
+    out[:, :3, 3] = -np.einsum("nij,nj->ni", rt, m[:, :3, 3])
+    return out

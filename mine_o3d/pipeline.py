@@ -30,6 +30,7 @@ from .writers.coco import CocoBuilder
 from .writers.files import StagedDir, write_json
 from .writers.images import encode_depth, panoptic_rgb, write_png
 from .writers.meshes import write_meshes
+from .writers.o3d_trajectory import write_open3d_trajectory
 from .writers.tum import write_file_list, write_groundtruth
 
 
@@ -232,6 +233,7 @@ class SceneWork:
         stems = [f"{f:06d}.png" for f in range(len(traj.times))]
         write_json(sdir / "camera.json", camera_record(cfg, self.intr, scene), indent=2)
         write_groundtruth(sdir / "groundtruth.txt", traj.times, traj.world_from_camera)
+        write_open3d_trajectory(sdir / "trajectory.json", self.intr, traj.world_from_camera)
         if o.depth:
             write_file_list(sdir / "depth.txt", "depth", traj.times, [f"depth/{s}" for s in stems])
         if o.rgb:

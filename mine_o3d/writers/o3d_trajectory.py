@@ -1,0 +1,34 @@
+"""Open3D's own camera trajectory file (``PinholeCameraTrajectory`` JSON),
+readable by ``open3d.io.read_pinhole_camera_trajectory`` and usable as is
+with the legacy TSDF volumes and ``RGBDOdometry``.
+
+Open3D's ``PinholeCameraIntrinsic`` follows OpenCV (integer pixel centres), so
+the intrinsics written here are camera.json's ``opencv`` ones; extrinsics are
+camera_from_world (world → camera), Open3D's convention for this file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from ..errors import OutputError
+from ..geometry import se3_inverse_batch
+from ..types import Intrinsics
+
+
+def write_open3d_trajectory(path: Path, intr: Intrinsics, world_from_camera: np.ndarray) -> None:
+    traj = o3d.camera.PinholeCameraTrajectory()
+    k = intr.opencv_matrix
+    intrinsic = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+    params = []
+    for extrinsic in se3_inverse_batch(world_from_camera):
+        p = o3d.camera.PinholeCameraParameters()
+        p.intrinsic = intrinsic
+        p.extrinsic = extrinsic
+        params.append(p)
+    traj.parameters = params
+    if not o3d.io.write_pinhole_camera_trajectory(str(path), traj):
+        raise OutputError(f"{path}: Open3D could not write the camera trajectory")
