@@ -26,7 +26,7 @@ from .label import Labeller
 from .scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
 from .types import Intrinsics, Scene
-from .writers.coco import CocoBuilder
+from .writers.coco import CocoStreamWriter
 from .writers.files import StagedDir, write_json
 from .writers.images import encode_depth, panoptic_rgb, write_png
 from .writers.meshes import write_meshes
@@ -359,7 +359,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
 
         get_renderer(cfg.camera.width, cfg.camera.height)
     with StagedDir(out, overwrite, resume=resume) as tmp:
-        works, todo, done = [], [], {}
+        works, todo, done = [], [], set()
         for v in range(cfg.variations):
             w = SceneWork(cfg, v, config_path, render=o.rgb)  # the renderer starts only if frames are made here
             for k, sec in w.timer.seconds.items():
@@ -370,11 +370,10 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             timer.add("scene_files", t0)
             works.append(w)
             for f in range(len(w.traj.times)):
-                rec = _valid_record(tmp, w.scene.name, f, key) if resume else None
-                if rec is None:
-                    todo.append((v, f))
+                if resume and _valid_record(tmp, w.scene.name, f, key) is not None:
+                    done.add((v, f))
                 else:
-                    done[(v, f)] = rec
+                    todo.append((v, f))
         units = []
         for v in range(cfg.variations):
             fs = [f for vv, f in todo if vv == v]
@@ -410,7 +409,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         bar.close()
 
         t0 = time.perf_counter()
-        coco = CocoBuilder(__version__, cfg.seed)
+        coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic)
         ann_counts: Counter = Counter()
         inst_counts: Counter = Counter()
         for w in works:
@@ -418,22 +417,14 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 if BY_NAME[obj.class_name].isthing:
                     inst_counts[obj.class_name] += 1
         frames_total = 0
-        for v, w in enumerate(works):
+        for w in works:
             for f in range(len(w.traj.times)):
-                rec = done.get((v, f)) or _read_record(tmp, w.scene.name, f)
+                rec = _read_record(tmp, w.scene.name, f)  # one at a time: memory stays flat
                 frames_total += 1
-                if "image" not in rec:
-                    continue
-                image_id = coco.add_image(**rec["image"])
-                for a in rec.get("annotations", []):
-                    coco.add_record_annotation(image_id, a)
-                    ann_counts[CLASSES[a["category_id"] - 1].name] += 1
-                if "panoptic" in rec:
-                    coco.add_panoptic(image_id, rec["panoptic"]["file_name"], rec["panoptic"]["segments_info"])
-        if o.coco:
-            write_json(tmp / "annotations" / "instances.json", coco.instances_json())
-        if o.panoptic:
-            write_json(tmp / "annotations" / "panoptic.json", coco.panoptic_json())
+                if "image" in rec:
+                    for a in coco.add_frame(rec):
+                        ann_counts[CLASSES[a["category_id"] - 1].name] += 1
+        coco.close()
         shutil.rmtree(tmp / "records")
         timer.add("coco_files", t0)
         seconds = {k: round(v, 4) for k, v in timer.seconds.items()}

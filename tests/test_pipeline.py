@@ -174,3 +174,9 @@ def test_cli_end_to_end(tmp_path, write_cfg):
     r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--overwrite" in r.stderr
+
+
+def test_streamed_json_is_canonical(dataset):
+    for name in ("instances", "panoptic"):
+        text = (dataset / "annotations" / f"{name}.json").read_text()
+        assert text == json.dumps(json.loads(text), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
