@@ -12,8 +12,8 @@ from mine_o3d.config import parse_config
 from mine_o3d.errors import GeometryError
 from mine_o3d.geometry import Centreline
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import intrinsics_of, run
-from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+from mine_o3d.pipeline import run
+from mine_o3d.scene.build import build_scene
 from mine_o3d.scene.primitives import box
 from mine_o3d.trajectory import head_angles, oscillator_transition, walk
 from mine_o3d.types import Intrinsics, Scene, SceneObject
