@@ -358,39 +358,41 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         from .render import get_renderer
 
         get_renderer(cfg.camera.width, cfg.camera.height)
+    in_process = backend == "local" and workers == 1
     with StagedDir(out, overwrite, resume=resume) as tmp:
-        works, todo, done = [], [], set()
+        frames_per_scene = [cfg.trajectory.frames] * cfg.variations
+        bar = tqdm(total=sum(frames_per_scene), unit="frame", disable=not progress, dynamic_ncols=True)
+        names, inst_counts, units = [], Counter(), []
+        loop_seconds = 0.0
+
+        def absorb(res: dict) -> None:
+            for k, sec in res["seconds"].items():
+                timer.seconds[k] += sec
+
         for v in range(cfg.variations):
             w = SceneWork(cfg, v, config_path, render=o.rgb)  # the renderer starts only if frames are made here
-            for k, sec in w.timer.seconds.items():
-                timer.seconds[k] += sec
+            absorb({"seconds": w.timer.seconds})
             w.timer.seconds.clear()
             t0 = time.perf_counter()
             w.write_scene_files(tmp)
             timer.add("scene_files", t0)
-            works.append(w)
-            for f in range(len(w.traj.times)):
-                if resume and _valid_record(tmp, w.scene.name, f, key) is not None:
-                    done.add((v, f))
-                else:
-                    todo.append((v, f))
-        units = []
-        for v in range(cfg.variations):
-            fs = [f for vv, f in todo if vv == v]
-            units += [(v, fs[i : i + CHUNK_FRAMES]) for i in range(0, len(fs), CHUNK_FRAMES)]
-        bar = tqdm(total=len(todo) + len(done), initial=len(done), unit="frame", disable=not progress, dynamic_ncols=True)
-        loop_start = time.perf_counter()
+            names.append(w.scene.name)
+            inst_counts.update(obj.class_name for obj in w.scene.objects if BY_NAME[obj.class_name].isthing)
+            todo = [f for f in range(len(w.traj.times)) if not (resume and _valid_record(tmp, w.scene.name, f, key))]
+            bar.update(len(w.traj.times) - len(todo))
+            if in_process:  # make this variation's frames now, then let its scene go
+                t0 = time.perf_counter()
+                absorb(process_frames(cfg, tmp, v, todo, config_path, key, on_frame=lambda: bar.update(1), work=w))
+                loop_seconds += time.perf_counter() - t0
+            else:
+                units += [(v, todo[i : i + CHUNK_FRAMES]) for i in range(0, len(todo), CHUNK_FRAMES)]
+            del w
+        t0 = time.perf_counter()
         if backend == "ray":
             for res in _run_on_ray(units, resolved_dict(cfg), tmp, config_path, key, workers):
-                for k, sec in res["seconds"].items():
-                    timer.seconds[k] += sec
+                absorb(res)
                 bar.update(res["frames"])
-        elif workers == 1 or len(units) <= 1:
-            for v, fs in units:
-                res = process_frames(cfg, tmp, v, fs, config_path, key, on_frame=lambda: bar.update(1), work=works[v])
-                for k, sec in res["seconds"].items():
-                    timer.seconds[k] += sec
-        else:
+        elif units:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
@@ -402,24 +404,18 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 jobs = [pool.submit(_worker, (data, str(tmp), v, fs, config_path, key, threads)) for v, fs in units]
                 for job in jobs:
                     res = job.result()
-                    for k, sec in res["seconds"].items():
-                        timer.seconds[k] += sec
+                    absorb(res)
                     bar.update(res["frames"])
-        timer.add("frame_loop", loop_start)
+        timer.seconds["frame_loop"] += loop_seconds + (time.perf_counter() - t0 if units else 0.0)
         bar.close()
 
         t0 = time.perf_counter()
         coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic)
         ann_counts: Counter = Counter()
-        inst_counts: Counter = Counter()
-        for w in works:
-            for obj in w.scene.objects:
-                if BY_NAME[obj.class_name].isthing:
-                    inst_counts[obj.class_name] += 1
         frames_total = 0
-        for w in works:
-            for f in range(len(w.traj.times)):
-                rec = _read_record(tmp, w.scene.name, f)  # one at a time: memory stays flat
+        for name, n in zip(names, frames_per_scene):
+            for f in range(n):
+                rec = _read_record(tmp, name, f)  # one at a time: memory stays flat
                 frames_total += 1
                 if "image" in rec:
                     for a in coco.add_frame(rec):
