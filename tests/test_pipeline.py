@@ -180,3 +180,22 @@ def test_streamed_json_is_canonical(dataset):
     for name in ("instances", "panoptic"):
         text = (dataset / "annotations" / f"{name}.json").read_text()
         assert text == json.dumps(json.loads(text), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+
+
+def test_cocoeval_scores_ground_truth_against_itself_perfectly(dataset):
+    import contextlib
+    import io
+
+    from pycocotools.cocoeval import COCOeval
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        gt = COCO(str(dataset / "annotations" / "instances.json"))
+        results = [dict(a, score=1.0) for a in gt.loadAnns(gt.getAnnIds())]
+        for r in results:
+            r.pop("id")
+        dt = gt.loadRes(results)
+        ev = COCOeval(gt, dt, "segm")
+        ev.evaluate()
+        ev.accumulate()
+        ev.summarize()
+    assert ev.stats[0] == pytest.approx(1.0)  # AP@[.5:.95]
