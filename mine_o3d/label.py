@@ -98,8 +98,8 @@ class Labeller:
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
 
-    def _ensure_window(self, world_from_camera: np.ndarray) -> None:
-        lo, hi = self.cull.window(world_from_camera[:3, 3])
+    def _ensure_window(self, world_from_camera: np.ndarray, station: float | None) -> None:
+        lo, hi = self.cull.window(world_from_camera[:3, 3], station)
         if self.window is not None and self.window[0] <= lo and hi <= self.window[1]:
             return
         lo, hi = max(lo - 1, 0), hi + 1  # one segment of slack each way: fewer rebuilds
@@ -128,11 +128,13 @@ class Labeller:
     def cast_raw(self, rays: np.ndarray) -> dict:
         return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=CAST_THREADS)
 
-    def cast(self, world_from_camera: np.ndarray) -> Labels:
+    def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
+        """Labels for one pose. ``station`` (metres along the centreline, if the
+        caller knows it) spares the culling window a nearest-sample search."""
         if not np.all(np.isfinite(world_from_camera)):
             raise ValueError("pose must be finite")
         if self.cull is not None:
-            self._ensure_window(world_from_camera)
+            self._ensure_window(world_from_camera, station)
         shape = (self.rows, self.cols)
         instance = np.empty(shape, np.uint16)
         class_id = np.empty(shape, np.uint8)
@@ -220,8 +222,8 @@ class SegmentPlan:
             bounds = np.searchsorted(seg[order], np.arange(self.n + 1))
             self.pieces.append({k: order[bounds[k] : bounds[k + 1]] for k in range(self.n) if bounds[k + 1] > bounds[k]})
 
-    def window(self, position: np.ndarray) -> tuple[int, int]:
-        s = float(self.samples.to_local(position[None, :])[0, 0])
+    def window(self, position: np.ndarray, station: float | None = None) -> tuple[int, int]:
+        s = float(self.samples.to_local(position[None, :])[0, 0]) if station is None else float(station)
         return int(max((s - self.half) // self.length, 0)), int(min((s + self.half) // self.length, self.n - 1))
 
     def select(self, lo: int, hi: int) -> tuple[list[int], dict]:

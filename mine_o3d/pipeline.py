@@ -176,7 +176,7 @@ class SceneWork:
             files.append(rel)
 
         t0 = time.perf_counter()
-        labels = self.labeller.cast(pose)
+        labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
         t0 = timer.add("raycast", t0)
         if o.labels:
             put(f"scenes/{name}/labels/{stem}.png", labels.instance)

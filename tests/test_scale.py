@@ -119,3 +119,17 @@ def test_ray_backend_merges_into_the_same_dataset(tmp_path):
     a, b = tree_bytes(tmp_path / "local"), tree_bytes(tmp_path / "ray")
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_culled_and_unculled_datasets_are_identical(tmp_path):
+    c = cfg_frames(40)
+    c["camera"]["max_depth_m"] = 8.0
+    c["tunnel"]["cull_segment_m"] = 3.0
+    culled = parse_config(c)
+    c["tunnel"]["cull_segment_m"] = None
+    full = parse_config(c)
+    run(culled, tmp_path / "culled")
+    run(full, tmp_path / "full")
+    a, b = tree_bytes(tmp_path / "culled"), tree_bytes(tmp_path / "full")
+    assert a.keys() == b.keys()
+    assert [k for k in a if a[k] != b[k]] == []
