@@ -4,7 +4,7 @@
 
 rgb.png (rendered frames), overlay.png (RGB with class-coloured masks, outlines
 and names from the raycast labels of the same pose), depth.png (z-depth, near
-bright). Two frames side by side, each at half the image size.
+bright). Four frames in a 2×2 grid, each at half the image size.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from mine_o3d.scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, r
 from mine_o3d.scene.materials import scene_looks
 from mine_o3d.trajectory import walk
 
-FRAMES = (8, 52)
+FRAMES = (5, 30, 40, 50)  # between them: every class large in view
 HERE = Path(__file__).resolve().parent
 
 
@@ -47,8 +47,9 @@ def main() -> None:
     out = HERE / "images"
     out.mkdir(exist_ok=True)
     for name, imgs in rows.items():
-        row = np.hstack([cv2.resize(i, (intr.width // 2, intr.height // 2), interpolation=cv2.INTER_AREA) for i in imgs])
-        cv2.imwrite(str(out / f"{name}.png"), cv2.cvtColor(row, cv2.COLOR_RGB2BGR))
+        small = [cv2.resize(i, (intr.width // 2, intr.height // 2), interpolation=cv2.INTER_AREA) for i in imgs]
+        grid = np.vstack([np.hstack(small[:2]), np.hstack(small[2:])])
+        cv2.imwrite(str(out / f"{name}.png"), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
         print(out / f"{name}.png")
 
 

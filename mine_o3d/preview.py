@@ -40,10 +40,21 @@ def overlay(rgb: np.ndarray, instance: np.ndarray, class_id: np.ndarray, min_px:
             continue
         contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         cv2.drawContours(out, contours, -1, (255, 255, 255), 1)
-        x, y, _, _ = cv2.boundingRect(max(contours, key=cv2.contourArea))  # name the largest piece
+        x, y = _label_anchor(max(contours, key=cv2.contourArea))  # name the largest piece
         name = BY_ID[int(class_id[instance == i][0])].name
         cv2.putText(out, name, (x, max(10, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return out
+
+
+def _label_anchor(contour: np.ndarray) -> tuple[int, int]:
+    """Where a name goes: the outline point nearest the piece's centroid."""
+    m = cv2.moments(contour)
+    pts = contour[:, 0, :]
+    if m["m00"] == 0:
+        return int(pts[0, 0]), int(pts[0, 1])
+    c = np.array([m["m10"] / m["m00"], m["m01"] / m["m00"]])
+    p = pts[np.argmin(np.sum((pts - c) ** 2, axis=1))]
+    return int(p[0]), int(p[1])
 
 
 def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int = 320) -> Path | None:
