@@ -21,11 +21,8 @@ import open3d as o3d
 
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import intrinsics_of
-from mine_o3d.render import get_renderer, plan_lighting
-from mine_o3d.scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
-from mine_o3d.scene.materials import scene_looks
-from mine_o3d.trajectory import walk
+from mine_o3d.pipeline import SceneWork
+from mine_o3d.render import renderer_for
 
 
 def peak_rss_mb() -> float:
@@ -38,12 +35,9 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=1000)
     args = ap.parse_args()
     cfg = load_config(args.trajectory)
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    intr = intrinsics_of(cfg)
-    rng = rng_for(cfg.seed, 0, STREAM_LOOKS)
-    r = get_renderer(intr.width, intr.height)
-    r.load(scene, scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng))
+    work = SceneWork(cfg, 0, args.trajectory, render=False)
+    scene, traj, intr = work.scene, work.traj, work.intr
+    r = renderer_for(cfg, scene)
     poses = traj.world_from_camera
     print(f"Open3D {o3d.__version__}, {platform.machine()}, image {intr.width}x{intr.height}, "
           f"{sum(len(o.mesh.triangles) for o in scene.objects)} triangles")

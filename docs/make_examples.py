@@ -16,12 +16,9 @@ import numpy as np
 
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import intrinsics_of
+from mine_o3d.pipeline import SceneWork
 from mine_o3d.preview import overlay, shaded_depth
-from mine_o3d.render import get_renderer, plan_lighting
-from mine_o3d.scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
-from mine_o3d.scene.materials import scene_looks
-from mine_o3d.trajectory import walk
+from mine_o3d.render import renderer_for
 
 FRAMES = (5, 30, 40, 50)  # between them: every class large in view
 HERE = Path(__file__).resolve().parent
@@ -29,12 +26,9 @@ HERE = Path(__file__).resolve().parent
 
 def main() -> None:
     cfg = load_config(HERE.parent / "trajectories" / "tunnel.yaml")
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    intr = intrinsics_of(cfg)
-    rng = rng_for(cfg.seed, 0, STREAM_LOOKS)
-    r = get_renderer(intr.width, intr.height)
-    r.load(scene, scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng))
+    work = SceneWork(cfg, 0, None, render=False)
+    scene, traj, intr = work.scene, work.traj, work.intr
+    r = renderer_for(cfg, scene)
     lab = Labeller(scene, intr, cfg.grid)
     rows = {"rgb": [], "overlay": [], "depth": []}
     for f in FRAMES:

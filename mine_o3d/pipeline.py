@@ -23,7 +23,7 @@ from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
 from .errors import ConfigError, OutputError
 from .label import Labeller
-from .scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
+from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
 from .types import Intrinsics, Scene
 from .writers.coco import CocoStreamWriter
@@ -150,13 +150,9 @@ class SceneWork:
                                  max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m)
         t0 = self.timer.add("raycast_setup", t0)
         if self._render:
-            from .render import get_renderer, plan_lighting
-            from .scene.materials import scene_looks
+            from .render import renderer_for
 
-            self.renderer = get_renderer(self.intr.width, self.intr.height)
-            looks_rng = rng_for(cfg.seed, self.v, STREAM_LOOKS)
-            self.renderer.load(self.scene, scene_looks(looks_rng, self.scene), plan_lighting(cfg.lighting, self.scene, looks_rng),
-                               plan=self.labeller.cull)
+            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             self.timer.add("render_setup", t0)
 
     def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> tuple[dict, list]:

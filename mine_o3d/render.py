@@ -350,3 +350,15 @@ def plan_lighting(cfg, scene: Scene, rng: np.random.Generator) -> Lighting:
         ambient=dim * float(rng.uniform(*cfg.ambient)),
         lamps=tuple(lamps),
     )
+
+
+def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None) -> Renderer:
+    """The process's renderer with scene variation ``variation`` loaded: its
+    seeded looks and lighting (cfg: a validated Config)."""
+    from .scene.build import STREAM_LOOKS, rng_for
+    from .scene.materials import scene_looks
+
+    r = get_renderer(cfg.camera.width, cfg.camera.height)
+    rng = rng_for(cfg.seed, variation, STREAM_LOOKS)
+    r.load(scene, scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng), plan=plan)
+    return r

@@ -12,11 +12,10 @@ import pytest
 
 from mine_o3d.config import parse_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import intrinsics_of, run
-from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting
-from mine_o3d.scene.build import STREAM_LOOKS, STREAM_TRAJECTORY, build_scene, rng_for
+from mine_o3d.pipeline import SceneWork, run
+from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, renderer_for
+from mine_o3d.scene.build import STREAM_LOOKS, rng_for
 from mine_o3d.scene.materials import scene_looks
-from mine_o3d.trajectory import walk
 
 from .conftest import TINY
 
@@ -24,13 +23,8 @@ from .conftest import TINY
 @pytest.fixture(scope="module")
 def rendered_scene():
     cfg = parse_config(copy.deepcopy(TINY))
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    intr = intrinsics_of(cfg)
-    rng = rng_for(cfg.seed, 0, STREAM_LOOKS)
-    r = get_renderer(intr.width, intr.height)
-    r.load(scene, scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng))
-    return cfg, scene, traj, intr, r
+    work = SceneWork(cfg, 0, None, render=False)
+    return cfg, work.scene, work.traj, work.intr, renderer_for(cfg, work.scene)
 
 
 def test_id_pass_matches_raycast_instances(rendered_scene):
