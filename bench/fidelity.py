@@ -31,9 +31,8 @@ from mine_o3d.config import load_config  # noqa: E402
 from mine_o3d.fidelity import majority, variant_mask  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.metrics import boundary_f, max_inscribed_width  # noqa: E402
-from mine_o3d.pipeline import intrinsics_of  # noqa: E402
-from mine_o3d.scene.build import FIRST_THING_ID, STREAM_TRAJECTORY, build_scene, rng_for  # noqa: E402
-from mine_o3d.trajectory import walk  # noqa: E402
+from mine_o3d.pipeline import SceneWork  # noqa: E402
+from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
 
 REF_S = 8
 MIN_AREA = 4
@@ -84,11 +83,11 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "docs"))
     args = ap.parse_args()
     cfg = load_config(args.trajectory, {"outputs.rgb": False})
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    work = SceneWork(cfg, 0, args.trajectory, render=False)
+    scene, traj = work.scene, work.traj
     idx = np.linspace(0, len(traj.times) - 1, args.poses).round().astype(int)
     poses = traj.world_from_camera[idx]
-    intr = intrinsics_of(cfg)
+    intr = work.intr
     W, H = intr.width, intr.height
     vs = variants(W, H)
     labellers = {}

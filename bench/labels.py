@@ -30,9 +30,7 @@ import numpy as np
 
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import intrinsics_of, run
-from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-from mine_o3d.trajectory import walk
+from mine_o3d.pipeline import SceneWork, run
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic")
 
@@ -40,9 +38,9 @@ PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic")
 def measure(cfg, rounds: int = 5) -> tuple[float, float, dict]:
     """Median frames/s of raw cast_rays and of the pipeline, in interleaved
     rounds so that drift of a shared machine hits both alike."""
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    lab = Labeller(scene, intrinsics_of(cfg), cfg.grid)
+    work = SceneWork(cfg, 0, None, render=False)
+    traj = work.traj
+    lab = Labeller(work.scene, work.intr, cfg.grid)
     rays = [lab.rays(p).copy() for p in traj.world_from_camera]
     lab.cast_raw(rays[0])  # BVH build
     raw, pipe, stages = [], [], []

@@ -302,21 +302,18 @@ def _worker(args) -> dict:
     return process_frames(parse_config(cfg_data, config_path or "<config>"), Path(tmp), v, frames, config_path, key)
 
 
-def _valid_record(tmp: Path, scene: str, f: int, key: str) -> dict | None:
-    """The frame's record if it and every file it lists are intact, else None."""
+def _frame_done(tmp: Path, scene: str, f: int, key: str) -> bool:
+    """Whether the frame's record and every file it lists are intact."""
     import json
 
     path = _record_path(tmp, scene, f)
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
         if rec.get("version") != RECORD_VERSION or rec.get("config_hash") != key:
-            return None
-        for rel, digest in rec["sha256"].items():
-            if _sha256(tmp / rel) != digest:
-                return None
-        return rec
+            return False
+        return all(_sha256(tmp / rel) == digest for rel, digest in rec["sha256"].items())
     except (OSError, ValueError, KeyError, TypeError):
-        return None
+        return False
 
 
 def config_key(cfg: Config) -> str:
@@ -356,8 +353,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         get_renderer(cfg.camera.width, cfg.camera.height)
     in_process = backend == "local" and workers == 1
     with StagedDir(out, overwrite, resume=resume) as tmp:
-        frames_per_scene = [cfg.trajectory.frames] * cfg.variations
-        bar = tqdm(total=sum(frames_per_scene), unit="frame", disable=not progress, dynamic_ncols=True)
+        bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
         names, inst_counts, units = [], Counter(), []
         loop_seconds = 0.0
 
@@ -374,7 +370,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             timer.add("scene_files", t0)
             names.append(w.scene.name)
             inst_counts.update(obj.class_name for obj in w.scene.objects if BY_NAME[obj.class_name].isthing)
-            todo = [f for f in range(len(w.traj.times)) if not (resume and _valid_record(tmp, w.scene.name, f, key))]
+            todo = [f for f in range(len(w.traj.times)) if not (resume and _frame_done(tmp, w.scene.name, f, key))]
             bar.update(len(w.traj.times) - len(todo))
             if in_process:  # make this variation's frames now, then let its scene go
                 t0 = time.perf_counter()
@@ -409,8 +405,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic)
         ann_counts: Counter = Counter()
         frames_total = 0
-        for name, n in zip(names, frames_per_scene):
-            for f in range(n):
+        for name in names:
+            for f in range(cfg.trajectory.frames):  # every walk has exactly this many
                 rec = _read_record(tmp, name, f)  # one at a time: memory stays flat
                 frames_total += 1
                 if "image" in rec:

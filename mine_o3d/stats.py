@@ -158,6 +158,15 @@ def write(out: Path, stats: dict) -> Path:
     return sdir
 
 
+def write_derived(out: Path, coco: bool = True) -> Path | None:
+    """OUT/stats/ (when the dataset has COCO annotations) and OUT/previews/."""
+    from .preview import contact_sheet
+
+    sdir = write(out, compute(out)) if coco else None
+    contact_sheet(out)
+    return sdir
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mine_o3d.stats", description="Write OUT/stats/ for a mine_o3d dataset.")
     p.add_argument("out", help="dataset directory written by mine_o3d.walk")
@@ -166,10 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not (out / "dataset.json").is_file():
             raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
-        sdir = write(out, compute(out))
-        from .preview import contact_sheet
-
-        contact_sheet(out)
+        sdir = write_derived(out)
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

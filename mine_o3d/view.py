@@ -37,14 +37,11 @@ FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
 
 def load(trajectory: str, frames: int | None):
     from .config import load_config
-    from .pipeline import intrinsics_of
-    from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-    from .trajectory import walk
+    from .pipeline import SceneWork
 
     cfg = load_config(trajectory, {"trajectory.frames": frames} if frames else None)
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    return cfg, scene, traj, intrinsics_of(cfg)
+    work = SceneWork(cfg, 0, trajectory, render=False)
+    return cfg, work.scene, work.traj, work.intr
 
 
 # ---------------------------------------------------------------- HTML (plotly)

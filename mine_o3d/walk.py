@@ -45,12 +45,9 @@ def main(argv: list[str] | None = None) -> int:
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,
                       workers=args.workers, resume=args.resume, backend=args.backend)
         if not args.no_stats:
-            from . import stats
-            from .preview import contact_sheet
+            from .stats import write_derived
 
-            if cfg.outputs.coco:
-                stats.write(summary.out, stats.compute(summary.out))
-            contact_sheet(summary.out)
+            write_derived(summary.out, coco=cfg.outputs.coco)
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
