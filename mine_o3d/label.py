@@ -207,11 +207,9 @@ class SegmentPlan:
     def __init__(self, scene: Scene, length: float, reach: float):
         samples, profile = scene.samples, scene.profile
         self.samples, self.length = samples, float(length)
-        kn = np.sum(samples.curvature * samples.normal, axis=1)
-        kb = np.sum(samples.curvature * samples.binormal, axis=1)
-        hw, h = profile.width / 2, profile.height
-        corners = np.array([[hw, 0.0], [-hw, 0.0], [hw, h], [-hw, h]])
-        rate = 1.0 - (corners[None, :, 0] * kn[:, None] + corners[None, :, 1] * kb[:, None])
+        from .scene.tunnel import sweep_rate
+
+        rate = sweep_rate(samples, profile)[0]
         self.half = reach / max(float(rate.min()), 0.05) + length  # + one stretch for station estimates
         self.n = int(np.ceil(samples.length / length)) + 1
         self.pieces = []  # per object: {segment: triangle indices}

@@ -84,16 +84,24 @@ def profile_from_config(cfg) -> Profile:  # cfg: config.ProfileConfig
     return Profile(cfg.shape, cfg.width, cfg.height, wh, cfg.segments)
 
 
-def check_bends(samples: FrameSamples, profile: Profile, centreline, key: str = "tunnel.centreline") -> None:
-    """Raise if the sweep would fold over itself (a bend tighter than the profile).
+def sweep_rate(samples: FrameSamples, profile: Profile):
+    """How fast each profile corner moves per metre of station, (n, 4), with
+    the curvature components κ·N, κ·B (n,) and the corners (4, 2).
 
-    A ring point (y, z) moves at rate 1 − (y κ·N + z κ·B) per metre of
-    station; where that reaches zero the walls self-intersect.
+    A ring point (y, z) moves at rate 1 − (y κ·N + z κ·B); where that reaches
+    zero the walls self-intersect.
     """
     kn = np.sum(samples.curvature * samples.normal, axis=1)
     kb = np.sum(samples.curvature * samples.binormal, axis=1)
-    corners = np.array([[profile.width / 2, 0.0], [-profile.width / 2, 0.0], [profile.width / 2, profile.height], [-profile.width / 2, profile.height]])
+    hw, h = profile.width / 2, profile.height
+    corners = np.array([[hw, 0.0], [-hw, 0.0], [hw, h], [-hw, h]])
     rate = 1.0 - (corners[None, :, 0] * kn[:, None] + corners[None, :, 1] * kb[:, None])
+    return rate, kn, kb, corners
+
+
+def check_bends(samples: FrameSamples, profile: Profile, centreline, key: str = "tunnel.centreline") -> None:
+    """Raise if the sweep would fold over itself (a bend tighter than the profile)."""
+    rate, kn, kb, corners = sweep_rate(samples, profile)
     worst = int(np.argmin(rate.min(axis=1)))
     if rate.min() <= 0.05:
         kappa = float(np.hypot(kn[worst], kb[worst]))
