@@ -148,8 +148,10 @@ class Labeller:
             # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
             t_hit = ans["t_hit"].numpy().reshape(n, self.cols)
             if self.max_range is not None:  # the view range: hits beyond it are misses in every map
-                gid = np.where(t_hit <= self.max_range, gid, INVALID_ID)
-                t_hit = np.where(t_hit <= self.max_range, t_hit, np.float32(np.inf))
+                far = t_hit > self.max_range  # includes the misses (inf), rewritten to what they are
+                if far.any():  # the result tensors are ours: edit them in place
+                    gid[far] = INVALID_ID
+                    t_hit[far] = np.inf
             np.take(self._lut_instance, gid, mode="clip", out=instance[band])
             np.take(self._lut_class, gid, mode="clip", out=class_id[band])
             depth[band] = t_hit
