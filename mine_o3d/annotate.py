@@ -144,7 +144,10 @@ class Runs:
     def __init__(self, id_map: np.ndarray):
         h, w = id_map.shape
         self.shape = (h, w)
-        flat = np.ascontiguousarray(id_map.T).ravel()  # column-major order
+        if id_map.dtype in (np.uint8, np.uint16, np.int32):  # OpenCV's transpose: ~8x numpy's copy
+            flat = cv2.transpose(np.ascontiguousarray(id_map)).ravel()  # column-major order
+        else:
+            flat = np.ascontiguousarray(id_map.T).ravel()
         change = flat[1:] != flat[:-1]
         change[h - 1 :: h] = True  # runs never cross into the next column
         starts = np.concatenate([[0], np.flatnonzero(change) + 1])

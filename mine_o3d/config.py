@@ -235,7 +235,7 @@ class OutputsConfig(_Strict):
     polygons: bool = Field(False, description="COCO polygons for hole-free masks instead of RLE")
     meshes: bool = True
     min_area_px: int = Field(4, ge=1, description="instances with fewer visible pixels are not annotated")
-    png_compression: int = Field(1, ge=0, le=9)
+    png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest (pixels are lossless at every level)")
 
 
 class Config(_Strict):

@@ -79,7 +79,7 @@ class Labeller:
         # Large grids are cast in bands of rows so that rays and results stay
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
-        self._rays = np.empty((self.band_rows * self.cols, 6), dtype=np.float32)
+        self._whole = self._homogeneous(0, self.rows) if self.band_rows == self.rows else None
 
     def _build(self, objects: list[int], tri_sel: dict | None) -> None:
         """A RaycastingScene of ``objects`` (indices), all of each object's
@@ -108,25 +108,35 @@ class Labeller:
         self.window = (lo, hi)
         self.rebuilds += 1
 
-    def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> np.ndarray:
-        """(rows·cols, 6) float32 rays in the local frame for this pose, for
-        grid rows ``row0 … row0 + rows`` (default: the first band)."""
-        rows = self.band_rows if rows is None else rows
-        r = world_from_camera[:3, :3].astype(np.float32)
-        buf = self._rays[: rows * self.cols]
-        buf[:, :3] = (world_from_camera[:3, 3] - self.origin).astype(np.float32)
-        # Elementwise on purpose: a BLAS matmul here leaves OpenBLAS threads
-        # spinning on both cores while Open3D's raycast threads start (measured:
-        # +15 ms per 640x480 cast on 2 cores).
-        # d(row, col) = x_col·R[:, 0] + y_row·R[:, 1] + R[:, 2]  (camera z = 1)
-        grid = buf.reshape(rows, self.cols, 6)
-        y = self._y[row0 : row0 + rows]
-        for j in range(3):  # inner loops run along the columns, not over xyz
-            np.add((self._x * r[j, 0])[None, :], (y * r[j, 1] + r[j, 2])[:, None], out=grid[..., 3 + j])
-        return buf
+    def _homogeneous(self, row0: int, rows: int) -> o3d.core.Tensor:
+        """(rows·cols, 4) float32 [x, y, 1, 1]: camera-frame directions (z = 1)
+        of grid rows ``row0 … row0 + rows``, and a 1 that picks up the origin."""
+        h = np.ones((rows, self.cols, 4), np.float32)
+        h[..., 0] = self._x[None, :]
+        h[..., 1] = self._y[row0 : row0 + rows, None]
+        return o3d.core.Tensor(h.reshape(-1, 4))
 
-    def cast_raw(self, rays: np.ndarray) -> dict:
-        return self._rs.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=CAST_THREADS)
+    def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> o3d.core.Tensor:
+        """(rows·cols, 6) float32 rays in the local frame for this pose, for
+        grid rows ``row0 … row0 + rows`` (default: the first band), as an Open3D tensor.
+
+        One Open3D matmul [x, y, 1, 1] · M with M = [[0, Rᵀ], [o, 0]] gives
+        origin o and direction R·(x, y, 1) per ray (the origin exactly: it is
+        1·o plus zeros). It is ~3x faster than numpy's strided writes and,
+        unlike a numpy BLAS matmul, leaves no BLAS threads spinning against
+        the raycast's (measured: +15 ms per 640x480 cast with numpy's).
+        """
+        rows = self.band_rows if rows is None else rows
+        m = np.zeros((4, 6), np.float32)
+        m[3, :3] = world_from_camera[:3, 3] - self.origin  # float64 difference, then float32
+        m[:3, 3:] = world_from_camera[:3, :3].T
+        hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
+        return hom.matmul(o3d.core.Tensor(m))
+
+    def cast_raw(self, rays: "o3d.core.Tensor | np.ndarray") -> dict:
+        if isinstance(rays, np.ndarray):
+            rays = o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))
+        return self._rs.cast_rays(rays, nthreads=CAST_THREADS)
 
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
         """Labels for one pose. ``station`` (metres along the centreline, if the
@@ -145,18 +155,21 @@ class Labeller:
             ans = self.cast_raw(self.rays(world_from_camera, row0, n))
             band = slice(row0, row0 + n)
             gid = ans["geometry_ids"].numpy().reshape(n, self.cols)
-            # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
             t_hit = ans["t_hit"].numpy().reshape(n, self.cols)
-            if self.max_range is not None:  # the view range: hits beyond it are misses in every map
-                far = t_hit > self.max_range  # includes the misses (inf), rewritten to what they are
-                if far.any():  # the result tensors are ours: edit them in place
-                    gid[far] = INVALID_ID
-                    t_hit[far] = np.inf
+            # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
             np.take(self._lut_instance, gid, mode="clip", out=instance[band])
             np.take(self._lut_class, gid, mode="clip", out=class_id[band])
             depth[band] = t_hit
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
+            if self.max_range is not None:  # the view range: hits beyond it are misses in every map
+                far = t_hit > self.max_range  # (true misses are inf already)
+                if far.any():  # masked copies: no index arrays
+                    np.copyto(instance[band], 0, where=far)
+                    np.copyto(class_id[band], 0, where=far)
+                    np.copyto(depth[band], np.inf, where=far)
+                    if normals is not None:
+                        np.copyto(normals[band], 0.0, where=far[..., None])
         if self.supersample == 1:
             return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)
         return self._reduce(instance, depth, normals)

@@ -28,7 +28,8 @@ from .trajectory import walk
 from .types import Intrinsics, Scene
 from .writers.coco import CocoStreamWriter
 from .writers.files import StagedDir, write_json
-from .writers.images import encode_depth, panoptic_rgb, write_png
+from .writers.images import encode_depth, panoptic_rgb
+from .writers.png import write_png
 from .writers.meshes import write_meshes
 from .writers.o3d_trajectory import write_open3d_trajectory
 from .writers.tum import write_file_list, write_groundtruth
@@ -42,41 +43,6 @@ class Timer:
         t1 = time.perf_counter()
         self.seconds[stage] += t1 - t0
         return t1
-
-
-class BackgroundWriter:
-    """Encodes and writes PNGs on one thread while the next frame is cast
-    (OpenCV releases the GIL). At most ``depth`` writes wait; the first error
-    is raised in the caller's thread."""
-
-    def __init__(self, depth: int = 16):
-        from concurrent.futures import ThreadPoolExecutor
-
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mine_o3d-writer")
-        self._pending: list = []
-        self._depth = depth
-
-    def submit(self, fn, *args):
-        fut = self._pool.submit(fn, *args)
-        self._pending.append(fut)
-        while len(self._pending) > self._depth:
-            self._pending.pop(0).result()
-        return fut
-
-    def drain(self) -> None:
-        while self._pending:
-            self._pending.pop(0).result()
-
-    def __enter__(self) -> "BackgroundWriter":
-        return self
-
-    def __exit__(self, exc_type, exc, tb) -> bool:
-        try:
-            if exc_type is None:
-                self.drain()
-        finally:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-        return False
 
 
 @dataclass(frozen=True)
@@ -155,21 +121,25 @@ class SceneWork:
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             self.timer.add("render_setup", t0)
 
-    def frame(self, f: int, tmp: Path, writer: "BackgroundWriter") -> tuple[dict, list]:
+    def frame(self, f: int, tmp: Path) -> dict:
         """Make frame ``f``: files go to ``tmp``; returns its record (COCO
-        entries without ids, which are given in frame order at the merge) and
-        the futures of its file writes."""
+        entries without ids, which are given in frame order at the merge) with
+        the sha256 of every file it wrote.
+
+        Files are written here, in the caller's thread: Open3D's cast_rays holds
+        the GIL, so a writer thread could not run beside it, and handing the GIL
+        back and forth cost more than it saved (bench/labels.py, 640x480:
+        47 ms/frame inline against 49 ms with a writer thread; 256x256: 14
+        against 17)."""
         cfg, o, intr, timer = self.cfg, self.cfg.outputs, self.intr, self.timer
         W, H = intr.width, intr.height
         name = self.scene.name
-        sdir = tmp / "scenes" / name
         stem = f"{f:06d}"
         ts, pose = self.traj.times[f], self.traj.world_from_camera[f]
-        files, futures = [], []
+        digests: dict[str, str] = {}  # file → sha256, in the order written
 
-        def put(rel: str, image, kind: str = "label") -> None:
-            futures.append(writer.submit(write_png, tmp / rel, image, o.png_compression, kind))
-            files.append(rel)
+        def put(rel: str, image) -> None:
+            digests[rel] = write_png(tmp / rel, image, o.png_compression)
 
         t0 = time.perf_counter()
         labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
@@ -178,17 +148,17 @@ class SceneWork:
             put(f"scenes/{name}/labels/{stem}.png", labels.instance)
             put(f"scenes/{name}/classes/{stem}.png", labels.class_id)
         if o.depth:
-            put(f"scenes/{name}/depth/{stem}.png", encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m), "depth")
+            put(f"scenes/{name}/depth/{stem}.png", encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m))
         if o.normals:
-            np.save(sdir / "normals" / f"{stem}.npy", labels.normals)
-            files.append(f"scenes/{name}/normals/{stem}.npy")
+            rel = f"scenes/{name}/normals/{stem}.npy"
+            digests[rel] = write_npy(tmp / rel, labels.normals)
         if o.coverage:
-            put(f"scenes/{name}/coverage/{stem}.png", np.rint(labels.coverage * 255).astype(np.uint8), "depth")
+            put(f"scenes/{name}/coverage/{stem}.png", np.rint(labels.coverage * 255).astype(np.uint8))
         t0 = timer.add("write_maps", t0)
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
-            put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0), "depth")
+            put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0))
             t0 = timer.add("render", t0)
         record = {"version": RECORD_VERSION, "scene": name, "variation": self.v, "frame": f}
         if o.coco or o.panoptic:
@@ -213,8 +183,8 @@ class SceneWork:
             put(f"panoptic/{pname}", panoptic_rgb(seg))
             record["panoptic"] = {"file_name": pname, "segments_info": info}
             timer.add("panoptic", t0)
-        record["files"] = files
-        return record, futures
+        record["sha256"] = digests
+        return record
 
     def write_scene_files(self, tmp: Path) -> None:
         cfg, o, traj, scene = self.cfg, self.cfg.outputs, self.traj, self.scene
@@ -248,6 +218,17 @@ def _record_path(tmp: Path, scene: str, f: int) -> Path:
     return tmp / "records" / scene / f"{f:06d}.json"
 
 
+def write_npy(path: Path, array: np.ndarray) -> str:
+    """``np.save`` to ``path``; returns the sha256 of the bytes written."""
+    import hashlib
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    path.write_bytes(buf.getvalue())
+    return hashlib.sha256(buf.getvalue()).hexdigest()
+
+
 def _sha256(path: Path) -> str:
     import hashlib
 
@@ -265,29 +246,16 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
         _WORK_CACHE.clear()  # one scene at a time per process
         work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
     work.start()
-    waiting: list = []
-
-    def commit(rec: dict, futures: list) -> None:
-        for fut in futures:
-            fut.result()  # raises a write error here
+    for f in frames:
+        rec = work.frame(f, tmp)
         rec["config_hash"] = key
-        rec["sha256"] = {rel: _sha256(tmp / rel) for rel in rec["files"]}
         path = _record_path(tmp, rec["scene"], rec["frame"])
         path.parent.mkdir(parents=True, exist_ok=True)
         part = path.with_suffix(".part")
-        write_json(part, rec)
+        write_json(part, rec)  # the record last: it commits the frame
         os.replace(part, path)
         if on_frame is not None:
             on_frame()
-
-    with BackgroundWriter() as writer:
-        for f in frames:
-            waiting.append(work.frame(f, tmp, writer))
-            while waiting and all(fut.done() for fut in waiting[0][1]):
-                commit(*waiting.pop(0))
-        writer.drain()
-        while waiting:
-            commit(*waiting.pop(0))
     seconds = dict(work.timer.seconds)
     work.timer.seconds.clear()
     return {"frames": len(frames), "seconds": seconds}

@@ -1,0 +1,76 @@
+"""PNG encoding for the per-frame maps: numpy filtering + ISA-L deflate.
+
+Why not OpenCV's encoder: at 640×480 it needs ~5.6 ms for a uint16 depth map
+and ~1.3 ms for a label map (libpng + zlib level 1), which is a fifth of the
+raycast's own time per frame. The same PNG filter (SUB) done in numpy and the
+IDAT compressed with Intel ISA-L (the ``isal`` package) takes ~1.5 ms and
+~0.3 ms and the files come out smaller (measured: bench/labels.py's machine).
+
+The files are plain PNGs (one IDAT chunk, 8-bit grey / RGB / RGBA or 16-bit
+grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
+(tests/test_png.py). Encoding is a pure function of the pixels and the level.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from pathlib import Path
+
+import numpy as np
+from isal import isal_zlib
+
+from ..errors import OutputError
+
+SIGNATURE = b"\x89PNG\r\n\x1a\n"
+LEVELS = (0, 1, 2, 3)  # ISA-L's deflate levels: 0 fastest … 3 smallest
+_COLOUR_TYPE = {1: 0, 3: 2, 4: 6}  # channels → PNG colour type (grey, RGB, RGBA)
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", isal_zlib.crc32(data, isal_zlib.crc32(kind)))
+
+
+def filtered_rows(image: np.ndarray) -> np.ndarray:
+    """(H, 1 + W·bpp) uint8 scanlines, each with PNG filter type 1 (SUB):
+    every byte minus the byte one pixel to its left, modulo 256."""
+    h, w = image.shape[:2]
+    if image.dtype == np.uint16:
+        raw = image.astype(">u2", copy=False)  # PNG stores 16-bit samples big-endian
+    else:
+        raw = image
+    raw = np.ascontiguousarray(raw).view(np.uint8).reshape(h, -1)
+    bpp = raw.shape[1] // w
+    rows = np.empty((h, raw.shape[1] + 1), np.uint8)
+    rows[:, 0] = 1
+    rows[:, 1 : 1 + bpp] = raw[:, :bpp]
+    np.subtract(raw[:, bpp:], raw[:, :-bpp], out=rows[:, 1 + bpp :])
+    return rows
+
+
+def encode_png(image: np.ndarray, level: int = 1) -> bytes:
+    """PNG bytes of a uint8 (H, W) / (H, W, 3 RGB) / (H, W, 4 RGBA) or uint16 (H, W) array."""
+    image = np.asarray(image)
+    channels = 1 if image.ndim == 2 else (image.shape[2] if image.ndim == 3 else 0)
+    if image.dtype not in (np.uint8, np.uint16) or channels not in _COLOUR_TYPE or (image.dtype == np.uint16 and channels != 1):
+        raise OutputError(f"PNG needs uint8 (H, W[, 3|4]) or uint16 (H, W) data, got {image.dtype} {image.shape}")
+    h, w = image.shape[:2]
+    if h == 0 or w == 0:
+        raise OutputError(f"PNG needs a non-empty image, got {image.shape}")
+    if level not in LEVELS:
+        raise OutputError(f"PNG compression level must be one of {LEVELS}, got {level}")
+    bit_depth = 16 if image.dtype == np.uint16 else 8
+    header = struct.pack(">IIBBBBB", w, h, bit_depth, _COLOUR_TYPE[channels], 0, 0, 0)
+    idat = isal_zlib.compress(filtered_rows(image), level)
+    return SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
+
+
+def write_png(path: Path, image: np.ndarray, level: int = 1) -> str:
+    """Encode and write ``image`` to ``path`` (its folder exists); returns the
+    file's sha256 (hex), computed from the bytes written, not re-read."""
+    data = encode_png(image, level)
+    try:
+        Path(path).write_bytes(data)
+    except OSError as e:
+        raise OutputError(f"{path}: could not write the PNG ({e.strerror})") from e
+    return hashlib.sha256(data).hexdigest()
