@@ -33,7 +33,7 @@ from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.pipeline import SceneWork, run
 
-PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic")
+PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
 
 
 def measure(cfg, rounds: int = 5) -> tuple[float, float, dict]:

@@ -18,18 +18,16 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
 from .classes import BY_NAME, CLASSES
 from .config import Config, resolved_dict
 from .errors import ConfigError, OutputError
+from .finish import RECORD_VERSION, FrameContext, finish_frame, record_path
 from .label import Labeller
 from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
 from .trajectory import walk
 from .types import Intrinsics, Scene
 from .writers.coco import CocoStreamWriter
 from .writers.files import StagedDir, write_json
-from .writers.images import encode_depth, panoptic_rgb
-from .writers.png import write_png
 from .writers.meshes import write_meshes
 from .writers.o3d_trajectory import write_open3d_trajectory
 from .writers.tum import write_file_list, write_groundtruth
@@ -121,70 +119,30 @@ class SceneWork:
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             self.timer.add("render_setup", t0)
 
-    def frame(self, f: int, tmp: Path) -> dict:
-        """Make frame ``f``: files go to ``tmp``; returns its record (COCO
-        entries without ids, which are given in frame order at the merge) with
-        the sha256 of every file it wrote.
+    def context(self, tmp: Path, key: str) -> FrameContext:
+        cfg, o = self.cfg, self.cfg.outputs
+        return FrameContext(
+            tmp=str(tmp), scene=self.scene.name, variation=self.v, width=self.intr.width, height=self.intr.height,
+            key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,
+            panoptic=o.panoptic, polygons=o.polygons, min_area_px=o.min_area_px, png_level=o.png_compression,
+            depth_scale=cfg.camera.depth_scale, max_depth_m=cfg.camera.max_depth_m,
+            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids))
 
-        Files are written here, in the caller's thread: Open3D's cast_rays holds
-        the GIL, so a writer thread could not run beside it, and handing the GIL
-        back and forth cost more than it saved (bench/labels.py, 640x480:
-        47 ms/frame inline against 49 ms with a writer thread; 256x256: 14
-        against 17)."""
-        cfg, o, intr, timer = self.cfg, self.cfg.outputs, self.intr, self.timer
-        W, H = intr.width, intr.height
-        name = self.scene.name
-        stem = f"{f:06d}"
-        ts, pose = self.traj.times[f], self.traj.world_from_camera[f]
-        digests: dict[str, str] = {}  # file → sha256, in the order written
-
-        def put(rel: str, image) -> None:
-            digests[rel] = write_png(tmp / rel, image, o.png_compression)
-
+    def maps(self, f: int) -> dict:
+        """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""
+        cfg, timer = self.cfg, self.timer
+        pose = self.traj.world_from_camera[f]
         t0 = time.perf_counter()
         labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
         t0 = timer.add("raycast", t0)
-        if o.labels:
-            put(f"scenes/{name}/labels/{stem}.png", labels.instance)
-            put(f"scenes/{name}/classes/{stem}.png", labels.class_id)
-        if o.depth:
-            put(f"scenes/{name}/depth/{stem}.png", encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m))
-        if o.normals:
-            rel = f"scenes/{name}/normals/{stem}.npy"
-            digests[rel] = write_npy(tmp / rel, labels.normals)
-        if o.coverage:
-            put(f"scenes/{name}/coverage/{stem}.png", np.rint(labels.coverage * 255).astype(np.uint8))
-        t0 = timer.add("write_maps", t0)
+        maps = {"instance": labels.instance, "class_id": labels.class_id, "depth": labels.depth,
+                "normals": labels.normals, "coverage": labels.coverage}
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
-            put(f"scenes/{name}/rgb/{stem}.png", self.renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0))
-            t0 = timer.add("render", t0)
-        record = {"version": RECORD_VERSION, "scene": name, "variation": self.v, "frame": f}
-        if o.coco or o.panoptic:
-            record["image"] = {
-                "file_name": f"scenes/{name}/rgb/{stem}.png", "width": W, "height": H, "scene": name, "frame": f,
-                "timestamp": round(float(ts), 6),
-                "label_file": f"scenes/{name}/labels/{stem}.png" if o.labels else None,
-                "depth_file": f"scenes/{name}/depth/{stem}.png" if o.depth else None,
-            }
-            image_map = upsample_nearest(labels.instance, W, H)
-            runs = Runs(image_map)
-        if o.coco:
-            record["annotations"] = [
-                {"category_id": self.category_of[a.instance_id], "segmentation": a.segmentation, "area": a.area,
-                 "bbox": list(a.bbox_xywh), "iscrowd": 0, "instance_id": a.instance_id, "num_pieces": a.num_pieces}
-                for a in annotate(labels.instance, self.thing_ids, W, H, polygons=o.polygons, min_area=o.min_area_px, runs=runs)
-            ]
-            t0 = timer.add("annotate", t0)
-        if o.panoptic:
-            seg, info = panoptic_segments(image_map, self.category_of, o.min_area_px, runs)
-            pname = f"{name}_{stem}.png"
-            put(f"panoptic/{pname}", panoptic_rgb(seg))
-            record["panoptic"] = {"file_name": pname, "segments_info": info}
-            timer.add("panoptic", t0)
-        record["sha256"] = digests
-        return record
+            maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+            timer.add("render", t0)
+        return maps
 
     def write_scene_files(self, tmp: Path) -> None:
         cfg, o, traj, scene = self.cfg, self.cfg.outputs, self.traj, self.scene
@@ -209,24 +167,8 @@ class SceneWork:
             write_json(sdir / "meshes" / "instances.json", {"local_origin": scene.local_origin.tolist(), "instances": index}, indent=2)
 
 
-RECORD_VERSION = 1
 CHUNK_FRAMES = 25  # frames per unit of work (a worker builds its scene once per unit)
 _WORK_CACHE: dict = {}
-
-
-def _record_path(tmp: Path, scene: str, f: int) -> Path:
-    return tmp / "records" / scene / f"{f:06d}.json"
-
-
-def write_npy(path: Path, array: np.ndarray) -> str:
-    """``np.save`` to ``path``; returns the sha256 of the bytes written."""
-    import hashlib
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, array)
-    path.write_bytes(buf.getvalue())
-    return hashlib.sha256(buf.getvalue()).hexdigest()
 
 
 def _sha256(path: Path) -> str:
@@ -246,14 +188,9 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
         _WORK_CACHE.clear()  # one scene at a time per process
         work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
     work.start()
+    ctx, times = work.context(tmp, key), work.traj.times
     for f in frames:
-        rec = work.frame(f, tmp)
-        rec["config_hash"] = key
-        path = _record_path(tmp, rec["scene"], rec["frame"])
-        path.parent.mkdir(parents=True, exist_ok=True)
-        part = path.with_suffix(".part")
-        write_json(part, rec)  # the record last: it commits the frame
-        os.replace(part, path)
+        finish_frame(ctx, f, times[f], work.maps(f), work.timer.seconds)
         if on_frame is not None:
             on_frame()
     seconds = dict(work.timer.seconds)
@@ -274,7 +211,7 @@ def _frame_done(tmp: Path, scene: str, f: int, key: str) -> bool:
     """Whether the frame's record and every file it lists are intact."""
     import json
 
-    path = _record_path(tmp, scene, f)
+    path = record_path(tmp, scene, f)
     try:
         rec = json.loads(path.read_text(encoding="utf-8"))
         if rec.get("version") != RECORD_VERSION or rec.get("config_hash") != key:
@@ -427,4 +364,4 @@ def _run_on_ray(units, data, tmp: Path, config_path, key, workers: int):
 def _read_record(tmp: Path, scene: str, f: int) -> dict:
     import json
 
-    return json.loads(_record_path(tmp, scene, f).read_text(encoding="utf-8"))
+    return json.loads(record_path(tmp, scene, f).read_text(encoding="utf-8"))

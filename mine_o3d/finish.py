@@ -1,0 +1,134 @@
+"""Turning one frame's maps into its files and its record.
+
+This runs in the thread that raycasts, between casts. Open3D's ``cast_rays``
+holds the GIL for the whole cast while it uses every core, so a writer thread
+cannot run beside it (A/B on the bundled walk: 47 ms/frame inline against 49
+with a writer thread at 640x480, 14 against 17 at 256x256), and a second
+process that finished frames from shared memory while the next one was cast
+was slower still on 2 cores (65-75 against 44-53 ms/frame: it competes with
+the raycast's own threads). It needs no Open3D, only the maps.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
+from .errors import OutputError
+from .writers.files import write_json
+from .writers.images import encode_depth, panoptic_rgb
+from .writers.png import write_png
+
+RECORD_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """What turning a scene's frames into files needs (small and picklable)."""
+
+    tmp: str
+    scene: str
+    variation: int
+    width: int
+    height: int
+    key: str  # config hash, stored in every record
+    labels: bool
+    depth: bool
+    normals: bool
+    coverage: bool
+    rgb: bool
+    coco: bool
+    panoptic: bool
+    polygons: bool
+    min_area_px: int
+    png_level: int
+    depth_scale: float
+    max_depth_m: float
+    category_of: dict = field(default_factory=dict)
+    thing_ids: tuple = ()
+
+
+def record_path(tmp: Path, scene: str, f: int) -> Path:
+    return Path(tmp) / "records" / scene / f"{f:06d}.json"
+
+
+def write_npy(path: Path, array: np.ndarray) -> str:
+    """``np.save`` to ``path``; returns the sha256 of the bytes written."""
+    import hashlib
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    path.write_bytes(buf.getvalue())
+    return hashlib.sha256(buf.getvalue()).hexdigest()
+
+
+def _add(seconds: dict, stage: str, t0: float) -> float:
+    t1 = time.perf_counter()
+    seconds[stage] += t1 - t0
+    return t1
+
+
+def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, seconds: dict) -> None:
+    """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
+    and, as configured, normals, coverage, rgb) and then its record, which
+    commits the frame: COCO entries without ids (given in frame order at the
+    merge) and the sha256 of every file. Adds stage times to ``seconds``."""
+    tmp, name, stem = Path(ctx.tmp), ctx.scene, f"{f:06d}"
+    W, H = ctx.width, ctx.height
+    digests: dict[str, str] = {}  # file → sha256, in the order written
+
+    def put(rel: str, image) -> None:
+        digests[rel] = write_png(tmp / rel, image, ctx.png_level)
+
+    t0 = time.perf_counter()
+    instance = maps["instance"]
+    if ctx.labels:
+        put(f"scenes/{name}/labels/{stem}.png", instance)
+        put(f"scenes/{name}/classes/{stem}.png", maps["class_id"])
+    if ctx.depth:
+        put(f"scenes/{name}/depth/{stem}.png", encode_depth(maps["depth"], ctx.depth_scale, ctx.max_depth_m))
+    if ctx.normals:
+        rel = f"scenes/{name}/normals/{stem}.npy"
+        digests[rel] = write_npy(tmp / rel, maps["normals"])
+    if ctx.coverage:
+        put(f"scenes/{name}/coverage/{stem}.png", np.rint(maps["coverage"] * 255).astype(np.uint8))
+    if ctx.rgb:
+        put(f"scenes/{name}/rgb/{stem}.png", maps["rgb"])
+    t0 = _add(seconds, "write_maps", t0)
+    record = {"version": RECORD_VERSION, "scene": name, "variation": ctx.variation, "frame": f}
+    if ctx.coco or ctx.panoptic:
+        record["image"] = {
+            "file_name": f"scenes/{name}/rgb/{stem}.png", "width": W, "height": H, "scene": name, "frame": f,
+            "timestamp": round(float(timestamp), 6),
+            "label_file": f"scenes/{name}/labels/{stem}.png" if ctx.labels else None,
+            "depth_file": f"scenes/{name}/depth/{stem}.png" if ctx.depth else None,
+        }
+        image_map = upsample_nearest(instance, W, H)
+        runs = Runs(image_map)
+    if ctx.coco:
+        record["annotations"] = [
+            {"category_id": ctx.category_of[a.instance_id], "segmentation": a.segmentation, "area": a.area,
+             "bbox": list(a.bbox_xywh), "iscrowd": 0, "instance_id": a.instance_id, "num_pieces": a.num_pieces}
+            for a in annotate(instance, list(ctx.thing_ids), W, H, polygons=ctx.polygons, min_area=ctx.min_area_px, runs=runs)
+        ]
+        t0 = _add(seconds, "annotate", t0)
+    if ctx.panoptic:
+        seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+        pname = f"{name}_{stem}.png"
+        put(f"panoptic/{pname}", panoptic_rgb(seg))
+        record["panoptic"] = {"file_name": pname, "segments_info": info}
+        t0 = _add(seconds, "panoptic", t0)
+    record["sha256"] = digests
+    record["config_hash"] = ctx.key
+    path = record_path(tmp, name, f)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    part = path.with_suffix(".part")
+    write_json(part, record)  # the record last: it commits the frame
+    os.replace(part, path)
+    _add(seconds, "commit", t0)
