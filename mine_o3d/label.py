@@ -13,6 +13,7 @@ z = 1, so ``t_hit`` is z-depth (metres along the optical axis), exactly as
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import open3d as o3d
 
@@ -20,6 +21,17 @@ from .classes import BY_NAME
 from .types import Intrinsics, Labels, Scene
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
+
+
+def _has_cv_lut16() -> bool:
+    """OpenCV ≥ 5 maps 16-bit images through 65536-entry tables; 4.x does not."""
+    try:
+        return bool(cv2.LUT(np.zeros((1, 1), np.uint16), np.arange(1 << 16, dtype=np.uint16)).dtype == np.uint16)
+    except cv2.error:
+        return False
+
+
+_CV_LUT16 = _has_cv_lut16()
 MAX_RAYS_PER_CAST = 1 << 20
 # Raycast threads (0 = Open3D's default, every core). A process among N
 # workers sets cores // N so that workers do not fight over the cores.
@@ -97,6 +109,14 @@ class Labeller:
         # the last entry stands for a miss (INVALID_ID is clipped onto it)
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
+        # With fewer than 65535 geometries, ids fit uint16 (INVALID_ID becomes
+        # 65535, a miss) and OpenCV's 16-bit LUT maps them ~3x faster than
+        # np.take, which first widens every index to int64.
+        self._lut16 = None
+        if _CV_LUT16 and len(inst) < 0xFFFF:
+            self._lut16 = (np.zeros(1 << 16, np.uint16), np.zeros(1 << 16, np.uint8))
+            self._lut16[0][: len(inst)] = inst
+            self._lut16[1][: len(cls)] = cls
 
     def _ensure_window(self, world_from_camera: np.ndarray, station: float | None) -> None:
         lo, hi = self.cull.window(world_from_camera[:3, 3], station)
@@ -156,9 +176,13 @@ class Labeller:
             band = slice(row0, row0 + n)
             gid = ans["geometry_ids"].numpy().reshape(n, self.cols)
             t_hit = ans["t_hit"].numpy().reshape(n, self.cols)
-            # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
-            np.take(self._lut_instance, gid, mode="clip", out=instance[band])
-            np.take(self._lut_class, gid, mode="clip", out=class_id[band])
+            if self._lut16 is not None:
+                g16 = gid.astype(np.uint16)  # INVALID_ID (2^32 - 1) → 65535 → 0
+                cv2.LUT(g16, self._lut16[0], dst=instance[band])
+                cv2.LUT(g16, self._lut16[1], dst=class_id[band])
+            else:  # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
+                np.take(self._lut_instance, gid, mode="clip", out=instance[band])
+                np.take(self._lut_class, gid, mode="clip", out=class_id[band])
             depth[band] = t_hit
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)

@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config
@@ -133,3 +134,25 @@ def test_culled_and_unculled_datasets_are_identical(tmp_path):
     a, b = tree_bytes(tmp_path / "culled"), tree_bytes(tmp_path / "full")
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_id_maps_are_the_same_through_either_lookup():
+    """OpenCV's 16-bit LUT (OpenCV ≥ 5, < 65535 geometries) and np.take give the same maps."""
+    from mine_o3d import label
+    from mine_o3d.pipeline import intrinsics_of
+    from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
+    from mine_o3d.trajectory import walk
+
+    cfg = parse_config(cfg_frames(6))
+    scene = build_scene(cfg)
+    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
+    lab = label.Labeller(scene, intrinsics_of(cfg), cfg.grid, max_range=cfg.camera.max_depth_m)
+    if lab._lut16 is None:
+        pytest.skip("this OpenCV has no 16-bit LUT: only np.take runs")
+    for pose in traj.world_from_camera:
+        fast = lab.cast(pose)
+        lut16, lab._lut16 = lab._lut16, None
+        slow = lab.cast(pose)
+        lab._lut16 = lut16
+        assert np.array_equal(fast.instance, slow.instance) and np.array_equal(fast.class_id, slow.class_id)
+        assert len(np.unique(fast.instance)) > 3  # stuff and things were both hit

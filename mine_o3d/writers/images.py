@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from ..errors import OutputError
@@ -28,6 +29,9 @@ def encode_depth(depth: np.ndarray, scale: float, max_depth_m: float) -> np.ndar
 
 
 def panoptic_rgb(segment_map: np.ndarray) -> np.ndarray:
-    """COCO panoptic PNG colours: id = R + 256·G + 256²·B."""
+    """COCO panoptic PNG colours, (H, W, 3) uint8 contiguous: id = R + 256·G + 256²·B."""
     s = np.ascontiguousarray(segment_map, dtype="<u4")
-    return s.view(np.uint8).reshape(*s.shape, 4)[..., :3]
+    if s.max(initial=0) >= 1 << 24:
+        raise OutputError(f"panoptic segment id {int(s.max())} does not fit 24-bit RGB")
+    rgba = s.view(np.uint8).reshape(*s.shape, 4)  # little-endian: bytes R, G, B, 0
+    return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)  # drops the 4th byte ~10x faster than a strided numpy copy
