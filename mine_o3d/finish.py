@@ -6,7 +6,9 @@ cannot run beside it (A/B on the bundled walk: 47 ms/frame inline against 49
 with a writer thread at 640x480, 14 against 17 at 256x256), and a second
 process that finished frames from shared memory while the next one was cast
 was slower still on 2 cores (65-75 against 44-53 ms/frame: it competes with
-the raycast's own threads). It needs no Open3D, only the maps.
+the raycast's own threads), and so was a helper thread that encoded the map
+files only between casts while this one annotated (640x480: 50-56 against 52;
+256x256: 17-18 against 14 ms/frame). It needs no Open3D, only the maps.
 """
 
 from __future__ import annotations
