@@ -95,7 +95,7 @@ class Labeller:
 
     def _build(self, objects: list[int], tri_sel: dict | None) -> None:
         """A RaycastingScene of ``objects`` (indices), all of each object's
-        triangles or those in ``tri_sel[index]``; the BVH is built on the next cast."""
+        triangles or those in ``tri_sel[index]``, and its BVH."""
         self._rs = o3d.t.geometry.RaycastingScene()
         inst, cls = [], []
         for i in objects:
@@ -109,6 +109,9 @@ class Labeller:
         # the last entry stands for a miss (INVALID_ID is clipped onto it)
         self._lut_instance = np.array(inst + [0], dtype=np.uint16)
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
+        # Open3D builds the BVH lazily on the first query: build it now, with
+        # the set-up, not inside the first frame's cast.
+        self._rs.cast_rays(o3d.core.Tensor(np.array([[0, 0, 0, 0, 0, 1]], np.float32)), nthreads=CAST_THREADS)
         # With fewer than 65535 geometries, ids fit uint16 (INVALID_ID becomes
         # 65535, a miss) and OpenCV's 16-bit LUT maps them ~3x faster than
         # np.take, which first widens every index to int64.
@@ -117,6 +120,12 @@ class Labeller:
             self._lut16 = (np.zeros(1 << 16, np.uint16), np.zeros(1 << 16, np.uint8))
             self._lut16[0][: len(inst)] = inst
             self._lut16[1][: len(cls)] = cls
+
+    def prepare(self, world_from_camera: np.ndarray, station: float | None = None) -> None:
+        """Build the raycasting scene (culling window and BVH) a cast from this
+        pose needs, ahead of it: set-up work, kept out of the first frame."""
+        if self.cull is not None:
+            self._ensure_window(world_from_camera, station)
 
     def _ensure_window(self, world_from_camera: np.ndarray, station: float | None) -> None:
         lo, hi = self.cull.window(world_from_camera[:3, 3], station)

@@ -188,6 +188,10 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
         _WORK_CACHE.clear()  # one scene at a time per process
         work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
     work.start()
+    if frames:
+        t0 = time.perf_counter()
+        work.labeller.prepare(work.traj.world_from_camera[frames[0]], float(work.traj.stations[frames[0]]))
+        work.timer.add("raycast_setup", t0)
     ctx, times = work.context(tmp, key), work.traj.times
     for f in frames:
         finish_frame(ctx, f, times[f], work.maps(f), work.timer.seconds)
