@@ -23,7 +23,8 @@ from isal import isal_zlib
 from ..errors import OutputError
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
-LEVELS = (0, 1, 2, 3)  # ISA-L's deflate levels: 0 fastest … 3 smallest
+LEVELS = (0, 1, 2, 3)
+BLOCK_BYTES = 1 << 16  # ISA-L's deflate levels: 0 fastest … 3 smallest
 _COLOUR_TYPE = {1: 0, 3: 2, 4: 6}  # channels → PNG colour type (grey, RGB, RGBA)
 
 
@@ -61,7 +62,14 @@ def encode_png(image: np.ndarray, level: int = 1) -> bytes:
         raise OutputError(f"PNG compression level must be one of {LEVELS}, got {level}")
     bit_depth = 16 if image.dtype == np.uint16 else 8
     header = struct.pack(">IIBBBBB", w, h, bit_depth, _COLOUR_TYPE[channels], 0, 0, 0)
-    idat = isal_zlib.compress(filtered_rows(image), level)
+    # Filtered and compressed in blocks of rows that stay in the CPU cache (the
+    # SUB filter works within a row, so blocks change nothing but the speed)
+    comp = isal_zlib.compressobj(level)
+    row_bytes = w * channels * image.itemsize
+    step = max(1, BLOCK_BYTES // row_bytes)
+    parts = [comp.compress(filtered_rows(image[r : r + step])) for r in range(0, h, step)]
+    parts.append(comp.flush())
+    idat = b"".join(parts)
     return SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
 
 
