@@ -15,7 +15,6 @@ import platform
 import resource
 import time
 
-import cv2
 import numpy as np
 import open3d as o3d
 
@@ -23,6 +22,7 @@ from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.pipeline import SceneWork
 from mine_o3d.render import renderer_for
+from mine_o3d.writers.png import encode_png
 
 
 def peak_rss_mb() -> float:
@@ -56,7 +56,7 @@ def main() -> None:
     t = np.array(times[5:])  # the first frames compile shaders
     t0 = time.perf_counter()
     for p in poses[:50]:
-        cv2.imencode(".png", r.render(intr, p))
+        encode_png(r.render(intr, p))  # the pipeline's encoder
     enc_fps = 50 / (time.perf_counter() - t0)
     print(f"render: {1 / np.median(t):.1f} frames/s median ({1000 * np.median(t):.0f} ms), "
           f"p95 {1000 * np.percentile(t, 95):.0f} ms, max {1000 * t.max():.0f} ms; render + PNG: {enc_fps:.1f} frames/s")
