@@ -21,7 +21,6 @@ from pathlib import Path
 import numpy as np
 
 from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
-from .errors import OutputError
 from .writers.files import write_json
 from .writers.images import encode_depth, panoptic_rgb
 from .writers.png import write_png
@@ -31,7 +30,7 @@ RECORD_VERSION = 1
 
 @dataclass(frozen=True)
 class FrameContext:
-    """What turning a scene's frames into files needs (small and picklable)."""
+    """What turning a scene's frames into files needs: no scene, no Open3D."""
 
     tmp: str
     scene: str
@@ -70,17 +69,11 @@ def write_npy(path: Path, array: np.ndarray) -> str:
     return hashlib.sha256(buf.getvalue()).hexdigest()
 
 
-def _add(seconds: dict, stage: str, t0: float) -> float:
-    t1 = time.perf_counter()
-    seconds[stage] += t1 - t0
-    return t1
-
-
-def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, seconds: dict) -> None:
+def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer) -> None:
     """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
     and, as configured, normals, coverage, rgb) and then its record, which
     commits the frame: COCO entries without ids (given in frame order at the
-    merge) and the sha256 of every file. Adds stage times to ``seconds``."""
+    merge) and the sha256 of every file. Stage times go to ``timer.add(stage, t0)``."""
     tmp, name, stem = Path(ctx.tmp), ctx.scene, f"{f:06d}"
     W, H = ctx.width, ctx.height
     digests: dict[str, str] = {}  # file → sha256, in the order written
@@ -102,7 +95,7 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, second
         put(f"scenes/{name}/coverage/{stem}.png", np.rint(maps["coverage"] * 255).astype(np.uint8))
     if ctx.rgb:
         put(f"scenes/{name}/rgb/{stem}.png", maps["rgb"])
-    t0 = _add(seconds, "write_maps", t0)
+    t0 = timer.add("write_maps", t0)
     record = {"version": RECORD_VERSION, "scene": name, "variation": ctx.variation, "frame": f}
     if ctx.coco or ctx.panoptic:
         record["image"] = {
@@ -119,13 +112,13 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, second
              "bbox": list(a.bbox_xywh), "iscrowd": 0, "instance_id": a.instance_id, "num_pieces": a.num_pieces}
             for a in annotate(instance, list(ctx.thing_ids), W, H, polygons=ctx.polygons, min_area=ctx.min_area_px, runs=runs)
         ]
-        t0 = _add(seconds, "annotate", t0)
+        t0 = timer.add("annotate", t0)
     if ctx.panoptic:
         seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
         pname = f"{name}_{stem}.png"
         put(f"panoptic/{pname}", panoptic_rgb(seg))
         record["panoptic"] = {"file_name": pname, "segments_info": info}
-        t0 = _add(seconds, "panoptic", t0)
+        t0 = timer.add("panoptic", t0)
     record["sha256"] = digests
     record["config_hash"] = ctx.key
     path = record_path(tmp, name, f)
@@ -133,4 +126,4 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, second
     part = path.with_suffix(".part")
     write_json(part, record)  # the record last: it commits the frame
     os.replace(part, path)
-    _add(seconds, "commit", t0)
+    timer.add("commit", t0)

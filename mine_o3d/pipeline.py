@@ -194,7 +194,7 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
         work.timer.add("raycast_setup", t0)
     ctx, times = work.context(tmp, key), work.traj.times
     for f in frames:
-        finish_frame(ctx, f, times[f], work.maps(f), work.timer.seconds)
+        finish_frame(ctx, f, times[f], work.maps(f), work.timer)
         if on_frame is not None:
             on_frame()
     seconds = dict(work.timer.seconds)
