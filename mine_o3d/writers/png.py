@@ -1,10 +1,12 @@
 """PNG encoding for the per-frame maps: numpy filtering + ISA-L deflate.
 
-Why not OpenCV's encoder: at 640×480 it needs ~5.6 ms for a uint16 depth map
-and ~1.3 ms for a label map (libpng + zlib level 1), which is a fifth of the
-raycast's own time per frame. The same PNG filter (SUB) done in numpy and the
-IDAT compressed with Intel ISA-L (the ``isal`` package) takes ~1.5 ms and
-~0.3 ms and the files come out smaller (measured: bench/labels.py's machine).
+Why not OpenCV's encoder: at 640×480 it needs ~4.7 ms for a uint16 depth map,
+~1.4 ms for a label map and ~3.3 ms for a panoptic RGB map (libpng + zlib level
+1, SUB filter), a third of the raycast's own time per frame. The same PNG
+filter done in numpy and the IDAT compressed with Intel ISA-L (the ``isal``
+package) takes ~1.4, ~0.3 and ~0.4 ms; the files are within a few per cent of
+OpenCV's (depth +3 %, RGB renders −5 %, label maps +2 KB). ``python bench/png.py``
+prints the comparison on the bundled walk.
 
 The files are plain PNGs (one IDAT chunk, 8-bit grey / RGB / RGBA or 16-bit
 grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
