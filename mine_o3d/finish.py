@@ -2,7 +2,7 @@
 
 This runs in the thread that raycasts, between casts. Open3D's ``cast_rays``
 holds the GIL for the whole cast while it uses every core, so a writer thread
-cannot run beside it (A/B on the bundled walk: 47 ms/frame inline against 49
+cannot run beside it (throwaway A/B runs on the bundled walk, 2 cores: 47 ms/frame inline against 49
 with a writer thread at 640x480, 14 against 17 at 256x256), and a second
 process that finished frames from shared memory while the next one was cast
 was slower still on 2 cores (65-75 against 44-53 ms/frame: it competes with
