@@ -32,6 +32,13 @@ TINY = {
 }
 
 
+def tiny_config(frames: int, **trajectory) -> dict:
+    """A fresh copy of TINY walking ``frames`` frames (other trajectory keys as given)."""
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"].update(frames=frames, **trajectory)
+    return cfg
+
+
 @pytest.fixture
 def tiny_dict():
     return copy.deepcopy(TINY)

@@ -1,7 +1,6 @@
 """The digital-twin use: the exported depth, intrinsics and poses fuse with
 Open3D's own TSDF into a surface that lies on the exported meshes."""
 
-import copy
 import json
 
 import numpy as np
@@ -11,14 +10,13 @@ import pytest
 from mine_o3d.config import parse_config
 from mine_o3d.pipeline import run
 
-from .conftest import TINY
+from .conftest import tiny_config
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("map") / "out"
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 12
+    cfg = tiny_config(12)
     run(parse_config(cfg), out)
     return out / "scenes" / "scene_000"
 

@@ -16,7 +16,7 @@ from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
 from mine_o3d.pipeline import run
 
-from .conftest import TINY
+from .conftest import TINY, tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -129,8 +129,7 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
     out = tmp_path / "busy"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 1
+    cfg = tiny_config(1)
     with pytest.raises(OutputError, match="not empty; pass --overwrite"):
         run(parse_config(cfg), out)
     assert (out / "keep.txt").read_text() == "mine"
@@ -163,8 +162,7 @@ def test_coarse_grid_and_polygons(tmp_path):
 
 
 def test_cli_end_to_end(tmp_path, write_cfg):
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 2
+    cfg = tiny_config(2)
     p = write_cfg(cfg)
     out = tmp_path / "cli"
     r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out), "--no-progress"],

@@ -17,7 +17,7 @@ from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, rend
 from mine_o3d.scene.build import STREAM_LOOKS, rng_for
 from mine_o3d.scene.materials import scene_looks
 
-from .conftest import TINY
+from .conftest import TINY, tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -68,8 +68,7 @@ def test_one_renderer_per_process_size_is_fixed(rendered_scene):
 
 
 def test_pipeline_writes_rgb_and_tum_list(rendered_scene, tmp_path):
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 3
+    cfg = tiny_config(3)
     cfg["outputs"] = {"rgb": True, "panoptic": False, "meshes": False}
     run(parse_config(cfg), tmp_path / "o")
     s = tmp_path / "o" / "scenes" / "scene_000"
@@ -80,8 +79,7 @@ def test_pipeline_writes_rgb_and_tum_list(rendered_scene, tmp_path):
 
 
 def test_labels_only_never_starts_the_renderer(tmp_path, write_cfg):
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 1
+    cfg = tiny_config(1)
     p = write_cfg(cfg)
     code = (
         "import sys; from mine_o3d.config import load_config; from mine_o3d.pipeline import run; "

@@ -1,6 +1,5 @@
 """Workers and resume: the output does not depend on how it was made."""
 
-import copy
 import os
 import signal
 import subprocess
@@ -14,7 +13,7 @@ import pytest
 from mine_o3d.config import parse_config
 from mine_o3d.pipeline import run
 
-from .conftest import TINY
+from .conftest import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,10 +24,7 @@ def tree_bytes(root: Path) -> dict:
 
 
 def cfg_frames(n: int) -> dict:
-    c = copy.deepcopy(TINY)
-    c["trajectory"]["frames"] = n
-    c["trajectory"]["fps"] = 2.0
-    return c
+    return tiny_config(n, fps=2.0)
 
 
 def test_two_workers_give_identical_bytes(tmp_path):

@@ -19,7 +19,7 @@ from mine_o3d.trajectory import head_angles, oscillator_transition, walk
 from mine_o3d.types import Intrinsics, Scene, SceneObject
 from mine_o3d.writers.images import encode_depth
 
-from .conftest import TINY
+from .conftest import tiny_config
 
 
 def frame_error(s):
@@ -95,8 +95,7 @@ def test_exact_reversal_is_a_clear_error():
 # ---------------------------------------------------------------- far from origin
 def test_far_from_origin_dataset_labels_identically(tmp_path):
     shift = np.array([3e5, 7e6, 1.2e3])
-    near = copy.deepcopy(TINY)
-    near["trajectory"]["frames"] = 3
+    near = tiny_config(3)
     far = copy.deepcopy(near)
     far["tunnel"]["centreline"] = [list(np.array(p, dtype=float) + shift) for p in near["tunnel"]["centreline"]]
     a, b = tmp_path / "a", tmp_path / "b"

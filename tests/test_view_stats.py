@@ -1,7 +1,6 @@
 """Seeing the data: headless pose overview (PNG + HTML checked in Chromium),
 previews and dataset statistics."""
 
-import copy
 import json
 import os
 import shutil
@@ -21,7 +20,7 @@ from mine_o3d.config import parse_config
 from mine_o3d.pipeline import run
 from mine_o3d.preview import contact_sheet
 
-from .conftest import TINY
+from .conftest import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,8 +30,7 @@ def chromium() -> str | None:
 
 
 def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write_cfg):
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 7
+    cfg = tiny_config(7)
     p = write_cfg(cfg)
     out = tmp_path / "view"
     env = dict(os.environ)
@@ -67,8 +65,7 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
 @pytest.fixture(scope="module")
 def small_dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("st") / "out"
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 4
+    cfg = tiny_config(4)
     run(parse_config(cfg), out)
     return out
 
@@ -107,8 +104,7 @@ def test_interactive_viewer_opens_its_windows_on_a_desktop(tmp_path, write_cfg):
         if os.environ.get("CI"):
             pytest.fail("Xvfb/xwininfo missing in CI: `make test` installs xvfb and x11-utils")
         pytest.skip("Xvfb not installed (make test installs it)")
-    cfg = copy.deepcopy(TINY)
-    cfg["trajectory"]["frames"] = 3
+    cfg = tiny_config(3)
     p = write_cfg(cfg)
     display = f":{70 + os.getpid() % 200}"
     server = subprocess.Popen([xvfb, display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
