@@ -43,7 +43,7 @@ def measure(cfg, rounds: int = 5) -> tuple[float, float, dict]:
     traj = work.traj
     lab = Labeller(work.scene, work.intr, cfg.grid)
     rays = [lab.rays(p) for p in traj.world_from_camera]  # Open3D tensors, as the pipeline casts them
-    lab.cast_raw(rays[0])  # BVH build
+    lab.cast_raw(rays[0])  # warm-up (the Labeller has built the BVH already)
     raw, pipe, stages = [], [], []
     for _ in range(rounds):
         t0 = time.perf_counter()

@@ -162,9 +162,8 @@ class Labeller:
         hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
         return hom.matmul(o3d.core.Tensor(m))
 
-    def cast_raw(self, rays: "o3d.core.Tensor | np.ndarray") -> dict:
-        if isinstance(rays, np.ndarray):
-            rays = o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays, np.float32))
+    def cast_raw(self, rays: o3d.core.Tensor) -> dict:
+        """Open3D's cast_rays on rays from :meth:`rays`, nothing else."""
         return self._rs.cast_rays(rays, nthreads=CAST_THREADS)
 
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
