@@ -138,7 +138,9 @@ class Runs:
     boundaries: one pass over the image gives every id's area, bounding box
     and COCO RLE (COCO RLE is column-major, starting with background).
 
-    starts, lengths, values, cols : (k,) per run.
+    Everything is computed per id at once, on the runs sorted by id (within
+    an id they stay in image order): no per-id pass over the image and no
+    per-id numpy work but a slice.
     """
 
     def __init__(self, id_map: np.ndarray):
@@ -150,45 +152,76 @@ class Runs:
             flat = np.ascontiguousarray(id_map.T).ravel()
         change = flat[1:] != flat[:-1]
         change[h - 1 :: h] = True  # runs never cross into the next column
-        starts = np.concatenate([[0], np.flatnonzero(change) + 1])
-        self.starts = starts
-        self.lengths = np.diff(np.append(starts, flat.size))
-        self.values = flat[starts].astype(np.int64)
-        self.cols = starts // h
-        n = int(self.values.max(initial=0)) + 1
-        self.area = np.bincount(self.values, weights=self.lengths, minlength=n).astype(np.int64)
-        row0 = starts - self.cols * h
-        big = np.iinfo(np.int64).max
-        self._min = np.full((n, 2), big)
-        self._max = np.full((n, 2), -1)
-        np.minimum.at(self._min, (self.values, 0), self.cols)
-        np.minimum.at(self._min, (self.values, 1), row0)
-        np.maximum.at(self._max, (self.values, 0), self.cols)
-        np.maximum.at(self._max, (self.values, 1), row0 + self.lengths - 1)
-        self._order = np.argsort(self.values, kind="stable")
-        self._sorted = self.values[self._order]
+        starts = np.flatnonzero(np.concatenate([[True], change]))
+        lengths = np.diff(np.append(starts, flat.size))
+        values = flat[starts].astype(np.int64)
+        order = np.argsort(values, kind="stable")  # by id, image order within an id
+        s, ln, v = starts[order], lengths[order], values[order]
+        first = np.flatnonzero(np.concatenate([[True], v[1:] != v[:-1]]))  # each id's first run
+        last = np.append(first[1:], len(v)) - 1
+        ids = v[first]
+        n = int(ids[-1]) + 1
+        self.area = np.zeros(n, np.int64)
+        self.area[ids] = np.add.reduceat(ln, first)
+        col = s // h
+        row0 = s - col * h
+        self._box = np.zeros((n, 4), np.int64)  # x0, y0, x1, y1 (inclusive)
+        self._box[ids, 0] = col[first]  # runs of an id come in column order
+        self._box[ids, 1] = np.minimum.reduceat(row0, first)
+        self._box[ids, 2] = col[last]
+        self._box[ids, 3] = np.maximum.reduceat(row0 + ln - 1, first)
+        # COCO counts per id: merge the runs of an id split only at a column
+        # boundary; then [gap, run, gap, run, …, tail] with gaps from the end
+        # of the id's previous run (0 for its first) and the tail to the end.
+        e = s + ln
+        head = np.zeros(len(v), bool)
+        head[first] = True
+        keep = head.copy()
+        keep[1:] |= s[1:] != e[:-1]
+        idx = np.flatnonzero(keep)
+        ms, me = s[idx], e[np.append(idx[1:], len(v)) - 1]
+        group = np.cumsum(head[idx]) - 1  # merged run → its id's position in ids
+        g_first = np.flatnonzero(head[idx])
+        prev_end = np.concatenate([[0], me[:-1]])
+        prev_end[g_first] = 0
+        m = len(idx)
+        counts = np.empty(2 * m + len(ids), np.int64)
+        pos = 2 * np.arange(m) + group
+        counts[pos] = ms - prev_end
+        counts[pos + 1] = me - ms
+        g_end = np.append(g_first[1:], m)  # one past each id's last merged run
+        tail = 2 * g_end + np.arange(len(ids))
+        counts[tail] = h * w - me[g_end - 1]
+        self._counts = counts
+        self._span = np.zeros((n, 2), np.int64)  # id → slice of counts
+        self._span[ids, 0] = 2 * g_first + np.arange(len(ids))
+        self._span[ids, 1] = tail + (counts[tail] > 0)  # no zero tail, as pycocotools encodes a mask
+        self._rles: dict[int, dict] = {}
 
     def bbox_xywh(self, i: int) -> tuple[int, int, int, int]:
-        (x0, y0), (x1, y1) = self._min[i], self._max[i]
-        return int(x0), int(y0), int(x1 - x0 + 1), int(y1 - y0 + 1)
+        x0, y0, x1, y1 = self._box[i].tolist()
+        return x0, y0, x1 - x0 + 1, y1 - y0 + 1
+
+    def counts(self, i: int) -> np.ndarray:
+        """Uncompressed COCO RLE counts of id ``i`` (present in the map)."""
+        a, b = self._span[i]
+        return self._counts[a:b]
+
+    def encode(self, ids) -> None:
+        """Compress the RLE of every id in ``ids`` in one pycocotools call."""
+        todo = [int(i) for i in ids if int(i) not in self._rles]
+        if not todo:
+            return
+        h, w = self.shape
+        objs = [{"counts": self.counts(i).tolist(), "size": [h, w]} for i in todo]
+        for i, rle in zip(todo, mask_utils.frPyObjects(objs, h, w)):
+            rle["counts"] = rle["counts"].decode("ascii")
+            self._rles[i] = rle
 
     def rle(self, i: int) -> dict:
         """Compressed COCO RLE of id ``i`` (pycocotools' own string encoding)."""
-        h, w = self.shape
-        lo, hi = np.searchsorted(self._sorted, [i, i + 1])
-        sel = self._order[lo:hi]  # ascending start (stable sort of ascending starts)
-        s, e = self.starts[sel], self.starts[sel] + self.lengths[sel]
-        # merge runs split only at column boundaries
-        joined = np.concatenate([[True], s[1:] != e[:-1]])
-        s, e = s[joined], np.append(e[np.flatnonzero(joined)[1:] - 1], e[-1])
-        counts = np.empty(2 * len(s) + 1, dtype=np.int64)
-        counts[0] = s[0]
-        counts[1:-1:2] = e - s
-        counts[2:-1:2] = s[1:] - e[:-1]
-        counts[-1] = h * w - e[-1]
-        rle = mask_utils.frPyObjects({"counts": counts.tolist(), "size": [h, w]}, h, w)
-        rle["counts"] = rle["counts"].decode("ascii")
-        return rle
+        self.encode([i])
+        return self._rles[int(i)]
 
 
 @dataclass(frozen=True)
@@ -217,6 +250,7 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
     image_map = upsample_nearest(grid_map, width, height)
     runs = Runs(image_map) if runs is None else runs
     keep = [i for i in ids if 0 < i < len(runs.area) and runs.area[i] >= min_area]
+    runs.encode(keep)
     grid_slices = ndimage.find_objects(grid_map) if polygons and keep else None
     scale = np.array([width / cols, height / rows])
     out = []

@@ -128,3 +128,25 @@ def test_polygons_on_a_coarse_grid_decode_exactly_at_image_size(name):
     for a in annotate(g, ids, 2 * w, 2 * h, polygons=True, min_area=1):
         truth = (upsample_nearest(g, 2 * w, 2 * h) == a.instance_id).astype(np.uint8)
         np.testing.assert_array_equal(decode(a.segmentation, 2 * h, 2 * w), truth)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (9, 1), (7, 5), (32, 48)])
+def test_runs_match_pycocotools_on_random_maps(shape):
+    """Runs' area, bbox and RLE of every id equal pycocotools' own encoding of its mask."""
+    from mine_o3d.annotate import Runs
+
+    rng = np.random.default_rng(sum(shape))
+    for trial in range(20):
+        k = int(rng.integers(1, 6))
+        m = rng.integers(0, k, shape).astype(np.uint16)
+        if trial % 2:  # blocky maps: long runs that cross column boundaries
+            m = np.kron(rng.integers(0, k, (shape[0] // 3 + 1, shape[1] // 3 + 1)), np.ones((3, 3), int))[: shape[0], : shape[1]].astype(np.uint16)
+        runs = Runs(m)
+        present = np.unique(m)
+        runs.encode(present)
+        for i in present:
+            ref = mask_utils.encode(np.asfortranarray((m == i).astype(np.uint8)))
+            assert runs.rle(i)["counts"] == ref["counts"].decode("ascii")
+            assert runs.area[i] == int(mask_utils.area(ref))
+            assert runs.bbox_xywh(i) == tuple(int(v) for v in mask_utils.toBbox(ref))
+        assert [i for i in range(len(runs.area)) if runs.area[i]] == present.tolist()
