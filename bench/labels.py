@@ -1,19 +1,26 @@
 """Label-pipeline throughput vs raw Open3D cast_rays on the same rays.
 
-    python bench/labels.py [--trajectory trajectories/tunnel.yaml] [--frames N]
+    python bench/labels.py [--trajectory trajectories/tunnel.yaml] [--frames 400] [--rounds 3]
 
 For each grid (256x256 and 640x480 by default) it builds the bundled scene,
-walks the configured trajectory and prints:
+walks the configured trajectory (its path, sampled at ``--frames`` poses: the
+frame rate is scaled so the walk covers the same stretch of tunnel) and prints:
 
 * raw: frames/s of ``RaycastingScene.cast_rays`` alone on pre-built rays for
-  the same poses (the ceiling; its BVH is built before the clock starts);
-* pipeline: frames/s of the per-frame work of ``mine_o3d.pipeline.run``
-  (rays -> id/class/depth maps -> COCO RLE + panoptic -> PNG files and the
-  frame's record): wall time of its frame loop, less the one-time set-up of
-  the raycasting scene;
-* their ratio (target >= 0.7).
+  the same poses, on every core (the ceiling; its BVH is built before the
+  clock starts);
+* pipeline, 1 process: frames/s of the per-frame work of
+  ``mine_o3d.pipeline.run`` (rays -> id/class/depth maps -> COCO RLE +
+  panoptic -> PNG files and the frame's record), raycasting on every core:
+  wall time of its frame loop, less the one-time set-up of the raycasting scene;
+* pipeline, N processes (N = cores, as ``--workers auto`` picks for a long
+  walk): this process and N - 1 helpers, one raycast thread each, so that one
+  writes while another casts; wall time of the frame loop less the one-time
+  set-up of all of them (helpers start, build their scene and BVH: stage
+  ``team_setup``);
+* their ratios to raw (target >= 0.7).
 
-Raw and pipeline rounds alternate (5 each) and medians are printed.
+Raw and pipeline rounds alternate and medians are printed.
 
 Figures depend on the machine: run it where you quote it.
 """
@@ -29,52 +36,79 @@ from pathlib import Path
 
 import numpy as np
 
+from mine_o3d import team
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.pipeline import SceneWork, run
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
+BATCH = 50  # raw: rays are made BATCH poses at a time, outside the clock
 
 
-def measure(cfg, rounds: int = 5) -> tuple[float, float, dict]:
-    """Median frames/s of raw cast_rays and of the pipeline, in interleaved
-    rounds so that drift of a shared machine hits both alike."""
-    work = SceneWork(cfg, 0, None, render=False)
-    traj = work.traj
-    lab = Labeller(work.scene, work.intr, cfg.grid)
-    rays = [lab.rays(p) for p in traj.world_from_camera]  # Open3D tensors, as the pipeline casts them
-    lab.cast_raw(rays[0])  # warm-up (the Labeller has built the BVH already)
-    raw, pipe, stages = [], [], []
-    for _ in range(rounds):
+def raw_fps(lab: Labeller, poses: np.ndarray) -> float:
+    spent = 0.0
+    for i in range(0, len(poses), BATCH):
+        rays = [lab.rays(p) for p in poses[i : i + BATCH]]  # Open3D tensors, as the pipeline casts them
         t0 = time.perf_counter()
         for r in rays:
             lab.cast_raw(r)
-        raw.append(len(rays) / (time.perf_counter() - t0))
-        with tempfile.TemporaryDirectory() as tmp:
-            s = run(cfg, Path(tmp) / "out")
-        # wall time of the frame loop less the one-time raycasting-scene set-up
-        # (raw excludes its BVH build too); culling-window rebuilds stay in
-        pipe.append(s.frames / (s.seconds["frame_loop"] - s.seconds.get("raycast_setup", 0.0)))
-        stages.append({k: 1000 * s.seconds.get(k, 0.0) / s.frames for k in PER_FRAME})
-    mid = int(np.argsort(pipe)[len(pipe) // 2])
-    return float(np.median(raw)), float(np.median(pipe)), stages[mid]
+        spent += time.perf_counter() - t0
+    return len(poses) / spent
+
+
+def pipeline_fps(cfg, workers: int) -> tuple[float, dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run(cfg, Path(tmp) / "out", workers=workers)
+    if workers == 1:  # one-time set-up excluded, as raw excludes its BVH build; culling-window rebuilds stay in
+        setup = s.seconds.get("raycast_setup", 0.0)
+    else:
+        setup = s.seconds["team_setup"]
+        assert s.processes == workers, f"only {s.processes} of {workers} processes made frames"
+    return s.frames / (s.seconds["frame_loop"] - setup), {k: 1000 * s.seconds.get(k, 0.0) / s.frames for k in PER_FRAME}
+
+
+def measure(cfg, processes: int, rounds: int) -> tuple[float, float, float, dict]:
+    """Median frames/s of raw cast_rays, of the pipeline in one process and
+    in ``processes``, in interleaved rounds so that drift of a shared machine
+    hits all alike."""
+    work = SceneWork(cfg, 0, None, render=False)
+    lab = Labeller(work.scene, work.intr, cfg.grid)
+    poses = work.traj.world_from_camera
+    lab.cast_raw(lab.rays(poses[0]))  # warm-up (the Labeller has built the BVH already)
+    raw, one, many, stages = [], [], [], []
+    for _ in range(rounds):
+        raw.append(raw_fps(lab, poses))
+        fps, ms = pipeline_fps(cfg, 1)
+        one.append(fps)
+        stages.append(ms)
+        if processes > 1:
+            many.append(pipeline_fps(cfg, processes)[0])
+    mid = int(np.argsort(one)[len(one) // 2])
+    return float(np.median(raw)), float(np.median(one)), float(np.median(many)) if many else float("nan"), stages[mid]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--trajectory", default="trajectories/tunnel.yaml")
-    ap.add_argument("--frames", type=int, default=None, help="default: the trajectory's own")
+    ap.add_argument("--frames", type=int, default=400, help="poses along the walk's path (default 400)")
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--grids", default="256x256,640x480")
     args = ap.parse_args()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
-    print(f"{'grid':>9} | {'raw cast_rays f/s':>17} | {'pipeline f/s':>12} | {'ratio':>5} | per-frame ms: " + ", ".join(PER_FRAME))
+    n = team.usable_cores()
+    team.WAIT_FOR_HELPERS = True  # steady state: every process set up before the first frame
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores ({n} usable), Python {platform.python_version()}; "
+          f"{args.frames} poses, {args.rounds} rounds")
+    print(f"{'grid':>9} | {'raw cast_rays f/s':>17} | {'pipeline f/s, 1 process':>23} | {'ratio':>5} | "
+          f"{f'pipeline f/s, {n} processes':>24} | {'ratio':>5} | 1 process, ms/frame: " + ", ".join(PER_FRAME))
     for g in args.grids.split(","):
         cols, rows = (int(v) for v in g.split("x"))
-        over = {} if args.frames is None else {"trajectory.frames": args.frames}
-        cfg = load_config(args.trajectory, {**over, "camera.grid": [cols, rows], "outputs.rgb": False,
-                                            "camera.width": cols, "camera.height": rows})
-        raw, fps, ms = measure(cfg)
-        print(f"{g:>9} | {raw:17.1f} | {fps:12.1f} | {fps / raw:5.2f} | " + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME))
+        base = load_config(args.trajectory)
+        fps = base.trajectory.fps * args.frames / base.trajectory.frames  # same path, sampled at --frames poses
+        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps, "camera.grid": [cols, rows],
+                                            "outputs.rgb": False, "camera.width": cols, "camera.height": rows})
+        raw, one, many, ms = measure(cfg, n, args.rounds)
+        print(f"{g:>9} | {raw:17.1f} | {one:23.1f} | {one / raw:5.2f} | {many:24.1f} | {many / raw:5.2f} | "
+              + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME), flush=True)
 
 
 if __name__ == "__main__":

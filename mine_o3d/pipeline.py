@@ -50,6 +50,7 @@ class RunSummary:
     annotations_per_class: dict
     instances_per_class: dict
     seconds: dict
+    processes: int = 1  # processes that made frames (workers > 1: this one and its helpers)
 
 
 def intrinsics_of(cfg: Config) -> Intrinsics:
@@ -167,7 +168,9 @@ class SceneWork:
             write_json(sdir / "meshes" / "instances.json", {"local_origin": scene.local_origin.tolist(), "instances": index}, indent=2)
 
 
-CHUNK_FRAMES = 25  # frames per unit of work (a worker builds its scene once per unit)
+CHUNK_FRAMES = 25  # frames per Ray task (a worker builds its scene once per variation)
+AUTO_MAX_PROCESSES = 8  # "auto" workers: at most this many processes (each holds its scene and BVH) …
+AUTO_FRAMES_PER_PROCESS = 50  # … and one per this many frames: a helper's start-up (~2 s) must pay for itself
 _WORK_CACHE: dict = {}
 
 
@@ -199,7 +202,23 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
             on_frame()
     seconds = dict(work.timer.seconds)
     work.timer.seconds.clear()
-    return {"frames": len(frames), "seconds": seconds}
+    return {"frames": len(frames), "seconds": seconds, "pid": os.getpid()}
+
+
+def resolve_workers(workers, total_frames: int, backend: str = "local") -> int:
+    """``workers`` as a number of processes: an int ≥ 1, or ``"auto"`` = one
+    per usable core (Ray: its CPUs), locally at most AUTO_MAX_PROCESSES and
+    one per AUTO_FRAMES_PER_PROCESS frames."""
+    from .team import usable_cores
+
+    if workers == "auto":
+        cores = usable_cores()
+        if backend == "ray":
+            return cores
+        return max(1, min(cores, AUTO_MAX_PROCESSES, total_frames // AUTO_FRAMES_PER_PROCESS))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise OutputError(f"workers must be an integer ≥ 1 or 'auto', got {workers!r}")
+    return workers
 
 
 def _worker(args) -> dict:
@@ -233,15 +252,17 @@ def config_key(cfg: Config) -> str:
 
 
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool = False,
-        config_path: str | None = None, workers: int = 1, resume: bool = False, backend: str = "local") -> RunSummary:
+        config_path: str | None = None, workers: int | str = 1, resume: bool = False, backend: str = "local") -> RunSummary:
     """Generate the dataset described by ``cfg`` into ``out``.
 
     The dataset is made in ``<parent>/.<name>.partial`` and renamed to ``out``
     at the end. Frames are units of work committed one by one (a record under
     ``records/``), so ``resume=True`` after a crash or a kill continues where
     it stopped, skipping frames whose files verify. ``workers`` > 1 makes
-    frames in that many spawned processes; ids are given in frame order at the
-    merge, so the output is byte-identical whatever the number of workers.
+    frames in this process and ``workers - 1`` spawned helpers (mine_o3d.team:
+    one raycasts while another writes), ``"auto"`` picks the number for the
+    machine and the job (:func:`resolve_workers`); ids are given in frame order
+    at the merge, so the output is byte-identical whatever the number.
     ``backend="ray"`` sends the same units of work to Ray tasks (a local
     cluster of ``workers`` CPUs unless one is already connected; on several
     machines OUT's parent must be a shared filesystem).
@@ -250,25 +271,28 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
 
     out = Path(out)
     o = cfg.outputs
-    if workers < 1:
-        raise OutputError(f"workers must be ≥ 1, got {workers}")
     if backend not in ("local", "ray"):
         raise OutputError(f"backend must be 'local' or 'ray', got {backend!r}")
+    workers = resolve_workers(workers, cfg.variations * cfg.trajectory.frames, backend)
     timer = Timer()
     key = config_key(cfg)
-    if o.rgb and workers == 1 and backend == "local":  # started only when RGB is asked for; fails early with the fix in the message
+    if o.rgb and backend == "local":  # started only when RGB is asked for; fails early with the fix in the message
         from .render import get_renderer
 
         get_renderer(cfg.camera.width, cfg.camera.height)
     in_process = backend == "local" and workers == 1
     with StagedDir(out, overwrite, resume=resume) as tmp:
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
-        names, inst_counts, units = [], Counter(), []
+        names, inst_counts, todo_by_variation = [], Counter(), []
         loop_seconds = 0.0
+
+        makers: set = set()
 
         def absorb(res: dict) -> None:
             for k, sec in res["seconds"].items():
                 timer.seconds[k] += sec
+            if res.get("frames"):
+                makers.add(res["pid"])
 
         for v in range(cfg.variations):
             w = SceneWork(cfg, v, config_path, render=o.rgb)  # the renderer starts only if frames are made here
@@ -286,27 +310,25 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
                 absorb(process_frames(cfg, tmp, v, todo, config_path, key, on_frame=lambda: bar.update(1), work=w))
                 loop_seconds += time.perf_counter() - t0
             else:
-                units += [(v, todo[i : i + CHUNK_FRAMES]) for i in range(0, len(todo), CHUNK_FRAMES)]
+                todo_by_variation.append((v, todo))
+                if v == 0 and backend == "local":  # this process makes frames too, starting with this scene
+                    _WORK_CACHE.clear()
+                    _WORK_CACHE[(key, v)] = w
             del w
         t0 = time.perf_counter()
+        units = []
         if backend == "ray":
+            units = [(v, todo[i : i + CHUNK_FRAMES]) for v, todo in todo_by_variation for i in range(0, len(todo), CHUNK_FRAMES)]
             for res in _run_on_ray(units, resolved_dict(cfg), tmp, config_path, key, workers):
                 absorb(res)
                 bar.update(res["frames"])
-        elif units:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
+        elif not in_process:
+            from .team import run_team, split_units
 
-            data = resolved_dict(cfg)
-            # spawn: forking while a renderer is alive hangs the children; workers are
-            # recycled after a bounded number of units (the renderer degrades past ~50k frames)
-            with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=200) as pool:
-                threads = max(1, (os.cpu_count() or 1) // workers)
-                jobs = [pool.submit(_worker, (data, str(tmp), v, fs, config_path, key, threads)) for v, fs in units]
-                for job in jobs:
-                    res = job.result()
-                    absorb(res)
-                    bar.update(res["frames"])
+            units = split_units(todo_by_variation)
+            for res in run_team(units, cfg, resolved_dict(cfg), tmp, config_path, key, workers, on_frames=bar.update):
+                absorb(res)
+            _WORK_CACHE.clear()
         timer.seconds["frame_loop"] += loop_seconds + (time.perf_counter() - t0 if units else 0.0)
         bar.close()
 
@@ -348,7 +370,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             },
         }
         write_json(tmp / "dataset.json", manifest, indent=2)
-    return RunSummary(out, frames_total, dict(ann_counts), dict(inst_counts), seconds)
+    return RunSummary(out, frames_total, dict(ann_counts), dict(inst_counts), seconds, max(1, len(makers)))
 
 
 def _run_on_ray(units, data, tmp: Path, config_path, key, workers: int):

@@ -13,6 +13,18 @@ from pathlib import Path
 from .errors import MineO3DError
 
 
+def workers_arg(text: str):
+    if text == "auto":
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1 or 'auto', got {text!r}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m mine_o3d.walk", description=__doc__.split("\n\n")[0])
     p.add_argument("--trajectory", required=True, help="scene + walk YAML (e.g. trajectories/tunnel.yaml)")
@@ -20,7 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
     p.add_argument("--seed", type=int, default=None, help="override seed")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
-    p.add_argument("--workers", type=int, default=1, help="processes making frames (output identical for any N)")
+    p.add_argument("--workers", type=workers_arg, default="auto",
+                   help="processes making frames: N, or auto (one per core, one per 50 frames, at most 8); "
+                        "the output is identical for any N")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run into the same --out")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="where units of work run: local processes, or Ray tasks (pip install ray)")

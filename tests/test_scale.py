@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mine_o3d import label, team
 from mine_o3d.config import parse_config
-from mine_o3d.pipeline import run
+from mine_o3d.errors import ConfigError, OutputError
+from mine_o3d.pipeline import resolve_workers, run
 
 from .conftest import tiny_config
 
@@ -27,13 +29,35 @@ def cfg_frames(n: int) -> dict:
     return tiny_config(n, fps=2.0)
 
 
-def test_two_workers_give_identical_bytes(tmp_path):
-    cfg = parse_config(cfg_frames(30))  # two units of work
+def test_two_workers_give_identical_bytes(tmp_path, monkeypatch):
+    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)  # the helper is ready before the first unit is taken
+    cfg = parse_config(cfg_frames(30))  # eight units of work
     run(cfg, tmp_path / "one", workers=1)
-    run(cfg, tmp_path / "two", workers=2)
+    s = run(cfg, tmp_path / "two", workers=2)
+    assert s.processes == 2 and s.seconds["team_setup"] > 0  # both made frames
     a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
+    assert label.CAST_THREADS == 0  # this process's raycast threads are given back
+
+
+def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
+    """An error in a helper process is raised here, as itself."""
+    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)
+    good = cfg_frames(8)
+    bad = {**good, "camera": {**good["camera"], "hfov_deg": "wide"}}  # only the helper parses this
+    (tmp_path / "records" / "scene_000").mkdir(parents=True)
+    with pytest.raises(ConfigError, match="camera.hfov_deg"):
+        list(team.run_team(team.split_units([(0, list(range(8)))]), parse_config(good), bad, tmp_path, None, "k", 2))
+
+
+def test_workers_auto_and_bad_values():
+    assert resolve_workers("auto", 30) == 1  # a short job: a helper's start-up would not pay
+    assert resolve_workers("auto", 10**6) == min(team.usable_cores(), 8)
+    assert resolve_workers(3, 1) == 3
+    for bad in (0, -1, "two", 1.5, True):
+        with pytest.raises(OutputError, match="workers"):
+            resolve_workers(bad, 100)
 
 
 @pytest.mark.slow

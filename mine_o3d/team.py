@@ -1,0 +1,215 @@
+"""Frames made by this process and helper processes on one machine.
+
+Why more than one process: Open3D's ``cast_rays`` holds the GIL for the whole
+cast and uses every core it is given, while the rest of a frame (map files,
+RLE, panoptic, record) is single-threaded. One process therefore leaves all but
+one core idle between casts. ``n`` processes with ``cores // n`` raycast
+threads each keep every core busy: one writes its frame while another casts.
+
+This process makes frames itself, so a helper that is still starting (Python,
+Open3D, the scene and its BVH: a second or two) costs nothing but its start-up:
+the units of work (a few frames of one variation) are taken in order from one
+shared counter by whoever is free. While no helper is ready this process casts
+on every core; each ready helper takes its threads from it.
+
+Output does not depend on who made which frame: every frame is committed by its
+own record and ids are given in frame order at the merge.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import pickle
+import queue
+import time
+import traceback
+from pathlib import Path
+
+from .errors import OutputError
+
+UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish together
+HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
+POLL_S = 0.05
+# Start making frames only once every helper is ready (tests, and bench/labels.py's
+# steady-state figures); the set-up time is reported as the stage "team_setup".
+WAIT_FOR_HELPERS = False
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def split_units(todo_by_variation: list[tuple[int, list[int]]], size: int = UNIT_FRAMES) -> list[tuple[int, list[int]]]:
+    """[(variation, frames)] → units of at most ``size`` frames, in order."""
+    return [(v, fs[i : i + size]) for v, fs in todo_by_variation for i in range(0, len(fs), size)]
+
+
+def _claim(counter) -> int:
+    with counter.get_lock():
+        i = counter.value
+        counter.value = i + 1
+    return i
+
+
+def _portable(err: BaseException) -> BaseException:
+    """The error itself if it survives pickling (ours do), else an OutputError
+    carrying its text and the helper's traceback."""
+    try:
+        pickle.loads(pickle.dumps(err))
+        return err
+    except Exception:
+        return OutputError(f"a helper process failed: {err!r}\n{traceback.format_exc()}")
+
+
+def _helper(data: dict, tmp: str, config_path, key: str, units, threads: int, counter, ready, results) -> None:
+    """A helper process: set up the scene of the next unit, say so, then take
+    units until none are left (or it has made HELPER_FRAMES frames)."""
+    try:
+        from . import label
+        from .config import parse_config
+        from .pipeline import _WORK_CACHE, SceneWork, process_frames
+
+        label.CAST_THREADS = threads
+        cfg = parse_config(data, config_path or "<config>")
+        nxt = counter.value
+        if nxt < len(units):  # set up the scene the next unit needs before taking any
+            v = units[nxt][0]
+            work = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
+            work.start()
+            _WORK_CACHE.clear()
+            _WORK_CACHE[(key, v)] = work
+        with ready.get_lock():
+            ready.value += 1
+        made = 0
+        while made < HELPER_FRAMES:
+            i = _claim(counter)
+            if i >= len(units):
+                break
+            v, frames = units[i]
+            res = process_frames(cfg, Path(tmp), v, frames, config_path, key)
+            made += res["frames"]
+            results.put(("unit", i, res))
+        with ready.get_lock():
+            ready.value -= 1
+        results.put(("exit", os.getpid(), None))
+    except KeyboardInterrupt:
+        pass  # the parent got it too and stops the run
+    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
+        results.put(("error", os.getpid(), _portable(err)))
+
+
+def _set_up_here(cfg, unit, config_path, key: str) -> None:
+    """This process's raycasting scene (and renderer) for ``unit``, ahead of its frames."""
+    from .pipeline import _WORK_CACHE, SceneWork
+
+    v, frames = unit
+    work = _WORK_CACHE.get((key, v))
+    if work is None:
+        _WORK_CACHE.clear()
+        work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
+    work.start()
+    work.labeller.prepare(work.traj.world_from_camera[frames[0]], float(work.traj.stations[frames[0]]))
+
+
+def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes: int, on_frames=None):
+    """Make ``units`` [(variation, frames)] with this process and
+    ``processes - 1`` spawned helpers. Yields each unit's result dict
+    (``frames``, ``seconds``) as it is known; ``on_frames(n)`` is called as
+    frames are committed. Raises the first error any process meets."""
+    from . import label
+    from .pipeline import process_frames
+
+    cores = usable_cores()
+    threads = max(1, cores // processes)  # raycast threads of each helper
+    ctx = mp.get_context("spawn")  # forking while a renderer is alive hangs the child
+    counter, ready, results = ctx.Value("i", 0), ctx.Value("i", 0), ctx.Queue()
+    helpers: dict[int, mp.Process] = {}
+    done = 0  # units finished, by anyone
+
+    def spawn() -> None:
+        p = ctx.Process(target=_helper, args=(data, str(tmp), config_path, key, units, threads, counter, ready, results),
+                        daemon=True)
+        p.start()
+        helpers[p.pid] = p
+
+    def drain(block: bool):
+        nonlocal done
+        try:
+            kind, who, payload = results.get(timeout=POLL_S) if block else results.get_nowait()
+        except queue.Empty:
+            return None
+        if kind == "error":
+            raise payload
+        if kind == "exit":
+            helpers.pop(who).join()
+            if counter.value < len(units):  # retired early with work left: a fresh one takes over
+                spawn()
+            return None
+        done += 1
+        if on_frames is not None:
+            on_frames(payload["frames"])
+        return payload
+
+    gone_since: dict[int, float] = {}
+
+    def reap() -> None:
+        """Fail fast on a helper that died; forget one that ended without
+        saying so (interrupted) once its last message had time to arrive."""
+        for pid, p in list(helpers.items()):
+            if p.exitcode is None:
+                continue
+            if p.exitcode != 0:
+                raise OutputError(f"a helper process making frames died (exit code {p.exitcode}); "
+                                  "run again, or with --workers 1")
+            if time.monotonic() - gone_since.setdefault(pid, time.monotonic()) > 2.0:
+                helpers.pop(pid)
+
+    saved = label.CAST_THREADS
+    try:
+        for _ in range(processes - 1):
+            spawn()
+        if WAIT_FOR_HELPERS and units:
+            t0 = time.perf_counter()
+            _set_up_here(cfg, units[0], config_path, key)  # meanwhile
+            while ready.value < processes - 1:
+                while (res := drain(block=True)) is not None:
+                    yield res
+                reap()
+                if len(helpers) < processes - 1:
+                    raise OutputError("a helper process ended before it was ready; run again, or with --workers 1")
+            yield {"frames": 0, "seconds": {"team_setup": time.perf_counter() - t0}}
+        while True:
+            # every core while no helper is ready; each ready helper takes its threads
+            label.CAST_THREADS = 0 if ready.value == 0 else max(1, cores - ready.value * threads)
+            while (res := drain(block=False)) is not None:
+                yield res
+            reap()
+            i = _claim(counter)
+            if i >= len(units):
+                break
+            v, frames = units[i]
+            res = process_frames(cfg, tmp, v, frames, config_path, key,
+                                 on_frame=(lambda: on_frames(1)) if on_frames is not None else None)
+            done += 1
+            yield res
+        while done < len(units):
+            res = drain(block=True)
+            if res is not None:
+                yield res
+                continue
+            reap()
+            if not helpers and done < len(units):
+                raise OutputError("helper processes ended with units of work unfinished; run again, or with --workers 1")
+    finally:
+        label.CAST_THREADS = saved
+        for p in helpers.values():
+            if p.is_alive():
+                p.terminate()
+            p.join(timeout=5)
+        results.close()
+        results.join_thread()
+
