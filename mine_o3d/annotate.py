@@ -264,7 +264,9 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
                 seg = [[round(float(v), 4) for v in (p * scale).ravel()] for p in lines.outer]
             pieces = len(lines.outer)
         else:
-            pieces = count_pieces(image_map[y0 : y0 + bh, x0 : x0 + bw] == i)
+            crop = image_map[y0 : y0 + bh, x0 : x0 + bw]
+            cv_ok = crop.dtype in (np.uint8, np.uint16) and i <= np.iinfo(crop.dtype).max
+            pieces = count_pieces(cv2.compare(crop, int(i), cv2.CMP_EQ) if cv_ok else crop == i)  # 0/255 mask in one step
         out.append(InstanceAnnotation(int(i), int(runs.area[i]), (x0, y0, bw, bh), pieces, seg))
     return out
 

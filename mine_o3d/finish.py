@@ -13,6 +13,7 @@ files only between casts while this one annotated (640x480: 50-56 against 52;
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -21,9 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
-from .writers.files import write_json
 from .writers.images import encode_depth, panoptic_rgb
-from .writers.png import write_png
+from .writers.png import write_bytes, write_png
 
 RECORD_VERSION = 1
 
@@ -121,9 +121,8 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         t0 = timer.add("panoptic", t0)
     record["sha256"] = digests
     record["config_hash"] = ctx.key
-    path = record_path(tmp, name, f)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = record_path(tmp, name, f)  # its folder is made with the context
     part = path.with_suffix(".part")
-    write_json(part, record)  # the record last: it commits the frame
-    os.replace(part, path)
+    write_bytes(part, json.dumps(record, allow_nan=False, separators=(",", ":")).encode())
+    os.replace(part, path)  # the record last: it commits the frame
     timer.add("commit", t0)

@@ -122,6 +122,7 @@ class SceneWork:
 
     def context(self, tmp: Path, key: str) -> FrameContext:
         cfg, o = self.cfg, self.cfg.outputs
+        record_path(tmp, self.scene.name, 0).parent.mkdir(parents=True, exist_ok=True)
         return FrameContext(
             tmp=str(tmp), scene=self.scene.name, variation=self.v, width=self.intr.width, height=self.intr.height,
             key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,

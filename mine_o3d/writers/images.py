@@ -28,16 +28,17 @@ BLOCK_ELEMENTS = 1 << 15
 
 
 def _encode_depth_block(d: np.ndarray, scale: float, max_depth_m: float) -> np.ndarray:
-    if np.isnan(d).any():
+    if np.isnan(d.max(initial=0.0)):  # max propagates NaN: one pass, no mask
         raise OutputError("depth contains NaN; refusing to write it")
     # float64 arithmetic: exact rounding of every float32 depth (the product of
     # a float32 and the scale is exact in float64 for scale ≤ 2^29)
     q = np.multiply(d, scale, dtype=np.float64)
-    np.copyto(q, 0.0, where=~((d > 0) & (d <= max_depth_m)))  # misses (inf), beyond range
+    top = max_depth_m * scale
+    np.copyto(q, 0.0, where=q > top)  # misses (inf) and beyond range
+    np.maximum(q, 0.0, out=q)  # nothing at or behind the camera
     np.rint(q, out=q)
-    top = q.max(initial=0)
-    if top > 65535:
-        raise OutputError(f"depth {top / scale:.3f} m does not fit uint16 at scale {scale}; lower max_depth_m")
+    if top > 65535 and q.max(initial=0) > 65535:
+        raise OutputError(f"depth {q.max() / scale:.3f} m does not fit uint16 at scale {scale}; lower max_depth_m")
     return q.astype(np.uint16)
 
 

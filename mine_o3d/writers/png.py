@@ -16,9 +16,9 @@ grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
 from __future__ import annotations
 
 import hashlib
+import os
 import struct
 from pathlib import Path
-
 import numpy as np
 from isal import isal_zlib
 
@@ -80,7 +80,19 @@ def write_png(path: Path, image: np.ndarray, level: int = 1) -> str:
     file's sha256 (hex), computed from the bytes written, not re-read."""
     data = encode_png(image, level)
     try:
-        Path(path).write_bytes(data)
+        write_bytes(path, data)
     except OSError as e:
         raise OutputError(f"{path}: could not write the PNG ({e.strerror})") from e
     return hashlib.sha256(data).hexdigest()
+
+
+def write_bytes(path, data: bytes) -> None:
+    """``data`` to a new file at ``path``: open, write, close, without the
+    buffered-file layers of ``Path.write_bytes`` (five files a frame)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)
