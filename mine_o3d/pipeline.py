@@ -170,8 +170,7 @@ class SceneWork:
 
 
 CHUNK_FRAMES = 25  # frames per Ray task (a worker builds its scene once per variation)
-AUTO_MAX_PROCESSES = 8  # "auto" workers: at most this many processes (each holds its scene and BVH) …
-AUTO_FRAMES_PER_PROCESS = 50  # … and one per this many frames: a helper's start-up (~2 s) must pay for itself
+AUTO_MAX_PROCESSES = 8  # "auto" workers: at most this many processes (each holds its scene and BVH)
 _WORK_CACHE: dict = {}
 
 
@@ -206,17 +205,16 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
     return {"frames": len(frames), "seconds": seconds, "pid": os.getpid()}
 
 
-def resolve_workers(workers, total_frames: int, backend: str = "local") -> int:
+def resolve_workers(workers, backend: str = "local") -> int:
     """``workers`` as a number of processes: an int ≥ 1, or ``"auto"`` = one
-    per usable core (Ray: its CPUs), locally at most AUTO_MAX_PROCESSES and
-    one per AUTO_FRAMES_PER_PROCESS frames."""
+    per usable core (Ray: its CPUs), locally at most AUTO_MAX_PROCESSES. (With
+    "auto", :func:`mine_o3d.team.run_team` starts the helpers only once the
+    frames left are worth their start-up.)"""
     from .team import usable_cores
 
     if workers == "auto":
         cores = usable_cores()
-        if backend == "ray":
-            return cores
-        return max(1, min(cores, AUTO_MAX_PROCESSES, total_frames // AUTO_FRAMES_PER_PROCESS))
+        return cores if backend == "ray" else min(cores, AUTO_MAX_PROCESSES)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise OutputError(f"workers must be an integer ≥ 1 or 'auto', got {workers!r}")
     return workers
@@ -261,8 +259,9 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     ``records/``), so ``resume=True`` after a crash or a kill continues where
     it stopped, skipping frames whose files verify. ``workers`` > 1 makes
     frames in this process and ``workers - 1`` spawned helpers (mine_o3d.team:
-    one raycasts while another writes), ``"auto"`` picks the number for the
-    machine and the job (:func:`resolve_workers`); ids are given in frame order
+    one raycasts while another writes); ``"auto"`` = one per core, helpers
+    started only when the frames left would take this process alone more than
+    ``team.HELPER_PAYOFF_S`` (:func:`resolve_workers`); ids are given in frame order
     at the merge, so the output is byte-identical whatever the number.
     ``backend="ray"`` sends the same units of work to Ray tasks (a local
     cluster of ``workers`` CPUs unless one is already connected; on several
@@ -274,7 +273,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     o = cfg.outputs
     if backend not in ("local", "ray"):
         raise OutputError(f"backend must be 'local' or 'ray', got {backend!r}")
-    workers = resolve_workers(workers, cfg.variations * cfg.trajectory.frames, backend)
+    adaptive = workers == "auto"  # helpers only when the frames left are worth their start-up
+    workers = resolve_workers(workers, backend)
     timer = Timer()
     key = config_key(cfg)
     if o.rgb and backend == "local":  # started only when RGB is asked for; fails early with the fix in the message
@@ -327,7 +327,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
             from .team import run_team, split_units
 
             units = split_units(todo_by_variation)
-            for res in run_team(units, cfg, resolved_dict(cfg), tmp, config_path, key, workers, on_frames=bar.update):
+            for res in run_team(units, cfg, resolved_dict(cfg), tmp, config_path, key, workers, on_frames=bar.update,
+                                adaptive=adaptive):
                 absorb(res)
             _WORK_CACHE.clear()
         timer.seconds["frame_loop"] += loop_seconds + (time.perf_counter() - t0 if units else 0.0)

@@ -31,6 +31,10 @@ from .errors import OutputError
 UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish together
 HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
 POLL_S = 0.05
+# "auto": helpers are started once this process, alone, would need more than this
+# many seconds for the frames left (a helper takes ~2-3 s to start, on a core this
+# process was using, and then adds ~20-40 % to the rate: bench/labels.py)
+HELPER_PAYOFF_S = 10.0
 # Start making frames only once every helper is ready (tests, and bench/labels.py's
 # steady-state figures); the set-up time is reported as the stage "team_setup".
 WAIT_FOR_HELPERS = False
@@ -82,7 +86,7 @@ def _helper(data: dict, tmp: str, config_path, key: str, units, threads: int, co
             work.start()
             _WORK_CACHE.clear()
             _WORK_CACHE[(key, v)] = work
-        with ready.get_lock():
+        with ready.get_lock():  # helpers that ever got ready (the parent counts those that left)
             ready.value += 1
         made = 0
         while made < HELPER_FRAMES:
@@ -93,8 +97,6 @@ def _helper(data: dict, tmp: str, config_path, key: str, units, threads: int, co
             res = process_frames(cfg, Path(tmp), v, frames, config_path, key)
             made += res["frames"]
             results.put(("unit", i, res))
-        with ready.get_lock():
-            ready.value -= 1
         results.put(("exit", os.getpid(), None))
     except KeyboardInterrupt:
         pass  # the parent got it too and stops the run
@@ -115,11 +117,19 @@ def _set_up_here(cfg, unit, config_path, key: str) -> None:
     work.labeller.prepare(work.traj.world_from_camera[frames[0]], float(work.traj.stations[frames[0]]))
 
 
-def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes: int, on_frames=None):
+def worth_helpers(frames_left: int, seconds_per_frame: float) -> bool:
+    """Whether the frames left, made here alone, would take longer than HELPER_PAYOFF_S."""
+    return frames_left * seconds_per_frame > HELPER_PAYOFF_S
+
+
+def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes: int, on_frames=None,
+             adaptive: bool = False):
     """Make ``units`` [(variation, frames)] with this process and
     ``processes - 1`` spawned helpers. Yields each unit's result dict
     (``frames``, ``seconds``) as it is known; ``on_frames(n)`` is called as
-    frames are committed. Raises the first error any process meets."""
+    frames are committed. Raises the first error any process meets.
+    ``adaptive``: start the helpers only after this process's first unit, and
+    only if :func:`worth_helpers` says the frames left are worth it."""
     from . import label
     from .pipeline import process_frames
 
@@ -129,6 +139,7 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
     counter, ready, results = ctx.Value("i", 0), ctx.Value("i", 0), ctx.Queue()
     helpers: dict[int, mp.Process] = {}
     done = 0  # units finished, by anyone
+    left = 0  # helpers that ended
 
     def spawn() -> None:
         p = ctx.Process(target=_helper, args=(data, str(tmp), config_path, key, units, threads, counter, ready, results),
@@ -137,7 +148,7 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
         helpers[p.pid] = p
 
     def drain(block: bool):
-        nonlocal done
+        nonlocal done, left
         try:
             kind, who, payload = results.get(timeout=POLL_S) if block else results.get_nowait()
         except queue.Empty:
@@ -146,6 +157,7 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
             raise payload
         if kind == "exit":
             helpers.pop(who).join()
+            left += 1
             if counter.value < len(units):  # retired early with work left: a fresh one takes over
                 spawn()
             return None
@@ -159,6 +171,7 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
     def reap() -> None:
         """Fail fast on a helper that died; forget one that ended without
         saying so (interrupted) once its last message had time to arrive."""
+        nonlocal left
         for pid, p in list(helpers.items()):
             if p.exitcode is None:
                 continue
@@ -167,24 +180,27 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
                                   "run again, or with --workers 1")
             if time.monotonic() - gone_since.setdefault(pid, time.monotonic()) > 2.0:
                 helpers.pop(pid)
+                left += 1
 
     saved = label.CAST_THREADS
     try:
-        for _ in range(processes - 1):
-            spawn()
-        if WAIT_FOR_HELPERS and units:
+        if not adaptive:
+            for _ in range(processes - 1):
+                spawn()
+        if WAIT_FOR_HELPERS and units and not adaptive:
             t0 = time.perf_counter()
             _set_up_here(cfg, units[0], config_path, key)  # meanwhile
-            while ready.value < processes - 1:
-                while (res := drain(block=True)) is not None:
+            while ready.value < processes - 1 and counter.value < len(units):
+                if (res := drain(block=True)) is not None:
                     yield res
                 reap()
-                if len(helpers) < processes - 1:
+                if not helpers and ready.value < processes - 1:
                     raise OutputError("a helper process ended before it was ready; run again, or with --workers 1")
             yield {"frames": 0, "seconds": {"team_setup": time.perf_counter() - t0}}
         while True:
             # every core while no helper is ready; each ready helper takes its threads
-            label.CAST_THREADS = 0 if ready.value == 0 else max(1, cores - ready.value * threads)
+            active = ready.value - left  # helpers ready and not yet ended
+            label.CAST_THREADS = 0 if active <= 0 else max(1, cores - active * threads)
             while (res := drain(block=False)) is not None:
                 yield res
             reap()
@@ -196,6 +212,12 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
                                  on_frame=(lambda: on_frames(1)) if on_frames is not None else None)
             done += 1
             yield res
+            if adaptive:  # once: from the per-frame time of this first unit, set-up left out
+                adaptive = False
+                work_s = sum(sec for stage, sec in res["seconds"].items() if not stage.endswith("_setup"))
+                if worth_helpers(sum(len(fs) for _, fs in units[counter.value :]), work_s / max(res["frames"], 1)):
+                    for _ in range(processes - 1):
+                        spawn()
         while done < len(units):
             res = drain(block=True)
             if res is not None:

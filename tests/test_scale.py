@@ -51,13 +51,16 @@ def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
         list(team.run_team(team.split_units([(0, list(range(8)))]), parse_config(good), bad, tmp_path, None, "k", 2))
 
 
-def test_workers_auto_and_bad_values():
-    assert resolve_workers("auto", 30) == 1  # a short job: a helper's start-up would not pay
-    assert resolve_workers("auto", 10**6) == min(team.usable_cores(), 8)
-    assert resolve_workers(3, 1) == 3
+def test_workers_auto_and_bad_values(tmp_path):
+    assert resolve_workers("auto") == min(team.usable_cores(), 8)
+    assert resolve_workers(3) == 3
     for bad in (0, -1, "two", 1.5, True):
         with pytest.raises(OutputError, match="workers"):
-            resolve_workers(bad, 100)
+            resolve_workers(bad)
+    # "auto" starts helpers only when the frames left would take this process long enough
+    assert not team.worth_helpers(20, 0.05) and team.worth_helpers(1000, 0.05)
+    s = run(parse_config(cfg_frames(12)), tmp_path / "auto", workers="auto")
+    assert s.processes == 1 and "team_setup" not in s.seconds
 
 
 @pytest.mark.slow
