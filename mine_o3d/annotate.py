@@ -23,6 +23,8 @@ import numpy as np
 from pycocotools import mask as mask_utils
 from scipy import ndimage
 
+from ._cv import LUT16
+
 _FOUR = ndimage.generate_binary_structure(2, 1)
 
 
@@ -283,7 +285,11 @@ def panoptic_segments(image_map: np.ndarray, category_of: dict[int, int], min_ar
     present = np.flatnonzero(runs.area)
     small = present[(present > 0) & (runs.area[present] < min_area)]
     seg = image_map
-    if len(small):
+    if len(small) and image_map.dtype == np.uint16 and LUT16:  # one table look-up per pixel
+        table = np.arange(1 << 16, dtype=np.uint16)
+        table[small] = 0
+        seg = cv2.LUT(image_map, table)
+    elif len(small):
         seg = np.where(np.isin(image_map, small), 0, image_map).astype(image_map.dtype)
     info = []
     for i in present:

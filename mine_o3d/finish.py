@@ -8,7 +8,9 @@ process that finished frames from shared memory while the next one was cast
 was slower still on 2 cores (65-75 against 44-53 ms/frame: it competes with
 the raycast's own threads), and so was a helper thread that encoded the map
 files only between casts while this one annotated (640x480: 50-56 against 52;
-256x256: 17-18 against 14 ms/frame). It needs no Open3D, only the maps.
+256x256: 17-18 against 14 ms/frame). What does overlap writing with casting is
+whole frames made by several processes with fewer raycast threads each
+(mine_o3d/team.py). It needs no Open3D, only the maps.
 """
 
 from __future__ import annotations

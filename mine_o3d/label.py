@@ -17,21 +17,13 @@ import cv2
 import numpy as np
 import open3d as o3d
 
+from ._cv import LUT16
 from .classes import BY_NAME
 from .types import Intrinsics, Labels, Scene
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
 
 
-def _has_cv_lut16() -> bool:
-    """OpenCV ≥ 5 maps 16-bit images through 65536-entry tables; 4.x does not."""
-    try:
-        return bool(cv2.LUT(np.zeros((1, 1), np.uint16), np.arange(1 << 16, dtype=np.uint16)).dtype == np.uint16)
-    except cv2.error:
-        return False
-
-
-_CV_LUT16 = _has_cv_lut16()
 MAX_RAYS_PER_CAST = 1 << 20
 # Raycast threads (0 = Open3D's default, every core). A process among N
 # workers sets cores // N so that workers do not fight over the cores.
@@ -116,7 +108,7 @@ class Labeller:
         # 65535, a miss) and OpenCV's 16-bit LUT maps them ~3x faster than
         # np.take, which first widens every index to int64.
         self._lut16 = None
-        if _CV_LUT16 and len(inst) < 0xFFFF:
+        if LUT16 and len(inst) < 0xFFFF:
             self._lut16 = (np.zeros(1 << 16, np.uint16), np.zeros(1 << 16, np.uint8))
             self._lut16[0][: len(inst)] = inst
             self._lut16[1][: len(cls)] = cls

@@ -150,3 +150,19 @@ def test_runs_match_pycocotools_on_random_maps(shape):
             assert runs.area[i] == int(mask_utils.area(ref))
             assert runs.bbox_xywh(i) == tuple(int(v) for v in mask_utils.toBbox(ref))
         assert [i for i in range(len(runs.area)) if runs.area[i]] == present.tolist()
+
+
+@pytest.mark.parametrize("dtype", [np.uint16, np.int32])  # OpenCV's table look-up and numpy's isin
+def test_panoptic_segments_void_small_ones(dtype):
+    from mine_o3d.annotate import panoptic_segments
+
+    m = np.zeros((6, 8), dtype)
+    m[0, :2] = 7  # 2 px: under min_area
+    m[2:4, 2:7] = 9  # 10 px
+    m[5, 7] = 300  # 1 px, id beyond 255
+    seg, info = panoptic_segments(m, {7: 1, 9: 2, 300: 3}, min_area=4)
+    expect = m.copy()
+    expect[m == 7] = 0
+    expect[m == 300] = 0
+    assert seg.dtype == m.dtype and np.array_equal(seg, expect)
+    assert [(s["id"], s["category_id"], s["area"], s["bbox"]) for s in info] == [(9, 2, 10, [2, 2, 5, 2])]
