@@ -205,16 +205,21 @@ def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_pat
     return {"frames": len(frames), "seconds": seconds, "pid": os.getpid()}
 
 
-def resolve_workers(workers, backend: str = "local") -> int:
+def resolve_workers(workers, backend: str = "local", rgb: bool = False) -> int:
     """``workers`` as a number of processes: an int ≥ 1, or ``"auto"`` = one
-    per usable core (Ray: its CPUs), locally at most AUTO_MAX_PROCESSES. (With
+    per usable core (Ray: its CPUs), locally at most AUTO_MAX_PROCESSES and
+    only for labels: with RGB a frame is mostly rendering, which already uses
+    every core (on 2 cores a helper made the bundled walk's frame loop no
+    faster: 14.4-14.8 s against 14.2-14.3 s), so "auto" is one process. (With
     "auto", :func:`mine_o3d.team.run_team` starts the helpers only once the
     frames left are worth their start-up.)"""
     from .team import usable_cores
 
     if workers == "auto":
         cores = usable_cores()
-        return cores if backend == "ray" else min(cores, AUTO_MAX_PROCESSES)
+        if backend == "ray":
+            return cores
+        return 1 if rgb else min(cores, AUTO_MAX_PROCESSES)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise OutputError(f"workers must be an integer ≥ 1 or 'auto', got {workers!r}")
     return workers
@@ -259,8 +264,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     ``records/``), so ``resume=True`` after a crash or a kill continues where
     it stopped, skipping frames whose files verify. ``workers`` > 1 makes
     frames in this process and ``workers - 1`` spawned helpers (mine_o3d.team:
-    one raycasts while another writes); ``"auto"`` = one per core, helpers
-    started only when the frames left would take this process alone more than
+    one raycasts while another writes); ``"auto"`` = one per core for labels
+    (one process with RGB), helpers started only when the frames left would take this process alone more than
     ``team.HELPER_PAYOFF_S`` (:func:`resolve_workers`); ids are given in frame order
     at the merge, so the output is byte-identical whatever the number.
     ``backend="ray"`` sends the same units of work to Ray tasks (a local
@@ -274,7 +279,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     if backend not in ("local", "ray"):
         raise OutputError(f"backend must be 'local' or 'ray', got {backend!r}")
     adaptive = workers == "auto"  # helpers only when the frames left are worth their start-up
-    workers = resolve_workers(workers, backend)
+    workers = resolve_workers(workers, backend, rgb=o.rgb)
     timer = Timer()
     key = config_key(cfg)
     if o.rgb and backend == "local":  # started only when RGB is asked for; fails early with the fix in the message

@@ -53,6 +53,7 @@ def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
 
 def test_workers_auto_and_bad_values(tmp_path):
     assert resolve_workers("auto") == min(team.usable_cores(), 8)
+    assert resolve_workers("auto", rgb=True) == 1  # rendering uses every core already
     assert resolve_workers(3) == 3
     for bad in (0, -1, "two", 1.5, True):
         with pytest.raises(OutputError, match="workers"):
