@@ -7,7 +7,7 @@ one core idle between casts. ``n`` processes with ``cores // n`` raycast
 threads each keep every core busy: one writes its frame while another casts.
 
 This process makes frames itself, so a helper that is still starting (Python,
-Open3D, the scene and its BVH: a second or two) costs nothing but its start-up:
+Open3D, the scene and its BVH: 2-3 s here) costs nothing but its start-up:
 the units of work (a few frames of one variation) are taken in order from one
 shared counter by whoever is free. While no helper is ready this process casts
 on every core; each ready helper takes its threads from it.
@@ -32,8 +32,9 @@ UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish togethe
 HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
 POLL_S = 0.05
 # "auto": helpers are started once this process, alone, would need more than this
-# many seconds for the frames left (a helper takes ~2-3 s to start, on a core this
-# process was using, and then adds ~20-40 % to the rate: bench/labels.py)
+# many seconds for the frames left (a helper takes 2-3 s to start, on a core this
+# process was using, and then adds 10-30 % to the labels-only rate on 2 cores:
+# bench/labels.py)
 HELPER_PAYOFF_S = 10.0
 # Start making frames only once every helper is ready (tests, and bench/labels.py's
 # steady-state figures); the set-up time is reported as the stage "team_setup".
@@ -156,8 +157,10 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
         if kind == "error":
             raise payload
         if kind == "exit":
-            helpers.pop(who).join()
-            left += 1
+            p = helpers.pop(who, None)  # None: reap() gave up waiting for this message
+            if p is not None:
+                p.join()
+                left += 1
             if counter.value < len(units):  # retired early with work left: a fresh one takes over
                 spawn()
             return None
@@ -234,4 +237,3 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
             p.join(timeout=5)
         results.close()
         results.join_thread()
-

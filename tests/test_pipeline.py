@@ -172,6 +172,10 @@ def test_cli_end_to_end(tmp_path, write_cfg):
     r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--overwrite" in r.stderr
+    for bad in ("0", "many"):
+        r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(tmp_path / "w"),
+                            "--workers", bad], capture_output=True, text=True)
+        assert r.returncode == 2 and "--workers" in r.stderr and "'auto'" in r.stderr and not (tmp_path / "w").exists()
 
 
 def test_streamed_json_is_canonical(dataset):

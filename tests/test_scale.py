@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mine_o3d import label, team
+from mine_o3d import label, pipeline, team
 from mine_o3d.config import parse_config
 from mine_o3d.errors import ConfigError, OutputError
 from mine_o3d.pipeline import resolve_workers, run
@@ -46,9 +46,9 @@ def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
     monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)
     good = cfg_frames(8)
     bad = {**good, "camera": {**good["camera"], "hfov_deg": "wide"}}  # only the helper parses this
-    (tmp_path / "records" / "scene_000").mkdir(parents=True)
     with pytest.raises(ConfigError, match="camera.hfov_deg"):
         list(team.run_team(team.split_units([(0, list(range(8)))]), parse_config(good), bad, tmp_path, None, "k", 2))
+    pipeline._WORK_CACHE.clear()  # the scene this process set up while it waited
 
 
 def test_workers_auto_and_bad_values(tmp_path):
