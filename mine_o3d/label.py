@@ -168,7 +168,8 @@ class Labeller:
         shape = (self.rows, self.cols)
         instance = np.empty(shape, np.uint16)
         class_id = np.empty(shape, np.uint8)
-        depth = np.empty(shape, np.float32)
+        one_band = self.band_rows == self.rows
+        depth = None if one_band else np.empty(shape, np.float32)  # one band: Open3D's own t_hit array
         normals = np.empty((*shape, 3), np.float32) if self.want_normals else None
         for row0 in range(0, self.rows, self.band_rows):
             n = min(self.band_rows, self.rows - row0)
@@ -183,7 +184,10 @@ class Labeller:
             else:  # mode="clip" sends INVALID_ID (2^32 - 1) to the last entry: the miss
                 np.take(self._lut_instance, gid, mode="clip", out=instance[band])
                 np.take(self._lut_class, gid, mode="clip", out=class_id[band])
-            depth[band] = t_hit
+            if one_band:  # the numpy view keeps Open3D's buffer alive (its base holds it)
+                depth = t_hit
+            else:
+                depth[band] = t_hit
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
             if self.max_range is not None:  # the view range: hits beyond it are misses in every map
