@@ -388,7 +388,7 @@ def _run_on_ray(units, data, tmp: Path, config_path, key, workers: int):
         raise OutputError("backend 'ray' needs Ray: pip install 'mine_o3d[ray]' (or ray), or use --backend local") from None
     if not ray.is_initialized():
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    task = ray.remote(num_cpus=1, max_calls=200)(_worker)  # max_calls recycles workers, as the local pool does
+    task = ray.remote(num_cpus=1, max_calls=200)(_worker)  # max_calls recycles workers (renderer long-run limits), as team.HELPER_FRAMES does locally
     refs = [task.remote((data, str(tmp), v, fs, config_path, key, 1)) for v, fs in units]  # one CPU per task
     for ref in refs:
         yield ray.get(ref)
