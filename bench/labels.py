@@ -8,7 +8,8 @@ frame rate is scaled so the walk covers the same stretch of tunnel) and prints:
 
 * raw: frames/s of ``RaycastingScene.cast_rays`` alone on pre-built rays for
   the same poses, on every core (the ceiling; its BVH is built before the
-  clock starts);
+  clock starts), and on one thread (every 4th pose): what each of the N
+  processes below casts with;
 * pipeline, 1 process: frames/s of the per-frame work of
   ``mine_o3d.pipeline.run`` (rays -> id/class/depth maps -> COCO RLE +
   panoptic -> PNG files and the frame's record), raycasting on every core:
@@ -17,7 +18,7 @@ frame rate is scaled so the walk covers the same stretch of tunnel) and prints:
   walk): this process and N - 1 helpers, one raycast thread each, so that one
   writes while another casts; wall time of the frame loop less the one-time
   set-up of all of them (helpers start, build their scene and BVH: stage
-  ``team_setup``);
+  ``team_setup``, printed);
 * their ratios to raw (target >= 0.7).
 
 Raw and pipeline rounds alternate and medians are printed.
@@ -45,18 +46,20 @@ PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
 BATCH = 50  # raw: rays are made BATCH poses at a time, outside the clock
 
 
-def raw_fps(lab: Labeller, poses: np.ndarray) -> float:
+def raw_fps(lab: Labeller, poses: np.ndarray, threads: int = 0) -> float:
+    """Frames/s of cast_rays on ``threads`` threads (0: every core)."""
     spent = 0.0
     for i in range(0, len(poses), BATCH):
         rays = [lab.rays(p) for p in poses[i : i + BATCH]]  # Open3D tensors, as the pipeline casts them
         t0 = time.perf_counter()
         for r in rays:
-            lab.cast_raw(r)
+            lab.cast_raw(r, threads)
         spent += time.perf_counter() - t0
     return len(poses) / spent
 
 
-def pipeline_fps(cfg, workers: int) -> tuple[float, dict]:
+def pipeline_fps(cfg, workers: int) -> tuple[float, dict, float]:
+    """Frames/s, ms per frame of each stage, and the one-time set-up left out (s)."""
     with tempfile.TemporaryDirectory() as tmp:
         s = run(cfg, Path(tmp) / "out", workers=workers)
     if workers == 1:  # one-time set-up excluded, as raw excludes its BVH build; culling-window rebuilds stay in
@@ -64,27 +67,33 @@ def pipeline_fps(cfg, workers: int) -> tuple[float, dict]:
     else:
         setup = s.seconds["team_setup"]
         assert s.processes == workers, f"only {s.processes} of {workers} processes made frames"
-    return s.frames / (s.seconds["frame_loop"] - setup), {k: 1000 * s.seconds.get(k, 0.0) / s.frames for k in PER_FRAME}
+    ms = {k: 1000 * s.seconds.get(k, 0.0) / s.frames for k in PER_FRAME}
+    return s.frames / (s.seconds["frame_loop"] - setup), ms, setup
 
 
-def measure(cfg, processes: int, rounds: int) -> tuple[float, float, float, dict]:
-    """Median frames/s of raw cast_rays, of the pipeline in one process and
-    in ``processes``, in interleaved rounds so that drift of a shared machine
-    hits all alike."""
+def measure(cfg, processes: int, rounds: int) -> dict:
+    """Medians of raw cast_rays (every core, and one thread on every 4th pose),
+    of the pipeline in one process and in ``processes``, in interleaved rounds
+    so that drift of a shared machine hits all alike."""
     work = SceneWork(cfg, 0, None, render=False)
     lab = Labeller(work.scene, work.intr, cfg.grid)
     poses = work.traj.world_from_camera
     lab.cast_raw(lab.rays(poses[0]))  # warm-up (the Labeller has built the BVH already)
-    raw, one, many, stages = [], [], [], []
+    got: dict = {"raw": [], "raw1": [], "one": [], "many": [], "setup": [], "stages": []}
     for _ in range(rounds):
-        raw.append(raw_fps(lab, poses))
-        fps, ms = pipeline_fps(cfg, 1)
-        one.append(fps)
-        stages.append(ms)
+        got["raw"].append(raw_fps(lab, poses))
+        got["raw1"].append(raw_fps(lab, poses[::4], threads=1))
+        fps, ms, _ = pipeline_fps(cfg, 1)
+        got["one"].append(fps)
+        got["stages"].append(ms)
         if processes > 1:
-            many.append(pipeline_fps(cfg, processes)[0])
-    mid = int(np.argsort(one)[len(one) // 2])
-    return float(np.median(raw)), float(np.median(one)), float(np.median(many)) if many else float("nan"), stages[mid]
+            fps, _, setup = pipeline_fps(cfg, processes)
+            got["many"].append(fps)
+            got["setup"].append(setup)
+    mid = int(np.argsort(got["one"])[len(got["one"]) // 2])
+    out = {k: float(np.median(v)) if v else float("nan") for k, v in got.items() if k != "stages"}
+    out["stages"] = got["stages"][mid]
+    return out
 
 
 def main() -> None:
@@ -98,17 +107,18 @@ def main() -> None:
     team.WAIT_FOR_HELPERS = True  # steady state: every process set up before the first frame
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores ({n} usable), Python {platform.python_version()}; "
           f"{args.frames} poses, {args.rounds} rounds")
-    print(f"{'grid':>9} | {'raw cast_rays f/s':>17} | {'pipeline f/s, 1 process':>23} | {'ratio':>5} | "
-          f"{f'pipeline f/s, {n} processes':>24} | {'ratio':>5} | 1 process, ms/frame: " + ", ".join(PER_FRAME))
+    print(f"{'grid':>9} | {'raw f/s':>7} | {'raw 1 thread':>12} | {'1 process f/s':>13} | {'ratio':>5} | "
+          f"{f'{n} processes f/s':>15} | {'ratio':>5} | {'their set-up s':>14} | 1 process, ms/frame: " + ", ".join(PER_FRAME))
     for g in args.grids.split(","):
         cols, rows = (int(v) for v in g.split("x"))
         base = load_config(args.trajectory)
         fps = base.trajectory.fps * args.frames / base.trajectory.frames  # same path, sampled at --frames poses
         cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps, "camera.grid": [cols, rows],
                                             "outputs.rgb": False, "camera.width": cols, "camera.height": rows})
-        raw, one, many, ms = measure(cfg, n, args.rounds)
-        print(f"{g:>9} | {raw:17.1f} | {one:23.1f} | {one / raw:5.2f} | {many:24.1f} | {many / raw:5.2f} | "
-              + ", ".join(f"{ms[k]:.1f}" for k in PER_FRAME), flush=True)
+        m = measure(cfg, n, args.rounds)
+        raw = m["raw"]
+        print(f"{g:>9} | {raw:7.1f} | {m['raw1']:12.1f} | {m['one']:13.1f} | {m['one'] / raw:5.2f} | {m['many']:15.1f} | "
+              f"{m['many'] / raw:5.2f} | {m['setup']:14.1f} | " + ", ".join(f"{m['stages'][k]:.1f}" for k in PER_FRAME), flush=True)
 
 
 if __name__ == "__main__":

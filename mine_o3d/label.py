@@ -154,9 +154,10 @@ class Labeller:
         hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
         return hom.matmul(o3d.core.Tensor(m))
 
-    def cast_raw(self, rays: o3d.core.Tensor) -> dict:
-        """Open3D's cast_rays on rays from :meth:`rays`, nothing else."""
-        return self._rs.cast_rays(rays, nthreads=CAST_THREADS)
+    def cast_raw(self, rays: o3d.core.Tensor, threads: int | None = None) -> dict:
+        """Open3D's cast_rays on rays from :meth:`rays`, nothing else, on
+        ``threads`` threads (default CAST_THREADS; 0: every core)."""
+        return self._rs.cast_rays(rays, nthreads=CAST_THREADS if threads is None else threads)
 
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
         """Labels for one pose. ``station`` (metres along the centreline, if the

@@ -7,7 +7,7 @@ one core idle between casts. ``n`` processes with ``cores // n`` raycast
 threads each keep every core busy: one writes its frame while another casts.
 
 This process makes frames itself, so a helper that is still starting (Python,
-Open3D, the scene and its BVH: 2-3 s here) costs nothing but its start-up:
+Open3D, the scene and its BVH: ~3 s here) costs nothing but its start-up:
 the units of work (a few frames of one variation) are taken in order from one
 shared counter by whoever is free. While no helper is ready this process casts
 on every core; each ready helper takes its threads from it.
@@ -32,7 +32,7 @@ UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish togethe
 HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
 POLL_S = 0.05
 # "auto": helpers are started once this process, alone, would need more than this
-# many seconds for the frames left (a helper takes 2-3 s to start, on a core this
+# many seconds for the frames left (a helper takes ~3 s to start, on a core this
 # process was using, and then adds 10-30 % to the labels-only rate on 2 cores:
 # bench/labels.py)
 HELPER_PAYOFF_S = 10.0
