@@ -51,6 +51,32 @@ def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
     pipeline._WORK_CACHE.clear()  # the scene this process set up while it waited
 
 
+def test_a_helper_that_dies_fails_the_run(tmp_path, monkeypatch):
+    """A helper killed while it starts (SIGKILL: no goodbye) fails the run with a clear error; nothing under OUT."""
+    import multiprocessing as mp
+    import threading
+
+    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)
+    stop = threading.Event()
+
+    def kill_first_helper():
+        while not stop.is_set():
+            for child in mp.active_children():  # the helper is this process's only child
+                os.kill(child.pid, signal.SIGKILL)
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_first_helper, daemon=True)
+    killer.start()
+    try:
+        with pytest.raises(OutputError, match="helper process .*died"):
+            run(parse_config(cfg_frames(30)), tmp_path / "out", workers=2)
+    finally:
+        stop.set()
+        killer.join()
+    assert not (tmp_path / "out").exists()
+
+
 def test_workers_auto_and_bad_values(tmp_path):
     assert resolve_workers("auto") == min(team.usable_cores(), 8)
     assert resolve_workers("auto", rgb=True) == 1  # rendering uses every core already
