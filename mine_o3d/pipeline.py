@@ -120,6 +120,14 @@ class SceneWork:
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             self.timer.add("render_setup", t0)
 
+    def prepare(self, f: int) -> None:
+        """Raycasting scene (and renderer) ready for frame ``f``, ahead of it:
+        set-up work, timed as raycast_setup and kept out of the frame."""
+        self.start()
+        t0 = time.perf_counter()
+        self.labeller.prepare(self.traj.world_from_camera[f], float(self.traj.stations[f]))
+        self.timer.add("raycast_setup", t0)
+
     def context(self, tmp: Path, key: str) -> FrameContext:
         cfg, o = self.cfg, self.cfg.outputs
         record_path(tmp, self.scene.name, 0).parent.mkdir(parents=True, exist_ok=True)
@@ -180,21 +188,24 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def cached_work(cfg: Config, v: int, config_path: str | None, key: str) -> "SceneWork":
+    """This process's SceneWork for variation ``v``: built once, one scene at a time."""
+    work = _WORK_CACHE.get((key, v))
+    if work is None:
+        _WORK_CACHE.clear()
+        work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
+    return work
+
+
 def process_frames(cfg: Config, tmp: Path, v: int, frames: list[int], config_path: str | None, key: str,
                    on_frame=None, work: "SceneWork | None" = None) -> dict:
     """Make ``frames`` of variation ``v`` into ``tmp``, committing each frame
     with a record (written last, atomically) as soon as its files are on disk:
     the unit of work of every backend. ``on_frame()`` is called per commit;
     ``work`` is the variation's SceneWork when the caller has it already."""
-    work = work or _WORK_CACHE.get((key, v))
-    if work is None:
-        _WORK_CACHE.clear()  # one scene at a time per process
-        work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
-    work.start()
+    work = work or cached_work(cfg, v, config_path, key)
     if frames:
-        t0 = time.perf_counter()
-        work.labeller.prepare(work.traj.world_from_camera[frames[0]], float(work.traj.stations[frames[0]]))
-        work.timer.add("raycast_setup", t0)
+        work.prepare(frames[0])  # starts the raycaster (and renderer) on first use
     ctx, times = work.context(tmp, key), work.traj.times
     for f in frames:
         finish_frame(ctx, f, times[f], work.maps(f), work.timer)

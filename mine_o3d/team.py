@@ -76,17 +76,14 @@ def _helper(data: dict, tmp: str, config_path, key: str, units, threads: int, co
     try:
         from . import label
         from .config import parse_config
-        from .pipeline import _WORK_CACHE, SceneWork, process_frames
+        from .pipeline import cached_work, process_frames
 
         label.CAST_THREADS = threads
         cfg = parse_config(data, config_path or "<config>")
         nxt = counter.value
         if nxt < len(units):  # set up the scene the next unit needs before taking any
-            v = units[nxt][0]
-            work = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
-            work.start()
-            _WORK_CACHE.clear()
-            _WORK_CACHE[(key, v)] = work
+            v, frames = units[nxt]
+            cached_work(cfg, v, config_path, key).prepare(frames[0])
         with ready.get_lock():  # helpers that ever got ready (the parent counts those that left)
             ready.value += 1
         made = 0
@@ -105,19 +102,6 @@ def _helper(data: dict, tmp: str, config_path, key: str, units, threads: int, co
         results.put(("error", os.getpid(), _portable(err)))
 
 
-def _set_up_here(cfg, unit, config_path, key: str) -> None:
-    """This process's raycasting scene (and renderer) for ``unit``, ahead of its frames."""
-    from .pipeline import _WORK_CACHE, SceneWork
-
-    v, frames = unit
-    work = _WORK_CACHE.get((key, v))
-    if work is None:
-        _WORK_CACHE.clear()
-        work = _WORK_CACHE[(key, v)] = SceneWork(cfg, v, config_path, render=cfg.outputs.rgb)
-    work.start()
-    work.labeller.prepare(work.traj.world_from_camera[frames[0]], float(work.traj.stations[frames[0]]))
-
-
 def worth_helpers(frames_left: int, seconds_per_frame: float) -> bool:
     """Whether the frames left, made here alone, would take longer than HELPER_PAYOFF_S."""
     return frames_left * seconds_per_frame > HELPER_PAYOFF_S
@@ -132,7 +116,7 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
     ``adaptive``: start the helpers only after this process's first unit, and
     only if :func:`worth_helpers` says the frames left are worth it."""
     from . import label
-    from .pipeline import process_frames
+    from .pipeline import cached_work, process_frames
 
     cores = usable_cores()
     threads = max(1, cores // processes)  # raycast threads of each helper
@@ -192,7 +176,8 @@ def run_team(units, cfg, data: dict, tmp: Path, config_path, key: str, processes
                 spawn()
         if WAIT_FOR_HELPERS and units and not adaptive:
             t0 = time.perf_counter()
-            _set_up_here(cfg, units[0], config_path, key)  # meanwhile
+            v, frames = units[0]
+            cached_work(cfg, v, config_path, key).prepare(frames[0])  # this process's set-up, meanwhile
             while ready.value < processes - 1 and counter.value < len(units):
                 if (res := drain(block=True)) is not None:
                     yield res
