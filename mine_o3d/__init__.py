@@ -5,6 +5,7 @@ __version__ = "0.1.0"
 
 from .config import Config, load_config, parse_config  # noqa: E402
 from .errors import ConfigError, GeometryError, MineO3DError, OutputError, PlacementError  # noqa: E402
+from .variation import Variation, build_variation, intrinsics_of  # noqa: E402
 
 __all__ = [
     "__version__",
@@ -16,4 +17,7 @@ __all__ = [
     "GeometryError",
     "PlacementError",
     "OutputError",
+    "Variation",
+    "build_variation",
+    "intrinsics_of",
 ]

@@ -23,9 +23,8 @@ from .config import Config, resolved_dict
 from .errors import ConfigError, OutputError
 from .finish import RECORD_VERSION, FrameContext, finish_frame, record_path
 from .label import Labeller
-from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-from .trajectory import walk
 from .types import Intrinsics, Scene
+from .variation import build_variation, intrinsics_of
 from .writers.coco import CocoStreamWriter
 from .writers.files import StagedDir, write_json
 from .writers.meshes import write_meshes
@@ -51,11 +50,6 @@ class RunSummary:
     instances_per_class: dict
     seconds: dict
     processes: int = 1  # processes that made frames (workers > 1: this one and its helpers)
-
-
-def intrinsics_of(cfg: Config) -> Intrinsics:
-    c = cfg.camera
-    return Intrinsics.from_hfov(c.width, c.height, c.hfov_deg)
 
 
 def camera_record(cfg: Config, intr: Intrinsics, scene: Scene) -> dict:
@@ -91,14 +85,9 @@ class SceneWork:
         t0 = time.perf_counter()
         self.timer = Timer()
         self.cfg, self.v = cfg, v
-        self.intr = intrinsics_of(cfg)
-        self.scene = build_scene(cfg, v)
+        var = build_variation(cfg, v, config_path)
+        self.intr, self.scene, self.traj = var.intrinsics, var.scene, var.walk
         t0 = self.timer.add("scene", t0)
-        try:
-            self.traj = walk(cfg.trajectory, self.scene.samples, self.scene.profile, rng_for(cfg.seed, v, STREAM_TRAJECTORY))
-        except ConfigError as err:  # name the file, as load-time errors do
-            raise ConfigError(f"{config_path}: {err}" if config_path else str(err)) from None
-        t0 = self.timer.add("trajectory", t0)
         self.category_of = {obj.id: BY_NAME[obj.class_name].id for obj in self.scene.objects}
         self.thing_ids = [obj.id for obj in self.scene.objects if BY_NAME[obj.class_name].isthing]
         self._render = render
