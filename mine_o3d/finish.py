@@ -24,11 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
+from .records import RECORD_VERSION, record_path
 from .writers.images import encode_depth, panoptic_rgb
 from .writers.png import write_bytes, write_png
-
-RECORD_VERSION = 1
-
 
 @dataclass(frozen=True)
 class FrameContext:
@@ -54,10 +52,6 @@ class FrameContext:
     max_depth_m: float
     category_of: dict = field(default_factory=dict)
     thing_ids: tuple = ()
-
-
-def record_path(tmp: Path, scene: str, f: int) -> Path:
-    return Path(tmp) / "records" / scene / f"{f:06d}.json"
 
 
 def write_npy(path: Path, array: np.ndarray) -> str:

@@ -25,9 +25,6 @@ INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
 
 
 MAX_RAYS_PER_CAST = 1 << 20
-# Raycast threads (0 = Open3D's default, every core). A process among N
-# workers sets cores // N so that workers do not fight over the cores.
-CAST_THREADS = 0
 
 
 def grid_directions(intr: Intrinsics, cols: int, rows: int) -> np.ndarray:
@@ -48,10 +45,14 @@ class Labeller:
 
     scene : the built scene; intr : image intrinsics; grid : (cols, rows)
     normals : also return world-frame face normals (only when asked)
+    threads : raycast threads (0 = Open3D's default, every core); a process
+        among N making frames uses cores // N so that they share the cores
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
-                 supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None):
+                 supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None,
+                 threads: int = 0):
+        self.threads = threads
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)
         self.out_cols, self.out_rows = grid
         self.supersample = supersample
@@ -103,7 +104,7 @@ class Labeller:
         self._lut_class = np.array(cls + [0], dtype=np.uint8)
         # Open3D builds the BVH lazily on the first query: build it now, with
         # the set-up, not inside the first frame's cast.
-        self._rs.cast_rays(o3d.core.Tensor(np.array([[0, 0, 0, 0, 0, 1]], np.float32)), nthreads=CAST_THREADS)
+        self._rs.cast_rays(o3d.core.Tensor(np.array([[0, 0, 0, 0, 0, 1]], np.float32)), nthreads=self.threads)
         # With fewer than 65535 geometries, ids fit uint16 (INVALID_ID becomes
         # 65535, a miss) and OpenCV's 16-bit LUT maps them ~3x faster than
         # np.take, which first widens every index to int64.
@@ -156,8 +157,8 @@ class Labeller:
 
     def cast_raw(self, rays: o3d.core.Tensor, threads: int | None = None) -> dict:
         """Open3D's cast_rays on rays from :meth:`rays`, nothing else, on
-        ``threads`` threads (default CAST_THREADS; 0: every core)."""
-        return self._rs.cast_rays(rays, nthreads=CAST_THREADS if threads is None else threads)
+        ``threads`` threads (default: the Labeller's; 0: every core)."""
+        return self._rs.cast_rays(rays, nthreads=self.threads if threads is None else threads)
 
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
         """Labels for one pose. ``station`` (metres along the centreline, if the

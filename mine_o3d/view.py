@@ -37,11 +37,11 @@ FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
 
 def load(trajectory: str, frames: int | None):
     from .config import load_config
-    from .pipeline import SceneWork
+    from .variation import build_variation
 
     cfg = load_config(trajectory, {"trajectory.frames": frames} if frames else None)
-    work = SceneWork(cfg, 0, trajectory, render=False)
-    return cfg, work.scene, work.traj, work.intr
+    var = build_variation(cfg, 0, trajectory)
+    return cfg, var.scene, var.walk, var.intrinsics
 
 
 # ---------------------------------------------------------------- HTML (plotly)

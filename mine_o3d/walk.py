@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import backends
 from .errors import MineO3DError
 
 
@@ -37,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "only when the frames left would take this process over 10 s; with RGB: 1); "
                         "the output is identical for any N")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run into the same --out")
-    p.add_argument("--backend", choices=["local", "ray"], default="local",
+    p.add_argument("--backend", choices=backends.names(), default="local",
                    help="where units of work run: local processes, or Ray tasks (pip install ray)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ and OUT/previews/ (python -m mine_o3d.stats OUT writes them later)")

@@ -132,9 +132,13 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
     cfg = tiny_config(1)
     with pytest.raises(OutputError, match="not empty; pass --overwrite"):
         run(parse_config(cfg), out)
+    with pytest.raises(OutputError, match="not a mine_o3d dataset"):
+        run(parse_config(cfg), out, overwrite=True)  # --overwrite replaces only a dataset
     assert (out / "keep.txt").read_text() == "mine"
-    run(parse_config(cfg), out, overwrite=True)
-    assert not (out / "keep.txt").exists() and (out / "dataset.json").exists()
+    (out / "keep.txt").unlink()
+    run(parse_config(cfg), out)
+    run(parse_config(tiny_config(2)), out, overwrite=True)
+    assert (out / "dataset.json").exists() and len(list((out / "scenes/scene_000/labels").iterdir())) == 2
 
 
 def test_coarse_grid_and_polygons(tmp_path):

@@ -10,10 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mine_o3d import label, pipeline, team
+from mine_o3d import build_variation
+from mine_o3d.backends import Job, local
+from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import parse_config
 from mine_o3d.errors import ConfigError, OutputError
-from mine_o3d.pipeline import resolve_workers, run
+from mine_o3d.pipeline import run
 
 from .conftest import tiny_config
 
@@ -29,34 +31,31 @@ def cfg_frames(n: int) -> dict:
     return tiny_config(n, fps=2.0)
 
 
-def test_two_workers_give_identical_bytes(tmp_path, monkeypatch):
-    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)  # the helper is ready before the first unit is taken
+def test_two_workers_give_identical_bytes(tmp_path):
     cfg = parse_config(cfg_frames(30))  # eight units of work
     run(cfg, tmp_path / "one", workers=1)
-    s = run(cfg, tmp_path / "two", workers=2)
+    two = local.create(2, rgb=False, wait_for_helpers=True)  # the helper is ready before the first unit is taken
+    s = run(cfg, tmp_path / "two", backend=two)
     assert s.processes == 2 and s.seconds["team_setup"] > 0  # both made frames
     a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
-    assert label.CAST_THREADS == 0  # this process's raycast threads are given back
 
 
-def test_helper_error_reaches_the_caller(tmp_path, monkeypatch):
+def test_helper_error_reaches_the_caller(tmp_path):
     """An error in a helper process is raised here, as itself."""
-    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)
     good = cfg_frames(8)
     bad = {**good, "camera": {**good["camera"], "hfov_deg": "wide"}}  # only the helper parses this
+    job = Job(parse_config(good), bad, tmp_path, None, "k")
     with pytest.raises(ConfigError, match="camera.hfov_deg"):
-        list(team.run_team(team.split_units([(0, list(range(8)))]), parse_config(good), bad, tmp_path, None, "k", 2))
-    pipeline._WORK_CACHE.clear()  # the scene this process set up while it waited
+        list(local.create(2, rgb=False, wait_for_helpers=True).make(job, [(0, list(range(8)))], lambda n: None))
 
 
-def test_a_helper_that_dies_fails_the_run(tmp_path, monkeypatch):
+def test_a_helper_that_dies_fails_the_run(tmp_path):
     """A helper killed while it starts (SIGKILL: no goodbye) fails the run with a clear error; nothing under OUT."""
     import multiprocessing as mp
     import threading
 
-    monkeypatch.setattr(team, "WAIT_FOR_HELPERS", True)
     stop = threading.Event()
 
     def kill_first_helper():
@@ -70,7 +69,7 @@ def test_a_helper_that_dies_fails_the_run(tmp_path, monkeypatch):
     killer.start()
     try:
         with pytest.raises(OutputError, match="helper process .*died"):
-            run(parse_config(cfg_frames(30)), tmp_path / "out", workers=2)
+            run(parse_config(cfg_frames(30)), tmp_path / "out", backend=local.create(2, rgb=False, wait_for_helpers=True))
     finally:
         stop.set()
         killer.join()
@@ -78,14 +77,16 @@ def test_a_helper_that_dies_fails_the_run(tmp_path, monkeypatch):
 
 
 def test_workers_auto_and_bad_values(tmp_path):
-    assert resolve_workers("auto") == min(team.usable_cores(), 8)
-    assert resolve_workers("auto", rgb=True) == 1  # rendering uses every core already
-    assert resolve_workers(3) == 3
+    assert local.create("auto", rgb=False).processes == min(usable_cores(), 8)
+    assert local.create("auto", rgb=True).processes == 1  # rendering uses every core already
+    assert local.create(2, rgb=False).processes == 2
     for bad in (0, -1, "two", 1.5, True):
         with pytest.raises(OutputError, match="workers"):
-            resolve_workers(bad)
+            local.create(bad, rgb=False)
+    with pytest.raises(OutputError, match="--workers 999: at most"):  # bounded by cores and memory
+        local.create(999, rgb=False)
     # "auto" starts helpers only when the frames left would take this process long enough
-    assert not team.worth_helpers(20, 0.05) and team.worth_helpers(1000, 0.05)
+    assert not local.worth_helpers(20, 0.05) and local.worth_helpers(1000, 0.05)
     s = run(parse_config(cfg_frames(12)), tmp_path / "auto", workers="auto")
     assert s.processes == 1 and "team_setup" not in s.seconds
 
@@ -117,35 +118,41 @@ def test_resume_redoes_a_damaged_frame(tmp_path):
     cfg = parse_config(cfg_frames(3))
     out = tmp_path / "o"
     staged = tmp_path / ".o.partial"
-    # simulate an interrupted run: make it, then put it back as a partial with one file damaged
+    # an interrupted run (two frames of three made), one of its files damaged, then resumed
     run(cfg, out)
     ref = tree_bytes(out)
-    from mine_o3d import pipeline
 
-    staged.mkdir()
-    w = pipeline.SceneWork(cfg, 0, None, render=False)
-    w.write_scene_files(staged)
-    pipeline.process_frames(cfg, staged, 0, [0, 1, 2], None, pipeline.config_key(cfg))
-    (staged / "scenes/scene_000/labels/000001.png").write_bytes(b"broken")
+    class Interrupted:
+        """A backend that makes two frames of each variation, then is interrupted."""
+
+        processes = 1
+
+        def check(self, cfg):
+            pass
+
+        def make(self, job, todo, on_frames, first=None):
+            yield from local.create(1, rgb=False).make(job, [(v, fs[:2]) for v, fs in todo], on_frames, first)
+            raise KeyboardInterrupt
+
     import shutil
 
     shutil.rmtree(out)
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg, out, backend=Interrupted())
+    assert staged.is_dir() and not out.exists()  # the partial run stays, for --resume
+    (staged / "scenes/scene_000/labels/000001.png").write_bytes(b"broken")
     run(cfg, out, resume=True)
     assert tree_bytes(out) == ref
 
 
 def test_culled_and_unculled_labels_are_identical():
     from mine_o3d.label import Labeller
-    from mine_o3d.pipeline import intrinsics_of
-    from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-    from mine_o3d.trajectory import walk
 
     c = cfg_frames(50)
     c["camera"]["max_depth_m"] = 8.0  # a short view range so that culling really drops geometry
     cfg = parse_config(c)
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    intr = intrinsics_of(cfg)
+    var = build_variation(cfg)
+    scene, traj, intr = var.scene, var.walk, var.intrinsics
     full = Labeller(scene, intr, cfg.grid, max_range=8.0)
     culled = Labeller(scene, intr, cfg.grid, max_range=8.0, cull_segment=3.0)
     seen_partial = False
@@ -189,14 +196,11 @@ def test_culled_and_unculled_datasets_are_identical(tmp_path):
 def test_id_maps_are_the_same_through_either_lookup():
     """OpenCV's 16-bit LUT (OpenCV ≥ 5, < 65535 geometries) and np.take give the same maps."""
     from mine_o3d import label
-    from mine_o3d.pipeline import intrinsics_of
-    from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-    from mine_o3d.trajectory import walk
 
     cfg = parse_config(cfg_frames(6))
-    scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, 0, STREAM_TRAJECTORY))
-    lab = label.Labeller(scene, intrinsics_of(cfg), cfg.grid, max_range=cfg.camera.max_depth_m)
+    var = build_variation(cfg)
+    traj = var.walk
+    lab = label.Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m)
     if lab._lut16 is None:
         pytest.skip("this OpenCV has no 16-bit LUT: only np.take runs")
     for pose in traj.world_from_camera:

@@ -1,0 +1,72 @@
+"""The interface between a run and the processes that make its frames.
+
+A run cuts its frames into units of work ``(variation, [frames])`` and hands
+them to a backend, which yields one result dict per unit as it is known:
+``{"frames": n, "seconds": {stage: s}, "pid": maker}``. Every frame is
+committed by its own record (mine_o3d.records) and ids are given at the merge,
+so the output does not depend on the backend or on who made which frame.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from ..config import Config
+from ..errors import OutputError
+
+Unit = tuple[int, list[int]]  # (variation, frames)
+
+
+@dataclass(frozen=True)
+class Job:
+    """What every process making frames of one run needs to know.
+
+    data : the resolved config as plain data (sent to other processes, which
+    validate it again); tmp : the staging directory; key : the run's config
+    hash, stored in every record; lock_fd : the open descriptor that holds the
+    staging directory's lock (a helper process holds it too, so no other run
+    can take the directory while any of them still writes)."""
+
+    cfg: Config
+    data: dict
+    tmp: Path
+    config_path: str | None
+    key: str
+    lock_fd: int | None = None
+
+
+class Backend(Protocol):
+    processes: int  # processes (or tasks in flight) that make frames
+
+    def check(self, cfg: Config) -> None:
+        """Fail early (before anything is written) if this backend cannot make these frames."""
+
+    def make(self, job: Job, units: list[Unit], on_frames: Callable[[int], None], first=None) -> Iterator[dict]:
+        """Make ``units``; yield each unit's result; call ``on_frames(n)`` as
+        frames are committed. ``first``: the SceneWork of the first unit's
+        variation when the run has built it already (a backend may use it)."""
+
+
+def usable_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def positive_workers(workers) -> int | str:
+    """``workers`` checked: an int ≥ 1 or ``"auto"``."""
+    if workers == "auto":
+        return workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise OutputError(f"workers must be an integer ≥ 1 or 'auto', got {workers!r}")
+    return workers
+
+
+def split_units(todo_by_variation: list[Unit], size: int) -> list[Unit]:
+    """[(variation, frames)] → units of at most ``size`` frames, in order."""
+    return [(v, fs[i : i + size]) for v, fs in todo_by_variation for i in range(0, len(fs), size)]

@@ -1,0 +1,173 @@
+"""The work of one scene variation: its raycaster (and renderer) and the
+frames made from them, the unit of work every backend runs.
+
+A process holds one :class:`SceneWork` at a time, in its :class:`WorkCache`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .classes import BY_NAME
+from .config import Config
+from .finish import FrameContext, finish_frame
+from .label import Labeller
+from .records import record_path
+from .variation import Variation, build_variation
+
+
+@dataclass
+class Timer:
+    """Seconds per stage, summed."""
+
+    seconds: dict = field(default_factory=lambda: defaultdict(float))
+
+    def add(self, stage: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        self.seconds[stage] += t1 - t0
+        return t1
+
+    def merge(self, seconds: dict) -> None:
+        """Add another timer's seconds (e.g. a unit of work's) to these."""
+        for stage, sec in seconds.items():
+            self.seconds[stage] += sec
+
+    def take(self) -> dict:
+        """The seconds so far, as a plain dict; the timer starts again from zero."""
+        out = dict(self.seconds)
+        self.seconds.clear()
+        return out
+
+
+class SceneWork:
+    """Everything one scene variation needs to make frames. The raycaster
+    (and the renderer, with ``render``) start on first use, so building one
+    only to read its scene and walk costs neither. ``threads``: raycast
+    threads (0 = every core)."""
+
+    def __init__(self, cfg: Config, variation: Variation, *, render: bool, threads: int = 0):
+        self.timer = Timer()
+        self.variation = variation
+        self.cfg, self.v = cfg, variation.index
+        self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
+        self.category_of = {obj.id: BY_NAME[obj.class_name].id for obj in self.scene.objects}
+        self.thing_ids = [obj.id for obj in self.scene.objects if BY_NAME[obj.class_name].isthing]
+        self._render = render
+        self._threads = threads
+        self.labeller: Labeller | None = None
+        self.renderer = None
+
+    @classmethod
+    def build(cls, cfg: Config, v: int, config_path: str | None = None, *, render: bool, threads: int = 0) -> SceneWork:
+        """Build variation ``v`` (its scene and walk, timed as ``scene``)."""
+        t0 = time.perf_counter()
+        work = cls(cfg, build_variation(cfg, v, config_path), render=render, threads=threads)
+        work.timer.add("scene", t0)
+        return work
+
+    @property
+    def threads(self) -> int:
+        return self._threads
+
+    @threads.setter
+    def threads(self, n: int) -> None:
+        self._threads = n
+        if self.labeller is not None:
+            self.labeller.threads = n
+
+    def start(self) -> None:
+        """Raycasting scene (and renderer): only where frames are made."""
+        if self.labeller is not None:
+            return
+        cfg, o = self.cfg, self.cfg.outputs
+        t0 = time.perf_counter()
+        self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample,
+                                 max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m,
+                                 threads=self._threads)
+        t0 = self.timer.add("raycast_setup", t0)
+        if self._render:
+            from .render import renderer_for
+
+            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
+            self.timer.add("render_setup", t0)
+
+    def prepare(self, f: int) -> None:
+        """Raycasting scene (and renderer) ready for frame ``f``, ahead of it:
+        set-up work, timed as raycast_setup and kept out of the frame."""
+        self.start()
+        t0 = time.perf_counter()
+        self.labeller.prepare(self.traj.world_from_camera[f], float(self.traj.stations[f]))
+        self.timer.add("raycast_setup", t0)
+
+    def context(self, tmp: Path, key: str) -> FrameContext:
+        cfg, o = self.cfg, self.cfg.outputs
+        record_path(tmp, self.scene.name, 0).parent.mkdir(parents=True, exist_ok=True)
+        return FrameContext(
+            tmp=str(tmp), scene=self.scene.name, variation=self.v, width=self.intr.width, height=self.intr.height,
+            key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,
+            panoptic=o.panoptic, polygons=o.polygons, min_area_px=o.min_area_px, png_level=o.png_compression,
+            depth_scale=cfg.camera.depth_scale, max_depth_m=cfg.camera.max_depth_m,
+            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids))
+
+    def maps(self, f: int) -> dict:
+        """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""
+        cfg, timer = self.cfg, self.timer
+        pose = self.traj.world_from_camera[f]
+        t0 = time.perf_counter()
+        labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
+        t0 = timer.add("raycast", t0)
+        maps = {"instance": labels.instance, "class_id": labels.class_id, "depth": labels.depth,
+                "normals": labels.normals, "coverage": labels.coverage}
+        if self.renderer is not None:
+            if self.labeller.cull is not None:  # the stretches the raycast used for this pose
+                self.renderer.show_window(*self.labeller.window)
+            maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+            timer.add("render", t0)
+        return maps
+
+    def make_frames(self, tmp: Path, frames: list[int], key: str, on_frame=None) -> dict:
+        """Make ``frames`` into ``tmp``, committing each with its record as
+        soon as its files are on disk. ``on_frame()`` is called per commit.
+        Returns ``{"frames", "seconds", "pid"}``: the result of a unit of work."""
+        if frames:
+            self.prepare(frames[0])  # starts the raycaster (and renderer) on first use
+        ctx, times = self.context(tmp, key), self.traj.times
+        for f in frames:
+            finish_frame(ctx, f, times[f], self.maps(f), self.timer)
+            if on_frame is not None:
+                on_frame()
+        return {"frames": len(frames), "seconds": self.timer.take(), "pid": os.getpid()}
+
+
+class WorkCache:
+    """A process's SceneWork, one variation at a time: built on first use,
+    replaced when a unit of another variation comes."""
+
+    def __init__(self, cfg: Config, config_path: str | None, *, threads: int = 0):
+        self.cfg, self.config_path = cfg, config_path
+        self._threads = threads
+        self._work: SceneWork | None = None
+
+    def put(self, work: SceneWork) -> None:
+        """Keep ``work`` (already built, e.g. while its scene files were written)."""
+        work.threads = self._threads
+        self._work = work
+
+    def get(self, v: int) -> SceneWork:
+        if self._work is None or self._work.v != v:
+            self._work = None  # let the last scene go before the next is built
+            self._work = SceneWork.build(self.cfg, v, self.config_path, render=self.cfg.outputs.rgb, threads=self._threads)
+        return self._work
+
+    def set_threads(self, n: int) -> None:
+        """Raycast threads of this process from now on (0 = every core)."""
+        self._threads = n
+        if self._work is not None:
+            self._work.threads = n
+
+    def clear(self) -> None:
+        self._work = None
