@@ -172,11 +172,12 @@ class StagedDir:
 
     def __init__(self, out: Path, overwrite: bool, *, run: dict, resume: bool = False, keep: tuple[Path, ...] = ()):
         self.out, self.overwrite, self.run, self.resume, self.keep = out, overwrite, run, resume, keep
-        self.path = out.with_name(f".{out.name}.partial")
+        self.path: Path | None = None
         self.fd: int | None = None
 
     def __enter__(self) -> Path:
         check_target(self.out, self.overwrite, self.keep)
+        self.path = self.out.with_name(f".{self.out.name}.partial")
         for d in (self.out.parent, self.path):
             try:
                 d.mkdir(parents=True, exist_ok=True)
