@@ -3,8 +3,9 @@
     python bench/stability.py [--out docs/stability.md]
 
 Every row is measured by this script: the case, the quantity checked, the
-worst error found and the run time. The same cases are asserted (with
-thresholds) in tests/test_stability.py.
+worst error found and the run time. The same cases (the scenes, poses and
+centrelines of tests/helpers.py) are asserted with thresholds in
+tests/test_stability.py.
 """
 
 from __future__ import annotations
@@ -21,11 +22,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mine_o3d.errors import GeometryError  # noqa: E402
 from mine_o3d.geometry import Centreline  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
-from mine_o3d.scene.primitives import box  # noqa: E402
+from mine_o3d.scene.tunnel import Profile, check_bends  # noqa: E402
 from mine_o3d.trajectory import head_angles, oscillator_transition  # noqa: E402
-from mine_o3d.types import Intrinsics, Scene, SceneObject  # noqa: E402
+from mine_o3d.types import Intrinsics  # noqa: E402
 from mine_o3d.writers.images import encode_depth  # noqa: E402
-from tests.test_stability import CENTRELINES  # noqa: E402
+from tests.helpers import (  # noqa: E402
+    CENTRELINES,
+    HAIRPIN,
+    box_scene,
+    frame_orthonormality_error,
+    looking_along_x,
+    wall_scene,
+)
 
 rows: list[tuple[str, str, str, float]] = []
 
@@ -50,7 +58,8 @@ def head_cases() -> None:
                     worst_amp = max(worst_amp, float(np.abs(x).max() / 0.05))
                     if omega_dt >= 0.5:
                         worst_var = max(worst_var, abs(float(np.var(x)) / 0.05**2 - 1))
-        return f"spectral radius ≤ {worst_rho:.6f}; max |θ|/σ {worst_amp:.2f}; variance error {100 * worst_var:.1f} % (ωΔt ≥ 0.5)"
+        return (f"spectral radius ≤ {worst_rho:.6f}; max |θ|/σ {worst_amp:.2f}; "
+                f"variance error {100 * worst_var:.1f} % (ωΔt ≥ 0.5)")
 
     timed("head motion: ωΔt 1e-3…1e3, ζ 0.05…20, 0.1…240 fps (45 settings × 20k steps)",
           "stability, amplitude, stationary variance", sweep)
@@ -61,19 +70,16 @@ def centreline_cases() -> None:
         def measure(pts=pts, name=name):
             c = Centreline(np.array(pts, dtype=np.float64))
             s = c.sample(1.0 if name == "ten_km" else 0.25)
-            f = np.stack([s.tangent, s.normal, s.binormal], axis=1)
-            ortho = float(np.abs(f @ f.transpose(0, 2, 1) - np.eye(3)).max())
+            ortho = frame_orthonormality_error(s)
             unit = float(np.abs(np.linalg.norm(s.tangent, axis=1) - 1).max())
             flip = float(np.min(np.sum(s.normal[1:] * s.normal[:-1], axis=1)))
             nan = int(np.isnan(s.position).sum() + np.isnan(s.normal).sum())
-            return f"frame error {ortho:.1e}; tangent norm error {unit:.1e}; min neighbour N·N {flip:.4f}; NaN {nan}; {len(s.s)} samples, {c.length:.1f} m"
+            return (f"frame error {ortho:.1e}; tangent norm error {unit:.1e}; min neighbour N·N {flip:.4f}; "
+                    f"NaN {nan}; {len(s.s)} samples, {c.length:.1f} m")
         timed(f"centreline: {name.replace('_', ' ')}", "orthonormal frames, no flips, no NaN", measure)
 
     def hairpin():
-        from mine_o3d.geometry import Centreline as C
-        from mine_o3d.scene.tunnel import Profile, check_bends
-
-        c = C(np.array([[0, 0, 0], [20, 0, 0], [22.6, 2.6, 0], [20, 5.2, 0], [0, 5.2, 0]], dtype=float))
+        c = Centreline(np.array(HAIRPIN, dtype=float))
         try:
             check_bends(c.sample(0.25), Profile("arched", 5.0, 4.5, 3.0, 16), c)
         except GeometryError as err:
@@ -85,62 +91,48 @@ def centreline_cases() -> None:
 
 def far_cases() -> None:
     intr = Intrinsics.from_hfov(320, 240, 90.0)
-    base = [box((0.5, 8.0, 6.0), (5.5, 0.0, 0.0)), box((0.25, 0.25, 0.25), (3.0, 1.0, 0.5))]
-
-    def scene_at(shift, local: bool):
-        m = np.eye(4)
-        m[:3, 3] = shift
-        objs = tuple(SceneObject(4 + k, "valve", f"b{k}", b.transformed(m)) for k, b in enumerate(base))
-        return Scene("s", objs, np.round(shift) if local else np.zeros(3), None, None, 0, 0)
-
-    def pose_at(shift):
-        p = np.eye(4)
-        p[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=float)
-        p[:3, 3] = shift
-        return p
-
-    ref = Labeller(scene_at(np.zeros(3), True), intr, (320, 240)).cast(pose_at(np.zeros(3)))
+    ref = Labeller(box_scene(), intr, (320, 240)).cast(looking_along_x())
     for mag in (1e3, 1e5, 1e6, 7e6):
         shift = np.array([0.4312345 * mag, mag, 1.7e-4 * mag]) + np.array([0.123456, 0.654321, 0.111111])
         for local in (True, False):
             def measure(shift=shift, local=local):
-                lab = Labeller(scene_at(shift, local), intr, (320, 240)).cast(pose_at(shift))
+                lab = Labeller(box_scene(shift, local_frame=local), intr, (320, 240)).cast(looking_along_x(shift))
                 hit = np.isfinite(ref.depth) & np.isfinite(lab.depth)
-                return f"{int((lab.instance != ref.instance).sum())} id pixels differ; max depth error {np.abs(lab.depth[hit] - ref.depth[hit]).max():.1e} m"
-            timed(f"far from origin: |shift| {np.linalg.norm(shift):.1e} m, {'local frame (ours)' if local else 'world frame (naïve)'}",
+                error = np.abs(lab.depth[hit] - ref.depth[hit]).max()
+                return f"{int((lab.instance != ref.instance).sum())} id pixels differ; max depth error {error:.1e} m"
+            frame = "local frame (ours)" if local else "world frame (naïve)"
+            timed(f"far from origin: |shift| {np.linalg.norm(shift):.1e} m, {frame}",
                   "instance map and depth vs. at the origin", measure)
 
 
 def camera_cases() -> None:
-    wall = Scene("w", (SceneObject(4, "valve", "wall", box((0.5, 200.0, 200.0), (5.5, 0.0, 0.0))),), np.zeros(3), None, None, 0, 0)
-
-    def pose(x=0.0, y=0.0):
-        p = np.eye(4)
-        p[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=float)
-        p[:3, 3] = [x, y, 0.0]
-        return p
+    wall = wall_scene()
 
     for hfov in (5.0, 170.0):
         def fov(hfov=hfov):
-            lab = Labeller(wall, Intrinsics.from_hfov(640, 480, hfov), (640, 480)).cast(pose())
+            lab = Labeller(wall, Intrinsics.from_hfov(640, 480, hfov), (640, 480)).cast(looking_along_x())
             return f"max |z − 5 m| {np.abs(lab.depth - 5).max():.1e} m; misses {int((lab.instance == 0).sum())}"
         timed(f"camera: hfov {hfov:g}° at 640×480", "z-depth of a fronto-parallel wall", fov)
     for grid in ((1, 1), (4096, 4096)):
         def big(grid=grid):
             lab = Labeller(wall, Intrinsics.from_hfov(640, 480, 90.0), grid)
-            out = lab.cast(pose())
-            return f"{-(-grid[1] // lab.band_rows)} band(s) of ≤ {lab.band_rows * grid[0]} rays; max |z − 5 m| {np.abs(out.depth - 5).max():.1e} m; NaN {int(np.isnan(out.depth).sum())}"
+            out = lab.cast(looking_along_x())
+            bands = -(-grid[1] // lab.band_rows)
+            return (f"{bands} band(s) of ≤ {lab.band_rows * grid[0]} rays; "
+                    f"max |z − 5 m| {np.abs(out.depth - 5).max():.1e} m; NaN {int(np.isnan(out.depth).sum())}")
         timed(f"camera: grid {grid[0]}×{grid[1]}", "bounded memory, exact depth", big)
 
     def near():
-        d = Labeller(wall, Intrinsics.from_hfov(64, 48, 90.0), (64, 48)).cast(pose(x=4.99)).depth
-        return f"max |z − 0.01 m| {np.abs(d - 0.01).max():.1e} m; PNG value {int(encode_depth(d, 1000, 60).max())} (= 10 mm)"
+        d = Labeller(wall, Intrinsics.from_hfov(64, 48, 90.0), (64, 48)).cast(looking_along_x((4.99, 0, 0))).depth
+        png = int(encode_depth(d, 1000, 60).max())
+        return f"max |z − 0.01 m| {np.abs(d - 0.01).max():.1e} m; PNG value {png} (= 10 mm)"
 
     timed("camera: 1 cm from a wall", "depth seen (the raycaster has no near plane; the renderer's is 1 mm)", near)
 
     def graze():
-        lab = Labeller(wall, Intrinsics.from_hfov(64, 48, 120.0), (64, 48)).cast(pose(y=200.0))
-        return f"NaN {int(np.isnan(lab.depth).sum())}; hits {int((lab.instance > 0).sum())}, misses {int((lab.instance == 0).sum())} (inf)"
+        lab = Labeller(wall, Intrinsics.from_hfov(64, 48, 120.0), (64, 48)).cast(looking_along_x((0, 200, 0)))
+        hits, misses = int((lab.instance > 0).sum()), int((lab.instance == 0).sum())
+        return f"NaN {int(np.isnan(lab.depth).sum())}; hits {hits}, misses {misses} (inf)"
 
     timed("camera: grazing rays along a wall face", "no NaN, hit or clean miss", graze)
 

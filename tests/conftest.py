@@ -1,4 +1,5 @@
-"""Shared fixtures: a tiny but complete config (all six classes, short tunnel).
+"""Shared fixtures: a tiny but complete config (all six classes, short tunnel)
+and the dataset it makes, built once for the whole test session.
 
 Every test that renders uses TINY's image size: Open3D allows one offscreen
 renderer per process, and its size is fixed when it starts."""
@@ -6,9 +7,13 @@ renderer per process, and its size is fixed when it starts."""
 from __future__ import annotations
 
 import copy
+import shutil
 
 import pytest
 import yaml
+
+from mine_o3d.config import parse_config
+from mine_o3d.pipeline import run  # the library entry point; tests that make a dataset import it from here
 
 TINY = {
     "version": 1,
@@ -52,3 +57,20 @@ def write_cfg(tmp_path):
         return p
 
     return _write
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    """The dataset of TINY (6 frames, labels and depth, COCO, panoptic, meshes).
+
+    Shared read-only by every test that only reads a dataset: a test that
+    writes into one asks for ``tiny_dataset_copy`` instead."""
+    out = tmp_path_factory.mktemp("tiny") / "out"
+    run(parse_config(copy.deepcopy(TINY)), out)
+    return out
+
+
+@pytest.fixture
+def tiny_dataset_copy(tiny_dataset, tmp_path):
+    """A private copy of ``tiny_dataset`` that the test may change."""
+    return shutil.copytree(tiny_dataset, tmp_path / "out")

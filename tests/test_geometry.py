@@ -1,3 +1,6 @@
+"""Centreline splines by arc length, their rotation-minimising frames, and the
+rotations and quaternions of poses."""
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -6,12 +9,7 @@ from hypothesis import strategies as st
 from mine_o3d.errors import GeometryError
 from mine_o3d.geometry import Centreline, camera_rotation, matrix_from_quat, quat_from_matrix
 
-
-def frame_errors(s):
-    f = np.stack([s.tangent, s.normal, s.binormal], axis=1)  # (n, 3, 3) rows
-    ortho = np.abs(f @ f.transpose(0, 2, 1) - np.eye(3)).max()
-    det = np.linalg.det(f)
-    return ortho, det
+from .helpers import ROTATION_LOOKING_ALONG_X, frame_determinants, frame_orthonormality_error
 
 
 def test_straight_two_point_line_is_exact():
@@ -33,8 +31,7 @@ def test_passes_through_control_points_and_arc_length_is_uniform():
     assert np.ptp(d) / d.mean() < 1e-3
     for p in pts:
         assert np.min(np.linalg.norm(s.position - p, axis=1)) < 0.06
-    ortho, det = frame_errors(s)
-    assert ortho < 1e-9 and np.allclose(det, 1.0)
+    assert frame_orthonormality_error(s) < 1e-9 and np.allclose(frame_determinants(s), 1.0)
     assert np.allclose(np.linalg.norm(s.tangent, axis=1), 1.0, atol=1e-12)
 
 
@@ -49,8 +46,7 @@ def test_vertical_shaft_and_duplicates():
     c = Centreline(np.array([[0.0, 0, 0], [0, 0, 0], [0, 0, 1e-5], [0, 0, -30], [0, 0, -60]]))
     s = c.sample(0.5)
     assert np.all(np.isfinite(s.normal))
-    ortho, _ = frame_errors(s)
-    assert ortho < 1e-9
+    assert frame_orthonormality_error(s) < 1e-9
     np.testing.assert_allclose(np.abs(s.tangent[:, 2]), 1.0, atol=1e-9)
 
 
@@ -85,6 +81,8 @@ def test_camera_rotation_is_opencv_frame():
     np.testing.assert_allclose(r[:, 0], [0, -1, 0], atol=1e-12)
     np.testing.assert_allclose(r[:, 1], [0, 0, -1], atol=1e-12)
     np.testing.assert_allclose(r[:, 2], [1, 0, 0], atol=1e-12)
+    # the analytic tests' camera (tests/helpers.py) is this one, written out by hand
+    np.testing.assert_allclose(r, ROTATION_LOOKING_ALONG_X, atol=1e-12)
 
 
 point = st.tuples(*[st.floats(-200, 200, allow_nan=False) for _ in range(3)])
@@ -102,9 +100,8 @@ def test_property_frames_stay_orthonormal(points):
         assert "tunnel.centreline" in str(err)
         return
     assert np.all(np.isfinite(s.position)) and np.all(np.isfinite(s.normal))
-    ortho, det = frame_errors(s)
-    assert ortho < 1e-9
-    assert np.allclose(det, 1.0, atol=1e-9)
+    assert frame_orthonormality_error(s) < 1e-9
+    assert np.allclose(frame_determinants(s), 1.0, atol=1e-9)
     # no flips between neighbouring samples wherever the sampling resolves the
     # turn (a near-cusp coarser than the spacing is rejected later by the bend check)
     resolved = np.sum(s.tangent[1:] * s.tangent[:-1], axis=1) > 0.5

@@ -7,24 +7,18 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from mine_o3d.config import parse_config
-from mine_o3d.pipeline import run
-
-from .conftest import tiny_config
+from .conftest import TINY
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("map") / "out"
-    cfg = tiny_config(12)
-    run(parse_config(cfg), out)
-    return out / "scenes" / "scene_000"
+@pytest.fixture
+def dataset(tiny_dataset):
+    return tiny_dataset / "scenes" / "scene_000"
 
 
 def test_open3d_reads_the_camera_trajectory(dataset):
     cam = json.loads((dataset / "camera.json").read_text())
     traj = o3d.io.read_pinhole_camera_trajectory(str(dataset / "trajectory.json"))
-    assert len(traj.parameters) == 12
+    assert len(traj.parameters) == TINY["trajectory"]["frames"]
     k = traj.parameters[0].intrinsic.intrinsic_matrix
     np.testing.assert_allclose(k, np.array(cam["opencv"]["K"]))
     gt = np.loadtxt(dataset / "groundtruth.txt", comments="#")
@@ -38,14 +32,16 @@ def test_tsdf_fusion_of_exported_depth_lands_on_the_meshes(dataset):
     traj = o3d.io.read_pinhole_camera_trajectory(str(dataset / "trajectory.json"))
     voxel = 0.05
     vol = o3d.pipelines.integration.ScalableTSDFVolume(
-        voxel_length=voxel, sdf_trunc=4 * voxel, color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor)
+        voxel_length=voxel, sdf_trunc=4 * voxel, color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor
+    )
     to_local = np.eye(4)
     to_local[:3, 3] = origin
     for f, p in enumerate(traj.parameters):
         depth = o3d.io.read_image(str(dataset / "depth" / f"{f:06d}.png"))
         grey = o3d.geometry.Image(np.full((cam["height"], cam["width"], 3), 128, np.uint8))
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            grey, depth, depth_scale=cam["depth_scale"], depth_trunc=12.0, convert_rgb_to_intensity=False)
+            grey, depth, depth_scale=cam["depth_scale"], depth_trunc=12.0, convert_rgb_to_intensity=False
+        )
         vol.integrate(rgbd, p.intrinsic, p.extrinsic @ to_local)  # fuse in the scene's local frame
     mesh = vol.extract_triangle_mesh()
     assert len(mesh.vertices) > 1000

@@ -1,6 +1,8 @@
 """Our PNG encoder (numpy SUB filter + ISA-L deflate) writes files that the
 usual readers decode to the exact pixels."""
 
+import hashlib
+
 import cv2
 import numpy as np
 import open3d as o3d
@@ -28,8 +30,6 @@ def test_readers_decode_the_exact_pixels(tmp_path, name, level):
     img = CASES[name]
     path = tmp_path / f"{name}.png"
     digest = write_png(path, img, level)
-    import hashlib
-
     assert digest == hashlib.sha256(path.read_bytes()).hexdigest()
     # OpenCV (libpng), channels back in RGB order
     cv = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)

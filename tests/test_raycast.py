@@ -5,35 +5,14 @@ import open3d as o3d
 import pytest
 
 from mine_o3d.label import Labeller, grid_directions
-from mine_o3d.scene.primitives import box
-from mine_o3d.types import Intrinsics, Scene, SceneObject
+from mine_o3d.types import Intrinsics
 
-
-def box_scene(shift=(0.0, 0.0, 0.0)):
-    shift = np.asarray(shift, dtype=np.float64)
-    # a wall-like box whose front face is the plane x = 5 (world), facing -x
-    wall = box((0.5, 8.0, 6.0), (5.5, 0.0, 0.0))
-    small = box((0.25, 0.25, 0.25), (3.0, 1.0, 0.5))
-    m = np.eye(4)
-    m[:3, 3] = shift
-    objs = (
-        SceneObject(4, "heat_exchanger", "wall", wall.transformed(m)),
-        SceneObject(5, "valve", "small", small.transformed(m)),
-    )
-    return Scene("t", objs, np.round(shift), None, None, 0, 0)
-
-
-def pose_looking_x(shift=(0.0, 0.0, 0.0)):
-    p = np.eye(4)
-    # OpenCV camera looking along +x with z up: columns are x right, y down, z forward
-    p[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=float)
-    p[:3, 3] = np.asarray(shift, dtype=float)
-    return p
+from .helpers import box_scene, looking_along_x
 
 
 def test_box_depth_and_ids_are_exact():
     intr = Intrinsics.from_hfov(64, 48, 90.0)
-    lab = Labeller(box_scene(), intr, (64, 48)).cast(pose_looking_x())
+    lab = Labeller(box_scene(), intr, (64, 48)).cast(looking_along_x())
     wall = lab.instance == 4
     # z-depth to a fronto-parallel plane is the same on every pixel that hits it
     np.testing.assert_allclose(lab.depth[wall], 5.0, atol=1e-5)
@@ -57,7 +36,7 @@ def test_box_depth_and_ids_are_exact():
 
 def test_cached_directions_match_open3d_create_rays_pinhole():
     intr = Intrinsics.from_hfov(40, 30, 70.0)
-    pose = pose_looking_x()
+    pose = looking_along_x()
     rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
         o3d.core.Tensor(intr.matrix), o3d.core.Tensor(np.linalg.inv(pose)), intr.width, intr.height
     ).numpy()
@@ -68,8 +47,8 @@ def test_cached_directions_match_open3d_create_rays_pinhole():
 def test_far_from_origin_labels_identically():
     shift = (3e5, 7e6, 1.2e3)
     intr = Intrinsics.from_hfov(64, 48, 90.0)
-    a = Labeller(box_scene(), intr, (64, 48)).cast(pose_looking_x())
-    b = Labeller(box_scene(shift), intr, (64, 48)).cast(pose_looking_x(shift))
+    a = Labeller(box_scene(), intr, (64, 48)).cast(looking_along_x())
+    b = Labeller(box_scene(shift), intr, (64, 48)).cast(looking_along_x(shift))
     np.testing.assert_array_equal(a.instance, b.instance)
     hit = np.isfinite(a.depth)
     np.testing.assert_allclose(a.depth[hit], b.depth[hit], atol=1e-3 / 2)
@@ -77,8 +56,8 @@ def test_far_from_origin_labels_identically():
 
 def test_coarse_grid_covers_the_same_field_of_view():
     intr = Intrinsics.from_hfov(64, 48, 90.0)
-    full = Labeller(box_scene(), intr, (64, 48)).cast(pose_looking_x())
-    half = Labeller(box_scene(), intr, (32, 24)).cast(pose_looking_x())
+    full = Labeller(box_scene(), intr, (64, 48)).cast(looking_along_x())
+    half = Labeller(box_scene(), intr, (32, 24)).cast(looking_along_x())
     # grid cell (r, c) of the half grid has its centre at image pixel corner (2r+1, 2c+1)
     small_full = np.argwhere(full.instance == 5).mean(0) + 0.5
     small_half = (np.argwhere(half.instance == 5).mean(0) + 0.5) * 2
@@ -87,6 +66,6 @@ def test_coarse_grid_covers_the_same_field_of_view():
 
 def test_normals_only_when_asked():
     intr = Intrinsics.from_hfov(16, 12, 60.0)
-    lab = Labeller(box_scene(), intr, (16, 12), normals=True).cast(pose_looking_x())
+    lab = Labeller(box_scene(), intr, (16, 12), normals=True).cast(looking_along_x())
     assert lab.normals.shape == (12, 16, 3)
     np.testing.assert_allclose(np.abs(lab.normals[lab.instance == 4][:, 0]), 1.0, atol=1e-6)

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config
-from mine_o3d.label import Labeller
-from mine_o3d.pipeline import SceneWork, run
+from mine_o3d.label import Labeller, SegmentPlan
+from mine_o3d.pipeline import SceneWork
 from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, renderer_for
 from mine_o3d.scene.build import STREAM_LOOKS, rng_for
 from mine_o3d.scene.materials import scene_looks
 
-from .conftest import TINY, tiny_config
+from .conftest import TINY, run, tiny_config
 
 
 @pytest.fixture(scope="module")
@@ -74,26 +74,25 @@ def test_pipeline_writes_rgb_and_tum_list(rendered_scene, tmp_path):
     s = tmp_path / "o" / "scenes" / "scene_000"
     rgb = cv2.imread(str(s / "rgb" / "000002.png"))
     assert rgb.shape == (96, 128, 3)
-    lines = [l for l in (s / "rgb.txt").read_text().splitlines() if not l.startswith("#")]
-    assert [l.split()[1] for l in lines] == ["rgb/000000.png", "rgb/000001.png", "rgb/000002.png"]
+    lines = [line for line in (s / "rgb.txt").read_text().splitlines() if not line.startswith("#")]
+    assert [line.split()[1] for line in lines] == ["rgb/000000.png", "rgb/000001.png", "rgb/000002.png"]
 
 
 def test_labels_only_never_starts_the_renderer(tmp_path, write_cfg):
     cfg = tiny_config(1)
     p = write_cfg(cfg)
     code = (
-        "import sys; from mine_o3d.config import load_config; from mine_o3d.pipeline import run; "
+        f"import sys; from mine_o3d.config import load_config; from {run.__module__} import {run.__name__} as run; "
         f"run(load_config({str(p)!r}), {str(tmp_path / 'o')!r}); "
         "print('mine_o3d.render' in sys.modules)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1])
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "False"
 
 
 def test_culled_renderer_draws_the_same_image(rendered_scene):
-    from mine_o3d.label import SegmentPlan
-
     cfg, scene, traj, intr, r = rendered_scene
     rng = rng_for(cfg.seed, 0, STREAM_LOOKS)
     looks, lighting = scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng)

@@ -1,3 +1,6 @@
+"""Scene building: every class placed inside the tunnel without overlap, the
+same scene for the same seed, and errors that name the rule or control point."""
+
 import numpy as np
 import pytest
 
@@ -11,7 +14,9 @@ from mine_o3d.types import OBB
 def test_all_six_classes_placed_without_overlap(tiny_dict):
     scene = build_scene(parse_config(tiny_dict))
     classes = {o.class_name for o in scene.objects}
-    assert classes == {"floor", "wall", "roof", "pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump"}
+    assert classes == {
+        "floor", "wall", "roof", "pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump",
+    }
     things = [o for o in scene.objects if o.colliders]
     ids = [o.id for o in scene.objects]
     assert ids == list(range(1, len(ids) + 1))

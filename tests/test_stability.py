@@ -1,30 +1,23 @@
 """Stiff and extreme cases: head motion, centrelines from hell, far from the
 origin, camera extremes. Each has a documented behaviour (docs/stability.md)."""
 
-import copy
-
+import cv2
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mine_o3d.config import parse_config
-from mine_o3d.errors import GeometryError
+from mine_o3d.errors import GeometryError, OutputError
 from mine_o3d.geometry import Centreline
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import run
 from mine_o3d.scene.build import build_scene
-from mine_o3d.scene.primitives import box
 from mine_o3d.trajectory import head_angles, oscillator_transition, walk
-from mine_o3d.types import Intrinsics, Scene, SceneObject
+from mine_o3d.types import Intrinsics
 from mine_o3d.writers.images import encode_depth
 
-from .conftest import tiny_config
-
-
-def frame_error(s):
-    f = np.stack([s.tangent, s.normal, s.binormal], axis=1)
-    return float(np.abs(f @ f.transpose(0, 2, 1) - np.eye(3)).max())
+from .conftest import TINY, run, tiny_config
+from .helpers import CENTRELINES, HAIRPIN, frame_orthonormality_error, looking_along_x, wall_scene
 
 
 # ---------------------------------------------------------------- head motion
@@ -38,15 +31,17 @@ def frame_error(s):
 def test_property_head_process_is_finite_and_bounded(omega_dt, zeta, fps, std):
     dt = 1.0 / fps
     omega = omega_dt / dt
-    phi, l = oscillator_transition(omega, zeta, dt, std)
-    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(l))
+    phi, noise_factor = oscillator_transition(omega, zeta, dt, std)
+    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(noise_factor))
     assert np.max(np.abs(np.linalg.eigvals(phi))) <= 1.0 + 1e-12  # stable, never growing
     x = head_angles(np.random.default_rng(0), 2000, dt, np.array([std]), omega, zeta)
     assert np.all(np.isfinite(x)) and np.abs(x).max() < 8 * std
 
 
 def test_extreme_head_angles_compose_as_rotations(tiny_dict):
-    tiny_dict["trajectory"]["head"] = {"yaw_deg": 60, "pitch_deg": 85, "roll_deg": 80, "natural_frequency_hz": 50, "damping": 0.05}
+    tiny_dict["trajectory"]["head"] = {
+        "yaw_deg": 60, "pitch_deg": 85, "roll_deg": 80, "natural_frequency_hz": 50, "damping": 0.05,
+    }
     cfg = parse_config(tiny_dict)
     scene = build_scene(cfg)
     traj = walk(cfg.trajectory, scene.samples, scene.profile, np.random.default_rng(0))
@@ -56,24 +51,13 @@ def test_extreme_head_angles_compose_as_rotations(tiny_dict):
 
 
 # ---------------------------------------------------------------- centrelines
-CENTRELINES = {
-    "duplicates": [[0, 0, 0], [0, 0, 0], [10, 0, 0], [10, 0, 1e-7], [20, 5, 0]],
-    "collinear": [[0, 0, 0], [10, 0, 0], [20, 0, 0], [30, 0, 0], [40, 0, 0]],
-    "vertical_shaft": [[0, 0, 0], [0, 0, -20], [0, 0, -40], [0, 0, -60]],
-    "shaft_from_drive": [[0, 0, 0], [20, 0, 0], [28, 0, -6], [30, 0, -20], [30, 0, -40]],
-    "two_points": [[0, 0, 0], [7, 3, 1]],
-    "helix": [[15 * np.cos(a), 15 * np.sin(a), 5 * a / (2 * np.pi)] for a in np.linspace(0, 4 * np.pi, 17)],
-    "ten_km": [[k * 1000.0, 300.0 * np.sin(k), 2.0 * k] for k in range(11)],
-}
-
-
 @pytest.mark.parametrize("name", list(CENTRELINES))
 def test_centrelines_from_hell_sample_cleanly(name):
     c = Centreline(np.array(CENTRELINES[name], dtype=np.float64))
     s = c.sample(0.25 if name != "ten_km" else 1.0)
     assert np.all(np.isfinite(s.position)) and np.all(np.isfinite(s.normal))
     assert np.abs(np.linalg.norm(s.tangent, axis=1) - 1).max() < 1e-12
-    assert frame_error(s) < 1e-9
+    assert frame_orthonormality_error(s) < 1e-9
     assert np.min(np.sum(s.normal[1:] * s.normal[:-1], axis=1)) > 0.9  # no flips
     step = np.diff(s.s)
     assert np.allclose(step, step[0])
@@ -82,8 +66,9 @@ def test_centrelines_from_hell_sample_cleanly(name):
 
 
 def test_hairpin_tighter_than_the_profile_names_control_point_and_limit(tiny_dict):
-    tiny_dict["tunnel"]["centreline"] = [[0, 0, 0], [20, 0, 0], [22.6, 2.6, 0], [20, 5.2, 0], [0, 5.2, 0]]
-    with pytest.raises(GeometryError, match=r"tunnel\.centreline\[\d\]: the bend .* radius \d+\.\d+ m, tighter than this profile allows \(≥"):
+    tiny_dict["tunnel"]["centreline"] = HAIRPIN
+    message = r"tunnel\.centreline\[\d\]: the bend .* radius \d+\.\d+ m, tighter than this profile allows \(≥"
+    with pytest.raises(GeometryError, match=message):
         build_scene(parse_config(tiny_dict))
 
 
@@ -93,47 +78,32 @@ def test_exact_reversal_is_a_clear_error():
 
 
 # ---------------------------------------------------------------- far from origin
-def test_far_from_origin_dataset_labels_identically(tmp_path):
+def test_far_from_origin_dataset_labels_identically(tiny_dataset, tmp_path):
+    # TINY moved 7000 km away labels and measures depth as TINY at the origin does
     shift = np.array([3e5, 7e6, 1.2e3])
-    near = tiny_config(3)
-    far = copy.deepcopy(near)
-    far["tunnel"]["centreline"] = [list(np.array(p, dtype=float) + shift) for p in near["tunnel"]["centreline"]]
-    a, b = tmp_path / "a", tmp_path / "b"
-    run(parse_config(near), a)
-    run(parse_config(far), b)
-    import cv2
+    far = tiny_config(TINY["trajectory"]["frames"])
+    far["tunnel"]["centreline"] = [list(np.array(p, dtype=float) + shift) for p in TINY["tunnel"]["centreline"]]
+    run(parse_config(far), tmp_path / "far")
+    a, b = tiny_dataset / "scenes/scene_000", tmp_path / "far/scenes/scene_000"
 
-    for f in range(3):
-        la = cv2.imread(str(a / f"scenes/scene_000/labels/{f:06d}.png"), cv2.IMREAD_UNCHANGED)
-        lb = cv2.imread(str(b / f"scenes/scene_000/labels/{f:06d}.png"), cv2.IMREAD_UNCHANGED)
-        np.testing.assert_array_equal(la, lb)
-        da = cv2.imread(str(a / f"scenes/scene_000/depth/{f:06d}.png"), cv2.IMREAD_UNCHANGED).astype(int)
-        db = cv2.imread(str(b / f"scenes/scene_000/depth/{f:06d}.png"), cv2.IMREAD_UNCHANGED).astype(int)
-        assert np.abs(da - db).max() <= 1
-    ta = np.loadtxt(a / "scenes/scene_000/groundtruth.txt")
-    tb = np.loadtxt(b / "scenes/scene_000/groundtruth.txt")
+    def read(path):
+        return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+
+    for f in range(TINY["trajectory"]["frames"]):
+        np.testing.assert_array_equal(read(a / f"labels/{f:06d}.png"), read(b / f"labels/{f:06d}.png"))
+        da, db = read(a / f"depth/{f:06d}.png").astype(int), read(b / f"depth/{f:06d}.png").astype(int)
+        assert np.abs(da - db).max() <= 1  # 1 mm: one step of depth_scale 1000
+    ta, tb = np.loadtxt(a / "groundtruth.txt"), np.loadtxt(b / "groundtruth.txt")
     np.testing.assert_allclose(tb[:, 1:4] - shift, ta[:, 1:4], atol=1e-6)
     np.testing.assert_allclose(tb[:, 4:], ta[:, 4:], atol=1e-8)
 
 
 # ---------------------------------------------------------------- camera extremes
-def wall_scene():
-    wall = box((0.5, 200.0, 200.0), (5.5, 0.0, 0.0))
-    return Scene("w", (SceneObject(4, "valve", "wall", wall),), np.zeros(3), None, None, 0, 0)
-
-
-def looking_x(x=0.0, y=0.0):
-    p = np.eye(4)
-    p[:3, :3] = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], dtype=float)
-    p[:3, 3] = [x, y, 0.0]
-    return p
-
-
 @pytest.mark.parametrize("hfov", [5.0, 90.0, 170.0])
 @pytest.mark.parametrize("grid", [(1, 1), (3, 2), (64, 48)])
 def test_fov_and_grid_extremes(hfov, grid):
     intr = Intrinsics.from_hfov(64, 48, hfov)
-    lab = Labeller(wall_scene(), intr, grid).cast(looking_x())
+    lab = Labeller(wall_scene(), intr, grid).cast(looking_along_x())
     assert lab.instance.shape == (grid[1], grid[0])
     assert np.all(lab.instance == 4)
     np.testing.assert_allclose(lab.depth, 5.0, atol=1e-5)
@@ -143,14 +113,14 @@ def test_large_grid_is_cast_in_bands():
     intr = Intrinsics.from_hfov(64, 48, 90.0)
     lab = Labeller(wall_scene(), intr, (2048, 1024))
     assert lab.band_rows < 1024
-    out = lab.cast(looking_x())
+    out = lab.cast(looking_along_x())
     assert out.instance.shape == (1024, 2048) and np.all(out.instance == 4)
     assert np.all(np.isfinite(out.depth))
 
 
 def test_camera_one_centimetre_from_a_wall():
     intr = Intrinsics.from_hfov(32, 24, 90.0)
-    lab = Labeller(wall_scene(), intr, (32, 24)).cast(looking_x(x=4.99))
+    lab = Labeller(wall_scene(), intr, (32, 24)).cast(looking_along_x((4.99, 0, 0)))
     np.testing.assert_allclose(lab.depth, 0.01, atol=1e-5)
     assert np.all(encode_depth(lab.depth, 1000, 60) == 10)
 
@@ -158,7 +128,7 @@ def test_camera_one_centimetre_from_a_wall():
 def test_grazing_rays_along_a_wall_stay_finite():
     intr = Intrinsics.from_hfov(64, 48, 120.0)
     # camera on the wall's side face plane (y = 200), looking along +x
-    lab = Labeller(wall_scene(), intr, (64, 48)).cast(looking_x(x=0.0, y=200.0))
+    lab = Labeller(wall_scene(), intr, (64, 48)).cast(looking_along_x((0, 200, 0)))
     hit = lab.instance > 0
     assert not np.isnan(lab.depth).any()
     assert np.all(np.isfinite(lab.depth[hit])) and np.all(np.isinf(lab.depth[~hit]))
@@ -168,5 +138,5 @@ def test_depth_beyond_range_is_zero_never_wrapped():
     d = np.array([[0.5, 65.0, 70.0, np.inf]], dtype=np.float32)
     q = encode_depth(d, 1000, 60.0)
     assert q.tolist() == [[500, 0, 0, 0]]
-    with pytest.raises(Exception, match="does not fit uint16"):
+    with pytest.raises(OutputError, match="does not fit uint16"):
         encode_depth(np.array([[70.0]], np.float32), 1000, 100.0)

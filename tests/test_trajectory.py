@@ -1,3 +1,6 @@
+"""The walking head: poses that stay inside the tunnel and look ahead, and a
+head-motion process that is stable at every setting."""
+
 import numpy as np
 import pytest
 
@@ -37,8 +40,8 @@ def test_head_process_stable_and_matches_stationary_variance(omega_dt, zeta):
     dt = 0.1
     omega = omega_dt / dt
     std = 0.05
-    phi, l = oscillator_transition(omega, zeta, dt, std)
-    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(l))
+    phi, noise_factor = oscillator_transition(omega, zeta, dt, std)
+    assert np.all(np.isfinite(phi)) and np.all(np.isfinite(noise_factor))
     x = head_angles(np.random.default_rng(1), 40000, dt, np.array([std]), omega, zeta)[:, 0]
     assert np.all(np.isfinite(x)) and np.abs(x).max() < 10 * std
     if omega_dt >= 0.5:  # slow processes need far longer runs to average

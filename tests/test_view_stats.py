@@ -16,8 +16,6 @@ from pycocotools.coco import COCO
 
 from mine_o3d import stats
 from mine_o3d.classes import BY_NAME
-from mine_o3d.config import parse_config
-from mine_o3d.pipeline import run
 from mine_o3d.preview import contact_sheet
 
 from .conftest import tiny_config
@@ -37,8 +35,10 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
     # its own process: the overview needs an offscreen renderer of another size
-    r = subprocess.run([sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p), "--out", str(out)],
-                       capture_output=True, text=True, env=env, cwd=ROOT, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p), "--out", str(out)],
+        capture_output=True, text=True, env=env, cwd=ROOT, timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "no display" in r.stdout
     png = cv2.imread(str(out / "overview.png"))
@@ -62,18 +62,10 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
     assert "canvases:0" not in dom  # the WebGL scene was created
 
 
-@pytest.fixture(scope="module")
-def small_dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("st") / "out"
-    cfg = tiny_config(4)
-    run(parse_config(cfg), out)
-    return out
-
-
-def test_stats_agree_with_pycocotools(small_dataset):
-    sdir = stats.write(small_dataset, stats.compute(small_dataset))
+def test_stats_agree_with_pycocotools(tiny_dataset_copy):
+    sdir = stats.write(tiny_dataset_copy, stats.compute(tiny_dataset_copy))
     data = json.loads((sdir / "stats.json").read_text())
-    coco = COCO(str(small_dataset / "annotations" / "instances.json"))
+    coco = COCO(str(tiny_dataset_copy / "annotations" / "instances.json"))
     for name, c in data["per_class"].items():
         ids = coco.getAnnIds(catIds=[BY_NAME[name].id])
         anns = coco.loadAnns(ids)
@@ -87,14 +79,18 @@ def test_stats_agree_with_pycocotools(small_dataset):
     assert "| pipe |" in (sdir / "summary.md").read_text()
 
 
-def test_contact_sheet(small_dataset):
-    path = contact_sheet(small_dataset, frames=4, columns=2, tile_width=160)
+def test_contact_sheet(tiny_dataset_copy):
+    path = contact_sheet(tiny_dataset_copy, frames=4, columns=2, tile_width=160)
+    assert path.is_relative_to(tiny_dataset_copy)
     img = cv2.imread(str(path))
+    # four 128×96 frames scaled to 160 wide (120 high), two by two
     assert img.shape == (2 * 120, 2 * 160, 3)
 
 
 def test_stats_cli_rejects_a_non_dataset(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "mine_o3d.stats", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "mine_o3d.stats", str(tmp_path)], capture_output=True, text=True, cwd=ROOT
+    )
     assert r.returncode == 2 and "not a mine_o3d dataset" in r.stderr
 
 
@@ -107,13 +103,17 @@ def test_interactive_viewer_opens_its_windows_on_a_desktop(tmp_path, write_cfg):
     cfg = tiny_config(3)
     p = write_cfg(cfg)
     display = f":{70 + os.getpid() % 200}"
-    server = subprocess.Popen([xvfb, display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        [xvfb, display, "-screen", "0", "1024x768x24"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     viewer = None
     try:
         time.sleep(1.5)
         env = dict(os.environ, DISPLAY=display)
-        viewer = subprocess.Popen([sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p)], cwd=ROOT, env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        viewer = subprocess.Popen(
+            [sys.executable, "-m", "mine_o3d.view", "--trajectory", str(p)],
+            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
         names = ""
         deadline = time.time() + 90
         while time.time() < deadline and viewer.poll() is None:

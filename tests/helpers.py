@@ -1,0 +1,84 @@
+"""Analytic scenes and poses with answers you can work out by hand, shared by
+the tests and bench/stability.py so that both measure the same cases.
+
+Every scene is a few axis-aligned boxes in front of a camera at the origin
+looking along +x with +z up (``looking_along_x``). In the OpenCV camera frame
+(x right, y down, z forward) that camera sees world +y on the left and world +z
+at the top, so a point (X, Y, Z) projects to u = cx − f·Y/X, v = cy − f·Z/X,
+and its z-depth is X.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mine_o3d.scene.primitives import box
+from mine_o3d.types import Scene, SceneObject
+
+# columns of the camera-to-world rotation: camera x right = world −y,
+# camera y down = world −z, camera z forward = world +x
+ROTATION_LOOKING_ALONG_X = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+# Centrelines that have broken spline frames elsewhere: repeated and
+# near-repeated points, straight lines, vertical shafts, two points, a helix,
+# and 10 km of tunnel far from any origin.
+CENTRELINES = {
+    "duplicates": [[0, 0, 0], [0, 0, 0], [10, 0, 0], [10, 0, 1e-7], [20, 5, 0]],
+    "collinear": [[0, 0, 0], [10, 0, 0], [20, 0, 0], [30, 0, 0], [40, 0, 0]],
+    "vertical_shaft": [[0, 0, 0], [0, 0, -20], [0, 0, -40], [0, 0, -60]],
+    "shaft_from_drive": [[0, 0, 0], [20, 0, 0], [28, 0, -6], [30, 0, -20], [30, 0, -40]],
+    "two_points": [[0, 0, 0], [7, 3, 1]],
+    "helix": [[15 * np.cos(a), 15 * np.sin(a), 5 * a / (2 * np.pi)] for a in np.linspace(0, 4 * np.pi, 17)],
+    "ten_km": [[k * 1000.0, 300.0 * np.sin(k), 2.0 * k] for k in range(11)],
+}
+
+# a 180° turn whose radius (≈ 2.6 m) is about half the 5 m profile's width
+HAIRPIN = [[0, 0, 0], [20, 0, 0], [22.6, 2.6, 0], [20, 5.2, 0], [0, 5.2, 0]]
+
+
+def looking_along_x(position=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(4, 4) world_from_camera of a camera at ``position`` looking along +x, z up."""
+    pose = np.eye(4)
+    pose[:3, :3] = ROTATION_LOOKING_ALONG_X
+    pose[:3, 3] = np.asarray(position, dtype=np.float64)
+    return pose
+
+
+def box_scene(shift=(0.0, 0.0, 0.0), local_frame: bool = True) -> Scene:
+    """A wall (id 4, heat exchanger) whose front face is the plane x = 5 facing
+    the camera, and a small cube (id 5, valve) whose front face is x = 2.75,
+    y ∈ [0.75, 1.25], z ∈ [0.25, 0.75]; both moved by ``shift``.
+
+    ``local_frame=False`` puts the scene's local origin at the world origin, as
+    a naïve float32 raycast far from the origin would."""
+    shift = np.asarray(shift, dtype=np.float64)
+    m = np.eye(4)
+    m[:3, 3] = shift
+    wall = box((0.5, 8.0, 6.0), (5.5, 0.0, 0.0))
+    small = box((0.25, 0.25, 0.25), (3.0, 1.0, 0.5))
+    objects = (
+        SceneObject(4, "heat_exchanger", "wall", wall.transformed(m)),
+        SceneObject(5, "valve", "small", small.transformed(m)),
+    )
+    origin = np.round(shift) if local_frame else np.zeros(3)
+    return Scene("boxes", objects, origin, None, None, 0, 0)
+
+
+def wall_scene() -> Scene:
+    """One wall (id 4, valve) 400 m wide and high whose front face is the plane
+    x = 5: from the origin, looking along +x, every ray within 88° of the
+    optical axis hits it at z-depth 5."""
+    wall = box((0.5, 200.0, 200.0), (5.5, 0.0, 0.0))
+    return Scene("wall", (SceneObject(4, "valve", "wall", wall),), np.zeros(3), None, None, 0, 0)
+
+
+def frame_orthonormality_error(samples) -> float:
+    """Largest |F Fᵀ − I| over the (tangent, normal, binormal) frames of
+    centreline ``samples``: 0 for exactly orthonormal frames."""
+    f = np.stack([samples.tangent, samples.normal, samples.binormal], axis=1)  # (n, 3, 3), rows
+    return float(np.abs(f @ f.transpose(0, 2, 1) - np.eye(3)).max())
+
+
+def frame_determinants(samples) -> np.ndarray:
+    """(n,) determinants of the frames of ``samples``: +1 for right-handed ones."""
+    return np.linalg.det(np.stack([samples.tangent, samples.normal, samples.binormal], axis=1))
