@@ -47,8 +47,8 @@ def oscillator_transition(omega: float, zeta: float, dt: float, std: float) -> t
     q = p_inf - phi @ p_inf @ phi.T
     q = (q + q.T) / 2
     w, v = np.linalg.eigh(q)
-    l = v * np.sqrt(np.clip(w, 0.0, None))
-    return phi, l
+    noise_factor = v * np.sqrt(np.clip(w, 0.0, None))
+    return phi, noise_factor
 
 
 def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
@@ -59,12 +59,12 @@ def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, om
     for j, sd in enumerate(std):
         if sd == 0:
             continue
-        phi, l = oscillator_transition(omega, zeta, dt, sd)
+        phi, noise_factor = oscillator_transition(omega, zeta, dt, sd)
         x = np.array([sd, omega * sd]) * rng.standard_normal(2)
         noise = rng.standard_normal((n, 2))
         for i in range(n):
             out[i, j] = x[0]
-            x = phi @ x + l @ noise[i]
+            x = phi @ x + noise_factor @ noise[i]
     return out
 
 
@@ -94,7 +94,8 @@ def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, fra
             "trajectory: the head leaves the tunnel opening; lower trajectory.eye_height or trajectory.lateral_offset"
         )
     h = tr.head
-    ang = head_angles(rng, n, dt, np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg]), 2 * np.pi * h.natural_frequency_hz, h.damping)
+    std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
+    ang = head_angles(rng, n, dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
     poses = np.empty((n, 4, 4))
     for i in range(n):
         base = camera_rotation(tan[i], bin_[i])

@@ -36,11 +36,13 @@ def test_all_six_classes_placed_without_overlap(tiny_dict):
 def test_same_seed_same_scene_other_seed_other_scene(tiny_dict):
     a = build_scene(parse_config(tiny_dict))
     b = build_scene(parse_config(tiny_dict))
-    for oa, ob in zip(a.objects, b.objects):
+    for oa, ob in zip(a.objects, b.objects, strict=True):
         np.testing.assert_array_equal(oa.mesh.vertices, ob.mesh.vertices)
     tiny_dict["seed"] = 4
     c = build_scene(parse_config(tiny_dict))
-    moved = [not np.array_equal(oa.mesh.vertices, oc.mesh.vertices) for oa, oc in zip(a.objects[3:], c.objects[3:])]
+    # the same objects, placed elsewhere (the first three are the tunnel's floor, wall and roof)
+    pairs = zip(a.objects[3:], c.objects[3:], strict=True)
+    moved = [not np.array_equal(oa.mesh.vertices, oc.mesh.vertices) for oa, oc in pairs]
     assert any(moved)
 
 

@@ -103,7 +103,8 @@ def heat_exchanger(rng: np.random.Generator, size) -> Asset:
         parts.append(box((0.12, 0.95 * r, 0.02), (x, 0, 0.02)))
     nr = 0.18 * r + 0.03
     nl = 0.25 * r + 0.12
-    for x, axis in ((-0.38 * length, AXIS_Z), (0.38 * length, AXIS_Z), (-0.45 * length, -AXIS_Y), (0.2 * length, -AXIS_Y)):
+    nozzles = ((-0.38 * length, AXIS_Z), (0.38 * length, AXIS_Z), (-0.45 * length, -AXIS_Y), (0.2 * length, -AXIS_Y))
+    for x, axis in nozzles:
         c = np.array([x, 0.0, zc]) + axis * (r + nl / 2 - 0.05)
         parts.append(_cyl(nr, nl, axis, c, 20))
         parts.append(_cyl(1.6 * nr, 0.04, axis, np.array([x, 0.0, zc]) + axis * (r + nl - 0.05), 20))
@@ -141,14 +142,21 @@ def centrifugal_pump(rng: np.random.Generator, size) -> Asset:
     # bearing frame, coupling guard, drive motor along +x
     bl = 0.6 * dc + 0.1
     parts.append(_cyl(0.3 * rc, bl, AXIS_X, (width / 2 + bl / 2, 0, zc), 20))
-    parts.append(box((0.3 * bl / 2 + 0.05, 0.3 * rc, (zc - base_h) / 2), (width / 2 + 0.6 * bl, 0, base_h + (zc - base_h) / 2)))
+    parts.append(
+        box((0.3 * bl / 2 + 0.05, 0.3 * rc, (zc - base_h) / 2), (width / 2 + 0.6 * bl, 0, base_h + (zc - base_h) / 2))
+    )
     gl = 0.35 * dc + 0.1
     parts.append(_cyl(0.4 * rc, gl, AXIS_X, (width / 2 + bl + gl / 2, 0, zc), 20))
     ml, mr = 0.9 * dc + 0.2, 0.55 * rc + 0.05
     parts.append(_cyl(mr, ml, AXIS_X, (width / 2 + bl + gl + ml / 2, 0, zc), 28))
-    parts.append(box((ml / 3, 0.8 * mr, (zc - mr - base_h) / 2 + 0.01), (width / 2 + bl + gl + ml / 2, 0, base_h + (zc - mr - base_h) / 2)))
+    parts.append(box(
+        (ml / 3, 0.8 * mr, (zc - mr - base_h) / 2 + 0.01),
+        (width / 2 + bl + gl + ml / 2, 0, base_h + (zc - mr - base_h) / 2),
+    ))
     # casing foot and the base plate under everything
-    parts.append(box((0.6 * width / 2, 0.5 * rc, (zc - rc * 0.6 - base_h) / 2 + 0.02), (0, 0, base_h + (zc - 0.6 * rc - base_h) / 2)))
+    parts.append(box(
+        (0.6 * width / 2, 0.5 * rc, (zc - rc * 0.6 - base_h) / 2 + 0.02), (0, 0, base_h + (zc - 0.6 * rc - base_h) / 2)
+    ))
     x0, x1 = -width / 2 - sl - 0.05, width / 2 + bl + gl + ml + 0.05
     parts.append(box(((x1 - x0) / 2, rc + 0.08, base_h / 2), ((x1 + x0) / 2, 0, base_h / 2)))
     mesh = Mesh.merge(parts)
@@ -174,7 +182,8 @@ def ladder(rng: np.random.Generator, size) -> Asset:
         z = 0.25 + k * pitch
         parts.append(_cyl(rung_r, width, AXIS_X, (0, 0, z), 12))
         colliders.append(cylinder_obb(rung_r, width).transformed(place(AXIS_X, (0, 0, z))))
-    return Asset(Mesh.merge(parts), tuple(colliders), (width / 2 + 0.03, 0.008), {"height": height, "width": width, "rungs": n})
+    params = {"height": height, "width": width, "rungs": n}
+    return Asset(Mesh.merge(parts), tuple(colliders), (width / 2 + 0.03, 0.008), params)
 
 
 def ladder_brackets(width: float, height: float, gap: float) -> tuple[Mesh, tuple[OBB, ...]]:
@@ -213,7 +222,8 @@ def valve(rng: np.random.Generator, size, pipe_radius: float) -> Asset:
         parts.append(_cyl(0.008, rw - 0.02, d, d * (rw / 2) + np.array([0, 0, z_wheel]), 8))
     mesh = Mesh.merge(parts)
     obb = _bounds_obb(mesh)
-    return Asset(mesh, (obb,), (float(obb.half[0]), float(obb.half[1])), {"handwheel_diameter": wheel_d, "pipe_diameter": 2 * rp})
+    params = {"handwheel_diameter": wheel_d, "pipe_diameter": 2 * rp}
+    return Asset(mesh, (obb,), (float(obb.half[0]), float(obb.half[1])), params)
 
 
 FLOOR_ASSETS = {

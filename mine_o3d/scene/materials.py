@@ -61,7 +61,8 @@ def stuff_look(rng: np.random.Generator, name: str) -> Look:
     shade = rng.uniform(0.8, 1.1)
     if rng.random() < 0.5:  # shotcrete: light grey, fine
         fine = fractal_noise(rng, octaves=2) * 0.25
-        return Look(_tint(np.clip(0.6 * n + fine, 0, 1), (0.30 * shade,) * 3, (0.62 * shade, 0.60 * shade, 0.57 * shade)), 0.95, 0.0)
+        light = (0.62 * shade, 0.60 * shade, 0.57 * shade)
+        return Look(_tint(np.clip(0.6 * n + fine, 0, 1), (0.30 * shade,) * 3, light), 0.95, 0.0)
     # bare rock: darker, brown-grey, strong contrast
     return Look(_tint(n**1.4, (0.08, 0.07, 0.06), (0.45 * shade, 0.40 * shade, 0.34 * shade)), 0.85, 0.0)
 
@@ -74,11 +75,15 @@ def thing_look(rng: np.random.Generator, class_name: str) -> Look:
     rust = np.clip((fractal_noise(rng) - (1 - rust_amount)) * 4, 0, 1)[..., None]
     grime = 0.75 + 0.25 * n[..., None]
     rgb = base * grime * (1 - rust) + np.array([0.35, 0.16, 0.06], np.float32) * rust * (0.6 + 0.4 * n[..., None])
-    return Look((np.clip(rgb, 0, 1) * 255).astype(np.uint8), float(rng.uniform(0.35, 0.7)), float(rng.uniform(0.1, 0.5)))
+    roughness, metallic = float(rng.uniform(0.35, 0.7)), float(rng.uniform(0.1, 0.5))
+    return Look((np.clip(rgb, 0, 1) * 255).astype(np.uint8), roughness, metallic)
 
 
 def scene_looks(rng: np.random.Generator, scene) -> dict[int, Look]:
     """A look per object of ``scene`` (instance id → Look): the tunnel surfaces
     and every piece of equipment get their own texture draw."""
     stuff = {"floor", "wall", "roof"}
-    return {o.id: (stuff_look(rng, o.class_name) if o.class_name in stuff else thing_look(rng, o.class_name)) for o in scene.objects}
+    return {
+        o.id: (stuff_look(rng, o.class_name) if o.class_name in stuff else thing_look(rng, o.class_name))
+        for o in scene.objects
+    }

@@ -80,7 +80,11 @@ class CocoStreamWriter:
 
     def close(self) -> None:
         if self.instances:
-            self.instances.close({"categories": coco_categories(), "images": self.images, "info": self.info, "licenses": []})
+            self.instances.close(
+                {"categories": coco_categories(), "images": self.images, "info": self.info, "licenses": []}
+            )
         if self.panoptic:
             images = [{k: im[k] for k in ("file_name", "height", "id", "width")} for im in self.images]
-            self.panoptic.close({"categories": panoptic_categories(), "images": images, "info": self.info, "licenses": []})
+            self.panoptic.close(
+                {"categories": panoptic_categories(), "images": images, "info": self.info, "licenses": []}
+            )
