@@ -11,14 +11,18 @@ TEST_APT_PKGS := chromium xvfb x11-utils
 TRAJECTORY ?= trajectories/tunnel.yaml
 OUT ?= out/tunnel
 
-.PHONY: walk test setup system-deps bench clean
+.PHONY: walk test lint setup system-deps bench clean
 
 walk: setup
 	$(PY) -m mine_o3d.walk --trajectory $(TRAJECTORY) --out $(OUT) --overwrite
 
-test: setup
+test: setup lint
 	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(TEST_APT_PKGS)"
 	$(PY) -m pytest
+
+# pyflakes, pycodestyle, import order and bugbear; the rules are in pyproject.toml
+lint: $(VENV)/.installed
+	$(PY) -m ruff check .
 
 bench: setup
 	$(PY) bench/labels.py --trajectory $(TRAJECTORY)
