@@ -28,6 +28,7 @@ from .records import RECORD_VERSION, record_path
 from .writers.images import encode_depth, panoptic_rgb
 from .writers.png import write_bytes, write_png
 
+
 @dataclass(frozen=True)
 class FrameContext:
     """What turning a scene's frames into files needs: no scene, no Open3D."""

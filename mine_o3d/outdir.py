@@ -52,7 +52,8 @@ def foreign_entries(out: Path, limit: int = 3) -> list[str]:
                 found.append(rel + ("/" if name in dirs and not path.is_symlink() else ""))
                 if len(found) >= limit:
                     return found
-        dirs[:] = [d for d in dirs if not Path(root, d).is_symlink() and LAYOUT.fullmatch(Path(root, d).relative_to(out).as_posix())]
+        dirs[:] = [d for d in dirs if not Path(root, d).is_symlink()
+                   and LAYOUT.fullmatch(Path(root, d).relative_to(out).as_posix())]
     return found
 
 

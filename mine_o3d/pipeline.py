@@ -94,7 +94,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     out, key, timer = resolve_out(out), config_key(cfg), Timer()
     marker = {"mine_o3d": __version__, "config_key": key, "config": resolved_dict(cfg)}
     maker.check(cfg)
-    stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=(Path(config_path).resolve(),) if config_path else ())
+    keep = (Path(config_path).resolve(),) if config_path else ()  # the trajectory file's folders are never replaced
+    stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=keep)
     with stage as tmp:
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
         st = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar)

@@ -160,7 +160,8 @@ class WorkCache:
     def get(self, v: int) -> SceneWork:
         if self._work is None or self._work.v != v:
             self._work = None  # let the last scene go before the next is built
-            self._work = SceneWork.build(self.cfg, v, self.config_path, render=self.cfg.outputs.rgb, threads=self._threads)
+            self._work = SceneWork.build(self.cfg, v, self.config_path, render=self.cfg.outputs.rgb,
+                                         threads=self._threads)
         return self._work
 
     def set_threads(self, n: int) -> None:

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
+from mine_o3d import build_variation
 from mine_o3d.config import parse_config
 from mine_o3d.label import Labeller, SegmentPlan
-from mine_o3d.pipeline import SceneWork
 from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, renderer_for
 from mine_o3d.scene.build import STREAM_LOOKS, rng_for
 from mine_o3d.scene.materials import scene_looks
@@ -23,8 +23,8 @@ from .conftest import TINY, run, tiny_config
 @pytest.fixture(scope="module")
 def rendered_scene():
     cfg = parse_config(copy.deepcopy(TINY))
-    work = SceneWork(cfg, 0, None, render=False)
-    return cfg, work.scene, work.traj, work.intr, renderer_for(cfg, work.scene)
+    var = build_variation(cfg)
+    return cfg, var.scene, var.walk, var.intrinsics, renderer_for(cfg, var.scene)
 
 
 def test_id_pass_matches_raycast_instances(rendered_scene):

@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def tree_bytes(root: Path) -> dict:
     skip = {"dataset.json"}  # holds the seconds per stage
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file() and p.name not in skip}
+    return {str(p.relative_to(root)): p.read_bytes()
+            for p in sorted(root.rglob("*")) if p.is_file() and p.name not in skip}
 
 
 def cfg_frames(n: int) -> dict:
@@ -69,7 +70,8 @@ def test_a_helper_that_dies_fails_the_run(tmp_path):
     killer.start()
     try:
         with pytest.raises(OutputError, match="helper process .*died"):
-            run(parse_config(cfg_frames(30)), tmp_path / "out", backend=local.create(2, rgb=False, wait_for_helpers=True))
+            two = local.create(2, rgb=False, wait_for_helpers=True)
+            run(parse_config(cfg_frames(30)), tmp_path / "out", backend=two)
     finally:
         stop.set()
         killer.join()
@@ -97,7 +99,8 @@ def test_sigkill_then_resume_gives_identical_bytes(tmp_path, write_cfg):
     ref = tmp_path / "ref"
     run(parse_config(cfg_frames(26)), ref)
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out), "--no-progress", "--no-stats"]
+    cmd = [sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out),
+           "--no-progress", "--no-stats"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     records = tmp_path / ".killed.partial" / "records" / "scene_000"
     deadline = time.time() + 120

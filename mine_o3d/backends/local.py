@@ -219,7 +219,8 @@ class Team:
                     continue
                 self.reap()
                 if not self.helpers and self.done < len(self.units):
-                    raise OutputError("helper processes ended with units of work unfinished; run again, or with --workers 1")
+                    raise OutputError("helper processes ended with units of work unfinished; "
+                                      "run again, or with --workers 1")
         finally:
             self.close()
 
@@ -291,7 +292,8 @@ class Team:
             if i >= len(self.units):
                 return
             v, frames = self.units[i]
-            res = self.cache.get(v).make_frames(self.job.tmp, frames, self.job.key, on_frame=lambda: self.on_frames(1))
+            work = self.cache.get(v)
+            res = work.make_frames(self.job.tmp, frames, self.job.key, on_frame=lambda: self.on_frames(1))
             self.done += 1
             yield res
             if self.adaptive:  # once: from the per-frame time of this first unit, set-up left out

@@ -48,7 +48,8 @@ class RayBackend:
         try:
             import ray
         except ImportError:
-            raise OutputError("backend 'ray' needs Ray: pip install 'mine_o3d[ray]' (or ray), or use --backend local") from None
+            raise OutputError("backend 'ray' needs Ray: pip install 'mine_o3d[ray]' (or ray), "
+                              "or use --backend local") from None
         return ray
 
     def make(self, job: Job, todo: list[Unit], on_frames, first=None):

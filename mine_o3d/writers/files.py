@@ -9,5 +9,6 @@ from pathlib import Path
 def write_json(path: Path, obj, *, indent: int | None = None) -> None:
     """Deterministic JSON: sorted keys, no NaN/Inf (they raise), UTF-8."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(obj, sort_keys=True, indent=indent, allow_nan=False, separators=(",", ":") if indent is None else None)
+    seps = (",", ":") if indent is None else None
+    text = json.dumps(obj, sort_keys=True, indent=indent, allow_nan=False, separators=seps)
     path.write_text(text + "\n", encoding="utf-8")
