@@ -27,11 +27,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
 from mine_o3d.fidelity import majority, variant_mask  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.metrics import boundary_f, max_inscribed_width  # noqa: E402
-from mine_o3d.pipeline import SceneWork  # noqa: E402
 from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
 
 REF_S = 8
@@ -83,11 +83,11 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "docs"))
     args = ap.parse_args()
     cfg = load_config(args.trajectory, {"outputs.rgb": False})
-    work = SceneWork(cfg, 0, args.trajectory, render=False)
-    scene, traj = work.scene, work.traj
+    var = build_variation(cfg, 0, args.trajectory)
+    scene, traj = var.scene, var.walk
     idx = np.linspace(0, len(traj.times) - 1, args.poses).round().astype(int)
     poses = traj.world_from_camera[idx]
-    intr = work.intr
+    intr = var.intrinsics
     W, H = intr.width, intr.height
     vs = variants(W, H)
     labellers = {}

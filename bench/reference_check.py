@@ -21,9 +21,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
 from mine_o3d.label import Labeller, majority  # noqa: E402
-from mine_o3d.pipeline import SceneWork  # noqa: E402
 from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
 
 FINE = 16
@@ -37,14 +37,14 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=6)
     args = ap.parse_args()
     cfg = load_config(args.trajectory, {"outputs.rgb": False})
-    work = SceneWork(cfg, 0, args.trajectory, render=False)
-    W, H = work.intr.width, work.intr.height
-    idx = np.linspace(0, len(work.traj.times) - 1, args.poses).round().astype(int)
-    labs = {s: Labeller(work.scene, work.intr, (W * s, H * s)) for s in sorted({s for p in PAIRS for s in p})}
+    var = build_variation(cfg, 0, args.trajectory)
+    W, H = var.intrinsics.width, var.intrinsics.height
+    idx = np.linspace(0, len(var.walk.times) - 1, args.poses).round().astype(int)
+    labs = {s: Labeller(var.scene, var.intrinsics, (W * s, H * s)) for s in sorted({s for p in PAIRS for s in p})}
     iou = {p: [] for p in PAIRS}
     iou100 = {p: [] for p in PAIRS}
     for n, i in enumerate(idx):
-        pose = work.traj.world_from_camera[i]
+        pose = var.walk.world_from_camera[i]
         maps = {s: majority(lab.cast(pose).instance, s)[0] for s, lab in labs.items()}
         for a, b in PAIRS:
             ref = maps[b]

@@ -14,9 +14,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from mine_o3d import build_variation
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import SceneWork
 from mine_o3d.preview import overlay, shaded_depth
 from mine_o3d.render import renderer_for
 
@@ -26,8 +26,8 @@ HERE = Path(__file__).resolve().parent
 
 def main() -> None:
     cfg = load_config(HERE.parent / "trajectories" / "tunnel.yaml")
-    work = SceneWork(cfg, 0, None, render=False)
-    scene, traj, intr = work.scene, work.traj, work.intr
+    var = build_variation(cfg)
+    scene, traj, intr = var.scene, var.walk, var.intrinsics
     r = renderer_for(cfg, scene)
     lab = Labeller(scene, intr, cfg.grid)
     rows = {"rgb": [], "overlay": [], "depth": []}
