@@ -1,16 +1,11 @@
 """Turning one frame's maps into its files and its record.
 
-This runs in the thread that raycasts, between casts. Open3D's ``cast_rays``
+This runs in the thread that raycasts, between casts: Open3D's ``cast_rays``
 holds the GIL for the whole cast while it uses every core, so a writer thread
-cannot run beside it (throwaway A/B runs on the bundled walk, 2 cores: 47 ms/frame inline against 49
-with a writer thread at 640x480, 14 against 17 at 256x256), and a second
-process that finished frames from shared memory while the next one was cast
-was slower still on 2 cores (65-75 against 44-53 ms/frame: it competes with
-the raycast's own threads), and so was a helper thread that encoded the map
-files only between casts while this one annotated (640x480: 50-56 against 52;
-256x256: 17-18 against 14 ms/frame). What does overlap writing with casting is
-whole frames made by several processes with fewer raycast threads each
-(mine_o3d/team.py). It needs no Open3D, only the maps.
+or a finishing process beside it was no faster; what does overlap writing with
+casting is whole frames made by several processes with fewer raycast threads
+each (``python bench/labels.py`` measures both; docs/performance.md). It needs
+no Open3D, only the maps.
 """
 
 from __future__ import annotations

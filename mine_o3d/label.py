@@ -105,8 +105,8 @@ class Labeller:
         # the set-up, not inside the first frame's cast.
         self._rs.cast_rays(o3d.core.Tensor(np.array([[0, 0, 0, 0, 0, 1]], np.float32)), nthreads=CAST_THREADS)
         # With fewer than 65535 geometries, ids fit uint16 (INVALID_ID becomes
-        # 65535, a miss) and OpenCV's 16-bit LUT maps them ~3x faster than
-        # np.take, which first widens every index to int64.
+        # 65535, a miss) and OpenCV's 16-bit LUT maps them without np.take's
+        # widening of every index to int64 (bench/labels.py times the maps).
         self._lut16 = None
         if LUT16 and len(inst) < 0xFFFF:
             self._lut16 = (np.zeros(1 << 16, np.uint16), np.zeros(1 << 16, np.uint8))
@@ -143,9 +143,9 @@ class Labeller:
 
         One Open3D matmul [x, y, 1, 1] · M with M = [[0, Rᵀ], [o, 0]] gives
         origin o and direction R·(x, y, 1) per ray (the origin exactly: it is
-        1·o plus zeros). It is ~3x faster than numpy's strided writes and,
-        unlike a numpy BLAS matmul, leaves no BLAS threads spinning against
-        the raycast's (measured: +15 ms per 640x480 cast with numpy's).
+        1·o plus zeros). Unlike numpy's strided writes it is one pass, and
+        unlike a numpy BLAS matmul it leaves no BLAS threads spinning against
+        the raycast's (bench/labels.py times rays and cast together).
         """
         rows = self.band_rows if rows is None else rows
         m = np.zeros((4, 6), np.float32)

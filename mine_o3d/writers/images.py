@@ -16,8 +16,8 @@ def encode_depth(depth: np.ndarray, scale: float, max_depth_m: float) -> np.ndar
     """
     d = np.asarray(depth)
     out = np.empty(d.shape, np.uint16)
-    # In blocks of rows that stay in the CPU cache: measured 1.1-1.4 ms against
-    # 2.2-3.4 ms for a 640x480 frame in one go, right after a raycast.
+    # In blocks of rows that stay in the CPU cache, which a raycast has just
+    # flushed: fewer trips to memory than one whole-frame pass (bench/labels.py).
     step = max(1, BLOCK_ELEMENTS // max(int(np.prod(d.shape[1:])), 1))
     for r in range(0, d.shape[0], step):
         out[r : r + step] = _encode_depth_block(d[r : r + step], scale, max_depth_m)
@@ -48,4 +48,4 @@ def panoptic_rgb(segment_map: np.ndarray) -> np.ndarray:
     if s.max(initial=0) >= 1 << 24:
         raise OutputError(f"panoptic segment id {int(s.max())} does not fit 24-bit RGB")
     rgba = s.view(np.uint8).reshape(*s.shape, 4)  # little-endian: bytes R, G, B, 0
-    return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)  # drops the 4th byte ~10x faster than a strided numpy copy
+    return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)  # drops the 4th byte in one pass, unlike a strided numpy copy

@@ -1,12 +1,10 @@
 """PNG encoding for the per-frame maps: numpy filtering + ISA-L deflate.
 
-Why not OpenCV's encoder: at 640×480 it needs ~4.7 ms for a uint16 depth map,
-~1.4 ms for a label map and ~3.3 ms for a panoptic RGB map (libpng + zlib level
-1, SUB filter), a third of the raycast's own time per frame. The same PNG
-filter done in numpy and the IDAT compressed with Intel ISA-L (the ``isal``
-package) takes ~1.4, ~0.3 and ~0.4 ms; the files are within a few per cent of
-OpenCV's (depth +3 %, RGB renders −5 %, label maps +2 KB). ``python bench/png.py``
-prints the comparison on the bundled walk.
+Why not OpenCV's encoder: libpng + zlib took a large share of each frame's
+time next to the raycast, and the same PNG filter done in numpy with the IDAT
+compressed by Intel ISA-L (the ``isal`` package) is several times faster, the
+files within a few KB of OpenCV's; ``python bench/png.py`` measures both on
+the bundled walk (docs/performance.md).
 
 The files are plain PNGs (one IDAT chunk, 8-bit grey / RGB / RGBA or 16-bit
 grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
