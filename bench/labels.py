@@ -1,6 +1,6 @@
 """Label-pipeline throughput vs raw Open3D cast_rays on the same rays.
 
-    python bench/labels.py [--trajectory trajectories/tunnel.yaml] [--frames 400] [--rounds 3]
+    python bench/labels.py [--trajectory trajectories/tunnel.yaml] [--frames 400] [--rounds 3] [--quick]
 
 For each grid (256x256 and 640x480 by default) it builds the bundled scene,
 walks the configured trajectory (its path, sampled at ``--frames`` poses: the
@@ -21,16 +21,14 @@ frame rate is scaled so the walk covers the same stretch of tunnel) and prints:
   ``team_setup``, printed);
 * their ratios to raw (target >= 0.7).
 
-Raw and pipeline rounds alternate and medians are printed.
-
-Figures depend on the machine: run it where you quote it.
+Raw and pipeline rounds alternate; medians are printed and written to the
+``labels`` block of docs/performance.md. ``--quick`` (80 poses, one round)
+checks that the bench runs end to end.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -41,6 +39,7 @@ from mine_o3d import team
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.pipeline import SceneWork, run
+from report import publish, table
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
 BATCH = 50  # raw: rays are made BATCH poses at a time, outside the clock
@@ -102,23 +101,30 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=400, help="poses along the walk's path (default 400)")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--grids", default="256x256,640x480")
+    ap.add_argument("--quick", action="store_true", help="80 poses, one round: a check that it runs")
     args = ap.parse_args()
+    if args.quick:
+        args.frames, args.rounds = 80, 1
     n = team.usable_cores()
     team.WAIT_FOR_HELPERS = True  # steady state: every process set up before the first frame
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores ({n} usable), Python {platform.python_version()}; "
-          f"{args.frames} poses, {args.rounds} rounds")
-    print(f"{'grid':>9} | {'raw f/s':>7} | {'raw 1 thread':>12} | {'1 process f/s':>13} | {'ratio':>5} | "
-          f"{f'{n} processes f/s':>15} | {'ratio':>5} | {'their set-up s':>14} | 1 process, ms/frame: " + ", ".join(PER_FRAME))
+    print(f"{n} usable cores; {args.frames} poses, {args.rounds} rounds", flush=True)
+    rows = []
     for g in args.grids.split(","):
-        cols, rows = (int(v) for v in g.split("x"))
+        cols, rows_ = (int(v) for v in g.split("x"))
         base = load_config(args.trajectory)
         fps = base.trajectory.fps * args.frames / base.trajectory.frames  # same path, sampled at --frames poses
-        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps, "camera.grid": [cols, rows],
-                                            "outputs.rgb": False, "camera.width": cols, "camera.height": rows})
+        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps, "camera.grid": [cols, rows_],
+                                            "outputs.rgb": False, "camera.width": cols, "camera.height": rows_})
         m = measure(cfg, n, args.rounds)
         raw = m["raw"]
-        print(f"{g:>9} | {raw:7.1f} | {m['raw1']:12.1f} | {m['one']:13.1f} | {m['one'] / raw:5.2f} | {m['many']:15.1f} | "
-              f"{m['many'] / raw:5.2f} | {m['setup']:14.1f} | " + ", ".join(f"{m['stages'][k]:.1f}" for k in PER_FRAME), flush=True)
+        rows.append([g, f"{raw:.1f}", f"{m['raw1']:.1f}", f"{m['one']:.1f}", f"{m['one'] / raw:.2f}", f"{m['many']:.1f}",
+                     f"{m['many'] / raw:.2f}", f"{m['setup']:.1f}", " / ".join(f"{m['stages'][k]:.1f}" for k in PER_FRAME)])
+        print(" | ".join(rows[-1]), flush=True)
+    header = ["grid", "raw `cast_rays` f/s", "raw, 1 thread f/s", "1 process f/s", "ratio", f"{n} processes f/s", "ratio",
+              "their set-up s", "1 process ms/frame: " + " / ".join(PER_FRAME)]
+    rounds = "one round" if args.rounds == 1 else f"medians of {args.rounds} rounds"
+    publish("labels", f"### Label pipeline against raw `cast_rays` ({args.frames} poses, {rounds})",
+            table(header, rows))
 
 
 if __name__ == "__main__":

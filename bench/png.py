@@ -1,6 +1,6 @@
 """PNG encoding: the pipeline's encoder (numpy SUB filter + ISA-L) against OpenCV's.
 
-    python bench/png.py [--trajectory trajectories/tunnel.yaml] [--frames 20]
+    python bench/png.py [--trajectory trajectories/tunnel.yaml] [--frames 20] [--quick]
 
 On real maps of the bundled walk (instance ids uint16, class ids uint8, depth
 uint16, panoptic RGB and, when the renderer starts, the RGB frame): mean
@@ -8,7 +8,8 @@ milliseconds per image and kilobytes, for ``mine_o3d.writers.png.encode_png``
 at level 1 and for ``cv2.imencode`` at compression 1 with the SUB filter and
 zlib's RLE strategy for maps (default strategy for smooth images): the
 settings the pipeline used before. Both decode to the same pixels
-(checked here on every image).
+(checked here on every image). Printed and written to the ``png`` block of
+docs/performance.md; ``--quick`` encodes 4 frames.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.pipeline import SceneWork  # noqa: E402
+from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.writers.images import encode_depth, panoptic_rgb  # noqa: E402
 from mine_o3d.writers.png import encode_png  # noqa: E402
+from report import publish, table  # noqa: E402
 
 
 # the OpenCV settings the pipeline used before its own encoder: SUB filter,
@@ -44,27 +47,41 @@ def timed(fn, reps: int = 5) -> tuple[float, bytes]:
     return (time.perf_counter() - t0) / reps, out
 
 
+def frame_images(cfg, lab: Labeller, renderer, intr, pose: np.ndarray) -> dict[str, np.ndarray]:
+    """The images the pipeline encodes for one pose."""
+    labels = lab.cast(pose)
+    images = {
+        "instance ids (uint16)": labels.instance,
+        "class ids (uint8)": labels.class_id,
+        "depth (uint16)": encode_depth(labels.depth, cfg.camera.depth_scale, cfg.camera.max_depth_m),
+        "panoptic (RGB)": panoptic_rgb(labels.instance),
+    }
+    if renderer is not None:
+        images["render (RGB)"] = renderer.render(intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+    return images
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--trajectory", default=str(ROOT / "trajectories" / "tunnel.yaml"))
     ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--quick", action="store_true", help="4 frames: a check that it runs")
     args = ap.parse_args()
+    if args.quick:
+        args.frames = 4
     cfg = load_config(args.trajectory)
-    work = SceneWork(cfg, 0, args.trajectory, render=cfg.outputs.rgb)
-    work.start()
-    idx = np.linspace(0, len(work.traj.times) - 1, args.frames).round().astype(int)
+    var = build_variation(cfg, 0, args.trajectory)
+    intr = var.intrinsics
+    lab = Labeller(var.scene, intr, cfg.grid, max_range=cfg.camera.max_depth_m)
+    renderer = None
+    if cfg.outputs.rgb:
+        from mine_o3d.render import renderer_for
+
+        renderer = renderer_for(cfg, var.scene)
+    idx = np.linspace(0, len(var.walk.times) - 1, args.frames).round().astype(int)
     rows: dict[str, list] = {}
     for f in idx:
-        maps = work.maps(int(f))
-        images = {
-            "instance ids (uint16)": maps["instance"],
-            "class ids (uint8)": maps["class_id"],
-            "depth (uint16)": encode_depth(maps["depth"], cfg.camera.depth_scale, cfg.camera.max_depth_m),
-            "panoptic (RGB)": panoptic_rgb(maps["instance"]),
-        }
-        if "rgb" in maps:
-            images["render (RGB)"] = maps["rgb"]
-        for name, img in images.items():
+        for name, img in frame_images(cfg, lab, renderer, intr, var.walk.world_from_camera[int(f)]).items():
             t_ours, ours = timed(lambda: encode_png(img, 1))
             bgr = img[..., ::-1] if img.ndim == 3 else img
             params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB,
@@ -73,12 +90,13 @@ def main() -> None:
             back = cv2.imdecode(np.frombuffer(ours, np.uint8), cv2.IMREAD_UNCHANGED)
             assert np.array_equal(back, np.ascontiguousarray(bgr)), name
             rows.setdefault(name, []).append((t_ours, len(ours), t_cv, len(cv)))
-    w, h = work.intr.width, work.intr.height
-    print(f"{len(idx)} frames of {args.trajectory}, {w}×{h}; mean per image")
-    print(f"{'image':>22} | {'ours ms':>7} | {'ours KB':>7} | {'OpenCV ms':>9} | {'OpenCV KB':>9} | speed-up")
+    body = []
     for name, r in rows.items():
         a = np.mean(r, axis=0)
-        print(f"{name:>22} | {1000 * a[0]:7.2f} | {a[1] / 1024:7.1f} | {1000 * a[2]:9.2f} | {a[3] / 1024:9.1f} | {a[2] / a[0]:5.1f}×")
+        body.append([name, f"{1000 * a[0]:.2f}", f"{a[1] / 1024:.1f}", f"{1000 * a[2]:.2f}", f"{a[3] / 1024:.1f}", f"{a[2] / a[0]:.1f}×"])
+    header = ["image", "ours ms", "ours KB", "OpenCV ms", "OpenCV KB", "speed-up"]
+    publish("png", f"### PNG encoding: ours against OpenCV ({len(idx)} frames, {intr.width}×{intr.height}, mean per image)",
+            table(header, body))
 
 
 if __name__ == "__main__":

@@ -1,12 +1,17 @@
 """Throughput and scale, labels only: frames/s against tunnel length (with
 culling), speed-up with 1 and 2 workers, and RSS over a long run.
 
-    python bench/scale.py lengths [--lengths 100,1000,10000] [--frames 150]
-    python bench/scale.py workers [--frames 120]
-    python bench/scale.py rss [--frames 10000]
+    python bench/scale.py lengths [--lengths 100,1000,10000] [--frames 150] [--quick]
+    python bench/scale.py workers [--frames 400] [--quick]
+    python bench/scale.py rss [--frames 10000] [--quick]
 
 Tunnels are generated: a gently winding, climbing centreline with control
-points every 50 m and the bundled trajectory's equipment mix per 100 m.
+points every 50 m and the bundled trajectory's equipment mix per 100 m. Each
+subcommand prints its table and writes it to its own block of
+docs/performance.md (``scale-lengths``, ``scale-workers``, ``scale-rss``), so
+the long ones (the 10 km tunnel, the 10,000-frame walk) can be run alone.
+``--quick`` runs a small version of each: 100 m and 1 km, 60 frames; 60
+frames; 300 frames.
 """
 
 from __future__ import annotations
@@ -14,7 +19,6 @@ from __future__ import annotations
 import argparse
 import copy
 import os
-import platform
 import resource
 import sys
 import tempfile
@@ -30,6 +34,8 @@ sys.path.insert(0, str(ROOT))
 
 from mine_o3d.config import parse_config  # noqa: E402
 from mine_o3d.pipeline import run  # noqa: E402
+from mine_o3d.scene.build import build_scene  # noqa: E402
+from report import publish, table  # noqa: E402
 
 
 def tunnel_config(length_m: float, frames: int, fps: float = 1.5) -> dict:
@@ -64,21 +70,24 @@ def frames_per_s(cfg_dict: dict, workers: int = 1) -> tuple[float, dict]:
 
 
 def cmd_lengths(args) -> None:
-    print(f"{'tunnel m':>9} | {'triangles':>9} | {'scene s':>7} | {'set-up s':>8} | {'frames/s':>8}")
+    rows = []
     for length in (float(v) for v in args.lengths.split(",")):
         c = tunnel_config(length, args.frames, fps=3.0)
-        from mine_o3d.scene.build import build_scene
-
         tris = sum(len(o.mesh.triangles) for o in build_scene(parse_config(c)).objects)
         fps, sec = frames_per_s(c)
-        print(f"{length:9.0f} | {tris:9d} | {sec['scene']:7.1f} | {sec.get('raycast_setup', 0):8.1f} | {fps:8.1f}", flush=True)
+        rows.append([f"{length:,.0f}", f"{tris:,}", f"{sec['scene']:.1f}", f"{sec.get('raycast_setup', 0):.1f}", f"{fps:.1f}"])
+        print(" | ".join(rows[-1]), flush=True)
+    publish("scale-lengths", f"### Frames/s against tunnel length (labels only, culling on, {args.frames} frames)",
+            table(["tunnel m", "triangles", "scene s", "raycast set-up s", "frames/s"], rows))
 
 
 def cmd_workers(args) -> None:
     c = tunnel_config(args.frames * 0.4 + 20, args.frames, fps=3.0)
     one, _ = frames_per_s(c, 1)
     two, _ = frames_per_s(c, 2)
-    print(f"workers 1: {one:.1f} frames/s; workers 2: {two:.1f} frames/s; speed-up {two / one:.2f}x on {os.cpu_count()} cores")
+    row = [f"{one:.1f}", f"{two:.1f}", f"{two / one:.2f}×"]
+    publish("scale-workers", f"### Speed-up with a second worker ({args.frames} frames, helper start-up included)",
+            table(["1 worker f/s", "2 workers f/s", "speed-up"], [row]))
 
 
 def cmd_rss(args) -> None:
@@ -101,23 +110,33 @@ def cmd_rss(args) -> None:
     total = time.perf_counter() - t0
     rss = np.array([r for _, r in samples])
     q = [float(np.max(rss[: max(1, int(len(rss) * f))])) for f in (0.1, 0.5, 0.9, 1.0)]
-    print(f"{s.frames} frames over a {length:.0f} m tunnel in {total:.0f} s ({s.frames / s.seconds['frame_loop']:.1f} frames/s in the loop)")
-    print(f"RSS max so far at 10% / 50% / 90% / 100% of the run: {q[0]:.0f} / {q[1]:.0f} / {q[2]:.0f} / {q[3]:.0f} MB; "
-          f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    row = [f"{s.frames:,}", f"{length:,.0f}", f"{total:.0f}", f"{s.frames / s.seconds['frame_loop']:.1f}",
+           " / ".join(f"{v:.0f}" for v in q), f"{peak:.0f}"]
+    publish("scale-rss", "### Memory over a long walk (one process, COCO merge included)",
+            table(["frames", "tunnel m", "run s", "frames/s in the loop", "RSS max by 10 % / 50 % / 90 % / 100 % of the run, MB",
+                   "peak RSS MB"], [row]))
+
+
+QUICK = {"lengths": {"lengths": "100,1000", "frames": 60}, "workers": {"frames": 60}, "rss": {"frames": 300}}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     a = sub.add_parser("lengths")
-    a.add_argument("--lengths", default="100,1000,10000")
+    a.add_argument("--lengths", default="100,1000,10000", help="tunnel lengths in metres, comma-separated")
     a.add_argument("--frames", type=int, default=150)
     b = sub.add_parser("workers")
     b.add_argument("--frames", type=int, default=400)
     c = sub.add_parser("rss")
     c.add_argument("--frames", type=int, default=10000)
+    for s in (a, b, c):
+        s.add_argument("--quick", action="store_true", help="a small version: a check that it runs")
     args = ap.parse_args()
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}")
+    if args.quick:
+        for k, v in QUICK[args.cmd].items():
+            setattr(args, k, v)
     {"lengths": cmd_lengths, "workers": cmd_workers, "rss": cmd_rss}[args.cmd](args)
 
 
