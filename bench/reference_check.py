@@ -6,8 +6,8 @@ rays per pixel side against a 16×16 supersampled majority.
 bench/fidelity.py judges label variants against an 8×8 supersampled majority.
 If the 8×8 reference is itself far from a finer one on small instances, a
 per-instance mean IoU target near 1 measures the reference's own sampling
-noise there, not the labels. 16×16 is 78.6 Mrays per 640×480 pose (~1.5 min
-each on a 2-core machine).
+noise there, not the labels. 16×16 is 78.6 Mrays per 640×480 pose, so each
+pose takes minutes on a few cores.
 """
 
 from __future__ import annotations
