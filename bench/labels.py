@@ -35,10 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mine_o3d import team
+from mine_o3d import build_variation
+from mine_o3d.backends import local
+from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.pipeline import SceneWork, run
+from mine_o3d.pipeline import run
 from report import publish, table
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
@@ -60,7 +62,8 @@ def raw_fps(lab: Labeller, poses: np.ndarray, threads: int = 0) -> float:
 def pipeline_fps(cfg, workers: int) -> tuple[float, dict, float]:
     """Frames/s, ms per frame of each stage, and the one-time set-up left out (s)."""
     with tempfile.TemporaryDirectory() as tmp:
-        s = run(cfg, Path(tmp) / "out", workers=workers)
+        # steady state: every process set up before the first frame
+        s = run(cfg, Path(tmp) / "out", backend=local.create(workers, rgb=False, wait_for_helpers=True))
     if workers == 1:  # one-time set-up excluded, as raw excludes its BVH build; culling-window rebuilds stay in
         setup = s.seconds.get("raycast_setup", 0.0)
     else:
@@ -74,9 +77,9 @@ def measure(cfg, processes: int, rounds: int) -> dict:
     """Medians of raw cast_rays (every core, and one thread on every 4th pose),
     of the pipeline in one process and in ``processes``, in interleaved rounds
     so that drift of a shared machine hits all alike."""
-    work = SceneWork(cfg, 0, None, render=False)
-    lab = Labeller(work.scene, work.intr, cfg.grid)
-    poses = work.traj.world_from_camera
+    var = build_variation(cfg)
+    lab = Labeller(var.scene, var.intrinsics, cfg.grid)
+    poses = var.walk.world_from_camera
     lab.cast_raw(lab.rays(poses[0]))  # warm-up (the Labeller has built the BVH already)
     got: dict = {"raw": [], "raw1": [], "one": [], "many": [], "setup": [], "stages": []}
     for _ in range(rounds):
@@ -105,8 +108,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.quick:
         args.frames, args.rounds = 80, 1
-    n = team.usable_cores()
-    team.WAIT_FOR_HELPERS = True  # steady state: every process set up before the first frame
+    n = usable_cores()
     print(f"{n} usable cores; {args.frames} poses, {args.rounds} rounds", flush=True)
     rows = []
     for g in args.grids.split(","):

@@ -23,3 +23,8 @@ class PlacementError(MineO3DError):
 
 class OutputError(MineO3DError):
     """The output directory or a value to be written is unacceptable."""
+
+
+class RunStopped(OutputError):
+    """A run stopped part-way for a reason outside its input (a helper process
+    died): the frames made so far are kept for ``--resume``."""

@@ -21,7 +21,7 @@ import re
 import shutil
 from pathlib import Path
 
-from .errors import OutputError
+from .errors import MineO3DError, OutputError, RunStopped
 
 # Every path a dataset may hold, relative to OUT (POSIX): what a run, the
 # stats and the previews write.
@@ -164,8 +164,10 @@ def run_differences(old: dict, new: dict, limit: int = 4) -> str:
 
 class StagedDir:
     """Context manager: yields the locked staging directory beside ``out``
-    (resolved by :func:`resolve_out`); on success it replaces ``out``. On an
-    error it is removed; on Ctrl-C (or a kill) it stays, for ``resume``.
+    (resolved by :func:`resolve_out`); on success it replaces ``out``. When
+    the input is at fault (a MineO3DError) it is removed; when the run is
+    stopped otherwise (Ctrl-C, a kill, a helper that died, a full disk) it
+    stays, for ``resume``.
 
     run : the run's marker (version and resolved config); ``resume`` continues
     a staging directory only if its marker is the same. keep : paths whose
@@ -238,7 +240,7 @@ class StagedDir:
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
             if exc_type is not None:
-                if not issubclass(exc_type, KeyboardInterrupt):
+                if issubclass(exc_type, MineO3DError) and not issubclass(exc_type, RunStopped):
                     shutil.rmtree(self.path, ignore_errors=True)
                 return False
             if self.out.exists():

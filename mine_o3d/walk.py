@@ -67,8 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # the machine, not the input: a full disk, a vanished mount
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}{err.strerror or err}; the frames made so far are kept: run again with --resume",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("interrupted: nothing was written to the output directory", file=sys.stderr)
+        print("interrupted: the frames made so far are kept; run again with --resume to continue", file=sys.stderr)
         return 130
     print(f"wrote {summary.frames} frames to {summary.out}")
     print("instances (scene) / annotations (frames) per class:")

@@ -15,7 +15,8 @@ import mine_o3d
 PUBLIC_NAMES = {
     "__version__",
     "Config", "load_config", "parse_config",  # mine_o3d.config
-    "MineO3DError", "ConfigError", "GeometryError", "PlacementError", "OutputError",  # mine_o3d.errors
+    "MineO3DError", "ConfigError", "GeometryError", "PlacementError", "OutputError",
+    "RunStopped",  # mine_o3d.errors
     "Variation", "build_variation", "intrinsics_of",  # mine_o3d.variation
 }
 

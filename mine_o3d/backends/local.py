@@ -30,7 +30,7 @@ import traceback
 from multiprocessing import reduction
 from pathlib import Path
 
-from ..errors import OutputError
+from ..errors import OutputError, RunStopped
 from ..work import WorkCache
 from .base import Job, Unit, positive_workers, split_units, usable_cores
 
@@ -219,8 +219,8 @@ class Team:
                     continue
                 self.reap()
                 if not self.helpers and self.done < len(self.units):
-                    raise OutputError("helper processes ended with units of work unfinished; "
-                                      "run again, or with --workers 1")
+                    raise RunStopped("helper processes ended with units of work unfinished; "
+                                     "run again with --resume (or with --workers 1)")
         finally:
             self.close()
 
@@ -261,8 +261,8 @@ class Team:
             if p.exitcode is None:
                 continue
             if p.exitcode != 0:
-                raise OutputError(f"a helper process making frames died (exit code {p.exitcode}); "
-                                  "run again, or with --workers 1")
+                raise RunStopped(f"a helper process making frames died (exit code {p.exitcode}); "
+                                 "run again with --resume (or with --workers 1)")
             if time.monotonic() - self.gone_since.setdefault(pid, time.monotonic()) > 2.0:
                 self.helpers.pop(pid)
                 self.left += 1
@@ -277,7 +277,7 @@ class Team:
                 yield res
             self.reap()
             if not self.helpers and self.ready.value < self.processes - 1:
-                raise OutputError("a helper process ended before it was ready; run again, or with --workers 1")
+                raise RunStopped("a helper process ended before it was ready; run again, or with --workers 1")
         yield {"frames": 0, "seconds": {"team_setup": time.perf_counter() - t0}, "pid": os.getpid()}
 
     def _make_here(self):
