@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from report import publish, table
 
 from mine_o3d import build_variation
 from mine_o3d.backends import local
@@ -41,7 +42,6 @@ from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.pipeline import run
-from report import publish, table
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
 BATCH = 50  # raw: rays are made BATCH poses at a time, outside the clock

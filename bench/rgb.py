@@ -18,13 +18,13 @@ import time
 
 import numpy as np
 import open3d as o3d
+from report import publish, table
 
 from mine_o3d import build_variation
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
 from mine_o3d.render import renderer_for
 from mine_o3d.writers.png import encode_png
-from report import publish, table
 
 
 def peak_rss_mb() -> float:

@@ -32,10 +32,11 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from report import publish, table  # noqa: E402
+
 from mine_o3d.config import parse_config  # noqa: E402
 from mine_o3d.pipeline import run  # noqa: E402
 from mine_o3d.scene.build import build_scene  # noqa: E402
-from report import publish, table  # noqa: E402
 
 
 def tunnel_config(length_m: float, frames: int, fps: float = 1.5) -> dict:

@@ -8,6 +8,7 @@ class maps, the COCO instance and panoptic categories and the mesh export.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 
 @dataclass(frozen=True)
@@ -30,8 +31,9 @@ CLASSES: tuple[ClassInfo, ...] = (
     ClassInfo(9, "roof", False, (90, 100, 120)),
 )
 
-BY_NAME: dict[str, ClassInfo] = {c.name: c for c in CLASSES}
-BY_ID: dict[int, ClassInfo] = {c.id: c for c in CLASSES}
+# read-only views: the class table is fixed
+BY_NAME: MappingProxyType[str, ClassInfo] = MappingProxyType({c.name: c for c in CLASSES})
+BY_ID: MappingProxyType[int, ClassInfo] = MappingProxyType({c.id: c for c in CLASSES})
 THING_NAMES: tuple[str, ...] = tuple(c.name for c in CLASSES if c.isthing)
 STUFF_NAMES: tuple[str, ...] = tuple(c.name for c in CLASSES if not c.isthing)
 

@@ -15,6 +15,7 @@ Pipes follow the tunnel and are built in :mod:`mine_o3d.scene.placement`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -226,8 +227,8 @@ def valve(rng: np.random.Generator, size, pipe_radius: float) -> Asset:
     return Asset(mesh, (obb,), (float(obb.half[0]), float(obb.half[1])), params)
 
 
-FLOOR_ASSETS = {
+FLOOR_ASSETS = MappingProxyType({
     "induction_motor": induction_motor,
     "heat_exchanger": heat_exchanger,
     "centrifugal_pump": centrifugal_pump,
-}
+})

@@ -8,6 +8,8 @@ what is already there.
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 
 from ..geometry import Centreline
@@ -19,10 +21,11 @@ STREAM_SCENE = 1
 STREAM_TRAJECTORY = 2
 STREAM_LOOKS = 3
 
-STUFF_IDS = {"floor": 1, "wall": 2, "roof": 3}
+STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
 FIRST_THING_ID = 4
 # Valves need their pipes, and big floor items are easier to fit first.
-_ORDER = {"pipe": 0, "heat_exchanger": 1, "centrifugal_pump": 2, "induction_motor": 3, "ladder": 4, "valve": 5}
+_ORDER = MappingProxyType({"pipe": 0, "heat_exchanger": 1, "centrifugal_pump": 2, "induction_motor": 3, "ladder": 4,
+                           "valve": 5})
 
 
 def rng_for(seed: int, *key: int) -> np.random.Generator:

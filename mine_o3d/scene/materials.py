@@ -6,6 +6,7 @@ albedo image plus PBR scalars; mine_o3d.render turns it into Open3D materials.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -13,14 +14,14 @@ import numpy as np
 TEXTURE_SIZE = 256
 
 # Plausible paint colours per class (linear-ish sRGB 0-1); one is drawn per scene.
-PAINTS = {
+PAINTS = MappingProxyType({
     "pipe": [(0.15, 0.35, 0.15), (0.55, 0.45, 0.10), (0.12, 0.22, 0.45), (0.45, 0.45, 0.45)],
     "valve": [(0.55, 0.08, 0.06), (0.15, 0.15, 0.55), (0.10, 0.10, 0.10)],
     "ladder": [(0.75, 0.62, 0.10), (0.62, 0.62, 0.60)],
     "induction_motor": [(0.10, 0.25, 0.50), (0.35, 0.40, 0.42), (0.15, 0.35, 0.20)],
     "heat_exchanger": [(0.55, 0.56, 0.55), (0.25, 0.40, 0.30), (0.70, 0.68, 0.60)],
     "centrifugal_pump": [(0.12, 0.20, 0.55), (0.55, 0.10, 0.08), (0.25, 0.45, 0.30)],
-}
+})
 
 
 @dataclass(frozen=True)

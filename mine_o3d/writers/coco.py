@@ -16,13 +16,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from types import MappingProxyType
 
 from ..classes import coco_categories, panoptic_categories
 
-INFO = {
+INFO = MappingProxyType({
     "description": "mine_o3d synthetic underground mine tunnel dataset",
     "url": "https://github.com/mine-o3d/mine_o3d",
-}
+})
 
 
 def _dumps(obj) -> str:

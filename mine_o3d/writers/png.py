@@ -13,6 +13,7 @@ grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
 
 from __future__ import annotations
 
+from types import MappingProxyType
 import hashlib
 import os
 import struct
@@ -25,7 +26,7 @@ from ..errors import OutputError
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 LEVELS = (0, 1, 2, 3)
 BLOCK_BYTES = 1 << 16  # ISA-L's deflate levels: 0 fastest … 3 smallest
-_COLOUR_TYPE = {1: 0, 3: 2, 4: 6}  # channels → PNG colour type (grey, RGB, RGBA)
+_COLOUR_TYPE = MappingProxyType({1: 0, 3: 2, 4: 6})  # channels → PNG colour type (grey, RGB, RGBA)
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
