@@ -11,23 +11,25 @@ TEST_APT_PKGS := chromium xvfb x11-utils
 TRAJECTORY ?= trajectories/tunnel.yaml
 OUT ?= out/tunnel
 
-.PHONY: walk test lint setup system-deps bench clean
+.PHONY: walk test lint setup setup-test system-deps bench clean
 
 walk: setup
 	$(PY) -m mine_o3d.walk --trajectory $(TRAJECTORY) --out $(OUT) --overwrite
 
-test: setup lint
+test: setup-test lint
 	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(TEST_APT_PKGS)"
 	$(PY) -m pytest
 
 # pyflakes, pycodestyle, import order and bugbear; the rules are in pyproject.toml
-lint: $(VENV)/.installed
+lint: $(VENV)/.installed-test
 	$(PY) -m ruff check .
 
 bench: setup
 	$(PY) bench/labels.py --trajectory $(TRAJECTORY)
 
+# the walk needs only the package; the tests add the extra "test" (pytest, ray, ruff, ...)
 setup: system-deps $(VENV)/.installed
+setup-test: setup $(VENV)/.installed-test
 
 system-deps:
 	@missing=""; for p in $(APT_PKGS); do \
@@ -46,6 +48,10 @@ system-deps:
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
 	touch $@
 
