@@ -1,0 +1,52 @@
+"""YAML → frozen, strictly validated config (pydantic v2 models).
+
+The YAML describes a scene and a walk: data, never a program. Loading is
+strict: unknown keys, wrong types, out-of-range and non-finite values are
+errors that name the file and the dotted key, e.g. ``objects[2].placement.side``.
+``models`` holds the keys, ``reading`` the bounded YAML reader, ``checks`` the
+rules across keys and the size budget, ``load`` the file → Config path.
+"""
+
+from .checks import (
+    MAX_RAYS_PER_FRAME,
+    MAX_RUN_PIXELS,
+    MAX_SWEEP_RINGS,
+    MAX_TUNNEL_TRIANGLES,
+    MIN_LAMP_SPACING_MAX_M,
+    config_error,
+)
+from .load import allowed_keys, dotted_key, format_validation_error, load_config, parse_config, resolved_dict
+from .models import (
+    CLASS_MODELS,
+    SUPPORTED_VERSION,
+    CameraConfig,
+    Config,
+    ExchangerObject,
+    ExchangerSize,
+    FloorPlacement,
+    HeadConfig,
+    LadderObject,
+    LadderPlacement,
+    LadderSize,
+    LightingConfig,
+    MotorObject,
+    MotorSize,
+    ObjectConfig,
+    OutputsConfig,
+    PipeObject,
+    PipePlacement,
+    PipeSize,
+    ProfileConfig,
+    PumpObject,
+    PumpSize,
+    StepConfig,
+    TrajectoryConfig,
+    TunnelConfig,
+    ValveObject,
+    ValvePlacement,
+    ValveSize,
+)
+from .reading import MAX_QUOTE_CHARS, MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES, read_yaml
+from ..errors import ConfigError
+
+__all__ = [name for name in dir() if not name.startswith("_")]

@@ -1,0 +1,118 @@
+"""Checks across keys, and the size budget: what a config will build is
+sized before anything is built, so an impossible request fails in a line
+instead of exhausting memory or disk."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError
+from .models import Config
+
+# Sweep rings per tunnel: 400k rings is 100 km at the default 0.25 m spacing.
+MAX_SWEEP_RINGS = 400_000
+# Tunnel triangles: ~20M triangles is ~1 GB of float64 vertices and indices in memory.
+MAX_TUNNEL_TRIANGLES = 20_000_000
+# Rays cast per frame: a 4096×4096 grid, i.e. ~1.3 GB of float32 ray buffers.
+MAX_RAYS_PER_FRAME = 4096 * 4096
+# Pixels a whole run writes (frames × variations × grid): 10^11 is ~200 GB of uint16 depth alone.
+MAX_RUN_PIXELS = 10**11
+# render.plan_lighting places the first lamp between 2 m and the maximum spacing.
+MIN_LAMP_SPACING_MAX_M = 2.0
+
+
+def config_error(path: str, key: str, msg: str) -> ConfigError:
+    return ConfigError(f"{path}: {key}: {msg}")
+
+
+def cross_checks(cfg: Config, path: str) -> None:
+    """Every rule that relates two keys, or sizes what will be built; raises ConfigError."""
+    _camera_checks(cfg, path)
+    _profile_checks(cfg, path)
+    _object_checks(cfg, path)
+    _lighting_checks(cfg, path)
+    _budget_checks(cfg, path)
+
+
+def _camera_checks(cfg: Config, path: str) -> None:
+    cam = cfg.camera
+    top = cam.max_depth_m * cam.depth_scale
+    if cfg.outputs.depth and top > 65535:
+        raise config_error(
+            path,
+            "camera.max_depth_m",
+            f"max_depth_m × depth_scale = {top:g} does not fit a uint16 depth PNG (≤ 65535); "
+            f"lower max_depth_m to ≤ {65535 / cam.depth_scale:g} or depth_scale",
+        )
+    if cfg.outputs.coverage and cam.supersample == 1:
+        raise config_error(path, "outputs.coverage", "needs camera.supersample > 1 (with one ray per cell the coverage is 0 or 1)")
+    gx, gy = cfg.grid
+    if gx * gy * cam.supersample**2 > MAX_RAYS_PER_FRAME:
+        raise config_error(path, "camera.grid", f"{gx}×{gy} rays per frame exceeds the 4096×4096 limit")
+
+
+def _profile_checks(cfg: Config, path: str) -> None:
+    prof = cfg.tunnel.profile
+    if prof.shape == "arched":
+        wh = prof.wall_height if prof.wall_height is not None else 0.65 * prof.height
+        if wh >= prof.height:
+            raise config_error(path, "tunnel.profile.wall_height", f"must be below height ({prof.height}); got {wh}")
+        if prof.height - wh > prof.width / 2 + 1e-9:
+            raise config_error(
+                path,
+                "tunnel.profile.wall_height",
+                f"the arch rise (height − wall_height = {prof.height - wh:g}) exceeds half the width "
+                f"({prof.width / 2:g}); raise wall_height to ≥ {prof.height - prof.width / 2:g}",
+            )
+    elif prof.wall_height is not None:
+        raise config_error(path, "tunnel.profile.wall_height", "only applies to shape: arched; remove it")
+    tr = cfg.trajectory
+    if tr.eye_height >= prof.height:
+        raise config_error(path, "trajectory.eye_height", f"must be below the tunnel height ({prof.height} m); got {tr.eye_height}")
+    if abs(tr.lateral_offset) >= prof.width / 2:
+        raise config_error(
+            path, "trajectory.lateral_offset", f"must lie within the half-width ({prof.width / 2} m); got {tr.lateral_offset}"
+        )
+
+
+def _object_checks(cfg: Config, path: str) -> None:
+    if not any(o.cls == "pipe" and o.count > 0 for o in cfg.objects):
+        for i, o in enumerate(cfg.objects):
+            if o.cls == "valve" and o.count > 0:
+                raise config_error(path, f"objects[{i}].class", "valves sit on pipes, but no pipe is configured; add a pipe entry")
+
+
+def _lighting_checks(cfg: Config, path: str) -> None:
+    hi = cfg.lighting.lamp_spacing_m[1]
+    if hi < MIN_LAMP_SPACING_MAX_M:
+        raise config_error(path, "lighting.lamp_spacing_m",
+                           f"maximum spacing {hi:g} m is below {MIN_LAMP_SPACING_MAX_M:g} m (the first lamp is drawn "
+                           f"from [2, max]); raise it to ≥ {MIN_LAMP_SPACING_MAX_M:g}, e.g. [14, 26]")
+
+
+def centreline_length(cfg: Config) -> float:
+    """Length of the polyline through the control points, metres: a lower
+    bound of the spline's length (the spline passes through every point)."""
+    pts = np.asarray(cfg.tunnel.centreline, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def _budget_checks(cfg: Config, path: str) -> None:
+    t = cfg.tunnel
+    length = centreline_length(cfg)
+    rings = length / t.sample_spacing
+    if not rings <= MAX_SWEEP_RINGS:
+        raise config_error(path, "tunnel.centreline",
+                           f"{length:.4g} m of tunnel at sample_spacing {t.sample_spacing:g} m is {rings:.3g} sweep rings, "
+                           f"over the budget of {MAX_SWEEP_RINGS}; shorten the tunnel or raise tunnel.sample_spacing")
+    triangles = 2 * rings * (t.profile.segments + 4)
+    if triangles > MAX_TUNNEL_TRIANGLES:
+        raise config_error(path, "tunnel.profile.segments",
+                           f"the tunnel would have {triangles:.3g} triangles, over the budget of {MAX_TUNNEL_TRIANGLES}; "
+                           "lower segments, shorten the tunnel or raise tunnel.sample_spacing")
+    gx, gy = cfg.grid
+    pixels = cfg.trajectory.frames * cfg.variations * gx * gy
+    if pixels > MAX_RUN_PIXELS:
+        raise config_error(path, "trajectory.frames",
+                           f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {gx}×{gy} pixels = {pixels:.3g} pixels, "
+                           f"over the budget of {MAX_RUN_PIXELS:.0e}; lower frames, variations or the image size")

@@ -1,0 +1,124 @@
+"""YAML file or plain dict → validated Config, with one-line errors that name
+the file and the dotted key, e.g. ``objects[2].placement.side``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from ..errors import ConfigError
+from .checks import cross_checks
+from .models import CLASS_MODELS, SUPPORTED_VERSION, Config
+from .reading import quote, read_yaml
+
+
+def dotted_key(loc: tuple) -> str:
+    """pydantic's error location as the YAML's dotted key (``objects[2].size.length``);
+    the class tag pydantic inserts after an object's index is dropped."""
+    out = ""
+    after_index = False
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+            after_index = True
+            continue
+        if not (after_index and part in CLASS_MODELS):
+            out += ("." if out else "") + str(part)
+        after_index = False
+    return out or "(top level)"
+
+
+def _model_in(annotation: Any) -> type[BaseModel] | None:
+    """The first model class inside an annotation (``X | None``, ``list[X]``, unions)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def allowed_keys(loc: tuple) -> list[str] | None:
+    """Keys valid beside the last part of ``loc`` (for unknown-key messages)."""
+    model: type[BaseModel] | None = Config
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        if part in CLASS_MODELS:  # the class tag of an objects[i] entry
+            model = CLASS_MODELS[part]
+            continue
+        field = model.model_fields.get(part) if model is not None else None
+        model = _model_in(field.annotation) if field is not None else None
+    if model is None:
+        return None
+    return sorted(f.alias or n for n, f in model.model_fields.items())
+
+
+def format_validation_error(path: str, err: ValidationError) -> str:
+    errors = err.errors()
+    e = errors[0]
+    key = dotted_key(tuple(e["loc"]))
+    if e["type"] == "extra_forbidden":
+        allowed = allowed_keys(tuple(e["loc"]))
+        msg = "unknown key" + (f"; expected one of: {', '.join(allowed)}" if allowed else "")
+    elif e["type"] == "missing":
+        msg = "required key is missing"
+    else:
+        msg = e["msg"][0].lower() + e["msg"][1:]
+        if e["type"] not in ("union_tag_invalid",):
+            msg += f"; got {quote(e.get('input'))}"
+    more = f" (+{len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+    return f"{path}: {key}: {msg}{more}"
+
+
+def parse_config(data: Any, path: str = "<config>") -> Config:
+    """Validate a plain dict (as from ``yaml.safe_load``) into a frozen Config."""
+    if data is None:
+        raise ConfigError(f"{path}: (top level): the file is empty; start from trajectories/tunnel.yaml")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: (top level): expected a mapping of keys, got {type(data).__name__}")
+    if "version" not in data:
+        raise ConfigError(f"{path}: version: required key is missing; add 'version: {SUPPORTED_VERSION}' at the top")
+    if data["version"] != SUPPORTED_VERSION or isinstance(data["version"], bool):
+        raise ConfigError(f"{path}: version: this mine_o3d reads version {SUPPORTED_VERSION}; got {quote(data['version'])}")
+    try:
+        cfg = Config.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(path, err)) from None
+    cross_checks(cfg, path)
+    return cfg
+
+
+def apply_overrides(data: Any, overrides: dict, path: str) -> None:
+    """Set ``{dotted.key: value}`` in the raw data (the CLI's --frames/--seed)."""
+    if not isinstance(data, dict):
+        return
+    for dotted, value in overrides.items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for k in parents:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"{path}: {dotted}: cannot override inside a non-mapping ({k} is not a mapping of keys)")
+        node[leaf] = value
+
+
+def load_config(path: str | Path, overrides: dict | None = None) -> Config:
+    """Read and validate a trajectory YAML file.
+
+    overrides : {dotted.key: value} applied to the raw data before validation
+    (the CLI's --frames/--seed), so they get the same checks as the file.
+    """
+    p = Path(path)
+    data = read_yaml(p)
+    if overrides:
+        apply_overrides(data, overrides, str(p))
+    return parse_config(data, str(p))
+
+
+def resolved_dict(cfg: Config) -> dict:
+    """The config with every default filled in, as written to the manifest."""
+    return cfg.model_dump(mode="json", by_alias=True)

@@ -1,0 +1,301 @@
+"""The config models: every key of a trajectory YAML, its type, default,
+range and meaning (docs/config.md is generated from these descriptions).
+
+Models are strict and frozen: unknown keys, wrong types, out-of-range and
+non-finite numbers are refused, so a validated Config never carries NaN/Inf.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+SUPPORTED_VERSION = 1
+
+
+class _Strict(BaseModel):
+    # allow_inf_nan=False: a NaN/Inf in the YAML (.nan, .inf) is an error, never a value
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, populate_by_name=True, allow_inf_nan=False)
+
+
+FloatRange = Annotated[list[float], Field(min_length=2, max_length=2)]
+
+
+def _ordered(v: list[float]) -> list[float]:
+    if not all(math.isfinite(x) for x in v):
+        raise ValueError("range bounds must be finite numbers")
+    if v[0] > v[1]:
+        raise ValueError(f"range must be [min, max] with min <= max, got {v}")
+    return v
+
+
+class _Ranged(_Strict):
+    """Models whose list-of-two fields are [min, max] ranges."""
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _check_ranges(cls, v: Any) -> Any:
+        if isinstance(v, list) and len(v) == 2 and all(isinstance(x, float) for x in v):
+            return _ordered(v)
+        return v
+
+
+# ---------------------------------------------------------------- camera
+class CameraConfig(_Strict):
+    """The pinhole camera: image size, field of view, ray grid and depth encoding."""
+
+    width: int = Field(640, ge=1, le=8192, description="image width, pixels")
+    height: int = Field(480, ge=1, le=8192, description="image height, pixels")
+    hfov_deg: float = Field(90.0, ge=5.0, le=170.0, description="horizontal field of view, degrees")
+    grid: Annotated[list[Annotated[int, Field(ge=1, le=8192)]], Field(min_length=2, max_length=2)] | None = Field(
+        None, description="[columns, rows] of the ray grid, rays; null = image size"
+    )
+    supersample: int = Field(1, ge=1, le=8, description="s×s rays per grid cell (count), majority label (and coverage)")
+    max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range, metres: hits beyond this z-depth are misses in every map")
+    depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre (1000 = millimetres)")
+
+
+# ---------------------------------------------------------------- tunnel
+class ProfileConfig(_Strict):
+    """The tunnel's cross-section, swept along the centreline."""
+
+    shape: Literal["arched", "rectangular"] = Field("arched", description="cross-section: vertical walls under a circular arch, or a rectangle")
+    width: float = Field(5.0, ge=1.0, le=40.0, description="floor width wall to wall, metres")
+    height: float = Field(4.5, ge=1.0, le=40.0, description="floor to the top of the roof, metres")
+    wall_height: float | None = Field(None, gt=0, description="arched: height of the springline, metres; default 0.65 × height")
+    segments: int = Field(16, ge=2, le=128, description="polygon segments of the arch (count)")
+
+
+class TunnelConfig(_Strict):
+    """The tunnel: a centreline through control points and the profile swept along it."""
+
+    centreline: Annotated[
+        list[Annotated[list[float], Field(min_length=3, max_length=3)]], Field(min_length=2)
+    ] = Field(description="control points [x, y, z] in metres, floor centre line")
+    profile: ProfileConfig = Field(ProfileConfig(), description="cross-section of the opening (see tunnel.profile)")
+    sample_spacing: float = Field(0.25, ge=0.01, le=5.0, description="metres between sweep rings")
+    texture_scale_m: float = Field(2.0, gt=0, description="metres per texture repeat (UVs)")
+    cull_segment_m: float | None = Field(
+        25.0, gt=0, description="metres: raycast only the stretches of this length the camera can see within max_depth_m; null = all"
+    )
+
+
+# ---------------------------------------------------------------- objects
+Side = Literal["left", "right", "either"]
+
+
+class _Placement(_Ranged):
+    side: Side = Field("either", description="which wall, seen walking along the centreline: left, right or either (random)")
+    station: FloatRange | None = Field(None, description="[from, to] metres along the centreline; null = whole tunnel")
+    clearance: float = Field(0.05, ge=0, le=5, description="minimum gap to other solids, metres")
+    max_tries: int = Field(200, ge=1, le=100000, description="candidate positions drawn before the placement fails (count)")
+
+
+class PipePlacement(_Placement):
+    """Where a pipe run goes: along a wall at a height."""
+
+    height: FloatRange = Field([1.6, 2.6], description="[min, max] height of the pipe axis above the floor, metres")
+    wall_gap: FloatRange = Field([0.15, 0.3], description="[min, max] gap between the wall and the pipe surface, metres")
+    pass_through: float = Field(0.5, ge=0, le=1, description="probability (0–1) that a run ends by turning into the wall")
+
+
+class ValvePlacement(_Placement):
+    """Valves sit on a pipe; ``side`` chooses which wall's pipes."""
+
+
+class LadderPlacement(_Placement):
+    """Where a ladder stands: on the floor against a wall."""
+
+    wall_gap: FloatRange = Field([0.1, 0.2], description="[min, max] gap between the wall and the ladder, metres")
+
+
+class FloorPlacement(_Placement):
+    """Where floor equipment stands: on the floor beside a wall."""
+
+    wall_gap: FloatRange = Field([0.15, 0.6], description="[min, max] gap between the wall and the equipment, metres")
+
+
+class PipeSize(_Ranged):
+    """Pipe dimensions, each drawn uniformly from its [min, max]."""
+
+    diameter: FloatRange = Field([0.1, 0.3], description="[min, max] outer diameter, metres")
+    length: FloatRange = Field([15.0, 40.0], description="[min, max] run length along the tunnel, metres")
+    flange_spacing: FloatRange = Field([4.0, 6.0], description="[min, max] distance between flanges, metres")
+
+
+class ValveSize(_Ranged):
+    """Valve dimensions, drawn uniformly from [min, max]."""
+
+    handwheel_diameter: FloatRange = Field([0.25, 0.45], description="[min, max] handwheel diameter, metres")
+
+
+class LadderSize(_Ranged):
+    """Ladder dimensions, each drawn uniformly from its [min, max]."""
+
+    height: FloatRange = Field([2.2, 3.0], description="[min, max] ladder height, metres")
+    width: FloatRange = Field([0.4, 0.55], description="[min, max] width between the stiles, metres")
+    rung_spacing: FloatRange = Field([0.25, 0.32], description="[min, max] distance between rungs, metres")
+
+
+class MotorSize(_Ranged):
+    """Induction motor dimensions, each drawn uniformly from its [min, max]."""
+
+    length: FloatRange = Field([0.6, 1.2], description="[min, max] body length, metres")
+    diameter: FloatRange = Field([0.35, 0.6], description="[min, max] body diameter, metres")
+
+
+class ExchangerSize(_Ranged):
+    """Heat exchanger dimensions, each drawn uniformly from its [min, max]."""
+
+    length: FloatRange = Field([2.0, 3.5], description="[min, max] shell length, metres")
+    diameter: FloatRange = Field([0.5, 0.8], description="[min, max] shell diameter, metres")
+
+
+class PumpSize(_Ranged):
+    """Centrifugal pump dimensions, drawn uniformly from [min, max]."""
+
+    casing_diameter: FloatRange = Field([0.4, 0.7], description="[min, max] volute casing diameter, metres")
+
+
+_CLASS_DOC = "equipment class of this entry (selects its placement and size keys)"
+_COUNT_DOC = "how many objects of this entry each scene variation places (count)"
+_PLACEMENT_DOC = "placement rules (see the placement table of this class)"
+_SIZE_DOC = "size ranges (see the size table of this class)"
+
+
+class _Object(_Strict):
+    count: int = Field(1, ge=0, le=10000, description=_COUNT_DOC)
+
+
+class PipeObject(_Object):
+    cls: Literal["pipe"] = Field(alias="class", description=_CLASS_DOC)
+    placement: PipePlacement = Field(PipePlacement(), description=_PLACEMENT_DOC)
+    size: PipeSize = Field(PipeSize(), description=_SIZE_DOC)
+
+
+class ValveObject(_Object):
+    cls: Literal["valve"] = Field(alias="class", description=_CLASS_DOC)
+    placement: ValvePlacement = Field(ValvePlacement(), description=_PLACEMENT_DOC)
+    size: ValveSize = Field(ValveSize(), description=_SIZE_DOC)
+
+
+class LadderObject(_Object):
+    cls: Literal["ladder"] = Field(alias="class", description=_CLASS_DOC)
+    placement: LadderPlacement = Field(LadderPlacement(), description=_PLACEMENT_DOC)
+    size: LadderSize = Field(LadderSize(), description=_SIZE_DOC)
+
+
+class MotorObject(_Object):
+    cls: Literal["induction_motor"] = Field(alias="class", description=_CLASS_DOC)
+    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
+    size: MotorSize = Field(MotorSize(), description=_SIZE_DOC)
+
+
+class ExchangerObject(_Object):
+    cls: Literal["heat_exchanger"] = Field(alias="class", description=_CLASS_DOC)
+    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
+    size: ExchangerSize = Field(ExchangerSize(), description=_SIZE_DOC)
+
+
+class PumpObject(_Object):
+    cls: Literal["centrifugal_pump"] = Field(alias="class", description=_CLASS_DOC)
+    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
+    size: PumpSize = Field(PumpSize(), description=_SIZE_DOC)
+
+
+# The object model of each ``class:`` value, in the order the docs list them.
+CLASS_MODELS: dict[str, type[BaseModel]] = {
+    "pipe": PipeObject,
+    "valve": ValveObject,
+    "ladder": LadderObject,
+    "induction_motor": MotorObject,
+    "heat_exchanger": ExchangerObject,
+    "centrifugal_pump": PumpObject,
+}
+
+ObjectConfig = Annotated[
+    Union[PipeObject, ValveObject, LadderObject, MotorObject, ExchangerObject, PumpObject],
+    Field(discriminator="cls"),
+]
+
+
+# ---------------------------------------------------------------- walk
+class StepConfig(_Strict):
+    """The walker's steps: head bob at the step frequency."""
+
+    frequency_hz: float = Field(1.8, ge=0, le=5, description="steps per second, Hz")
+    bob_vertical_m: float = Field(0.02, ge=0, le=0.2, description="vertical head bob amplitude, metres")
+    bob_lateral_m: float = Field(0.015, ge=0, le=0.2, description="sideways head sway amplitude, metres")
+
+
+class HeadConfig(_Strict):
+    """Yaw/pitch/roll as damped second-order processes driven by white noise."""
+
+    yaw_deg: float = Field(4.0, ge=0, le=90, description="stationary standard deviation of yaw, degrees")
+    pitch_deg: float = Field(2.5, ge=0, le=90, description="stationary standard deviation of pitch, degrees")
+    roll_deg: float = Field(1.0, ge=0, le=90, description="stationary standard deviation of roll, degrees")
+    natural_frequency_hz: float = Field(0.4, gt=0, le=1e4, description="natural frequency of the head motion, Hz")
+    damping: float = Field(0.8, gt=0, le=100, description="damping ratio of the head motion (1 = critical), unitless")
+
+
+class TrajectoryConfig(_Strict):
+    """The walk: frames sampled from a head walking along the centreline."""
+
+    frames: int = Field(100, ge=1, le=10_000_000, description="frames per scene variation (count)")
+    fps: float = Field(1.5, gt=0, le=1000, description="frames per second of walking time, Hz")
+    speed_mps: float = Field(1.2, ge=0, le=10, description="walking speed, metres per second")
+    start_station: float = Field(2.0, ge=0, description="where the walk starts, metres along the centreline")
+    eye_height: float = Field(1.65, gt=0, le=10, description="camera height above the floor, metres")
+    lateral_offset: float = Field(0.0, ge=-20, le=20, description="metres left (+) of the centre line")
+    step: StepConfig = Field(StepConfig(), description="step frequency and head bob (see trajectory.step)")
+    head: HeadConfig = Field(HeadConfig(), description="random head turning (see trajectory.head)")
+
+
+class LightingConfig(_Ranged):
+    """Underground lighting, drawn per scene variation (Filament's physical units)."""
+
+    cap_lamp_intensity: FloatRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), candela-like units")
+    lamp_spacing_m: FloatRange = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls (max ≥ 2)")
+    lamp_intensity: FloatRange = Field([0.5e7, 4.0e7], description="tunnel lamp intensity per lamp, candela-like units")
+    lamp_kelvin: FloatRange = Field([2700.0, 6000.0], description="colour temperature per lamp, kelvin")
+    ambient: FloatRange = Field([1.0e4, 4.0e4], description="indirect (ambient) light intensity, Filament units")
+    dim_probability: float = Field(0.3, ge=0, le=1, description="chance (0–1) that a variation is dim (all lights × dim_factor)")
+    dim_factor: float = Field(0.35, gt=0, le=1, description="multiplier (0–1] of every light in a dim variation")
+
+
+class OutputsConfig(_Strict):
+    """Which files a run writes."""
+
+    rgb: bool = Field(False, description="render RGB with Open3D's offscreen renderer (true/false)")
+    labels: bool = Field(True, description="write class and instance label PNGs (true/false)")
+    depth: bool = Field(True, description="write z-depth PNGs in camera.depth_scale units (true/false)")
+    normals: bool = Field(False, description="write surface normal PNGs (true/false)")
+    coverage: bool = Field(False, description="soft labels: uint8 share of supersamples on the label (needs camera.supersample > 1)")
+    coco: bool = Field(True, description="write COCO instances.json (true/false)")
+    panoptic: bool = Field(True, description="write COCO panoptic PNGs and JSON (true/false)")
+    polygons: bool = Field(False, description="COCO polygons for hole-free masks instead of RLE (true/false)")
+    meshes: bool = Field(True, description="write each scene variation's meshes (true/false)")
+    min_area_px: int = Field(4, ge=1, description="instances with fewer visible pixels are not annotated, pixels")
+    png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest (pixels are lossless at every level)")
+
+
+class Config(_Strict):
+    """A whole trajectory YAML: one scene description and one walk."""
+
+    version: int = Field(description=f"file format version; this mine_o3d reads {SUPPORTED_VERSION}")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="seed of every random draw (scene, walk, looks), integer ≥ 0")
+    variations: int = Field(1, ge=1, le=100000, description="scene variations drawn from this description (count)")
+    camera: CameraConfig = Field(CameraConfig(), description="image size and camera (see camera)")
+    tunnel: TunnelConfig = Field(description="centreline and cross-section (see tunnel)")
+    objects: list[ObjectConfig] = Field([], description="equipment entries, each with a class (see objects[i] by class)")
+    trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
+    lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
+    outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+
+    @property
+    def grid(self) -> tuple[int, int]:
+        """(columns, rows) of the ray grid."""
+        g = self.camera.grid
+        return (self.camera.width, self.camera.height) if g is None else (g[0], g[1])
