@@ -1,39 +1,122 @@
-"""Regenerate docs/config.md from the config models: python docs/gen_config_md.py"""
-from mine_o3d import config as C
-from pydantic import BaseModel
+"""Regenerate docs/config.md from the config models: ``python docs/gen_config_md.py``.
+
+Every table row comes from a model field: its YAML key, type, default and the
+field's description (tests/test_config_docs.py fails on a blank one).
+"""
+
+from __future__ import annotations
+
 import typing
-lines=["# Config reference","","Every key of a trajectory YAML, with its default. Unknown keys are errors.",
-"Ranges are `[min, max]`. Generated from `mine_o3d/config.py`.",""]
-def typename(a):
-    s=str(a)
-    if s.startswith("<class"): return a.__name__
-    if "PipeObject" in s: return "list of objects"
-    if "Literal" in s: return " \\| ".join(repr(x) for x in typing.get_args(a))
-    if "list[float]" in s and "Optional" in s: return "[min, max] or null"
-    if "list[float]" in s and "min_length=3" in s: return "list of [x, y, z]"
-    if "list[float]" in s: return "[min, max]"
-    if "Annotated[int" in s: return "[cols, rows] or null"
-    if "Optional[float]" in s or "float | None" in s: return "float or null"
-    return s
-def walk(model, prefix):
-    sub=[]
-    lines.append(f"## `{prefix or '(top level)'}`"); lines.append("")
-    lines.append("| key | type | default | meaning |"); lines.append("|---|---|---|---|")
-    for n,f in model.model_fields.items():
-        key=f.alias or n
-        ann=f.annotation
-        m=None
-        for cand in [ann]+list(getattr(ann,'__args__',())):
-            if isinstance(cand,type) and issubclass(cand,BaseModel): m=cand
-        d=f.default
-        if isinstance(d,BaseModel): d="(see below)"
-        if str(d)=="PydanticUndefined": d="required"
-        lines.append(f"| `{key}` | `{typename(ann) if not m else m.__name__}` | `{d}` | {f.description or ''} |")
-        if m: sub.append((m, f"{prefix+'.' if prefix else ''}{key}"))
-    lines.append("")
-    for m,p in sub: walk(m,p)
-walk(C.Config,"")
-lines.append("## `objects[i]` by class"); lines.append("")
-for name,m in C._CLASS_MODELS.items():
-    walk(m, f"objects[i] (class: {name})")
-open("docs/config.md","w").write("\n".join(lines)+"\n")
+from pathlib import Path
+
+from pydantic import BaseModel
+from pydantic_core import PydanticUndefined
+
+from mine_o3d.config import (
+    CLASS_MODELS,
+    MAX_RAYS_PER_FRAME,
+    MAX_RUN_PIXELS,
+    MAX_SWEEP_RINGS,
+    MAX_TUNNEL_TRIANGLES,
+    MAX_YAML_BYTES,
+    MAX_YAML_DEPTH,
+    MAX_YAML_NODES,
+    Config,
+)
+
+OUT = Path(__file__).resolve().parent / "config.md"
+
+
+def submodel(annotation) -> type[BaseModel] | None:
+    """The model a field holds directly (``camera: CameraConfig``), or None."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    return None
+
+
+def type_name(annotation) -> str:
+    """A reader's name for a field's type."""
+    model = submodel(annotation)
+    if model is not None:
+        return "mapping"
+    text = str(annotation)
+    if typing.get_origin(annotation) is typing.Literal:
+        return " \\| ".join(repr(x) for x in typing.get_args(annotation))
+    if "PipeObject" in text:
+        return "list of objects"
+    if "min_length=3" in text:
+        return "list of [x, y, z]"
+    if "list[float]" in text:
+        return "[min, max] or null" if "None" in text else "[min, max]"
+    if "list[" in text:
+        return "[cols, rows] or null"
+    if "None" in text:
+        return f"{typing.get_args(annotation)[0].__name__} or null"
+    return annotation.__name__
+
+
+def default_text(field) -> str:
+    if field.default is PydanticUndefined:
+        return "required"
+    if isinstance(field.default, BaseModel):
+        return "(table below)"
+    return "null" if field.default is None else str(field.default)
+
+
+def table(model: type[BaseModel], title: str) -> tuple[list[str], list[tuple[type[BaseModel], str]]]:
+    """The lines of one model's table, and the sub-models it holds with their dotted keys."""
+    lines = [f"## `{title}`", ""]
+    if model.__doc__:
+        lines += [" ".join(model.__doc__.split()), ""]
+    lines += ["| key | type | default | meaning |", "|---|---|---|---|"]
+    nested = []
+    prefix = "" if title == "(top level)" else title + "."
+    for name, field in model.model_fields.items():
+        key = field.alias or name
+        lines.append(f"| `{key}` | `{type_name(field.annotation)}` | `{default_text(field)}` | {field.description or ''} |")
+        if submodel(field.annotation) is not None:
+            nested.append((submodel(field.annotation), prefix + key))
+    return lines + [""], nested
+
+
+def document() -> str:
+    lines = [
+        "# Config reference",
+        "",
+        "Every key of a trajectory YAML, with its default. Unknown keys, wrong types, out-of-range and",
+        "non-finite numbers (`.nan`, `.inf`) are errors. Ranges are `[min, max]`.",
+        "Generated from `mine_o3d/config/models.py` by `docs/gen_config_md.py`.",
+        "",
+        "## Limits",
+        "",
+        "Checked before anything is built or written (one line naming the key, exit status 2):",
+        "",
+        f"- a trajectory file is at most {MAX_YAML_BYTES} bytes, nests at most {MAX_YAML_DEPTH} levels, expands",
+        f"  to at most {MAX_YAML_NODES} nodes through its aliases and has no duplicate key;",
+        f"- a tunnel has at most {MAX_SWEEP_RINGS} sweep rings (centreline length / `tunnel.sample_spacing`)",
+        f"  and about {MAX_TUNNEL_TRIANGLES} triangles;",
+        f"- a frame casts at most {MAX_RAYS_PER_FRAME} rays (grid × supersample²);",
+        f"- a run writes at most {MAX_RUN_PIXELS:.0e} pixels (frames × variations × grid);",
+        "- `lighting.lamp_spacing_m` has a maximum of at least 2 m.",
+        "",
+    ]
+    pending = [(Config, "(top level)")]
+    while pending:
+        model, title = pending.pop(0)
+        body, nested = table(model, title)
+        lines += body
+        pending = nested + pending
+    lines += ["## `objects[i]` by class", ""]
+    for name, model in CLASS_MODELS.items():
+        pending = [(model, f"objects[i] (class: {name})")]
+        while pending:
+            sub, title = pending.pop(0)
+            body, nested = table(sub, title)
+            lines += body
+            pending = nested + pending
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    OUT.write_text(document(), encoding="utf-8")
+    print(f"wrote {OUT}")
