@@ -9,7 +9,6 @@ camera covered. Everything is read back from the dataset's own files
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections import defaultdict
@@ -19,10 +18,28 @@ import cv2
 import numpy as np
 
 from .classes import BY_ID, THING_NAMES
+from .cli import OneLineParser
 from .errors import MineO3DError, OutputError
 from .writers.files import write_json
 
 SIZE_BUCKETS = (("small", 0, 32**2), ("medium", 32**2, 96**2), ("large", 96**2, float("inf")))  # COCO's
+
+
+def read_json(path: Path):
+    """The JSON in ``path``; a missing, unreadable or corrupt file is an OutputError naming it."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        why = getattr(err, "strerror", None) or str(err).splitlines()[0][:120]
+        raise OutputError(f"{path}: cannot be read as JSON ({why}); re-run the walk into a fresh --out") from None
+
+
+def read_png(path: Path) -> np.ndarray:
+    """The pixels of the PNG at ``path`` as stored; a corrupt file is an OutputError naming it."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise OutputError(f"{path}: cannot be decoded as a PNG; re-run the walk into a fresh --out")
+    return img
 
 
 def compute(out: Path) -> dict:
@@ -35,6 +52,7 @@ def compute(out: Path) -> dict:
     import contextlib
     import io
 
+    read_json(ann_file)  # a truncated or corrupt file fails here, with its name
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
         coco = COCO(str(ann_file))
     per_class: dict[str, dict] = {}
@@ -50,9 +68,9 @@ def compute(out: Path) -> dict:
         dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
         if dpath and lpath and (out / dpath).is_file() and (out / lpath).is_file():
             if scene not in cameras:
-                cameras[scene] = json.loads((out / "scenes" / scene / "camera.json").read_text())
-            dep = cv2.imread(str(out / dpath), cv2.IMREAD_UNCHANGED).astype(np.float64) / cameras[scene]["depth_scale"]
-            lab = cv2.imread(str(out / lpath), cv2.IMREAD_UNCHANGED)
+                cameras[scene] = read_json(out / "scenes" / scene / "camera.json")
+            dep = read_png(out / dpath).astype(np.float64) / cameras[scene]["depth_scale"]
+            lab = read_png(out / lpath)
         for a in anns:
             name = BY_ID[a["category_id"]].name
             areas[name].append(a["area"])
@@ -77,7 +95,10 @@ def compute(out: Path) -> dict:
     for sdir in sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []:
         gt = sdir / "groundtruth.txt"
         if gt.is_file():
-            rows = np.loadtxt(gt, comments="#", ndmin=2)
+            try:
+                rows = np.loadtxt(gt, comments="#", ndmin=2)
+            except ValueError:
+                raise OutputError(f"{gt}: not a TUM trajectory (rows of 8 numbers); re-run the walk into a fresh --out") from None
             step = np.linalg.norm(np.diff(rows[:, 1:4], axis=0), axis=1)
             coverage.append({"scene": sdir.name, "frames": int(len(rows)),
                              "path_length_m": float(step.sum()), "mean_step_m": float(step.mean()) if len(step) else 0.0})
@@ -168,7 +189,7 @@ def write_derived(out: Path, coco: bool = True) -> Path | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mine_o3d.stats", description="Write OUT/stats/ for a mine_o3d dataset.")
+    p = OneLineParser(prog="python -m mine_o3d.stats", description="Write OUT/stats/ for a mine_o3d dataset.")
     p.add_argument("out", help="dataset directory written by mine_o3d.walk")
     args = p.parse_args(argv)
     out = Path(args.out)

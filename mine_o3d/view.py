@@ -10,7 +10,6 @@ self-contained ``scene.html`` (plotly) with the scene, path and frustums.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -18,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .classes import BY_NAME
-from .errors import MineO3DError
+from .cli import OneLineParser, positive_int
+from .errors import MineO3DError, OutputError
 
 FRUSTUM_SCALE_M = 0.6
 
@@ -39,7 +39,7 @@ def load(trajectory: str, frames: int | None):
     from .config import load_config
     from .pipeline import SceneWork
 
-    cfg = load_config(trajectory, {"trajectory.frames": frames} if frames else None)
+    cfg = load_config(trajectory, {"trajectory.frames": frames} if frames is not None else None)
     work = SceneWork(cfg, 0, trajectory, render=False)
     return cfg, work.scene, work.traj, work.intr
 
@@ -208,18 +208,20 @@ def has_display() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m mine_o3d.view", description="View the sampled poses of a trajectory.")
+    p = OneLineParser(prog="python -m mine_o3d.view", description="View the sampled poses of a trajectory.")
     p.add_argument("--trajectory", required=True)
-    p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
+    p.add_argument("--frames", type=positive_int, default=None, help="override trajectory.frames")
     p.add_argument("--out", default=None, help="where the headless PNG and HTML go (default out/view/<name>)")
     p.add_argument("--headless", action="store_true", help="write the PNG and HTML even when a display exists")
     args = p.parse_args(argv)
+    out = Path(args.out) if args.out else Path("out") / "view" / Path(args.trajectory).stem
     try:
+        if out.exists() and not out.is_dir():
+            raise OutputError(f"{out}: --out is an existing file, not a directory; pass a directory for overview.png and scene.html")
         cfg, scene, traj, intr = load(args.trajectory, args.frames)
         if has_display() and not args.headless:
             interactive(scene, traj, intr, cfg)
             return 0
-        out = Path(args.out) if args.out else Path("out") / "view" / Path(args.trajectory).stem
         n = write_html(out / "scene.html", scene, traj, intr)
         write_overview_png(out / "overview.png", scene, traj, intr)
     except MineO3DError as err:

@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from .cli import OneLineParser, positive_int, seed_int
 from .errors import MineO3DError
 
 
@@ -26,11 +27,11 @@ def workers_arg(text: str):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m mine_o3d.walk", description=__doc__.split("\n\n")[0])
+    p = OneLineParser(prog="python -m mine_o3d.walk", description=__doc__.split("\n\n")[0])
     p.add_argument("--trajectory", required=True, help="scene + walk YAML (e.g. trajectories/tunnel.yaml)")
     p.add_argument("--out", default=None, help="output directory (default: out/<trajectory name>)")
-    p.add_argument("--frames", type=int, default=None, help="override trajectory.frames")
-    p.add_argument("--seed", type=int, default=None, help="override seed")
+    p.add_argument("--frames", type=positive_int, default=None, help="override trajectory.frames")
+    p.add_argument("--seed", type=seed_int, default=None, help="override seed")
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--workers", type=workers_arg, default="auto",
                    help="processes making frames: N, or auto (labels only: one per core, at most 8, helpers started "

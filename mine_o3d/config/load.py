@@ -68,7 +68,7 @@ def format_validation_error(path: str, err: ValidationError) -> str:
         msg = "required key is missing"
     else:
         msg = e["msg"][0].lower() + e["msg"][1:]
-        if e["type"] not in ("union_tag_invalid",):
+        if e["type"] not in ("union_tag_invalid", "value_error"):  # a value error's message quotes the value
             msg += f"; got {quote(e.get('input'))}"
     more = f" (+{len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
     return f"{path}: {key}: {msg}{more}"

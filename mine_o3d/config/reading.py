@@ -50,7 +50,7 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth += 1
         if self._depth > MAX_YAML_DEPTH:
             mark = self.peek_event().start_mark
-            raise _Refused(f"{mark.line + 1}:{mark.column + 1}: nesting deeper than {MAX_YAML_DEPTH} levels")
+            raise _Refused(f"{mark.line + 1}:{mark.column + 1}: nesting deeper than {MAX_YAML_DEPTH} levels; a config needs fewer than 10, flatten it")
         try:
             return super().compose_node(parent, index)
         finally:
@@ -108,8 +108,9 @@ def read_yaml(path: Path) -> Any:
 
 
 def _parse(p: Path, text: str) -> Any:
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)  # the reader refuses non-printable characters here
         node = loader.get_single_node()
         if node is None:
             return None
@@ -128,7 +129,8 @@ def _parse(p: Path, text: str) -> Any:
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ConfigError(f"{p}: YAML error: {quote_text(first)}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def quote_text(text: str, limit: int = 200) -> str:

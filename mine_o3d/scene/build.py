@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import PlacementError
 from ..geometry import Centreline
 from ..types import Scene, SceneObject
 from .placement import WALKWAY, ColliderSet, place_object, walkway_colliders
@@ -29,12 +30,25 @@ def rng_for(seed: int, *key: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
 
 
+def check_stations(entries, length: float) -> None:
+    """Every ``placement.station`` range must overlap the tunnel [0, length] m
+    (the tunnel's length is known only once its centreline is sampled)."""
+    for i, entry in enumerate(entries):
+        st = entry.placement.station
+        if st is not None and entry.count > 0 and (st[0] > length or st[1] < 0):
+            raise PlacementError(
+                f"objects[{i}].placement.station: [{st[0]:g}, {st[1]:g}] m lies outside the tunnel (0 to {length:.1f} m "
+                "along the centreline); choose a range within it or null for the whole tunnel"
+            )
+
+
 def build_scene(cfg, variation: int = 0) -> Scene:
     """Build scene variation ``variation`` of a validated :class:`Config`."""
     centre = Centreline(np.array(cfg.tunnel.centreline, dtype=np.float64))
     samples = centre.sample(cfg.tunnel.sample_spacing)
     profile = profile_from_config(cfg.tunnel.profile)
     check_bends(samples, profile, centre)
+    check_stations(cfg.objects, samples.length)
     objects: list[SceneObject] = []
     for name, mesh in tunnel_meshes(samples, profile, cfg.tunnel.texture_scale_m).items():
         objects.append(SceneObject(STUFF_IDS[name], name, name, mesh))

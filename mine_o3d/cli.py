@@ -1,0 +1,41 @@
+"""Argument parsing shared by the command-line tools (walk, view, stats):
+every argument error is one line on stderr and exit status 2, like every
+other bad input."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import NoReturn
+
+SEED_MAX = 2**63 - 1  # config.seed's range
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with a one-line error (the usage stays behind --help)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"error: {self.prog}: {message}; see --help", file=sys.stderr)
+        sys.exit(2)
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (frame counts)."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return n
+
+
+def seed_int(text: str) -> int:
+    """A seed: an integer in [0, 2^63 - 1]."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"expected an integer from 0 to 2^63-1, got {text!r}")
+    return n

@@ -1,0 +1,388 @@
+"""The bad inputs and faults the suite tries, one ``Case`` each.
+
+A case's ``setup`` writes what it needs into an empty directory and returns the
+argv of one CLI (walk, stats or view). Every case must end with ``code`` (2 for
+bad input), exactly one stderr line containing ``message``, no traceback, and
+the directory exactly as ``setup`` left it (nothing under --out, no
+``.<name>.partial*`` beside it, inputs byte-identical). tests/test_bad_inputs.py
+asserts that; bench/reliability.py tabulates it into docs/reliability.md.
+To add a case, append to CASES (or extend it from another module).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import functools
+import hashlib
+import io
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import yaml
+
+from tests.conftest import TINY
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view"}
+
+
+@dataclass(frozen=True)
+class Case:
+    id: str
+    group: str
+    setup: Callable[[Path], list[str]]  # writes inputs into the directory, returns the CLI's argv
+    message: str  # a substring the one stderr line must contain
+    describe: str  # the input, in words, for docs/reliability.md
+    cli: str = "walk"  # a key of CLI_MODULES
+    code: int = 2
+    subprocess: bool = False  # run as `python -m` (needed where the case changes the process, e.g. its privileges)
+    drop_file_privileges: bool = False  # root without CAP_DAC_OVERRIDE, so that mode 000 means unreadable
+
+
+@dataclass(frozen=True)
+class Outcome:
+    code: int
+    stderr: str
+    stdout: str
+    changed: tuple[str, ...]  # paths created, removed or modified under the case's directory
+
+
+# ---------------------------------------------------------------- running
+def snapshot(root: Path) -> dict[str, str]:
+    """Every path under ``root`` → a digest of its bytes ('dir' for directories)."""
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for d in dirnames:
+            out[os.path.relpath(os.path.join(dirpath, d), root)] = "dir"
+        for f in filenames:
+            p = os.path.join(dirpath, f)
+            try:
+                with open(p, "rb") as fh:
+                    out[os.path.relpath(p, root)] = hashlib.sha256(fh.read()).hexdigest()
+            except OSError:
+                out[os.path.relpath(p, root)] = "unreadable"
+    return out
+
+
+def run_case(case: Case, tmp: Path) -> Outcome:
+    argv = case.setup(tmp)
+    before = snapshot(tmp)
+    if case.subprocess:
+        code, err, out = _in_subprocess(case, argv)
+    else:
+        code, err, out = _in_process(case, argv)
+    after = snapshot(tmp)
+    changed = tuple(sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k)))
+    return Outcome(code, err, out, changed)
+
+
+def _in_process(case: Case, argv: list[str]) -> tuple[int, str, str]:
+    import importlib
+
+    main = importlib.import_module(CLI_MODULES[case.cli]).main
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse
+            code = exc.code if isinstance(exc.code, int) else 1
+    return code, err.getvalue(), out.getvalue()
+
+
+def _in_subprocess(case: Case, argv: list[str]) -> tuple[int, str, str]:
+    cmd = [sys.executable, "-m", CLI_MODULES[case.cli], *argv]
+    if case.drop_file_privileges and os.geteuid() == 0:
+        caps = "-dac_override,-dac_read_search"
+        cmd = ["setpriv", f"--bounding-set={caps}", f"--inh-caps={caps}", "--", *cmd]
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE="1")
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+    return r.returncode, r.stderr, r.stdout
+
+
+# ---------------------------------------------------------------- builders
+def walk_argv(tmp: Path, trajectory: Path | str, *extra: str) -> list[str]:
+    return ["--trajectory", str(trajectory), "--out", str(tmp / "out"), "--no-progress", "--no-stats", *extra]
+
+
+def set_key(data: dict, dotted: str, value) -> None:
+    """Set ``a.b.0.c`` in nested dicts/lists (integers index lists); value None with delete=... not needed."""
+    *parents, leaf = dotted.split(".")
+    node = data
+    for k in parents:
+        node = node[int(k)] if isinstance(node, list) else node.setdefault(k, {})
+    node[int(leaf) if isinstance(node, list) else leaf] = value
+
+
+def tiny_with(**changes) -> Callable[[Path], list[str]]:
+    """Setup: TINY with ``{dotted__key: value}`` set (``__`` for dots; the value DELETE removes the key)."""
+
+    def setup(tmp: Path) -> list[str]:
+        data = copy.deepcopy(TINY)
+        for k, v in changes.items():
+            dotted = k.replace("__", ".")
+            if v is DELETE:
+                *parents, leaf = dotted.split(".")
+                node = data
+                for p in parents:
+                    node = node[int(p)] if isinstance(node, list) else node[p]
+                del node[leaf]
+            else:
+                set_key(data, dotted, v)
+        p = tmp / "t.yaml"
+        p.write_text(yaml.safe_dump(data), encoding="utf-8")
+        return walk_argv(tmp, p)
+
+    return setup
+
+
+DELETE = object()
+
+
+def text_file(content: str | bytes, *extra: str, cli: str = "walk") -> Callable[[Path], list[str]]:
+    """Setup: a trajectory file with exactly ``content``."""
+
+    def setup(tmp: Path) -> list[str]:
+        p = tmp / "t.yaml"
+        p.write_bytes(content.encode("utf-8") if isinstance(content, str) else content)
+        return walk_argv(tmp, p, *extra) if cli == "walk" else view_argv(tmp, p)
+
+    return setup
+
+
+def tiny_text() -> str:
+    return yaml.safe_dump(TINY)
+
+
+def view_argv(tmp: Path, trajectory: Path | str, *extra: str) -> list[str]:
+    return ["--trajectory", str(trajectory), "--out", str(tmp / "out"), "--headless", *extra]
+
+
+def walk_args(*extra: str) -> Callable[[Path], list[str]]:
+    """Setup: TINY as given, with extra walk arguments."""
+
+    def setup(tmp: Path) -> list[str]:
+        p = tmp / "t.yaml"
+        p.write_text(tiny_text(), encoding="utf-8")
+        return [a.replace("{t}", str(p)).replace("{out}", str(tmp / "out")) for a in extra]
+
+    return setup
+
+
+@functools.lru_cache(maxsize=1)
+def dataset_template() -> Path:
+    """A two-frame dataset of TINY, made once per process (stats cases copy it)."""
+    from mine_o3d.walk import main
+
+    root = Path(tempfile.mkdtemp(prefix="mine_o3d_bad_inputs_"))
+    data = copy.deepcopy(TINY)
+    data["trajectory"]["frames"] = 2
+    (root / "t.yaml").write_text(yaml.safe_dump(data), encoding="utf-8")
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(walk_argv(root, root / "t.yaml")) == 0
+    return root / "out"
+
+
+def dataset_with(change: Callable[[Path], None]) -> Callable[[Path], list[str]]:
+    """Setup: a copy of the template dataset in tmp/data, changed by ``change(data_dir)``."""
+
+    def setup(tmp: Path) -> list[str]:
+        data = tmp / "data"
+        shutil.copytree(dataset_template(), data)
+        change(data)
+        return [str(data)]
+
+    return setup
+
+
+def first(data: Path, pattern: str) -> Path:
+    return sorted(data.glob(pattern))[0]
+
+
+def truncate(path: Path) -> None:
+    b = path.read_bytes()
+    path.write_bytes(b[: len(b) // 2])
+
+
+def billion_laughs() -> str:
+    """version/tunnel as usual, and ``seed`` the 9^10-element expansion of nested aliases."""
+    head = "version: 1\nanchors:\n"
+    body = '  l0: &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    for k in range(1, 10):
+        body += f"  l{k}: &l{k} [" + ", ".join([f"*l{k - 1}"] * 9) + "]\n"
+    return head + body + "seed: *l9\n"
+
+
+def deep_list(depth: int) -> str:
+    return "version: 1\nseed: " + "[" * depth + "]" * depth + "\n"
+
+
+def big_file(tmp: Path) -> list[str]:
+    p = tmp / "t.yaml"
+    with open(p, "wb") as fh:
+        fh.write(tiny_text().encode())
+        fh.truncate(50 * 2**20)  # sparse: 50 MB by size, no disk written
+    return walk_argv(tmp, p)
+
+
+def unreadable(tmp: Path) -> list[str]:
+    p = tmp / "t.yaml"
+    p.write_text(tiny_text(), encoding="utf-8")
+    p.chmod(0)
+    return walk_argv(tmp, p)
+
+
+def directory(tmp: Path) -> list[str]:
+    (tmp / "dir.yaml").mkdir()
+    return walk_argv(tmp, tmp / "dir.yaml")
+
+
+def view_out_is_file(tmp: Path) -> list[str]:
+    p = tmp / "t.yaml"
+    p.write_text(tiny_text(), encoding="utf-8")
+    (tmp / "out").write_text("keep me\n")
+    return view_argv(tmp, p)
+
+
+def view_frames(n: str) -> Callable[[Path], list[str]]:
+    def setup(tmp: Path) -> list[str]:
+        p = tmp / "t.yaml"
+        p.write_text(tiny_text(), encoding="utf-8")
+        return view_argv(tmp, p, "--frames", n)
+
+    return setup
+
+
+# ---------------------------------------------------------------- the cases
+INF, NAN = float("inf"), float("nan")
+FINITE = "finite number"
+
+
+def C(id, group, setup, message, describe, **kw) -> Case:  # noqa: N802 - reads as a table row
+    return Case(id=id, group=group, setup=setup, message=message, describe=describe, **kw)
+
+
+CASES: list[Case] = [
+    # non-finite numbers
+    C("inf-depth-scale", "non-finite", tiny_with(camera__depth_scale=INF, outputs__depth=False), "camera.depth_scale: " + "input should be a " + FINITE, "`camera.depth_scale: .inf` with depth off"),
+    C("inf-texture-scale", "non-finite", tiny_with(tunnel__texture_scale_m=INF), "tunnel.texture_scale_m", "`tunnel.texture_scale_m: .inf`"),
+    C("inf-start-station", "non-finite", tiny_with(trajectory__start_station=INF), "trajectory.start_station", "`trajectory.start_station: .inf`"),
+    C("inf-control-point", "non-finite", tiny_with(tunnel__centreline__1__0=INF), "tunnel.centreline[1][0]", "a control point with x = .inf"),
+    C("nan-control-point", "non-finite", tiny_with(tunnel__centreline__2__2=NAN), "tunnel.centreline[2][2]", "a control point with z = .nan"),
+    C("nan-hfov", "non-finite", tiny_with(camera__hfov_deg=NAN), "camera.hfov_deg", "`camera.hfov_deg: .nan`"),
+    C("inf-fps", "non-finite", tiny_with(trajectory__fps=INF), "trajectory.fps", "`trajectory.fps: .inf`"),
+    C("nan-damping", "non-finite", tiny_with(trajectory__head__damping=NAN), "trajectory.head.damping", "`trajectory.head.damping: .nan`"),
+    C("nan-lighting-range", "non-finite", tiny_with(lighting__ambient=[NAN, 1.0]), "lighting.ambient[0]", "`lighting.ambient: [.nan, 1]`"),
+    C("inf-size-range", "non-finite", tiny_with(objects__0__size__length=[10.0, INF]), "objects[0].size.length[1]", "pipe `size.length: [10, .inf]`"),
+    C("inf-profile-width", "non-finite", tiny_with(tunnel__profile__width=-INF), "tunnel.profile.width", "`tunnel.profile.width: -.inf`"),
+    # size budget
+    C("huge-tunnel", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [1e12, 0, 0]]), "over the budget of 400000", "two control points 10^12 m apart"),
+    C("too-many-triangles", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [20000, 0, 0]], tunnel__profile__segments=128), "tunnel.profile.segments", "a 20 km tunnel with 128 arch segments"),
+    C("too-many-pixels", "size budget", tiny_with(trajectory__frames=10_000_000, camera__width=640, camera__height=480), "trajectory.frames: 10000000 frames", "10^7 frames of 640×480"),
+    C("too-many-rays", "size budget", tiny_with(camera__grid=[8192, 8192]), "camera.grid", "`camera.grid: [8192, 8192]`"),
+    C("supersampled-rays", "size budget", tiny_with(camera__grid=[2048, 2048], camera__supersample=4), "camera.grid", "a 2048² grid with supersample 4"),
+    # placement and lighting against the tunnel
+    C("station-outside", "placement", tiny_with(**{"objects__2__placement": {"station": [500.0, 600.0]}}), "objects[2].placement.station: [500, 600] m lies outside the tunnel", "ladder `station: [500, 600]` on a 36 m tunnel"),
+    C("pipe-station-outside", "placement", tiny_with(**{"objects__0__placement": {"station": [500.0, 600.0]}}), "objects[0].placement.station", "pipe `station: [500, 600]` on a 36 m tunnel"),
+    C("station-negative", "placement", tiny_with(**{"objects__3__placement": {"station": [-50.0, -10.0]}}), "objects[3].placement.station", "motor `station: [-50, -10]`"),
+    C("station-reversed", "placement", tiny_with(**{"objects__3__placement": {"station": [20.0, 10.0]}}), "objects[3].placement.station: value error, range must be [min, max]", "motor `station: [20, 10]`"),
+    C("lamp-spacing-short", "placement", tiny_with(lighting__lamp_spacing_m=[1.0, 1.5]), "lighting.lamp_spacing_m: maximum spacing 1.5 m is below 2 m", "`lighting.lamp_spacing_m: [1.0, 1.5]`"),
+    C("valve-without-pipe", "placement", tiny_with(objects=[{"class": "valve", "count": 1}]), "objects[0].class: valves sit on pipes", "a valve and no pipe"),
+    C("walk-past-end", "placement", tiny_with(trajectory__frames=500), "trajectory.frames: 500 frames", "500 frames on a 36 m tunnel"),
+    C("eye-above-roof", "placement", tiny_with(trajectory__eye_height=5.0), "trajectory.eye_height: must be below the tunnel height", "`trajectory.eye_height: 5` in a 4.5 m tunnel"),
+    C("offset-outside", "placement", tiny_with(trajectory__lateral_offset=3.0), "trajectory.lateral_offset: must lie within", "`trajectory.lateral_offset: 3` in a 5 m tunnel"),
+    # wrong types, ranges and keys, per section
+    C("version-missing", "config keys", tiny_with(version=DELETE), "version: required key is missing", "no `version`"),
+    C("version-2", "config keys", tiny_with(version=2), "version: this mine_o3d reads version 1; got 2", "`version: 2`"),
+    C("version-string", "config keys", tiny_with(version="1"), "version: this mine_o3d reads version 1", "`version: '1'`"),
+    C("version-bool", "config keys", tiny_with(version=True), "version: this mine_o3d reads version 1", "`version: true`"),
+    C("top-unknown-key", "config keys", tiny_with(scene={}), "scene: unknown key; expected one of:", "an unknown top-level key `scene`"),
+    C("seed-negative", "config keys", tiny_with(seed=-1), "seed: input should be greater than or equal to 0", "`seed: -1`"),
+    C("seed-string", "config keys", tiny_with(seed="seven"), "seed: input should be a valid integer", "`seed: seven`"),
+    C("variations-zero", "config keys", tiny_with(variations=0), "variations: input should be greater than or equal to 1", "`variations: 0`"),
+    C("width-string", "config keys", tiny_with(camera__width="wide"), "camera.width: input should be a valid integer; got 'wide'", "`camera.width: wide`"),
+    C("width-zero", "config keys", tiny_with(camera__width=0), "camera.width: input should be greater than or equal to 1", "`camera.width: 0`"),
+    C("height-huge", "config keys", tiny_with(camera__height=9000), "camera.height: input should be less than or equal to 8192", "`camera.height: 9000`"),
+    C("hfov-200", "config keys", tiny_with(camera__hfov_deg=200), "camera.hfov_deg: input should be less than or equal to 170", "`camera.hfov_deg: 200`"),
+    C("supersample-9", "config keys", tiny_with(camera__supersample=9), "camera.supersample", "`camera.supersample: 9`"),
+    C("grid-one-number", "config keys", tiny_with(camera__grid=[10]), "camera.grid", "`camera.grid: [10]`"),
+    C("grid-zero", "config keys", tiny_with(camera__grid=[0, 10]), "camera.grid[0]", "`camera.grid: [0, 10]`"),
+    C("depth-negative", "config keys", tiny_with(camera__max_depth_m=-1), "camera.max_depth_m: input should be greater than 0", "`camera.max_depth_m: -1`"),
+    C("depth-uint16", "config keys", tiny_with(camera__max_depth_m=100), "camera.max_depth_m: max_depth_m × depth_scale = 100000", "`camera.max_depth_m: 100` at 1000 units/m"),
+    C("camera-unknown-key", "config keys", tiny_with(camera__fisheye=True), "camera.fisheye: unknown key; expected one of: depth_scale", "`camera.fisheye: true`"),
+    C("tunnel-missing", "config keys", tiny_with(tunnel=DELETE), "tunnel: required key is missing", "no `tunnel`"),
+    C("one-control-point", "config keys", tiny_with(tunnel__centreline=[[0, 0, 0]]), "tunnel.centreline: list should have at least 2 items", "one control point"),
+    C("control-point-2d", "config keys", tiny_with(tunnel__centreline=[[0, 0], [10, 0]]), "tunnel.centreline[0]: list should have at least 3 items", "control points `[x, y]`"),
+    C("control-points-same", "config keys", tiny_with(tunnel__centreline=[[1, 1, 0], [1, 1, 0]]), "tunnel.centreline: needs at least 2 distinct control points", "two identical control points"),
+    C("profile-shape", "config keys", tiny_with(tunnel__profile__shape="round"), "tunnel.profile.shape: input should be 'arched' or 'rectangular'", "`shape: round`"),
+    C("profile-narrow", "config keys", tiny_with(tunnel__profile__width=0.5), "tunnel.profile.width: input should be greater than or equal to 1", "`profile.width: 0.5`"),
+    C("wall-above-roof", "config keys", tiny_with(tunnel__profile__wall_height=5.0), "tunnel.profile.wall_height: must be below height", "`wall_height: 5` under a 4.5 m roof"),
+    C("wall-height-rectangular", "config keys", tiny_with(tunnel__profile__shape="rectangular"), "tunnel.profile.wall_height: only applies to shape: arched", "`wall_height` on a rectangular profile"),
+    C("spacing-zero", "config keys", tiny_with(tunnel__sample_spacing=0), "tunnel.sample_spacing: input should be greater than or equal to 0.01", "`sample_spacing: 0`"),
+    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0]: input tag 'conveyor'", "`class: conveyor`"),
+    C("object-no-class", "config keys", tiny_with(objects__1__class=DELETE), "objects[1]", "an object without `class`"),
+    C("objects-mapping", "config keys", tiny_with(objects={"class": "pipe"}), "objects: input should be a valid list", "`objects:` a mapping"),
+    C("count-negative", "config keys", tiny_with(objects__0__count=-1), "objects[0].count: input should be greater than or equal to 0", "`count: -1`"),
+    C("size-reversed", "config keys", tiny_with(objects__0__size__diameter=[0.3, 0.1]), "objects[0].size.diameter: value error, range must be [min, max]", "`diameter: [0.3, 0.1]`"),
+    C("size-one-bound", "config keys", tiny_with(objects__0__size__length=[10]), "objects[0].size.length: list should have at least 2 items", "`length: [10]`"),
+    C("side-up", "config keys", tiny_with(**{"objects__2__placement": {"side": "up"}}), "objects[2].placement.side: input should be 'left', 'right' or 'either'; got 'up'", "`side: up`"),
+    C("placement-typo", "config keys", tiny_with(**{"objects__2__placement": {"sid": "left"}}), "objects[2].placement.sid: unknown key; expected one of: clearance", "`placement: {sid: left}`"),
+    C("pass-through-2", "config keys", tiny_with(**{"objects__0__placement": {"pass_through": 2}}), "objects[0].placement.pass_through", "`pass_through: 2`"),
+    C("frames-zero", "config keys", tiny_with(trajectory__frames=0), "trajectory.frames: input should be greater than or equal to 1", "`trajectory.frames: 0`"),
+    C("trajectory-typo", "config keys", tiny_with(trajectory__speed=3), "trajectory.speed: unknown key", "`trajectory.speed: 3`"),
+    C("step-fast", "config keys", tiny_with(trajectory__step={"frequency_hz": 9}), "trajectory.step.frequency_hz", "`step.frequency_hz: 9`"),
+    C("kelvin-reversed", "config keys", tiny_with(lighting__lamp_kelvin=[6000.0, 2700.0]), "lighting.lamp_kelvin: value error, range must be [min, max]", "`lamp_kelvin: [6000, 2700]`"),
+    C("dim-probability", "config keys", tiny_with(lighting__dim_probability=1.5), "lighting.dim_probability", "`dim_probability: 1.5`"),
+    C("coverage-needs-supersample", "config keys", tiny_with(outputs__coverage=True), "outputs.coverage: needs camera.supersample > 1", "`outputs.coverage: true` with supersample 1"),
+    C("png-compression-9", "config keys", tiny_with(outputs__png_compression=9), "outputs.png_compression", "`png_compression: 9`"),
+    C("rgb-yes-string", "config keys", tiny_with(outputs__rgb="yes"), "outputs.rgb: input should be a valid boolean", "`outputs.rgb: 'yes'`"),
+    C("outputs-typo", "config keys", tiny_with(outputs__jpeg=True), "outputs.jpeg: unknown key", "`outputs.jpeg: true`"),
+    # the YAML file itself
+    C("empty-file", "yaml file", text_file(""), "(top level): the file is empty", "an empty file"),
+    C("top-level-list", "yaml file", text_file("- 1\n- 2\n"), "(top level): expected a mapping of keys, got list", "a list at top level"),
+    C("top-level-scalar", "yaml file", text_file("hello\n"), "(top level): expected a mapping of keys, got str", "a bare word"),
+    C("syntax-error", "yaml file", text_file("version: 1\ncamera: [unclosed\n"), "YAML syntax error", "an unclosed `[`"),
+    C("python-tag", "yaml file", text_file("version: 1\nseed: !!python/object/apply:os.system ['true']\n"), "could not determine a constructor", "`!!python/object/apply:os.system`"),
+    C("billion-laughs", "yaml file", text_file(billion_laughs()), "expands to more than 200000 nodes", "a \"billion laughs\" alias bomb"),
+    C("deep-nesting", "yaml file", text_file(deep_list(10_000)), "nesting deeper than 64 levels", "a 10,000-deep nested list"),
+    C("huge-file", "yaml file", big_file, "larger than a trajectory file may be", "a 50 MB file"),
+    C("duplicate-block", "yaml file", text_file(tiny_text() + "camera: {width: 64}\n"), "duplicate key 'camera' (first at line", "two `camera:` blocks"),
+    C("duplicate-nested", "yaml file", text_file("version: 1\ncamera:\n  width: 64\n  width: 32\n"), ":4: duplicate key 'width' (first at line 3)", "`width` twice in `camera`"),
+    C("latin-1", "yaml file", text_file("version: 1\n# caf\xe9\n".encode("latin-1")), "not a UTF-8 text file", "a Latin-1 file"),
+    C("binary", "yaml file", text_file(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe"), "not a UTF-8 text file", "a PNG given as the trajectory"),
+    C("nul-byte", "yaml file", text_file("version: 1\x00\n"), "YAML error: unacceptable character", "a NUL byte in UTF-8 text"),
+    C("directory", "yaml file", directory, "is a directory", "a directory as --trajectory"),
+    C("missing-file", "yaml file", lambda tmp: walk_argv(tmp, tmp / "nope.yaml"), "no such file", "a path that does not exist"),
+    C("unreadable", "yaml file", unreadable, "permission denied", "a file with mode 000, read without root's override", subprocess=True, drop_file_privileges=True),
+    # command-line arguments
+    C("frames-arg-zero", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--frames", "0"), "argument --frames: expected an integer >= 1, got '0'", "`--frames 0`"),
+    C("frames-arg-negative", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--frames", "-3"), "argument --frames", "`--frames -3`"),
+    C("frames-arg-word", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--frames", "many"), "argument --frames", "`--frames many`"),
+    C("seed-arg-negative", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--seed", "-1"), "argument --seed: expected an integer from 0 to 2^63-1", "`--seed -1`"),
+    C("seed-arg-huge", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--seed", str(2**63)), "argument --seed", "`--seed 2^63`"),
+    C("no-trajectory", "walk arguments", walk_args("--out", "{out}"), "the following arguments are required: --trajectory", "no --trajectory"),
+    C("unknown-option", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--fast"), "unrecognized arguments: --fast", "`--fast`"),
+    C("workers-zero", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--workers", "0"), "argument --workers", "`--workers 0`"),
+    C("override-into-list", "walk arguments", text_file(tiny_text().replace("trajectory:", "trajectory_old:") + "trajectory: [1, 2]\n", "--frames", "3"), "trajectory.frames: cannot override inside a non-mapping", "--frames with `trajectory:` a list"),
+    # view
+    C("view-out-is-file", "view", view_out_is_file, "--out is an existing file", "`--out` names a regular file", cli="view"),
+    C("view-frames-zero", "view", view_frames("0"), "argument --frames: expected an integer >= 1", "`--frames 0`", cli="view"),
+    C("view-frames-negative", "view", view_frames("-2"), "argument --frames", "`--frames -2`", cli="view"),
+    C("view-missing-file", "view", lambda tmp: view_argv(tmp, tmp / "nope.yaml"), "no such file", "a trajectory that does not exist", cli="view"),
+    C("view-bad-config", "view", text_file("version: 1\ntunnel: {}\n", cli="view"), "tunnel.centreline: required key is missing", "a tunnel without a centreline", cli="view"),
+    # stats on a damaged or foreign dataset
+    C("stats-not-dataset", "stats", lambda tmp: [str(tmp)], "not a mine_o3d dataset (no dataset.json)", "a directory that is not a dataset", cli="stats"),
+    C("stats-missing", "stats", lambda tmp: [str(tmp / "nope")], "not a mine_o3d dataset", "a path that does not exist", cli="stats"),
+    C("stats-truncated-json", "stats", dataset_with(lambda d: truncate(d / "annotations" / "instances.json")), "instances.json: cannot be read as JSON", "a truncated instances.json", cli="stats"),
+    C("stats-corrupt-depth", "stats", dataset_with(lambda d: truncate(first(d, "scenes/*/depth/*.png"))), "cannot be decoded as a PNG", "a depth PNG cut in half", cli="stats"),
+    C("stats-corrupt-labels", "stats", dataset_with(lambda d: first(d, "scenes/*/labels/*.png").write_bytes(b"not a png")), "cannot be decoded as a PNG", "a label PNG replaced by text", cli="stats"),
+    C("stats-corrupt-camera", "stats", dataset_with(lambda d: first(d, "scenes/*/camera.json").write_text("{")), "camera.json: cannot be read as JSON", "a corrupt camera.json", cli="stats"),
+    C("stats-corrupt-groundtruth", "stats", dataset_with(lambda d: first(d, "scenes/*/groundtruth.txt").write_text("1 2 x\n")), "groundtruth.txt: not a TUM trajectory", "a corrupt groundtruth.txt", cli="stats"),
+    C("stats-no-coco", "stats", dataset_with(lambda d: (d / "annotations" / "instances.json").unlink()), "instances.json: not found", "a dataset without instances.json", cli="stats"),
+]
