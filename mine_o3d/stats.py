@@ -42,6 +42,22 @@ def read_png(path: Path) -> np.ndarray:
     return img
 
 
+def trajectory_coverage(out: Path) -> list[dict]:
+    """Per scene: frames, path length and mean step, from its groundtruth.txt."""
+    coverage = []
+    for sdir in sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []:
+        gt = sdir / "groundtruth.txt"
+        if gt.is_file():
+            try:
+                rows = np.loadtxt(gt, comments="#", ndmin=2)
+            except ValueError:
+                raise OutputError(f"{gt}: not a TUM trajectory (rows of 8 numbers); re-run the walk into a fresh --out") from None
+            step = np.linalg.norm(np.diff(rows[:, 1:4], axis=0), axis=1)
+            coverage.append({"scene": sdir.name, "frames": int(len(rows)),
+                             "path_length_m": float(step.sum()), "mean_step_m": float(step.mean()) if len(step) else 0.0})
+    return coverage
+
+
 def compute(out: Path) -> dict:
     """Statistics of the dataset in ``out`` as a JSON-ready dict."""
     from pycocotools.coco import COCO
@@ -91,17 +107,7 @@ def compute(out: Path) -> dict:
             "multi_piece": int(np.sum(np.array(pieces.get(name, [])) > 1)),
             "median_distance_m": float(np.median(dist[name])) if dist.get(name) else None,
         }
-    coverage = []
-    for sdir in sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []:
-        gt = sdir / "groundtruth.txt"
-        if gt.is_file():
-            try:
-                rows = np.loadtxt(gt, comments="#", ndmin=2)
-            except ValueError:
-                raise OutputError(f"{gt}: not a TUM trajectory (rows of 8 numbers); re-run the walk into a fresh --out") from None
-            step = np.linalg.norm(np.diff(rows[:, 1:4], axis=0), axis=1)
-            coverage.append({"scene": sdir.name, "frames": int(len(rows)),
-                             "path_length_m": float(step.sum()), "mean_step_m": float(step.mean()) if len(step) else 0.0})
+    coverage = trajectory_coverage(out)
     vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
     return {
         "images": len(per_frame),
