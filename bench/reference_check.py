@@ -6,8 +6,8 @@ rays per pixel side against a 16×16 supersampled majority.
 bench/fidelity.py judges label variants against an 8×8 supersampled majority.
 If the 8×8 reference is itself far from a finer one on small instances, a
 per-instance mean IoU target near 1 measures the reference's own sampling
-noise there, not the labels. 16×16 is 78.6 Mrays per 640×480 pose (~1.5 min
-each on a 2-core machine).
+noise there, not the labels. 16×16 is 78.6 Mrays per 640×480 pose, so each
+pose takes minutes on a few cores.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
 from mine_o3d.label import Labeller, majority  # noqa: E402
-from mine_o3d.pipeline import SceneWork  # noqa: E402
 from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
 
 FINE = 16
@@ -37,14 +37,14 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=6)
     args = ap.parse_args()
     cfg = load_config(args.trajectory, {"outputs.rgb": False})
-    work = SceneWork(cfg, 0, args.trajectory, render=False)
-    W, H = work.intr.width, work.intr.height
-    idx = np.linspace(0, len(work.traj.times) - 1, args.poses).round().astype(int)
-    labs = {s: Labeller(work.scene, work.intr, (W * s, H * s)) for s in sorted({s for p in PAIRS for s in p})}
+    var = build_variation(cfg, 0, args.trajectory)
+    W, H = var.intrinsics.width, var.intrinsics.height
+    idx = np.linspace(0, len(var.walk.times) - 1, args.poses).round().astype(int)
+    labs = {s: Labeller(var.scene, var.intrinsics, (W * s, H * s)) for s in sorted({s for p in PAIRS for s in p})}
     iou = {p: [] for p in PAIRS}
     iou100 = {p: [] for p in PAIRS}
     for n, i in enumerate(idx):
-        pose = work.traj.world_from_camera[i]
+        pose = var.walk.world_from_camera[i]
         maps = {s: majority(lab.cast(pose).instance, s)[0] for s, lab in labs.items()}
         for a, b in PAIRS:
             ref = maps[b]
