@@ -174,7 +174,8 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(8, 5), dpi=110)
     for r, f in zip(rows, front):
-        label = f"{r['grid']} {r['mapping']}" + (f" {r['tracer']}" if r["mapping"] == "polygon" else "") + (f" tol {r['tol']:g}" if r["tol"] else "")
+        label = (f"{r['grid']} {r['mapping']}" + (f" {r['tracer']}" if r["mapping"] == "polygon" else "")
+                 + (f" tol {r['tol']:g}" if r["tol"] else ""))
         ax.scatter(r["ms"], r["mean_iou"], marker="o" if r["mapping"] == "rle" else "s",
                    color="tab:red" if f else "tab:gray", zorder=3)
         ax.annotate(label, (r["ms"], r["mean_iou"]), fontsize=6, xytext=(3, 2), textcoords="offset points")
@@ -208,13 +209,16 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
         "",
         "![fidelity](fidelity.png)",
         "",
-        "| grid | mapping | tracer | tol px | mean IoU | IoU ≥ 100 px | pooled IoU | 5th pct IoU | boundary F | recall small | recall thin | IoU thin | rays ms | maps ms | trace+enc ms | total ms | KB | |",
+        "| grid | mapping | tracer | tol px | mean IoU | IoU ≥ 100 px | pooled IoU | 5th pct IoU | boundary F | "
+        "recall small | recall thin | IoU thin | rays ms | maps ms | trace+enc ms | total ms | KB | |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r, f in zip(rows, front):
         lines.append(
-            f"| {r['grid']} | {r['mapping']} | {r['tracer']} | {r['tol']:g} | {f3(r['mean_iou'])} | {f3(r['iou_100'])} | {f3(r['pooled'])} | {f3(r['p5_iou'])} | {f3(r['bf'])} | "
-            f"{f3(r['recall_small'])} | {f3(r['recall_thin'])} | {f3(r['iou_thin'])} | {r['rays_ms']:.1f} | {r['maps_ms']:.1f} | "
+            f"| {r['grid']} | {r['mapping']} | {r['tracer']} | {r['tol']:g} | {f3(r['mean_iou'])} | "
+            f"{f3(r['iou_100'])} | {f3(r['pooled'])} | {f3(r['p5_iou'])} | {f3(r['bf'])} | "
+            f"{f3(r['recall_small'])} | {f3(r['recall_thin'])} | {f3(r['iou_thin'])} | {r['rays_ms']:.1f} | "
+            f"{r['maps_ms']:.1f} | "
             f"{r['enc_ms']:.1f} | {r['ms']:.1f} | {r['kb']:.1f} | {'★' if f else ''} |"
         )
     img = next(r for r in rows if r["grid"] == f"{W}×{H}" and r["mapping"] == "rle")

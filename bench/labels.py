@@ -115,14 +115,18 @@ def main() -> None:
         cols, rows_ = (int(v) for v in g.split("x"))
         base = load_config(args.trajectory)
         fps = base.trajectory.fps * args.frames / base.trajectory.frames  # same path, sampled at --frames poses
-        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps, "camera.grid": [cols, rows_],
+        cfg = load_config(args.trajectory, {"trajectory.frames": args.frames, "trajectory.fps": fps,
+                                            "camera.grid": [cols, rows_],
                                             "outputs.rgb": False, "camera.width": cols, "camera.height": rows_})
         m = measure(cfg, n, args.rounds)
         raw = m["raw"]
-        rows.append([g, f"{raw:.1f}", f"{m['raw1']:.1f}", f"{m['one']:.1f}", f"{m['one'] / raw:.2f}", f"{m['many']:.1f}",
-                     f"{m['many'] / raw:.2f}", f"{m['setup']:.1f}", " / ".join(f"{m['stages'][k]:.1f}" for k in PER_FRAME)])
+        rows.append([g, f"{raw:.1f}", f"{m['raw1']:.1f}", f"{m['one']:.1f}", f"{m['one'] / raw:.2f}",
+                     f"{m['many']:.1f}",
+                     f"{m['many'] / raw:.2f}", f"{m['setup']:.1f}",
+                     " / ".join(f"{m['stages'][k]:.1f}" for k in PER_FRAME)])
         print(" | ".join(rows[-1]), flush=True)
-    header = ["grid", "raw `cast_rays` f/s", "raw, 1 thread f/s", "1 process f/s", "ratio", f"{n} processes f/s", "ratio",
+    header = ["grid", "raw `cast_rays` "
+                      "f/s", "raw, 1 thread f/s", "1 process f/s", "ratio", f"{n} processes f/s", "ratio",
               "their set-up s", "1 process ms/frame: " + " / ".join(PER_FRAME)]
     rounds = "one round" if args.rounds == 1 else f"medians of {args.rounds} rounds"
     publish("labels", f"### Label pipeline against raw `cast_rays` ({args.frames} poses, {rounds})",

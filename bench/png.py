@@ -25,13 +25,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from report import publish, table  # noqa: E402
+
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.writers.images import encode_depth, panoptic_rgb  # noqa: E402
 from mine_o3d.writers.png import encode_png  # noqa: E402
-from report import publish, table  # noqa: E402
-
 
 # the OpenCV settings the pipeline used before its own encoder: SUB filter,
 # zlib's RLE strategy for piecewise-constant maps, the default one for smooth images
@@ -82,20 +82,24 @@ def main() -> None:
     rows: dict[str, list] = {}
     for f in idx:
         for name, img in frame_images(cfg, lab, renderer, intr, var.walk.world_from_camera[int(f)]).items():
-            t_ours, ours = timed(lambda: encode_png(img, 1))
+            t_ours, ours = timed(lambda img=img: encode_png(img, 1))
             bgr = img[..., ::-1] if img.ndim == 3 else img
+            strategy = cv2.IMWRITE_PNG_STRATEGY_DEFAULT if SMOOTH[name] else cv2.IMWRITE_PNG_STRATEGY_RLE
             params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB,
-                      cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_DEFAULT if SMOOTH[name] else cv2.IMWRITE_PNG_STRATEGY_RLE]
-            t_cv, cv = timed(lambda: cv2.imencode(".png", np.ascontiguousarray(bgr), params)[1].tobytes())
+                      cv2.IMWRITE_PNG_STRATEGY, strategy]
+            t_cv, cv = timed(lambda bgr=bgr, params=params: cv2.imencode(".png", np.ascontiguousarray(bgr), params)[1]
+                             .tobytes())
             back = cv2.imdecode(np.frombuffer(ours, np.uint8), cv2.IMREAD_UNCHANGED)
             assert np.array_equal(back, np.ascontiguousarray(bgr)), name
             rows.setdefault(name, []).append((t_ours, len(ours), t_cv, len(cv)))
     body = []
     for name, r in rows.items():
         a = np.mean(r, axis=0)
-        body.append([name, f"{1000 * a[0]:.2f}", f"{a[1] / 1024:.1f}", f"{1000 * a[2]:.2f}", f"{a[3] / 1024:.1f}", f"{a[2] / a[0]:.1f}×"])
+        body.append([name, f"{1000 * a[0]:.2f}", f"{a[1] / 1024:.1f}", f"{1000 * a[2]:.2f}", f"{a[3] / 1024:.1f}",
+                     f"{a[2] / a[0]:.1f}×"])
     header = ["image", "ours ms", "ours KB", "OpenCV ms", "OpenCV KB", "speed-up"]
-    publish("png", f"### PNG encoding: ours against OpenCV ({len(idx)} frames, {intr.width}×{intr.height}, mean per image)",
+    publish("png", f"### PNG encoding: ours against OpenCV ({len(idx)} frames, {intr.width}×{intr.height}, mean per "
+                   "image)",
             table(header, body))
 
 

@@ -62,7 +62,8 @@ def main() -> None:
     print(f"{'variant':>12} | {'against':>8} | {'mean IoU':>8} | {'≥ 100 px':>8} | instances")
     for a, b in PAIRS:
         name = "1 ray/pixel" if a == 1 else f"{a}×{a} ss"
-        print(f"{name:>12} | {b}×{b} ss | {np.mean(iou[(a, b)]):8.4f} | {np.mean(iou100[(a, b)]):8.4f} | {len(iou[(a, b)])}")
+        print(f"{name:>12} | {b}×{b} ss | {np.mean(iou[(a, b)]):8.4f} | {np.mean(iou100[(a, b)]):8.4f} | "
+              f"{len(iou[(a, b)])}")
 
 
 if __name__ == "__main__":

@@ -50,7 +50,8 @@ def main() -> None:
 
     lab = Labeller(scene, intr, cfg.grid)
     agree = [float((r.render_ids(intr, p) == lab.cast(p).instance).mean()) for p in poses[::25]]
-    print(f"alignment: ID pass = raycast instance map on {100 * min(agree):.3f}% of pixels (worst of {len(agree)} poses)")
+    print(f"alignment: ID pass = raycast instance map on {100 * min(agree):.3f}% of pixels (worst of {len(agree)} "
+          "poses)")
 
     times, rss100 = [], None
     for i in range(args.frames):
@@ -70,7 +71,8 @@ def main() -> None:
     row = [f"{intr.width}×{intr.height}", f"{tris:,}", f"{1 / np.median(t):.1f} ({1000 * np.median(t):.0f})",
            f"{1000 * np.percentile(t, 95):.0f} / {1000 * t.max():.0f}", f"{enc_fps:.1f}",
            f"{rss100:.0f} → {rss:.0f} MB ({rss - rss100:+.0f} MB)", f"{100 * min(agree):.3f} % of pixels"]
-    publish(f"rgb-open3d-{o3d.__version__}", f"### RGB rendering, Open3D {o3d.__version__} (bundled scene)", table(header, [row]))
+    publish(f"rgb-open3d-{o3d.__version__}", f"### RGB rendering, Open3D {o3d.__version__} (bundled "
+                                             "scene)", table(header, [row]))
 
 
 if __name__ == "__main__":

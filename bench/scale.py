@@ -76,7 +76,8 @@ def cmd_lengths(args) -> None:
         c = tunnel_config(length, args.frames, fps=3.0)
         tris = sum(len(o.mesh.triangles) for o in build_scene(parse_config(c)).objects)
         fps, sec = frames_per_s(c)
-        rows.append([f"{length:,.0f}", f"{tris:,}", f"{sec['scene']:.1f}", f"{sec.get('raycast_setup', 0):.1f}", f"{fps:.1f}"])
+        rows.append([f"{length:,.0f}", f"{tris:,}", f"{sec['scene']:.1f}", f"{sec.get('raycast_setup', 0):.1f}",
+                     f"{fps:.1f}"])
         print(" | ".join(rows[-1]), flush=True)
     publish("scale-lengths", f"### Frames/s against tunnel length (labels only, culling on, {args.frames} frames)",
             table(["tunnel m", "triangles", "scene s", "raycast set-up s", "frames/s"], rows))
@@ -115,7 +116,8 @@ def cmd_rss(args) -> None:
     row = [f"{s.frames:,}", f"{length:,.0f}", f"{total:.0f}", f"{s.frames / s.seconds['frame_loop']:.1f}",
            " / ".join(f"{v:.0f}" for v in q), f"{peak:.0f}"]
     publish("scale-rss", "### Memory over a long walk (one process, COCO merge included)",
-            table(["frames", "tunnel m", "run s", "frames/s in the loop", "RSS max by 10 % / 50 % / 90 % / 100 % of the run, MB",
+            table(["frames", "tunnel m", "run s", "frames/s in the loop", "RSS max by 10 % / 50 % / 90 % / 100 % of "
+                                                                          "the run, MB",
                    "peak RSS MB"], [row]))
 
 

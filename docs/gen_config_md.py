@@ -73,7 +73,8 @@ def table(model: type[BaseModel], title: str) -> tuple[list[str], list[tuple[typ
     prefix = "" if title == "(top level)" else title + "."
     for name, field in model.model_fields.items():
         key = field.alias or name
-        lines.append(f"| `{key}` | `{type_name(field.annotation)}` | `{default_text(field)}` | {field.description or ''} |")
+        lines.append(f"| `{key}` | `{type_name(field.annotation)}` | `{default_text(field)}` | "
+                     f"{field.description or ''} |")
         if submodel(field.annotation) is not None:
             nested.append((submodel(field.annotation), prefix + key))
     return lines + [""], nested

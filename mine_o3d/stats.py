@@ -51,10 +51,12 @@ def trajectory_coverage(out: Path) -> list[dict]:
             try:
                 rows = np.loadtxt(gt, comments="#", ndmin=2)
             except ValueError:
-                raise OutputError(f"{gt}: not a TUM trajectory (rows of 8 numbers); re-run the walk into a fresh --out") from None
+                raise OutputError(f"{gt}: not a TUM trajectory (rows of 8 numbers); re-run the walk into a fresh "
+                                  "--out") from None
             step = np.linalg.norm(np.diff(rows[:, 1:4], axis=0), axis=1)
             coverage.append({"scene": sdir.name, "frames": int(len(rows)),
-                             "path_length_m": float(step.sum()), "mean_step_m": float(step.mean()) if len(step) else 0.0})
+                             "path_length_m": float(step.sum()),
+                             "mean_step_m": float(step.mean()) if len(step) else 0.0})
     return coverage
 
 
@@ -79,7 +81,8 @@ def compute(out: Path) -> dict:
     cameras: dict[str, dict] = {}
     for img in coco.loadImgs(sorted(coco.getImgIds())):
         anns = coco.loadAnns(coco.getAnnIds(imgIds=img["id"]))
-        per_frame.append({"image_id": img["id"], "scene": img.get("scene"), "frame": img.get("frame"), "instances": len(anns)})
+        per_frame.append({"image_id": img["id"], "scene": img.get("scene"), "frame": img.get("frame"),
+                          "instances": len(anns)})
         lab = dep = None
         dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
         if dpath and lpath and (out / dpath).is_file() and (out / lpath).is_file():
@@ -114,7 +117,8 @@ def compute(out: Path) -> dict:
         "annotations": int(sum(c["count"] for c in per_class.values())),
         "per_class": per_class,
         "per_frame": {"mean_instances": float(vis.mean()), "max_instances": int(vis.max()),
-                      "frames_without_instances": int((vis == 0).sum()), "instances": [f["instances"] for f in per_frame]},
+                      "frames_without_instances": int((vis == 0).sum()),
+                      "instances": [f["instances"] for f in per_frame]},
         "trajectory": coverage,
     }
 
@@ -168,18 +172,21 @@ def write(out: Path, stats: dict) -> Path:
 
     write_json(sdir / "stats.json", stats, indent=2)
     lines = ["# Dataset statistics", "", f"{stats['images']} images, {stats['annotations']} annotations.", "",
-             "| class | count | total area px | mean area px | small / medium / large | mean pieces | median distance m |",
+             "| class | count | total area px | mean area px | small / medium / large | mean pieces | median distance "
+             "m |",
              "|---|---|---|---|---|---|---|"]
     for n in names:
         c = per[n]
         sb = c["size_buckets"]
         md = "–" if c["median_distance_m"] is None else f"{c['median_distance_m']:.1f}"
-        lines.append(f"| {n} | {c['count']} | {c['total_area']:,} | {c['mean_area']:,.0f} | {sb['small']} / {sb['medium']} / {sb['large']} | {c['mean_pieces']:.2f} | {md} |")
+        lines.append(f"| {n} | {c['count']} | {c['total_area']:,} | {c['mean_area']:,.0f} | {sb['small']} / "
+                     f"{sb['medium']} / {sb['large']} | {c['mean_pieces']:.2f} | {md} |")
     pf = stats["per_frame"]
     lines += ["", f"Instances visible per frame: mean {pf['mean_instances']:.1f}, max {pf['max_instances']}, "
               f"{pf['frames_without_instances']} frames without any."]
     for t in stats["trajectory"]:
-        lines.append(f"Trajectory {t['scene']}: {t['frames']} frames over {t['path_length_m']:.1f} m ({t['mean_step_m']:.2f} m per frame).")
+        lines.append(f"Trajectory {t['scene']}: {t['frames']} frames over {t['path_length_m']:.1f} m "
+                     f"({t['mean_step_m']:.2f} m per frame).")
     lines += ["", "![per class](per_class.png)", "", "![distributions](distributions.png)", ""]
     (sdir / "summary.md").write_text("\n".join(lines), encoding="utf-8")
     return sdir

@@ -42,7 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=backends.names(), default="local",
                    help="where units of work run: local processes, or Ray tasks (pip install ray)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ and OUT/previews/ (python -m mine_o3d.stats OUT writes them later)")
+    p.add_argument("--no-stats", action="store_true", help="skip OUT/stats/ and OUT/previews/ (python -m "
+                                                           "mine_o3d.stats OUT writes them later)")
     return p
 
 
@@ -79,7 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"wrote {summary.frames} frames to {summary.out}")
     print("instances (scene) / annotations (frames) per class:")
     for name in sorted(set(summary.instances_per_class) | set(summary.annotations_per_class)):
-        print(f"  {name:18s} {summary.instances_per_class.get(name, 0):5d} {summary.annotations_per_class.get(name, 0):7d}")
+        print(f"  {name:18s} {summary.instances_per_class.get(name, 0):5d} "
+              f"{summary.annotations_per_class.get(name, 0):7d}")
     print("seconds per stage: " + ", ".join(f"{k} {v:.2f}" for k, v in summary.seconds.items()))
     return 0
 

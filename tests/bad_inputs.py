@@ -285,7 +285,8 @@ CASES: list[Case] = [
     C("huge-tunnel", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [1e12, 0, 0]]), "over the budget of 400000", "two control points 10^12 m apart"),
     C("too-many-triangles", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [20000, 0, 0]], tunnel__profile__segments=128), "tunnel.profile.segments", "a 20 km tunnel with 128 arch segments"),
     C("too-many-pixels", "size budget", tiny_with(trajectory__frames=10_000_000, camera__width=640, camera__height=480), "trajectory.frames: 10000000 frames", "10^7 frames of 640×480"),
-    C("too-many-rays", "size budget", tiny_with(camera__grid=[8192, 8192]), "camera.grid", "`camera.grid: [8192, 8192]`"),
+    C("too-many-rays", "size budget", tiny_with(camera__grid=[8192, 8192]), "camera.grid", "`camera.grid: [8192, "
+                                                                                           "8192]`"),
     C("supersampled-rays", "size budget", tiny_with(camera__grid=[2048, 2048], camera__supersample=4), "camera.grid", "a 2048² grid with supersample 4"),
     # placement and lighting against the tunnel
     C("station-outside", "placement", tiny_with(**{"objects__2__placement": {"station": [500.0, 600.0]}}), "objects[2].placement.station: [500, 600] m lies outside the tunnel", "ladder `station: [500, 600]` on a 36 m tunnel"),
@@ -294,26 +295,39 @@ CASES: list[Case] = [
     C("station-reversed", "placement", tiny_with(**{"objects__3__placement": {"station": [20.0, 10.0]}}), "objects[3].placement.station: value error, range must be [min, max]", "motor `station: [20, 10]`"),
     C("lamp-spacing-short", "placement", tiny_with(lighting__lamp_spacing_m=[1.0, 1.5]), "lighting.lamp_spacing_m: maximum spacing 1.5 m is below 2 m", "`lighting.lamp_spacing_m: [1.0, 1.5]`"),
     C("valve-without-pipe", "placement", tiny_with(objects=[{"class": "valve", "count": 1}]), "objects[0].class: valves sit on pipes", "a valve and no pipe"),
-    C("walk-past-end", "placement", tiny_with(trajectory__frames=500), "trajectory.frames: 500 frames", "500 frames on a 36 m tunnel"),
+    C("walk-past-end", "placement", tiny_with(trajectory__frames=500), "trajectory.frames: 500 "
+                                                                       "frames", "500 frames on a 36 m tunnel"),
     C("eye-above-roof", "placement", tiny_with(trajectory__eye_height=5.0), "trajectory.eye_height: must be below the tunnel height", "`trajectory.eye_height: 5` in a 4.5 m tunnel"),
     C("offset-outside", "placement", tiny_with(trajectory__lateral_offset=3.0), "trajectory.lateral_offset: must lie within", "`trajectory.lateral_offset: 3` in a 5 m tunnel"),
     # wrong types, ranges and keys, per section
     C("version-missing", "config keys", tiny_with(version=DELETE), "version: required key is missing", "no `version`"),
-    C("version-2", "config keys", tiny_with(version=2), "version: this mine_o3d reads version 1; got 2", "`version: 2`"),
-    C("version-string", "config keys", tiny_with(version="1"), "version: this mine_o3d reads version 1", "`version: '1'`"),
-    C("version-bool", "config keys", tiny_with(version=True), "version: this mine_o3d reads version 1", "`version: true`"),
-    C("top-unknown-key", "config keys", tiny_with(scene={}), "scene: unknown key; expected one of:", "an unknown top-level key `scene`"),
-    C("seed-negative", "config keys", tiny_with(seed=-1), "seed: input should be greater than or equal to 0", "`seed: -1`"),
+    C("version-2", "config keys", tiny_with(version=2), "version: this mine_o3d reads version 1; got "
+                                                        "2", "`version: 2`"),
+    C("version-string", "config keys", tiny_with(version="1"), "version: this mine_o3d reads version "
+                                                               "1", "`version: '1'`"),
+    C("version-bool", "config keys", tiny_with(version=True), "version: this mine_o3d reads version "
+                                                              "1", "`version: true`"),
+    C("top-unknown-key", "config keys", tiny_with(scene={}), "scene: unknown key; expected one "
+                                                             "of:", "an unknown top-level key `scene`"),
+    C("seed-negative", "config keys", tiny_with(seed=-1), "seed: input should be greater than or equal to "
+                                                          "0", "`seed: -1`"),
     C("seed-string", "config keys", tiny_with(seed="seven"), "seed: input should be a valid integer", "`seed: seven`"),
-    C("variations-zero", "config keys", tiny_with(variations=0), "variations: input should be greater than or equal to 1", "`variations: 0`"),
-    C("width-string", "config keys", tiny_with(camera__width="wide"), "camera.width: input should be a valid integer; got 'wide'", "`camera.width: wide`"),
-    C("width-zero", "config keys", tiny_with(camera__width=0), "camera.width: input should be greater than or equal to 1", "`camera.width: 0`"),
-    C("height-huge", "config keys", tiny_with(camera__height=9000), "camera.height: input should be less than or equal to 8192", "`camera.height: 9000`"),
-    C("hfov-200", "config keys", tiny_with(camera__hfov_deg=200), "camera.hfov_deg: input should be less than or equal to 170", "`camera.hfov_deg: 200`"),
-    C("supersample-9", "config keys", tiny_with(camera__supersample=9), "camera.supersample", "`camera.supersample: 9`"),
+    C("variations-zero", "config keys", tiny_with(variations=0), "variations: input should be greater than or equal "
+                                                                 "to 1", "`variations: 0`"),
+    C("width-string", "config keys", tiny_with(camera__width="wide"), "camera.width: input should be a valid integer; "
+                                                                      "got 'wide'", "`camera.width: wide`"),
+    C("width-zero", "config keys", tiny_with(camera__width=0), "camera.width: input should be greater than or equal "
+                                                               "to 1", "`camera.width: 0`"),
+    C("height-huge", "config keys", tiny_with(camera__height=9000), "camera.height: input should be less than or "
+                                                                    "equal to 8192", "`camera.height: 9000`"),
+    C("hfov-200", "config keys", tiny_with(camera__hfov_deg=200), "camera.hfov_deg: input should be less than or "
+                                                                  "equal to 170", "`camera.hfov_deg: 200`"),
+    C("supersample-9", "config keys", tiny_with(camera__supersample=9), "camera.supersample", "`camera.supersample: "
+                                                                                              "9`"),
     C("grid-one-number", "config keys", tiny_with(camera__grid=[10]), "camera.grid", "`camera.grid: [10]`"),
     C("grid-zero", "config keys", tiny_with(camera__grid=[0, 10]), "camera.grid[0]", "`camera.grid: [0, 10]`"),
-    C("depth-negative", "config keys", tiny_with(camera__max_depth_m=-1), "camera.max_depth_m: input should be greater than 0", "`camera.max_depth_m: -1`"),
+    C("depth-negative", "config keys", tiny_with(camera__max_depth_m=-1), "camera.max_depth_m: input should be "
+                                                                          "greater than 0", "`camera.max_depth_m: -1`"),
     C("depth-uint16", "config keys", tiny_with(camera__max_depth_m=100), "camera.max_depth_m: max_depth_m × depth_scale = 100000", "`camera.max_depth_m: 100` at 1000 units/m"),
     C("camera-unknown-key", "config keys", tiny_with(camera__fisheye=True), "camera.fisheye: unknown key; expected one of: depth_scale", "`camera.fisheye: true`"),
     C("tunnel-missing", "config keys", tiny_with(tunnel=DELETE), "tunnel: required key is missing", "no `tunnel`"),
@@ -325,40 +339,55 @@ CASES: list[Case] = [
     C("wall-above-roof", "config keys", tiny_with(tunnel__profile__wall_height=5.0), "tunnel.profile.wall_height: must be below height", "`wall_height: 5` under a 4.5 m roof"),
     C("wall-height-rectangular", "config keys", tiny_with(tunnel__profile__shape="rectangular"), "tunnel.profile.wall_height: only applies to shape: arched", "`wall_height` on a rectangular profile"),
     C("spacing-zero", "config keys", tiny_with(tunnel__sample_spacing=0), "tunnel.sample_spacing: input should be greater than or equal to 0.01", "`sample_spacing: 0`"),
-    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0]: input tag 'conveyor'", "`class: conveyor`"),
+    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0]: input tag "
+                                                                              "'conveyor'", "`class: conveyor`"),
     C("object-no-class", "config keys", tiny_with(objects__1__class=DELETE), "objects[1]", "an object without `class`"),
-    C("objects-mapping", "config keys", tiny_with(objects={"class": "pipe"}), "objects: input should be a valid list", "`objects:` a mapping"),
-    C("count-negative", "config keys", tiny_with(objects__0__count=-1), "objects[0].count: input should be greater than or equal to 0", "`count: -1`"),
+    C("objects-mapping", "config keys", tiny_with(objects={"class": "pipe"}), "objects: input should be a valid "
+                                                                              "list", "`objects:` a mapping"),
+    C("count-negative", "config keys", tiny_with(objects__0__count=-1), "objects[0].count: input should be greater "
+                                                                        "than or equal to 0", "`count: -1`"),
     C("size-reversed", "config keys", tiny_with(objects__0__size__diameter=[0.3, 0.1]), "objects[0].size.diameter: value error, range must be [min, max]", "`diameter: [0.3, 0.1]`"),
     C("size-one-bound", "config keys", tiny_with(objects__0__size__length=[10]), "objects[0].size.length: list should have at least 2 items", "`length: [10]`"),
     C("side-up", "config keys", tiny_with(**{"objects__2__placement": {"side": "up"}}), "objects[2].placement.side: input should be 'left', 'right' or 'either'; got 'up'", "`side: up`"),
     C("placement-typo", "config keys", tiny_with(**{"objects__2__placement": {"sid": "left"}}), "objects[2].placement.sid: unknown key; expected one of: clearance", "`placement: {sid: left}`"),
     C("pass-through-2", "config keys", tiny_with(**{"objects__0__placement": {"pass_through": 2}}), "objects[0].placement.pass_through", "`pass_through: 2`"),
-    C("frames-zero", "config keys", tiny_with(trajectory__frames=0), "trajectory.frames: input should be greater than or equal to 1", "`trajectory.frames: 0`"),
-    C("trajectory-typo", "config keys", tiny_with(trajectory__speed=3), "trajectory.speed: unknown key", "`trajectory.speed: 3`"),
+    C("frames-zero", "config keys", tiny_with(trajectory__frames=0), "trajectory.frames: input should be greater than "
+                                                                     "or equal to 1", "`trajectory.frames: 0`"),
+    C("trajectory-typo", "config keys", tiny_with(trajectory__speed=3), "trajectory.speed: unknown "
+                                                                        "key", "`trajectory.speed: 3`"),
     C("step-fast", "config keys", tiny_with(trajectory__step={"frequency_hz": 9}), "trajectory.step.frequency_hz", "`step.frequency_hz: 9`"),
     C("kelvin-reversed", "config keys", tiny_with(lighting__lamp_kelvin=[6000.0, 2700.0]), "lighting.lamp_kelvin: value error, range must be [min, max]", "`lamp_kelvin: [6000, 2700]`"),
     C("dim-probability", "config keys", tiny_with(lighting__dim_probability=1.5), "lighting.dim_probability", "`dim_probability: 1.5`"),
     C("coverage-needs-supersample", "config keys", tiny_with(outputs__coverage=True), "outputs.coverage: needs camera.supersample > 1", "`outputs.coverage: true` with supersample 1"),
     C("png-compression-9", "config keys", tiny_with(outputs__png_compression=9), "outputs.png_compression", "`png_compression: 9`"),
-    C("rgb-yes-string", "config keys", tiny_with(outputs__rgb="yes"), "outputs.rgb: input should be a valid boolean", "`outputs.rgb: 'yes'`"),
-    C("outputs-typo", "config keys", tiny_with(outputs__jpeg=True), "outputs.jpeg: unknown key", "`outputs.jpeg: true`"),
+    C("rgb-yes-string", "config keys", tiny_with(outputs__rgb="yes"), "outputs.rgb: input should be a valid "
+                                                                      "boolean", "`outputs.rgb: 'yes'`"),
+    C("outputs-typo", "config keys", tiny_with(outputs__jpeg=True), "outputs.jpeg: unknown "
+                                                                    "key", "`outputs.jpeg: true`"),
     # the YAML file itself
     C("empty-file", "yaml file", text_file(""), "(top level): the file is empty", "an empty file"),
-    C("top-level-list", "yaml file", text_file("- 1\n- 2\n"), "(top level): expected a mapping of keys, got list", "a list at top level"),
-    C("top-level-scalar", "yaml file", text_file("hello\n"), "(top level): expected a mapping of keys, got str", "a bare word"),
-    C("syntax-error", "yaml file", text_file("version: 1\ncamera: [unclosed\n"), "YAML syntax error", "an unclosed `[`"),
+    C("top-level-list", "yaml file", text_file("- 1\n- 2\n"), "(top level): expected a mapping of keys, got "
+                                                              "list", "a list at top level"),
+    C("top-level-scalar", "yaml file", text_file("hello\n"), "(top level): expected a mapping of keys, got "
+                                                             "str", "a bare word"),
+    C("syntax-error", "yaml file", text_file("version: 1\ncamera: "
+                                             "[unclosed\n"), "YAML syntax error", "an unclosed `[`"),
     C("python-tag", "yaml file", text_file("version: 1\nseed: !!python/object/apply:os.system ['true']\n"), "could not determine a constructor", "`!!python/object/apply:os.system`"),
-    C("billion-laughs", "yaml file", text_file(billion_laughs()), "expands to more than 200000 nodes", "a \"billion laughs\" alias bomb"),
-    C("deep-nesting", "yaml file", text_file(deep_list(10_000)), "nesting deeper than 64 levels", "a 10,000-deep nested list"),
+    C("billion-laughs", "yaml file", text_file(billion_laughs()), "expands to more than 200000 "
+                                                                  "nodes", "a \"billion laughs\" alias bomb"),
+    C("deep-nesting", "yaml file", text_file(deep_list(10_000)), "nesting deeper than 64 "
+                                                                 "levels", "a 10,000-deep nested list"),
     C("huge-file", "yaml file", big_file, "larger than a trajectory file may be", "a 50 MB file"),
     C("duplicate-block", "yaml file", text_file(tiny_text() + "camera: {width: 64}\n"), "duplicate key 'camera' (first at line", "two `camera:` blocks"),
     C("duplicate-nested", "yaml file", text_file("version: 1\ncamera:\n  width: 64\n  width: 32\n"), ":4: duplicate key 'width' (first at line 3)", "`width` twice in `camera`"),
-    C("latin-1", "yaml file", text_file("version: 1\n# caf\xe9\n".encode("latin-1")), "not a UTF-8 text file", "a Latin-1 file"),
+    C("latin-1", "yaml file", text_file("version: 1\n# "
+                                        "caf\xe9\n".encode("latin-1")), "not a UTF-8 text file", "a Latin-1 file"),
     C("binary", "yaml file", text_file(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe"), "not a UTF-8 text file", "a PNG given as the trajectory"),
-    C("nul-byte", "yaml file", text_file("version: 1\x00\n"), "YAML error: unacceptable character", "a NUL byte in UTF-8 text"),
+    C("nul-byte", "yaml file", text_file("version: 1\x00\n"), "YAML error: unacceptable "
+                                                              "character", "a NUL byte in UTF-8 text"),
     C("directory", "yaml file", directory, "is a directory", "a directory as --trajectory"),
-    C("missing-file", "yaml file", lambda tmp: walk_argv(tmp, tmp / "nope.yaml"), "no such file", "a path that does not exist"),
+    C("missing-file", "yaml file", lambda tmp: walk_argv(tmp, tmp / "nope.yaml"), "no such file", "a path that does "
+                                                                                                  "not exist"),
     C("unreadable", "yaml file", unreadable, "permission denied", "a file with mode 000, read without root's override", subprocess=True, drop_file_privileges=True),
     # command-line arguments
     C("frames-arg-zero", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--frames", "0"), "argument --frames: expected an integer >= 1, got '0'", "`--frames 0`"),
@@ -366,19 +395,23 @@ CASES: list[Case] = [
     C("frames-arg-word", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--frames", "many"), "argument --frames", "`--frames many`"),
     C("seed-arg-negative", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--seed", "-1"), "argument --seed: expected an integer from 0 to 2^63-1", "`--seed -1`"),
     C("seed-arg-huge", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--seed", str(2**63)), "argument --seed", "`--seed 2^63`"),
-    C("no-trajectory", "walk arguments", walk_args("--out", "{out}"), "the following arguments are required: --trajectory", "no --trajectory"),
+    C("no-trajectory", "walk arguments", walk_args("--out", "{out}"), "the following arguments are required: "
+                                                                      "--trajectory", "no --trajectory"),
     C("unknown-option", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--fast"), "unrecognized arguments: --fast", "`--fast`"),
     C("workers-zero", "walk arguments", walk_args("--trajectory", "{t}", "--out", "{out}", "--workers", "0"), "argument --workers", "`--workers 0`"),
     C("override-into-list", "walk arguments", text_file(tiny_text().replace("trajectory:", "trajectory_old:") + "trajectory: [1, 2]\n", "--frames", "3"), "trajectory.frames: cannot override inside a non-mapping", "--frames with `trajectory:` a list"),
     # view
-    C("view-out-is-file", "view", view_out_is_file, "--out is an existing file", "`--out` names a regular file", cli="view"),
-    C("view-frames-zero", "view", view_frames("0"), "argument --frames: expected an integer >= 1", "`--frames 0`", cli="view"),
+    C("view-out-is-file", "view", view_out_is_file, "--out is an existing file", "`--out` names a regular "
+                                                                                 "file", cli="view"),
+    C("view-frames-zero", "view", view_frames("0"), "argument --frames: expected an integer >= "
+                                                    "1", "`--frames 0`", cli="view"),
     C("view-frames-negative", "view", view_frames("-2"), "argument --frames", "`--frames -2`", cli="view"),
     C("view-missing-file", "view", lambda tmp: view_argv(tmp, tmp / "nope.yaml"), "no such file", "a trajectory that does not exist", cli="view"),
     C("view-bad-config", "view", text_file("version: 1\ntunnel: {}\n", cli="view"), "tunnel.centreline: required key is missing", "a tunnel without a centreline", cli="view"),
     # stats on a damaged or foreign dataset
     C("stats-not-dataset", "stats", lambda tmp: [str(tmp)], "not a mine_o3d dataset (no dataset.json)", "a directory that is not a dataset", cli="stats"),
-    C("stats-missing", "stats", lambda tmp: [str(tmp / "nope")], "not a mine_o3d dataset", "a path that does not exist", cli="stats"),
+    C("stats-missing", "stats", lambda tmp: [str(tmp / "nope")], "not a mine_o3d dataset", "a path that does not "
+                                                                                           "exist", cli="stats"),
     C("stats-truncated-json", "stats", dataset_with(lambda d: truncate(d / "annotations" / "instances.json")), "instances.json: cannot be read as JSON", "a truncated instances.json", cli="stats"),
     C("stats-corrupt-depth", "stats", dataset_with(lambda d: truncate(first(d, "scenes/*/depth/*.png"))), "cannot be decoded as a PNG", "a depth PNG cut in half", cli="stats"),
     C("stats-corrupt-labels", "stats", dataset_with(lambda d: first(d, "scenes/*/labels/*.png").write_bytes(b"not a png")), "cannot be decoded as a PNG", "a label PNG replaced by text", cli="stats"),

@@ -22,7 +22,8 @@ def expect_error(write_cfg, data, pattern):
 
 def test_bundled_trajectory_loads():
     cfg = load_config(Path(__file__).resolve().parents[1] / "trajectories" / "tunnel.yaml")
-    assert {o.cls for o in cfg.objects} == {"pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump"}
+    assert {o.cls for o in cfg.objects} == {"pipe", "valve", "ladder", "induction_motor", "heat_exchanger",
+                                            "centrifugal_pump"}
     assert cfg.grid == (640, 480)
 
 
@@ -34,7 +35,8 @@ def test_unknown_key_names_the_dotted_path(tiny_dict, write_cfg):
 
 def test_wrong_enum_value(tiny_dict, write_cfg):
     tiny_dict["objects"][2]["placement"] = {"side": "up"}
-    expect_error(write_cfg, tiny_dict, "objects[2].placement.side: input should be 'left', 'right' or 'either'; got 'up'")
+    expect_error(write_cfg, tiny_dict, "objects[2].placement.side: input should be 'left', 'right' or 'either'; got "
+                                       "'up'")
 
 
 def test_wrong_type_and_out_of_range(tiny_dict, write_cfg):

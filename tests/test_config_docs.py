@@ -32,7 +32,8 @@ def generator():
 
 
 def test_every_field_has_a_description():
-    blank = [f"{m.__name__}.{n}" for m in all_models() for n, f in m.model_fields.items() if not (f.description or "").strip()]
+    blank = [f"{m.__name__}.{n}" for m in all_models() for n, f in m.model_fields.items()
+             if not (f.description or "").strip()]
     assert not blank, f"fields without a description: {blank}"
 
 
@@ -49,6 +50,8 @@ def test_config_md_is_generated_and_current():
 
 def test_generator_uses_public_names_only():
     tree = ast.parse((ROOT / "docs" / "gen_config_md.py").read_text(encoding="utf-8"))
-    private = [a.attr for a in ast.walk(tree) if isinstance(a, ast.Attribute) and a.attr.startswith("_") and not a.attr.startswith("__")]
-    private += [n.name for i in ast.walk(tree) if isinstance(i, ast.ImportFrom) for n in i.names if n.name.startswith("_")]
+    private = [a.attr for a in ast.walk(tree)
+               if isinstance(a, ast.Attribute) and a.attr.startswith("_") and not a.attr.startswith("__")]
+    private += [n.name for i in ast.walk(tree) if isinstance(i, ast.ImportFrom)
+                for n in i.names if n.name.startswith("_")]
     assert not private, private

@@ -88,11 +88,12 @@ def test_recast_with_plain_open3d_reproduces_labels(dataset):
     for rec in index["instances"]:
         m = o3d.io.read_triangle_mesh(str(s / rec["file"]))
         v = np.asarray(m.vertices) - origin
-        rs.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(np.asarray(m.triangles).astype(np.uint32)))
+        rs.add_triangles(o3d.core.Tensor(v.astype(np.float32)),
+                         o3d.core.Tensor(np.asarray(m.triangles).astype(np.uint32)))
         gid_to_inst.append(rec["id"])
     lut = np.array(gid_to_inst + [0], dtype=np.int64)
     K = np.array([[cam["fx"], 0, cam["cx"]], [0, cam["fy"], cam["cy"]], [0, 0, 1.0]])
-    rows = [l.split() for l in (s / "groundtruth.txt").read_text().splitlines() if not l.startswith("#")]
+    rows = [line.split() for line in (s / "groundtruth.txt").read_text().splitlines() if not line.startswith("#")]
     from scipy.spatial.transform import Rotation
 
     for f, r in enumerate(rows):
@@ -100,7 +101,8 @@ def test_recast_with_plain_open3d_reproduces_labels(dataset):
         pose = np.eye(4)
         pose[:3, :3] = Rotation.from_quat(vals[3:7]).as_matrix()  # scipy: (x, y, z, w)
         pose[:3, 3] = vals[:3] - origin
-        rays = rs.create_rays_pinhole(o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(pose)), cam["width"], cam["height"])
+        rays = rs.create_rays_pinhole(o3d.core.Tensor(K), o3d.core.Tensor(np.linalg.inv(pose)), cam["width"],
+                                      cam["height"])
         ans = rs.cast_rays(rays)
         gid = ans["geometry_ids"].numpy().astype(np.int64)
         inst = lut[np.minimum(gid, len(gid_to_inst))]
@@ -169,7 +171,8 @@ def test_cli_end_to_end(tmp_path, write_cfg):
     cfg = tiny_config(2)
     p = write_cfg(cfg)
     out = tmp_path / "cli"
-    r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out), "--no-progress"],
+    r = subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(p), "--out", str(out),
+                        "--no-progress"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "wrote 2 frames" in r.stdout and "seconds per stage" in r.stdout

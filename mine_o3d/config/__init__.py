@@ -7,6 +7,7 @@ errors that name the file and the dotted key, e.g. ``objects[2].placement.side``
 rules across keys and the size budget, ``load`` the file → Config path.
 """
 
+from ..errors import ConfigError
 from .checks import (
     MAX_RAYS_PER_FRAME,
     MAX_RUN_PIXELS,
@@ -47,6 +48,52 @@ from .models import (
     ValveSize,
 )
 from .reading import MAX_QUOTE_CHARS, MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES, read_yaml
-from ..errors import ConfigError
 
-__all__ = [name for name in dir() if not name.startswith("_")]
+__all__ = [
+    "CLASS_MODELS",
+    "CameraConfig",
+    "Config",
+    "ConfigError",
+    "ExchangerObject",
+    "ExchangerSize",
+    "FloorPlacement",
+    "HeadConfig",
+    "LadderObject",
+    "LadderPlacement",
+    "LadderSize",
+    "LightingConfig",
+    "MAX_QUOTE_CHARS",
+    "MAX_RAYS_PER_FRAME",
+    "MAX_RUN_PIXELS",
+    "MAX_SWEEP_RINGS",
+    "MAX_TUNNEL_TRIANGLES",
+    "MAX_YAML_BYTES",
+    "MAX_YAML_DEPTH",
+    "MAX_YAML_NODES",
+    "MIN_LAMP_SPACING_MAX_M",
+    "MotorObject",
+    "MotorSize",
+    "ObjectConfig",
+    "OutputsConfig",
+    "PipeObject",
+    "PipePlacement",
+    "PipeSize",
+    "ProfileConfig",
+    "PumpObject",
+    "PumpSize",
+    "SUPPORTED_VERSION",
+    "StepConfig",
+    "TrajectoryConfig",
+    "TunnelConfig",
+    "ValveObject",
+    "ValvePlacement",
+    "ValveSize",
+    "allowed_keys",
+    "config_error",
+    "dotted_key",
+    "format_validation_error",
+    "load_config",
+    "parse_config",
+    "read_yaml",
+    "resolved_dict",
+]

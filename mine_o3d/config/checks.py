@@ -45,7 +45,8 @@ def _camera_checks(cfg: Config, path: str) -> None:
             f"lower max_depth_m to ≤ {65535 / cam.depth_scale:g} or depth_scale",
         )
     if cfg.outputs.coverage and cam.supersample == 1:
-        raise config_error(path, "outputs.coverage", "needs camera.supersample > 1 (with one ray per cell the coverage is 0 or 1)")
+        raise config_error(path, "outputs.coverage", "needs camera.supersample > 1 (with one ray per cell the "
+                                                     "coverage is 0 or 1)")
     gx, gy = cfg.grid
     if gx * gy * cam.supersample**2 > MAX_RAYS_PER_FRAME:
         raise config_error(path, "camera.grid", f"{gx}×{gy} rays per frame exceeds the 4096×4096 limit")
@@ -68,10 +69,12 @@ def _profile_checks(cfg: Config, path: str) -> None:
         raise config_error(path, "tunnel.profile.wall_height", "only applies to shape: arched; remove it")
     tr = cfg.trajectory
     if tr.eye_height >= prof.height:
-        raise config_error(path, "trajectory.eye_height", f"must be below the tunnel height ({prof.height} m); got {tr.eye_height}")
+        raise config_error(path, "trajectory.eye_height", f"must be below the tunnel height ({prof.height} m); got "
+                                                          f"{tr.eye_height}")
     if abs(tr.lateral_offset) >= prof.width / 2:
         raise config_error(
-            path, "trajectory.lateral_offset", f"must lie within the half-width ({prof.width / 2} m); got {tr.lateral_offset}"
+            path, "trajectory.lateral_offset", f"must lie within the half-width ({prof.width / 2} m); got "
+                                               f"{tr.lateral_offset}"
         )
 
 
@@ -79,7 +82,8 @@ def _object_checks(cfg: Config, path: str) -> None:
     if not any(o.cls == "pipe" and o.count > 0 for o in cfg.objects):
         for i, o in enumerate(cfg.objects):
             if o.cls == "valve" and o.count > 0:
-                raise config_error(path, f"objects[{i}].class", "valves sit on pipes, but no pipe is configured; add a pipe entry")
+                raise config_error(path, f"objects[{i}].class", "valves sit on pipes, but no pipe is configured; add "
+                                                                "a pipe entry")
 
 
 def _lighting_checks(cfg: Config, path: str) -> None:
@@ -103,16 +107,19 @@ def _budget_checks(cfg: Config, path: str) -> None:
     rings = length / t.sample_spacing
     if not rings <= MAX_SWEEP_RINGS:
         raise config_error(path, "tunnel.centreline",
-                           f"{length:.4g} m of tunnel at sample_spacing {t.sample_spacing:g} m is {rings:.3g} sweep rings, "
+                           f"{length:.4g} m of tunnel at sample_spacing {t.sample_spacing:g} m is {rings:.3g} sweep "
+                           "rings, "
                            f"over the budget of {MAX_SWEEP_RINGS}; shorten the tunnel or raise tunnel.sample_spacing")
     triangles = 2 * rings * (t.profile.segments + 4)
     if triangles > MAX_TUNNEL_TRIANGLES:
         raise config_error(path, "tunnel.profile.segments",
-                           f"the tunnel would have {triangles:.3g} triangles, over the budget of {MAX_TUNNEL_TRIANGLES}; "
+                           f"the tunnel would have {triangles:.3g} triangles, over the budget of "
+                           f"{MAX_TUNNEL_TRIANGLES}; "
                            "lower segments, shorten the tunnel or raise tunnel.sample_spacing")
     gx, gy = cfg.grid
     pixels = cfg.trajectory.frames * cfg.variations * gx * gy
     if pixels > MAX_RUN_PIXELS:
         raise config_error(path, "trajectory.frames",
-                           f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {gx}×{gy} pixels = {pixels:.3g} pixels, "
+                           f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {gx}×{gy} pixels = "
+                           f"{pixels:.3g} pixels, "
                            f"over the budget of {MAX_RUN_PIXELS:.0e}; lower frames, variations or the image size")

@@ -83,7 +83,8 @@ def parse_config(data: Any, path: str = "<config>") -> Config:
     if "version" not in data:
         raise ConfigError(f"{path}: version: required key is missing; add 'version: {SUPPORTED_VERSION}' at the top")
     if data["version"] != SUPPORTED_VERSION or isinstance(data["version"], bool):
-        raise ConfigError(f"{path}: version: this mine_o3d reads version {SUPPORTED_VERSION}; got {quote(data['version'])}")
+        raise ConfigError(f"{path}: version: this mine_o3d reads version {SUPPORTED_VERSION}; got "
+                          f"{quote(data['version'])}")
     try:
         cfg = Config.model_validate(data)
     except ValidationError as err:
@@ -102,7 +103,8 @@ def apply_overrides(data: Any, overrides: dict, path: str) -> None:
         for k in parents:
             node = node.setdefault(k, {})
             if not isinstance(node, dict):
-                raise ConfigError(f"{path}: {dotted}: cannot override inside a non-mapping ({k} is not a mapping of keys)")
+                raise ConfigError(f"{path}: {dotted}: cannot override inside a non-mapping ({k} is not a mapping of "
+                                  "keys)")
         node[leaf] = value
 
 

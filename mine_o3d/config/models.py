@@ -53,7 +53,8 @@ class CameraConfig(_Strict):
         None, description="[columns, rows] of the ray grid, rays; null = image size"
     )
     supersample: int = Field(1, ge=1, le=8, description="s×s rays per grid cell (count), majority label (and coverage)")
-    max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range, metres: hits beyond this z-depth are misses in every map")
+    max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range, metres: hits beyond this z-depth are "
+                                                               "misses in every map")
     depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre (1000 = millimetres)")
 
 
@@ -61,10 +62,12 @@ class CameraConfig(_Strict):
 class ProfileConfig(_Strict):
     """The tunnel's cross-section, swept along the centreline."""
 
-    shape: Literal["arched", "rectangular"] = Field("arched", description="cross-section: vertical walls under a circular arch, or a rectangle")
+    shape: Literal["arched", "rectangular"] = Field("arched", description="cross-section: vertical walls under a "
+                                                                          "circular arch, or a rectangle")
     width: float = Field(5.0, ge=1.0, le=40.0, description="floor width wall to wall, metres")
     height: float = Field(4.5, ge=1.0, le=40.0, description="floor to the top of the roof, metres")
-    wall_height: float | None = Field(None, gt=0, description="arched: height of the springline, metres; default 0.65 × height")
+    wall_height: float | None = Field(None, gt=0, description="arched: height of the springline, metres; default 0.65 "
+                                                              "× height")
     segments: int = Field(16, ge=2, le=128, description="polygon segments of the arch (count)")
 
 
@@ -78,7 +81,8 @@ class TunnelConfig(_Strict):
     sample_spacing: float = Field(0.25, ge=0.01, le=5.0, description="metres between sweep rings")
     texture_scale_m: float = Field(2.0, gt=0, description="metres per texture repeat (UVs)")
     cull_segment_m: float | None = Field(
-        25.0, gt=0, description="metres: raycast only the stretches of this length the camera can see within max_depth_m; null = all"
+        25.0, gt=0, description="metres: raycast only the stretches of this length the camera can see within "
+                                "max_depth_m; null = all"
     )
 
 
@@ -87,18 +91,22 @@ Side = Literal["left", "right", "either"]
 
 
 class _Placement(_Ranged):
-    side: Side = Field("either", description="which wall, seen walking along the centreline: left, right or either (random)")
+    side: Side = Field("either", description="which wall, seen walking along the centreline: left, right or either "
+                                             "(random)")
     station: FloatRange | None = Field(None, description="[from, to] metres along the centreline; null = whole tunnel")
     clearance: float = Field(0.05, ge=0, le=5, description="minimum gap to other solids, metres")
-    max_tries: int = Field(200, ge=1, le=100000, description="candidate positions drawn before the placement fails (count)")
+    max_tries: int = Field(200, ge=1, le=100000, description="candidate positions drawn before the placement fails "
+                                                             "(count)")
 
 
 class PipePlacement(_Placement):
     """Where a pipe run goes: along a wall at a height."""
 
     height: FloatRange = Field([1.6, 2.6], description="[min, max] height of the pipe axis above the floor, metres")
-    wall_gap: FloatRange = Field([0.15, 0.3], description="[min, max] gap between the wall and the pipe surface, metres")
-    pass_through: float = Field(0.5, ge=0, le=1, description="probability (0–1) that a run ends by turning into the wall")
+    wall_gap: FloatRange = Field([0.15, 0.3], description="[min, max] gap between the wall and the pipe surface, "
+                                                          "metres")
+    pass_through: float = Field(0.5, ge=0, le=1, description="probability (0–1) that a run ends by turning into the "
+                                                             "wall")
 
 
 class ValvePlacement(_Placement):
@@ -256,12 +264,15 @@ class TrajectoryConfig(_Strict):
 class LightingConfig(_Ranged):
     """Underground lighting, drawn per scene variation (Filament's physical units)."""
 
-    cap_lamp_intensity: FloatRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), candela-like units")
-    lamp_spacing_m: FloatRange = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls (max ≥ 2)")
+    cap_lamp_intensity: FloatRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), candela-like "
+                                                                       "units")
+    lamp_spacing_m: FloatRange = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls (max "
+                                                                 "≥ 2)")
     lamp_intensity: FloatRange = Field([0.5e7, 4.0e7], description="tunnel lamp intensity per lamp, candela-like units")
     lamp_kelvin: FloatRange = Field([2700.0, 6000.0], description="colour temperature per lamp, kelvin")
     ambient: FloatRange = Field([1.0e4, 4.0e4], description="indirect (ambient) light intensity, Filament units")
-    dim_probability: float = Field(0.3, ge=0, le=1, description="chance (0–1) that a variation is dim (all lights × dim_factor)")
+    dim_probability: float = Field(0.3, ge=0, le=1, description="chance (0–1) that a variation is dim (all lights × "
+                                                                "dim_factor)")
     dim_factor: float = Field(0.35, gt=0, le=1, description="multiplier (0–1] of every light in a dim variation")
 
 
@@ -272,13 +283,15 @@ class OutputsConfig(_Strict):
     labels: bool = Field(True, description="write class and instance label PNGs (true/false)")
     depth: bool = Field(True, description="write z-depth PNGs in camera.depth_scale units (true/false)")
     normals: bool = Field(False, description="write surface normal PNGs (true/false)")
-    coverage: bool = Field(False, description="soft labels: uint8 share of supersamples on the label (needs camera.supersample > 1)")
+    coverage: bool = Field(False, description="soft labels: uint8 share of supersamples on the label (needs "
+                                              "camera.supersample > 1)")
     coco: bool = Field(True, description="write COCO instances.json (true/false)")
     panoptic: bool = Field(True, description="write COCO panoptic PNGs and JSON (true/false)")
     polygons: bool = Field(False, description="COCO polygons for hole-free masks instead of RLE (true/false)")
     meshes: bool = Field(True, description="write each scene variation's meshes (true/false)")
     min_area_px: int = Field(4, ge=1, description="instances with fewer visible pixels are not annotated, pixels")
-    png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest (pixels are lossless at every level)")
+    png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest "
+                                                            "(pixels are lossless at every level)")
 
 
 class Config(_Strict):
@@ -289,7 +302,8 @@ class Config(_Strict):
     variations: int = Field(1, ge=1, le=100000, description="scene variations drawn from this description (count)")
     camera: CameraConfig = Field(CameraConfig(), description="image size and camera (see camera)")
     tunnel: TunnelConfig = Field(description="centreline and cross-section (see tunnel)")
-    objects: list[ObjectConfig] = Field([], description="equipment entries, each with a class (see objects[i] by class)")
+    objects: list[ObjectConfig] = Field([], description="equipment entries, each with a class (see objects[i] by "
+                                                        "class)")
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")

@@ -50,7 +50,8 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth += 1
         if self._depth > MAX_YAML_DEPTH:
             mark = self.peek_event().start_mark
-            raise _Refused(f"{mark.line + 1}:{mark.column + 1}: nesting deeper than {MAX_YAML_DEPTH} levels; a config needs fewer than 10, flatten it")
+            raise _Refused(f"{mark.line + 1}:{mark.column + 1}: nesting deeper than {MAX_YAML_DEPTH} levels; a config "
+                           "needs fewer than 10, flatten it")
         try:
             return super().compose_node(parent, index)
         finally:
@@ -89,9 +90,11 @@ def read_yaml(path: Path) -> Any:
     """The data of the YAML file at ``path``; every failure is a one-line ConfigError."""
     p = Path(path)
     if p.is_dir():
-        raise ConfigError(f"{p}: is a directory; pass --trajectory pointing at a YAML file (e.g. trajectories/tunnel.yaml)")
+        raise ConfigError(f"{p}: is a directory; pass --trajectory pointing at a YAML file (e.g. "
+                          "trajectories/tunnel.yaml)")
     if not p.is_file():
-        raise ConfigError(f"{p}: no such file; pass --trajectory pointing at a YAML file (e.g. trajectories/tunnel.yaml)")
+        raise ConfigError(f"{p}: no such file; pass --trajectory pointing at a YAML file (e.g. "
+                          "trajectories/tunnel.yaml)")
     try:
         size = p.stat().st_size
         if size > MAX_YAML_BYTES:

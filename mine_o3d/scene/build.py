@@ -40,7 +40,8 @@ def check_stations(entries, length: float) -> None:
         st = entry.placement.station
         if st is not None and entry.count > 0 and (st[0] > length or st[1] < 0):
             raise PlacementError(
-                f"objects[{i}].placement.station: [{st[0]:g}, {st[1]:g}] m lies outside the tunnel (0 to {length:.1f} m "
+                f"objects[{i}].placement.station: [{st[0]:g}, {st[1]:g}] m lies outside the tunnel (0 to {length:.1f} "
+                "m "
                 "along the centreline); choose a range within it or null for the whole tunnel"
             )
 
@@ -59,7 +60,8 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     colliders = ColliderSet()
     tr = cfg.trajectory
     colliders.add(
-        walkway_colliders(samples, tr.lateral_offset, 0.35 + tr.step.bob_lateral_m, tr.eye_height + tr.step.bob_vertical_m + 0.25),
+        walkway_colliders(samples, tr.lateral_offset, 0.35 + tr.step.bob_lateral_m,
+                          tr.eye_height + tr.step.bob_vertical_m + 0.25),
         WALKWAY,
         "walkway",
     )
@@ -72,13 +74,15 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         for k in range(entry.count):
             rng = rng_for(cfg.seed, variation, STREAM_SCENE, i, k)
             placed = place_object(
-                rng, entry, f"objects[{i}] #{k + 1}", samples, profile, colliders, pipes, next_id, cfg.tunnel.sample_spacing
+                rng, entry, f"objects[{i}] "
+                            f"#{k + 1}", samples, profile, colliders, pipes, next_id, cfg.tunnel.sample_spacing
             )
             counts[entry.cls] = counts.get(entry.cls, 0) + 1
             name = f"{entry.cls}_{counts[entry.cls]:03d}"
             colliders.add(placed.colliders, next_id, f"{entry.cls}#{next_id}")
             objects.append(
-                SceneObject(next_id, entry.cls, name, placed.mesh, placed.colliders, dict(placed.params, config_entry=i))
+                SceneObject(next_id, entry.cls, name, placed.mesh, placed.colliders, dict(placed.params,
+                                                                                          config_entry=i))
             )
             next_id += 1
     lo, hi = samples.position.min(0), samples.position.max(0)

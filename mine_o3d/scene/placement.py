@@ -241,7 +241,8 @@ def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, 
         elif cls == "valve":
             hosts = [p for p in pipes if pl.side == "either" or p.side == (1 if pl.side == "left" else -1)]
             if not hosts:
-                raise PlacementError(f"{key}: a valve needs a pipe on the {pl.side} wall, and none was placed; add one or change side")
+                raise PlacementError(f"{key}: a valve needs a pipe on the {pl.side} wall, and none was placed; add "
+                                     "one or change side")
             host = hosts[int(rng.integers(len(hosts)))]
             lo, hi = _station_range(pl.station, samples.length)
             lo, hi = max(lo, host.s0 + 0.5), min(hi, host.s1 - 0.5)

@@ -13,11 +13,12 @@ grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
 
 from __future__ import annotations
 
-from types import MappingProxyType
 import hashlib
 import os
 import struct
 from pathlib import Path
+from types import MappingProxyType
+
 import numpy as np
 from isal import isal_zlib
 
@@ -54,7 +55,8 @@ def encode_png(image: np.ndarray, level: int = 1) -> bytes:
     """PNG bytes of a uint8 (H, W) / (H, W, 3 RGB) / (H, W, 4 RGBA) or uint16 (H, W) array."""
     image = np.asarray(image)
     channels = 1 if image.ndim == 2 else (image.shape[2] if image.ndim == 3 else 0)
-    if image.dtype not in (np.uint8, np.uint16) or channels not in _COLOUR_TYPE or (image.dtype == np.uint16 and channels != 1):
+    if (image.dtype not in (np.uint8, np.uint16) or channels not in _COLOUR_TYPE
+            or (image.dtype == np.uint16 and channels != 1)):
         raise OutputError(f"PNG needs uint8 (H, W[, 3|4]) or uint16 (H, W) data, got {image.dtype} {image.shape}")
     h, w = image.shape[:2]
     if h == 0 or w == 0:
