@@ -19,6 +19,7 @@ import open3d as o3d
 
 from ._cv import LUT16
 from .classes import BY_NAME
+from .scene.segments import SegmentPlan
 from .types import Intrinsics, Labels, Scene
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
@@ -237,43 +238,3 @@ def majority(ids_hi: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
     mode = np.take_along_axis(srt, j[..., None], axis=-1)[..., 0]
     cover = np.take_along_axis(counts, j[..., None], axis=-1)[..., 0].astype(np.float32) / (s * s)
     return mode, cover
-
-
-class SegmentPlan:
-    """The scene cut into stretches of ``length`` metres of station, per
-    object and triangle, and the window of stretches a camera can see.
-
-    A hit within ``reach`` metres (straight line) of the camera lies inside
-    the tunnel along a segment that stays in the opening, so its station is
-    within reach / min(sweep rate) of the camera's: the sweep rate
-    1 − (y κ·N + z κ·B) bounds how fast station changes with distance.
-    """
-
-    def __init__(self, scene: Scene, length: float, reach: float):
-        samples, profile = scene.samples, scene.profile
-        self.samples, self.length = samples, float(length)
-        from .scene.tunnel import sweep_rate
-
-        rate = sweep_rate(samples, profile)[0]
-        self.half = reach / max(float(rate.min()), 0.05) + length  # + one stretch for station estimates
-        self.n = int(np.ceil(samples.length / length)) + 1
-        self.pieces = []  # per object: {segment: triangle indices}
-        for obj in scene.objects:
-            centroid = obj.mesh.vertices[obj.mesh.triangles].mean(axis=1)
-            seg = np.clip((samples.to_local(centroid)[:, 0] // length).astype(np.int64), 0, self.n - 1)
-            order = np.argsort(seg, kind="stable")
-            bounds = np.searchsorted(seg[order], np.arange(self.n + 1))
-            self.pieces.append({k: order[bounds[k] : bounds[k + 1]] for k in range(self.n) if bounds[k + 1] > bounds[k]})
-
-    def window(self, position: np.ndarray, station: float | None = None) -> tuple[int, int]:
-        s = float(self.samples.to_local(position[None, :])[0, 0]) if station is None else float(station)
-        return int(max((s - self.half) // self.length, 0)), int(min((s + self.half) // self.length, self.n - 1))
-
-    def select(self, lo: int, hi: int) -> tuple[list[int], dict]:
-        objects, sel = [], {}
-        for i, pieces in enumerate(self.pieces):
-            parts = [pieces[k] for k in range(lo, hi + 1) if k in pieces]
-            if parts:
-                objects.append(i)
-                sel[i] = np.sort(np.concatenate(parts))
-        return objects, sel
