@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import open3d as o3d
 
 from ..classes import BY_NAME
 from ..errors import OutputError
+from ..o3d_convert import legacy_mesh
 from ..types import Scene
 
 
@@ -17,10 +17,7 @@ def write_meshes(folder: Path, scene: Scene) -> list[dict]:
     folder.mkdir(parents=True, exist_ok=True)
     index = []
     for obj in scene.objects:
-        m = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(obj.mesh.vertices),
-            o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)),
-        )
+        m = legacy_mesh(obj.mesh)  # world coordinates: exports are not shifted
         name = f"{obj.id:04d}_{obj.name}.ply"
         if not o3d.io.write_triangle_mesh(str(folder / name), m, write_ascii=False, compressed=False,
                                           write_vertex_normals=False, write_vertex_colors=False,

@@ -16,13 +16,13 @@ import open3d as o3d
 
 from ..errors import OutputError
 from ..geometry import se3_inverse_batch
+from ..o3d_convert import pinhole_intrinsic
 from ..types import Intrinsics
 
 
 def write_open3d_trajectory(path: Path, intr: Intrinsics, world_from_camera: np.ndarray) -> None:
     traj = o3d.camera.PinholeCameraTrajectory()
-    k = intr.opencv_matrix
-    intrinsic = o3d.camera.PinholeCameraIntrinsic(intr.width, intr.height, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+    intrinsic = pinhole_intrinsic(intr)
     params = []
     for extrinsic in se3_inverse_batch(world_from_camera):
         p = o3d.camera.PinholeCameraParameters()
