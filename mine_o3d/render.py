@@ -11,7 +11,11 @@ Rules this module keeps (measured in ../shared/open3d-facts.md):
   centres at +0.5) and extrinsic; the near plane it hard-codes (0.1 m) is
   replaced with ``camera.set_projection`` so nothing the raycaster sees is
   clipped;
-* geometry and camera are given relative to the scene's float64 local origin.
+* geometry and camera are given relative to the scene's float64 local origin;
+* what is drawn is planned elsewhere: looks and lighting in scene.materials
+  and scene.lighting, culling stretches in scene.segments, Open3D meshes made
+  by o3d_convert; the pose viewer's overview goes through the same renderer
+  (:meth:`Renderer.render_geometries`).
 """
 
 from __future__ import annotations
@@ -22,11 +26,18 @@ import os
 import shutil
 import sys
 import tempfile
-from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import MineO3DError
+from .o3d_convert import legacy_mesh
+from .scene.lighting import (  # noqa: F401 - still importable from here
+    Light,
+    Lighting,
+    kelvin_to_rgb,
+    plan_lighting,
+    scene_appearance,
+)
 from .scene.materials import Look
 from .types import Intrinsics, Scene
 
@@ -69,32 +80,6 @@ class RenderUnavailable(MineO3DError):
     """Open3D's offscreen renderer could not start here."""
 
 
-@dataclass(frozen=True)
-class Light:
-    kind: str  # "point" (tunnel lamp); the cap lamp is implicit
-    position: np.ndarray  # world, metres
-    color: tuple[float, float, float]
-    intensity: float
-    station: float = 0.0  # metres along the centreline, for culling
-
-
-@dataclass(frozen=True)
-class Lighting:
-    cap_lamp_intensity: float
-    cap_lamp_color: tuple[float, float, float]
-    ambient: float  # indirect light intensity
-    lamps: tuple[Light, ...]
-
-
-def kelvin_to_rgb(k: float) -> tuple[float, float, float]:
-    """Approximate colour of a black body at ``k`` kelvin (Tanner Helland's fit), 0-1."""
-    t = k / 100.0
-    r = 1.0 if t <= 66 else np.clip(329.698727446 * (t - 60) ** -0.1332047592 / 255, 0, 1)
-    g = np.clip((99.4708025861 * np.log(t) - 161.1195681661) / 255, 0, 1) if t <= 66 else np.clip(288.1221695283 * (t - 60) ** -0.0755148492 / 255, 0, 1)
-    b = 1.0 if t >= 66 else (0.0 if t <= 19 else np.clip((138.5177312231 * np.log(t - 10) - 305.0447927307) / 255, 0, 1))
-    return float(r), float(g), float(b)
-
-
 class Renderer:
     """Process-wide offscreen renderer. Use :func:`get_renderer`."""
 
@@ -123,64 +108,42 @@ class Renderer:
         self._scene: Scene | None = None
         self._lamp_names: list[str] = []
         self._plan = None
-        self._cap_intensity = 0.0
+        self._lighting: Lighting | None = None
+        self._pieces: dict[int, list[str]] = {}
+        self._shown: set[int] = set()
+        self._dataset_view(True)
+
+    def _dataset_view(self, exact: bool) -> None:
+        """exact: the dataset's view — no post-processing (no tone-mapped blur
+        across edges; IDs exact), one sample, black background, no sun.
+        Otherwise Open3D's default view (tone mapping, FXAA, SSAO, shadows,
+        4× MSAA; post-processing with one sample renders garbage)."""
         view = self._r.scene.view
-        view.set_post_processing(False)  # no tone-mapped blur across edges; IDs exact
-        view.set_antialiasing(False)
-        view.set_ambient_occlusion(False)
-        view.set_shadowing(False, view.ShadowType.PCF)
-        view.set_sample_count(1)
-        self._r.scene.set_background([0.0, 0.0, 0.0, 1.0])
-        self._r.scene.scene.enable_sun_light(False)
+        view.set_post_processing(not exact)
+        view.set_antialiasing(not exact)
+        view.set_ambient_occlusion(not exact)
+        view.set_shadowing(not exact, view.ShadowType.PCF)
+        view.set_sample_count(1 if exact else 4)
+        if exact:
+            self._r.scene.set_background([0.0, 0.0, 0.0, 1.0])
+            self._r.scene.scene.enable_sun_light(False)
 
     # ------------------------------------------------------------ scene
     def load(self, scene: Scene, looks: dict[int, Look], lighting: Lighting, plan=None) -> None:
         """Swap in a scene: its geometry with materials, and its lights.
 
-        plan : a label.SegmentPlan to cull by; then each object goes in as one
-        piece per stretch, and :meth:`show_window` picks what is drawn (and
-        which tunnel lamps are lit: Filament holds a bounded number of lights).
+        plan : a scene.segments.SegmentPlan to cull by; then each object goes
+        in as one piece per stretch, and :meth:`show_window` picks what is
+        drawn (and which tunnel lamps are lit: Filament holds a bounded number
+        of lights).
         """
-        import open3d as o3d
-
         rs = self._r.scene
         self._clear()
-        origin = scene.local_origin
         self._plan, self._lighting, self._shown, self._lamp_names = plan, lighting, set(), []
         self._scene = scene
         self._pieces: dict[int, list[str]] = {}
         for i, obj in enumerate(scene.objects):
-            v = obj.mesh.vertices - origin
-            t = obj.mesh.triangles
-            full = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t.astype(np.int32)))
-            full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
-            look = looks[obj.id]
-            mat = self._rendering.MaterialRecord()
-            mat.shader = "defaultLit"
-            mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(look.albedo))
-            mat.base_roughness = look.roughness
-            mat.base_metallic = look.metallic
-            if plan is None:
-                if obj.mesh.uvs is not None:
-                    full.triangle_uvs = o3d.utility.Vector2dVector(obj.mesh.uvs[t].reshape(-1, 2))
-                name = f"obj{obj.id}"
-                rs.add_geometry(name, full, mat)
-                self._names.append(name)
-                continue
-            normals = np.asarray(full.vertex_normals)
-            for k, tri_idx in plan.pieces[i].items():
-                sub = t[tri_idx]
-                used, inverse = np.unique(sub, return_inverse=True)
-                m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v[used]),
-                                              o3d.utility.Vector3iVector(inverse.reshape(-1, 3).astype(np.int32)))
-                m.vertex_normals = o3d.utility.Vector3dVector(normals[used])
-                if obj.mesh.uvs is not None:
-                    m.triangle_uvs = o3d.utility.Vector2dVector(obj.mesh.uvs[sub].reshape(-1, 2))
-                name = f"obj{obj.id}_s{k}"
-                rs.add_geometry(name, m, mat)
-                rs.show_geometry(name, False)
-                self._names.append(name)
-                self._pieces.setdefault(k, []).append(name)
+            self._add_object(obj, looks[obj.id], None if plan is None else plan.pieces[i])
         rs.scene.enable_indirect_light(True)
         rs.scene.set_indirect_light_intensity(lighting.ambient)
         if plan is None:
@@ -193,6 +156,33 @@ class Renderer:
         rs.scene.add_spot_light("caplamp", list(lighting.cap_lamp_color), [0.0, 0.0, 0.0], [0.0, 0.0, 1.0],
                                 lighting.cap_lamp_intensity, 40.0, np.radians(12), np.radians(35), False)
         self._lights.append("caplamp")
+
+    def _add_object(self, obj, look: Look, pieces: dict | None) -> None:
+        """One scene object with its look: whole, or (pieces: {stretch:
+        triangle indices}) one hidden piece per stretch."""
+        import open3d as o3d
+
+        rs = self._r.scene
+        full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=pieces is None)
+        full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
+        mat = self._rendering.MaterialRecord()
+        mat.shader = "defaultLit"
+        mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(look.albedo))
+        mat.base_roughness = look.roughness
+        mat.base_metallic = look.metallic
+        if pieces is None:
+            name = f"obj{obj.id}"
+            rs.add_geometry(name, full, mat)
+            self._names.append(name)
+            return
+        normals = np.asarray(full.vertex_normals)
+        for k, tri_idx in pieces.items():
+            m = legacy_mesh(obj.mesh, self._scene.local_origin, triangles=tri_idx, vertex_normals=normals, uvs=True)
+            name = f"obj{obj.id}_s{k}"
+            rs.add_geometry(name, m, mat)
+            rs.show_geometry(name, False)
+            self._names.append(name)
+            self._pieces.setdefault(k, []).append(name)
 
     def _set_lamps(self, lamps) -> None:
         rs = self._r.scene
@@ -222,8 +212,7 @@ class Renderer:
             for n in self._pieces.get(k, []):
                 rs.show_geometry(n, True)
         self._shown = want
-        a, b = lo * self._plan.length, (hi + 1) * self._plan.length
-        self._set_lamps([lamp for lamp in self._lighting.lamps if a <= lamp.station <= b])
+        self._set_lamps(self._lighting.lamps_between(*self._plan.stations(lo, hi)))
 
     def _clear(self) -> None:
         rs = self._r.scene
@@ -231,12 +220,13 @@ class Renderer:
             rs.scene.remove_light(n)
         rs.clear_geometry()
         self._names, self._id_names, self._lights, self._lamp_names = [], [], [], []
+        self._scene, self._plan, self._pieces, self._shown = None, None, {}, set()
 
     # ------------------------------------------------------------ views
-    def _camera(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float) -> None:
-        assert self._scene is not None, "load a scene first"
+    def _camera(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float, origin: np.ndarray) -> None:
+        """Camera (and cap lamp) at a world pose, given to Filament relative to ``origin``."""
         local = world_from_camera.copy()
-        local[:3, 3] -= self._scene.local_origin
+        local[:3, 3] -= origin
         extrinsic = np.linalg.inv(local)
         self._r.setup_camera(intr.matrix, extrinsic, intr.width, intr.height)
         self._r.scene.camera.set_projection(intr.matrix, NEAR_M, far, float(intr.width), float(intr.height))
@@ -244,35 +234,35 @@ class Renderer:
             self._r.scene.scene.update_light_position("caplamp", list(local[:3, 3]))
             self._r.scene.scene.update_light_direction("caplamp", list(local[:3, 2]))
 
+    def _scene_camera(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float) -> None:
+        if self._scene is None:
+            raise RenderUnavailable("no scene is loaded in this process's renderer: load one (renderer_for) before "
+                                    "rendering a frame")
+        self._camera(intr, world_from_camera, far, self._scene.local_origin)
+
     def render(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float = 1000.0) -> np.ndarray:
         """(H, W, 3) uint8 RGB."""
         self._check(intr)
-        self._camera(intr, world_from_camera, far)
+        self._scene_camera(intr, world_from_camera, far)
         return np.asarray(self._r.render_to_image()).copy()
 
     def render_depth(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float = 1000.0) -> np.ndarray:
         """(H, W) float32 view-space z-depth in metres (inf = background)."""
         self._check(intr)
-        self._camera(intr, world_from_camera, far)
+        self._scene_camera(intr, world_from_camera, far)
         return np.asarray(self._r.render_to_depth_image(z_in_view_space=True)).copy()
 
     def render_ids(self, intr: Intrinsics, world_from_camera: np.ndarray, far: float = 1000.0) -> np.ndarray:
         """(H, W) uint16 instance ids from an unlit flat-colour pass (0 = background):
         ids in per-vertex colours, white base colour, no post-processing, one sample."""
-        import open3d as o3d
-
         self._check(intr)
         rs = self._r.scene
-        if not self._id_names:
+        if not self._id_names and self._scene is not None:
             mat = self._rendering.MaterialRecord()
             mat.shader = "defaultUnlit"
             for obj in self._scene.objects:
-                m = o3d.geometry.TriangleMesh(
-                    o3d.utility.Vector3dVector(obj.mesh.vertices - self._scene.local_origin),
-                    o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)),
-                )
                 rgb = np.array([obj.id & 255, (obj.id >> 8) & 255, 0], dtype=np.float64) / 255.0
-                m.vertex_colors = o3d.utility.Vector3dVector(np.tile(rgb, (len(obj.mesh.vertices), 1)))
+                m = legacy_mesh(obj.mesh, self._scene.local_origin, color=rgb)
                 name = f"id{obj.id}"
                 rs.add_geometry(name, m, mat)
                 self._id_names.append(name)
@@ -281,7 +271,7 @@ class Renderer:
         for n in self._id_names:
             rs.show_geometry(n, True)
         try:
-            self._camera(intr, world_from_camera, far)
+            self._scene_camera(intr, world_from_camera, far)
             img = np.asarray(self._r.render_to_image()).astype(np.uint16)
         finally:
             for n in self._id_names:
@@ -297,11 +287,47 @@ class Renderer:
                 "image needs a new process (Open3D allows one offscreen renderer per process)"
             )
 
+    # ------------------------------------------------------------ other geometry
+    def render_geometries(self, geometries, cameras, *, far: float = 1.0e5, background=(1.0, 1.0, 1.0, 1.0),
+                          sun_direction=(-0.3, -0.4, -1.0), sun_lux: float = 90000.0,
+                          line_width: float = 2.0) -> list[np.ndarray]:
+        """(H, W, 3) uint8 images of ready-made Open3D geometries, one per camera:
+        the pose viewer's overview, drawn by this process's one renderer.
+
+        geometries : (name, legacy geometry, "mesh" | "line") in the frame the
+            cameras are given in (the viewer's local frame); meshes are lit
+            (defaultLit, their vertex colours), lines unlit.
+        cameras : (Intrinsics at this renderer's size, (4, 4) world_from_camera).
+        The look: Open3D's default view with a plain background and a sun, no
+        lamps. Whatever scene was loaded is unloaded (load one again to render
+        frames); the dataset's exact view is restored afterwards.
+        """
+        for intr, _ in cameras:
+            self._check(intr)
+        rs = self._r.scene
+        self._clear()
+        lit, line = self._rendering.MaterialRecord(), self._rendering.MaterialRecord()
+        lit.shader, line.shader, line.line_width = "defaultLit", "unlitLine", line_width
+        try:
+            self._dataset_view(False)
+            for name, g, kind in geometries:
+                rs.add_geometry(name, g, lit if kind == "mesh" else line)
+            rs.set_background(list(background))
+            rs.scene.set_sun_light(list(sun_direction), [1.0, 1.0, 1.0], sun_lux)
+            rs.scene.enable_sun_light(True)
+            images = []
+            for intr, pose in cameras:
+                self._camera(intr, np.asarray(pose, dtype=np.float64), far, np.zeros(3))
+                images.append(np.asarray(self._r.render_to_image()).copy())
+        finally:
+            rs.clear_geometry()
+            self._dataset_view(True)
+        return images
+
     def close(self) -> None:
         if getattr(self, "_r", None) is not None:
             self._clear()
             self._r = None
-
 
 
 _RENDERER: Renderer | None = None
@@ -328,37 +354,10 @@ def _shutdown() -> None:
         _RENDERER = None
 
 
-def plan_lighting(cfg, scene: Scene, rng: np.random.Generator) -> Lighting:
-    """Cap lamp, sparse wall lamps at random spacing, intensity and colour
-    temperature, low ambient; some variations dim. cfg: config.LightingConfig."""
-    dim = cfg.dim_factor if rng.random() < cfg.dim_probability else 1.0
-    samples, profile = scene.samples, scene.profile
-    lamps = []
-    s = float(rng.uniform(2.0, cfg.lamp_spacing_m[1]))
-    side = 1 if rng.random() < 0.5 else -1
-    z = 0.85 * profile.wall_height
-    y = float(profile.half_width(np.array(z))) - 0.15
-    while s < samples.length - 1.0:
-        p, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
-        lamps.append(Light("point", p + side * y * n + z * b, kelvin_to_rgb(rng.uniform(*cfg.lamp_kelvin)),
-                           dim * float(rng.uniform(*cfg.lamp_intensity)), s))
-        s += float(rng.uniform(*cfg.lamp_spacing_m))
-        side = -side
-    return Lighting(
-        cap_lamp_intensity=dim * float(rng.uniform(*cfg.cap_lamp_intensity)),
-        cap_lamp_color=kelvin_to_rgb(5500.0),
-        ambient=dim * float(rng.uniform(*cfg.ambient)),
-        lamps=tuple(lamps),
-    )
-
-
 def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None) -> Renderer:
     """The process's renderer with scene variation ``variation`` loaded: its
-    seeded looks and lighting (cfg: a validated Config)."""
-    from .scene.build import STREAM_LOOKS, rng_for
-    from .scene.materials import scene_looks
-
+    seeded looks and lighting (cfg: a validated Config; plan: a
+    scene.segments.SegmentPlan to cull by, or None)."""
     r = get_renderer(cfg.camera.width, cfg.camera.height)
-    rng = rng_for(cfg.seed, variation, STREAM_LOOKS)
-    r.load(scene, scene_looks(rng, scene), plan_lighting(cfg.lighting, scene, rng), plan=plan)
+    r.load(scene, *scene_appearance(cfg, scene, variation), plan=plan)
     return r

@@ -1,0 +1,82 @@
+"""Lighting plans: where the tunnel lamps hang, how bright and how warm they
+are, the cap lamp and the ambient light of one scene variation.
+
+Part of the scene description, renderer-agnostic (no Open3D): a plan is drawn
+from the Scene, the lighting config and a seeded stream, and a backend
+(mine_o3d.render) only draws what it is given. Intensities are in Filament's
+physical units, which the config states.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .build import STREAM_LOOKS, rng_for
+from .materials import Look, scene_looks
+
+
+@dataclass(frozen=True)
+class Light:
+    kind: str  # "point" (tunnel lamp); the cap lamp is implicit
+    position: np.ndarray  # world, metres
+    color: tuple[float, float, float]
+    intensity: float
+    station: float = 0.0  # metres along the centreline, for culling
+
+
+@dataclass(frozen=True)
+class Lighting:
+    cap_lamp_intensity: float
+    cap_lamp_color: tuple[float, float, float]
+    ambient: float  # indirect light intensity
+    lamps: tuple[Light, ...]
+
+    def lamps_between(self, lo: float, hi: float) -> list[Light]:
+        """The tunnel lamps at stations lo … hi (metres, inclusive): those lit
+        when only that stretch of the tunnel is drawn."""
+        return [lamp for lamp in self.lamps if lo <= lamp.station <= hi]
+
+
+def kelvin_to_rgb(k: float) -> tuple[float, float, float]:
+    """Approximate colour of a black body at ``k`` kelvin (Tanner Helland's fit), 0-1."""
+    t = k / 100.0
+    r = 1.0 if t <= 66 else np.clip(329.698727446 * (t - 60) ** -0.1332047592 / 255, 0, 1)
+    g = np.clip((99.4708025861 * np.log(t) - 161.1195681661) / 255, 0, 1) if t <= 66 else np.clip(288.1221695283 * (t - 60) ** -0.0755148492 / 255, 0, 1)
+    b = 1.0 if t >= 66 else (0.0 if t <= 19 else np.clip((138.5177312231 * np.log(t - 10) - 305.0447927307) / 255, 0, 1))
+    return float(r), float(g), float(b)
+
+
+def plan_lighting(cfg, scene, rng: np.random.Generator) -> Lighting:
+    """Cap lamp, sparse wall lamps at random spacing, intensity and colour
+    temperature, low ambient; some variations dim. cfg: config.LightingConfig;
+    scene: types.Scene (its centreline samples and profile place the lamps)."""
+    dim = cfg.dim_factor if rng.random() < cfg.dim_probability else 1.0
+    samples, profile = scene.samples, scene.profile
+    lamps = []
+    s = float(rng.uniform(2.0, cfg.lamp_spacing_m[1]))
+    side = 1 if rng.random() < 0.5 else -1
+    z = 0.85 * profile.wall_height
+    y = float(profile.half_width(np.array(z))) - 0.15
+    while s < samples.length - 1.0:
+        p, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+        lamps.append(Light("point", p + side * y * n + z * b, kelvin_to_rgb(rng.uniform(*cfg.lamp_kelvin)),
+                           dim * float(rng.uniform(*cfg.lamp_intensity)), s))
+        s += float(rng.uniform(*cfg.lamp_spacing_m))
+        side = -side
+    return Lighting(
+        cap_lamp_intensity=dim * float(rng.uniform(*cfg.cap_lamp_intensity)),
+        cap_lamp_color=kelvin_to_rgb(5500.0),
+        ambient=dim * float(rng.uniform(*cfg.ambient)),
+        lamps=tuple(lamps),
+    )
+
+
+def scene_appearance(cfg, scene, variation: int = 0) -> tuple[dict[int, Look], Lighting]:
+    """Looks (per instance id) and lighting of scene variation ``variation``
+    (cfg: a validated Config), both from the variation's one looks stream:
+    the looks are drawn first, then the lighting."""
+    rng = rng_for(cfg.seed, variation, STREAM_LOOKS)
+    looks = scene_looks(rng, scene)
+    return looks, plan_lighting(cfg.lighting, scene, rng)
