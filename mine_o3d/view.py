@@ -86,71 +86,71 @@ def write_html(path: Path, scene, traj, intr) -> int:
 
 # ---------------------------------------------------------------- PNG (offscreen)
 def overview_geometries(scene, traj, intr, skip=("roof",)):
-    import open3d as o3d
+    """(name, Open3D geometry, "mesh" | "line") in the scene's local frame:
+    the objects coloured by class, the walking path and a frustum per pose."""
+    from .o3d_convert import legacy_lines, legacy_mesh
 
     o = scene.local_origin
     out = []
     for obj in scene.objects:
         if obj.class_name in skip:
             continue
-        m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(obj.mesh.vertices - o),
-                                      o3d.utility.Vector3iVector(obj.mesh.triangles.astype(np.int32)))
+        m = legacy_mesh(obj.mesh, o, color=np.array(BY_NAME[obj.class_name].color) / 255.0)
         m.compute_vertex_normals()
-        m.paint_uniform_color(np.array(BY_NAME[obj.class_name].color) / 255.0)
         out.append((obj.name, m, "mesh"))
     p = traj.world_from_camera[:, :3, 3] - o
-    path = o3d.geometry.LineSet(o3d.utility.Vector3dVector(p), o3d.utility.Vector2iVector(np.column_stack([np.arange(len(p) - 1), np.arange(1, len(p))])))
-    path.paint_uniform_color([0.05, 0.05, 0.05])
-    out.append(("path", path, "line"))
+    out.append(("path", legacy_lines(p, np.column_stack([np.arange(len(p) - 1), np.arange(1, len(p))]), [0.05, 0.05, 0.05]),
+                "line"))
     pts, lines = [], []
     for pose in traj.world_from_camera:
         c = frustum_corners(intr, pose) - o
         base = len(pts) * 5
         pts.append(c)
         lines += [(base + a, base + b) for a, b in FRUSTUM_EDGES]
-    fr = o3d.geometry.LineSet(o3d.utility.Vector3dVector(np.vstack(pts)), o3d.utility.Vector2iVector(np.array(lines)))
-    fr.paint_uniform_color([0.85, 0.1, 0.2])
-    out.append(("frustums", fr, "line"))
+    out.append(("frustums", legacy_lines(np.vstack(pts), np.array(lines), [0.85, 0.1, 0.2]), "line"))
     return out
 
 
-def write_overview_png(path: Path, scene, traj, intr, size=(900, 600)) -> None:
+OVERVIEW_SIZE = (900, 600)  # pixels per view: the size this process's one renderer is made at
+OVERVIEW_VFOV_DEG = 45.0
+
+
+def overview_cameras(scene, traj, size=OVERVIEW_SIZE) -> list:
+    """(Intrinsics, world_from_camera in the local frame) of the bird's eye and
+    the oblique view, both looking at the centre of the walked path."""
+    from .geometry import camera_rotation
+    from .types import Intrinsics
+
+    w, h = size
+    f = (h / 2.0) / np.tan(np.radians(OVERVIEW_VFOV_DEG) / 2.0)
+    intr = Intrinsics(w, h, float(f), float(f), w / 2.0, h / 2.0)
+    p = traj.world_from_camera[:, :3, 3] - scene.local_origin
+    lo, hi = p.min(0), p.max(0)
+    centre = (lo + hi) / 2
+    extent = float(np.max(hi - lo)) + 10
+    cameras = []
+    for eye, up in ((centre + [0, 0, 1.25 * extent], [0, 1, 0]), (centre + np.array([-0.45, -0.55, 0.4]) * extent, [0, 0, 1])):
+        pose = np.eye(4)
+        pose[:3, :3] = camera_rotation(centre - eye, np.asarray(up, dtype=np.float64))
+        pose[:3, 3] = eye
+        cameras.append((intr, pose))
+    return cameras
+
+
+def write_overview_png(path: Path, scene, traj, intr, size=OVERVIEW_SIZE) -> None:
+    """Bird's eye and oblique view side by side, drawn by the process's one
+    renderer (mine_o3d.render) at ``size`` per view."""
     import cv2
-    import open3d as o3d
-    from open3d.visualization import rendering
 
-    from .render import _quiet_fds
+    from .render import get_renderer
 
-    os.environ.setdefault("EGL_PLATFORM", "surfaceless")
-    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Warning)
-    with _quiet_fds():
-        r = rendering.OffscreenRenderer(*size)
-    try:
-        lit, line = rendering.MaterialRecord(), rendering.MaterialRecord()
-        lit.shader = "defaultLit"
-        line.shader = "unlitLine"
-        line.line_width = 2.0
-        for name, g, kind in overview_geometries(scene, traj, intr, skip=("roof", "wall")):
-            r.scene.add_geometry(name, g, lit if kind == "mesh" else line)
-        r.scene.set_background([1, 1, 1, 1])
-        r.scene.scene.set_sun_light([-0.3, -0.4, -1.0], [1, 1, 1], 90000)
-        r.scene.scene.enable_sun_light(True)
-        p = traj.world_from_camera[:, :3, 3] - scene.local_origin
-        lo, hi = p.min(0), p.max(0)
-        centre = (lo + hi) / 2
-        extent = float(np.max(hi - lo)) + 10
-        views = []
-        for eye, up in ((centre + [0, 0, 1.25 * extent], [0, 1, 0]), (centre + np.array([-0.45, -0.55, 0.4]) * extent, [0, 0, 1])):
-            r.setup_camera(45.0, centre.astype(np.float32), np.asarray(eye, np.float32), np.asarray(up, np.float32))
-            views.append(np.asarray(r.render_to_image()))
-        sheet = np.hstack(views)
-        cv2.putText(sheet, "bird's eye", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
-        cv2.putText(sheet, f"oblique - {len(traj.times)} poses, path black, frustums red", (size[0] + 10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
-    finally:
-        r.scene.clear_geometry()
-        del r
+    r = get_renderer(*size)
+    views = r.render_geometries(overview_geometries(scene, traj, intr, skip=("roof", "wall")), overview_cameras(scene, traj, size))
+    sheet = np.hstack(views)
+    cv2.putText(sheet, "bird's eye", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+    cv2.putText(sheet, f"oblique - {len(traj.times)} poses, path black, frustums red", (size[0] + 10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
 
 
 # ---------------------------------------------------------------- interactive
