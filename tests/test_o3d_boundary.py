@@ -90,7 +90,8 @@ def test_scene_plans_need_no_open3d():
         "looks, lighting = scene_appearance(cfg, v.scene); plan = SegmentPlan(v.scene, 4.0, 30.0); "
         "print(len(lighting.lamps) > 0, plan.n > 1, 'open3d' in sys.modules)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, check=False)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                         check=False)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "True", "False"]
 

@@ -42,9 +42,16 @@ class Lighting:
 def kelvin_to_rgb(k: float) -> tuple[float, float, float]:
     """Approximate colour of a black body at ``k`` kelvin (Tanner Helland's fit), 0-1."""
     t = k / 100.0
-    r = 1.0 if t <= 66 else np.clip(329.698727446 * (t - 60) ** -0.1332047592 / 255, 0, 1)
-    g = np.clip((99.4708025861 * np.log(t) - 161.1195681661) / 255, 0, 1) if t <= 66 else np.clip(288.1221695283 * (t - 60) ** -0.0755148492 / 255, 0, 1)
-    b = 1.0 if t >= 66 else (0.0 if t <= 19 else np.clip((138.5177312231 * np.log(t - 10) - 305.0447927307) / 255, 0, 1))
+    if t <= 66:
+        r = 1.0
+        g = np.clip((99.4708025861 * np.log(t) - 161.1195681661) / 255, 0, 1)
+    else:
+        r = np.clip(329.698727446 * (t - 60) ** -0.1332047592 / 255, 0, 1)
+        g = np.clip(288.1221695283 * (t - 60) ** -0.0755148492 / 255, 0, 1)
+    if t >= 66:
+        b = 1.0
+    else:
+        b = 0.0 if t <= 19 else np.clip((138.5177312231 * np.log(t - 10) - 305.0447927307) / 255, 0, 1)
     return float(r), float(g), float(b)
 
 

@@ -38,7 +38,8 @@ class SegmentPlan:
             seg = np.clip((samples.to_local(centroid)[:, 0] // length).astype(np.int64), 0, self.n - 1)
             order = np.argsort(seg, kind="stable")
             bounds = np.searchsorted(seg[order], np.arange(self.n + 1))
-            self.pieces.append({k: order[bounds[k] : bounds[k + 1]] for k in range(self.n) if bounds[k + 1] > bounds[k]})
+            kept = [k for k in range(self.n) if bounds[k + 1] > bounds[k]]
+            self.pieces.append({k: order[bounds[k] : bounds[k + 1]] for k in kept})
 
     def window(self, position: np.ndarray, station: float | None = None) -> tuple[int, int]:
         """Stretches lo … hi a camera at ``position`` (world, (3,)) or at
