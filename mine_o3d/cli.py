@@ -6,7 +6,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import NoReturn
+
+from .errors import MineO3DError
 
 SEED_MAX = 2**63 - 1  # config.seed's range
 
@@ -39,3 +42,22 @@ def seed_int(text: str) -> int:
     if not 0 <= n <= SEED_MAX:
         raise argparse.ArgumentTypeError(f"expected an integer from 0 to 2^63-1, got {text!r}")
     return n
+
+
+def workers_arg(text: str) -> int | str:
+    """--workers: an integer >= 1, or 'auto'."""
+    if text == "auto":
+        return text
+    try:
+        return positive_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1 or 'auto', got {text!r}") from None
+
+
+def one_line_errors(body: Callable[[], int]) -> int:
+    """Run a tool's body: bad input (a MineO3DError) becomes one line on stderr and exit status 2."""
+    try:
+        return body()
+    except MineO3DError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2

@@ -97,7 +97,8 @@ class Renderer:
         except Exception as err:  # noqa: BLE001 - any failure here means "no backend"
             said = chatter.read() if "chatter" in locals() else ""
             raise RenderUnavailable(
-                f"Open3D's offscreen renderer could not start ({err}{'; ' + said.strip()[-300:] if said.strip() else ''}); "
+                "Open3D's offscreen renderer could not start "
+                f"({err}{'; ' + said.strip()[-300:] if said.strip() else ''}); "
                 "it needs EGL/OpenGL (Debian: libegl1 libgl1 libgomp1; Mesa for software rendering) — "
                 "install them, or set outputs.rgb: false to write labels without RGB"
             ) from None

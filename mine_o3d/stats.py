@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 
 from .classes import BY_ID, THING_NAMES
-from .cli import OneLineParser
-from .errors import MineO3DError, OutputError
+from .cli import OneLineParser, one_line_errors
+from .errors import OutputError
 from .writers.files import write_json
 
 SIZE_BUCKETS = (("small", 0, 32**2), ("medium", 32**2, 96**2), ("large", 96**2, float("inf")))  # COCO's
@@ -204,17 +204,15 @@ def write_derived(out: Path, coco: bool = True) -> Path | None:
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m mine_o3d.stats", description="Write OUT/stats/ for a mine_o3d dataset.")
     p.add_argument("out", help="dataset directory written by mine_o3d.walk")
-    args = p.parse_args(argv)
-    out = Path(args.out)
-    try:
+    out = Path(p.parse_args(argv).out)
+
+    def body() -> int:
         if not (out / "dataset.json").is_file():
             raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
-        sdir = write_derived(out)
-    except MineO3DError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"wrote {sdir}")
-    return 0
+        print(f"wrote {write_derived(out)}")
+        return 0
+
+    return one_line_errors(body)
 
 
 if __name__ == "__main__":

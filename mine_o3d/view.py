@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from .classes import BY_NAME
-from .cli import OneLineParser, positive_int
-from .errors import MineO3DError, OutputError
+from .cli import OneLineParser, one_line_errors, positive_int
+from .errors import OutputError
 
 FRUSTUM_SCALE_M = 0.6
 
@@ -61,7 +61,8 @@ def write_html(path: Path, scene, traj, intr) -> int:
                               color=f"rgb({r},{g},{b})", opacity=0.35 if obj.class_name in ("floor", "wall") else 1.0,
                               name=obj.name, hoverinfo="name", flatshading=True))
     p = traj.world_from_camera[:, :3, 3] - o
-    data.append(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", line={"color": "black", "width": 4}, name="path"))
+    data.append(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", line={"color": "black", "width": 4},
+                             name="path"))
     for k, pose in enumerate(traj.world_from_camera):
         c = frustum_corners(intr, pose) - o
         xs, ys, zs = [], [], []
@@ -99,7 +100,8 @@ def overview_geometries(scene, traj, intr, skip=("roof",)):
         m.compute_vertex_normals()
         out.append((obj.name, m, "mesh"))
     p = traj.world_from_camera[:, :3, 3] - o
-    out.append(("path", legacy_lines(p, np.column_stack([np.arange(len(p) - 1), np.arange(1, len(p))]), [0.05, 0.05, 0.05]),
+    out.append(("path", legacy_lines(p, np.column_stack([np.arange(len(p) - 1), np.arange(1, len(p))]), [0.05, 0.05,
+                                                                                                         0.05]),
                 "line"))
     pts, lines = [], []
     for pose in traj.world_from_camera:
@@ -129,7 +131,8 @@ def overview_cameras(scene, traj, size=OVERVIEW_SIZE) -> list:
     centre = (lo + hi) / 2
     extent = float(np.max(hi - lo)) + 10
     cameras = []
-    for eye, up in ((centre + [0, 0, 1.25 * extent], [0, 1, 0]), (centre + np.array([-0.45, -0.55, 0.4]) * extent, [0, 0, 1])):
+    for eye, up in ((centre + [0, 0, 1.25 * extent], [0, 1, 0]), (centre + np.array([-0.45, -0.55, 0.4]) * extent,
+                                                                  [0, 0, 1])):
         pose = np.eye(4)
         pose[:3, :3] = camera_rotation(centre - eye, np.asarray(up, dtype=np.float64))
         pose[:3, 3] = eye
@@ -145,10 +148,12 @@ def write_overview_png(path: Path, scene, traj, intr, size=OVERVIEW_SIZE) -> Non
     from .render import get_renderer
 
     r = get_renderer(*size)
-    views = r.render_geometries(overview_geometries(scene, traj, intr, skip=("roof", "wall")), overview_cameras(scene, traj, size))
+    views = r.render_geometries(overview_geometries(scene, traj, intr, skip=("roof", "wall")),
+                                overview_cameras(scene, traj, size))
     sheet = np.hstack(views)
     cv2.putText(sheet, "bird's eye", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
-    cv2.putText(sheet, f"oblique - {len(traj.times)} poses, path black, frustums red", (size[0] + 10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
+    cv2.putText(sheet, f"oblique - {len(traj.times)} poses, path black, frustums "
+                       "red", (size[0] + 10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 0), 2)
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
 
@@ -178,7 +183,8 @@ def interactive(scene, traj, intr, cfg) -> None:  # tested under Xvfb
         params.extrinsic = np.linalg.inv(pose)
         v.get_view_control().convert_from_pinhole_camera_parameters(params, allow_arbitrary=True)
         labels = lab.cast(traj.world_from_camera[state["i"]])
-        img = o3d.geometry.Image(np.ascontiguousarray(overlay(shaded_depth(labels.depth), labels.instance, labels.class_id)))
+        img = o3d.geometry.Image(np.ascontiguousarray(overlay(shaded_depth(labels.depth), labels.instance,
+                                                              labels.class_id)))
         if state["img"] is not None:
             side.remove_geometry(state["img"])
         side.add_geometry(img)
@@ -215,20 +221,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--headless", action="store_true", help="write the PNG and HTML even when a display exists")
     args = p.parse_args(argv)
     out = Path(args.out) if args.out else Path("out") / "view" / Path(args.trajectory).stem
-    try:
+
+    def body() -> int:
         if out.exists() and not out.is_dir():
-            raise OutputError(f"{out}: --out is an existing file, not a directory; pass a directory for overview.png and scene.html")
+            raise OutputError(f"{out}: --out is an existing file, not a directory; "
+                              "pass a directory for overview.png and scene.html")
         cfg, scene, traj, intr = load(args.trajectory, args.frames)
         if has_display() and not args.headless:
             interactive(scene, traj, intr, cfg)
             return 0
         n = write_html(out / "scene.html", scene, traj, intr)
         write_overview_png(out / "overview.png", scene, traj, intr)
-    except MineO3DError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"no display: wrote {out / 'overview.png'} and {out / 'scene.html'} ({n} frustums)")
-    return 0
+        print(f"no display: wrote {out / 'overview.png'} and {out / 'scene.html'} ({n} frustums)")
+        return 0
+
+    return one_line_errors(body)
 
 
 if __name__ == "__main__":

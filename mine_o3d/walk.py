@@ -11,20 +11,7 @@ import sys
 from pathlib import Path
 
 from . import backends
-from .cli import OneLineParser, positive_int, seed_int
-from .errors import MineO3DError
-
-
-def workers_arg(text: str):
-    if text == "auto":
-        return text
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1 or 'auto', got {text!r}")
-    return n
+from .cli import OneLineParser, one_line_errors, positive_int, seed_int, workers_arg
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +36,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    return one_line_errors(lambda: walk(args))
+
+
+def walk(args: argparse.Namespace) -> int:
+    """Load, run, write the stats, print the summary (bad input raises a MineO3DError)."""
     from .config import load_config
     from .pipeline import run
 
@@ -66,9 +58,6 @@ def main(argv: list[str] | None = None) -> int:
             from .stats import write_derived
 
             write_derived(summary.out, coco=cfg.outputs.coco)
-    except MineO3DError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
     except OSError as err:  # the machine, not the input: a full disk, a vanished mount
         where = f"{err.filename}: " if err.filename else ""
         print(f"error: {where}{err.strerror or err}; the frames made so far are kept: run again with --resume",

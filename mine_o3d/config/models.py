@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 
 SUPPORTED_VERSION = 1
 
@@ -177,40 +177,22 @@ class _Object(_Strict):
     count: int = Field(1, ge=0, le=10000, description=_COUNT_DOC)
 
 
-class PipeObject(_Object):
-    cls: Literal["pipe"] = Field(alias="class", description=_CLASS_DOC)
-    placement: PipePlacement = Field(PipePlacement(), description=_PLACEMENT_DOC)
-    size: PipeSize = Field(PipeSize(), description=_SIZE_DOC)
+def _object_model(model: str, class_name: str, placement: type[BaseModel], size: type[BaseModel]) -> type[_Object]:
+    """The entry of one equipment class: ``class``, ``count``, its placement and size tables."""
+    return create_model(
+        model, __base__=_Object, __module__=__name__,
+        cls=(Literal[class_name], Field(alias="class", description=_CLASS_DOC)),
+        placement=(placement, Field(placement(), description=_PLACEMENT_DOC)),
+        size=(size, Field(size(), description=_SIZE_DOC)),
+    )
 
 
-class ValveObject(_Object):
-    cls: Literal["valve"] = Field(alias="class", description=_CLASS_DOC)
-    placement: ValvePlacement = Field(ValvePlacement(), description=_PLACEMENT_DOC)
-    size: ValveSize = Field(ValveSize(), description=_SIZE_DOC)
-
-
-class LadderObject(_Object):
-    cls: Literal["ladder"] = Field(alias="class", description=_CLASS_DOC)
-    placement: LadderPlacement = Field(LadderPlacement(), description=_PLACEMENT_DOC)
-    size: LadderSize = Field(LadderSize(), description=_SIZE_DOC)
-
-
-class MotorObject(_Object):
-    cls: Literal["induction_motor"] = Field(alias="class", description=_CLASS_DOC)
-    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
-    size: MotorSize = Field(MotorSize(), description=_SIZE_DOC)
-
-
-class ExchangerObject(_Object):
-    cls: Literal["heat_exchanger"] = Field(alias="class", description=_CLASS_DOC)
-    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
-    size: ExchangerSize = Field(ExchangerSize(), description=_SIZE_DOC)
-
-
-class PumpObject(_Object):
-    cls: Literal["centrifugal_pump"] = Field(alias="class", description=_CLASS_DOC)
-    placement: FloorPlacement = Field(FloorPlacement(), description=_PLACEMENT_DOC)
-    size: PumpSize = Field(PumpSize(), description=_SIZE_DOC)
+PipeObject = _object_model("PipeObject", "pipe", PipePlacement, PipeSize)
+ValveObject = _object_model("ValveObject", "valve", ValvePlacement, ValveSize)
+LadderObject = _object_model("LadderObject", "ladder", LadderPlacement, LadderSize)
+MotorObject = _object_model("MotorObject", "induction_motor", FloorPlacement, MotorSize)
+ExchangerObject = _object_model("ExchangerObject", "heat_exchanger", FloorPlacement, ExchangerSize)
+PumpObject = _object_model("PumpObject", "centrifugal_pump", FloorPlacement, PumpSize)
 
 
 # The object model of each ``class:`` value, in the order the docs list them.
