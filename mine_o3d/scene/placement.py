@@ -117,6 +117,52 @@ def _station_range(cfg_range, length: float, need: float = 0.0) -> tuple[float, 
     return lo, hi - need
 
 
+def _pipe_chunks(path: np.ndarray, r: float, spacing: float) -> list[OBB]:
+    """Colliders of a pipe run: one box per ~1 m chunk, covering flanges and the chord's sag."""
+    colliders = []
+    idx = np.unique(np.concatenate([np.arange(0, len(path), max(1, int(1.0 / min(spacing, 0.5)))), [len(path) - 1]]))
+    for i0, i1 in zip(idx[:-1], idx[1:]):
+        chunk = path[i0 : i1 + 1]
+        ax = chunk[-1] - chunk[0]
+        half_len = np.linalg.norm(ax) / 2
+        ax = ax / max(2 * half_len, 1e-12)
+        ctr = (chunk[0] + chunk[-1]) / 2
+        rel = chunk - ctr
+        sag = np.max(np.linalg.norm(rel - np.outer(rel @ ax, ax), axis=1))
+        m = place(ax, ctr)
+        colliders.append(OBB(ctr, m[:3, :3], np.array([1.6 * r + sag, 1.6 * r + sag, half_len + r])))
+    return colliders
+
+
+def _pipe_fittings(parts: list, colliders: list, path, tang, into_wall, st, span, r, gap, flange_gap, through) -> None:
+    """Flanges at joints, brackets to the wall and, where ``through``, the ends turning into the wall
+    (appended to ``parts`` and ``colliders``). ``into_wall``: (n, 3) unit vectors towards the wall."""
+    s0, s1 = span
+    for sf in np.arange(s0 + flange_gap / 2, s1 - 0.2, flange_gap):
+        k = int(np.argmin(np.abs(st - sf)))
+        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k])))
+        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k] + 0.06 * tang[k])))
+    for sb in np.arange(s0 + 1.0, s1 - 0.5, 3.0):
+        k = int(np.argmin(np.abs(st - sb)))
+        into = into_wall[k]
+        half = (0.03, gap / 2 + r / 2 + 0.02, 0.03)
+        c = path[k] + into * (r / 2 + gap / 2 + 0.02)
+        m = np.eye(4)
+        m[:3, :3] = np.stack([tang[k], into, np.cross(tang[k], into)], -1)
+        m[:3, 3] = c
+        parts.append(box(half).transformed(m))
+        colliders.append(box_obb(half, pass_through=True).transformed(m))
+    for end, go in zip((0, len(path) - 1), through):
+        if not go:
+            continue
+        into = into_wall[end]
+        stub = gap + r + 0.6
+        ctr = path[end] + into * stub / 2
+        parts.append(ellipsoid((r, r, r), 16, 8).transformed(place(into, path[end])))
+        parts.append(cylinder(r, stub, 20).transformed(place(into, ctr)))
+        colliders.append(OBB(ctr, place(into, ctr)[:3, :3], np.array([r, r, stub / 2]), pass_through=True))
+
+
 def build_pipe(rng, samples: FrameSamples, profile: Profile, placement, size, spacing: float):
     """A flanged pipe run along a wall. Returns (mesh, colliders, PipeRun fields, params) or None."""
     side = _side_sign(rng, placement.side)
@@ -141,44 +187,9 @@ def build_pipe(rng, samples: FrameSamples, profile: Profile, placement, size, sp
     bin_ = np.cross(tang, nrm)
     through = [rng.random() < placement.pass_through for _ in range(2)]
     parts = [sweep(path, nrm, bin_, circle(r, 20), closed=True, caps=True)]
-    colliders = []
-    # colliders: one box per ~1 m chunk, covering flanges and the chord's sag
-    idx = np.unique(np.concatenate([np.arange(0, len(path), max(1, int(1.0 / min(spacing, 0.5)))), [len(path) - 1]]))
-    for i0, i1 in zip(idx[:-1], idx[1:]):
-        chunk = path[i0 : i1 + 1]
-        ax = chunk[-1] - chunk[0]
-        half_len = np.linalg.norm(ax) / 2
-        ax = ax / max(2 * half_len, 1e-12)
-        ctr = (chunk[0] + chunk[-1]) / 2
-        rel = chunk - ctr
-        sag = np.max(np.linalg.norm(rel - np.outer(rel @ ax, ax), axis=1))
-        m = place(ax, ctr)
-        colliders.append(OBB(ctr, m[:3, :3], np.array([1.6 * r + sag, 1.6 * r + sag, half_len + r])))
-    # flanges at joints, brackets to the wall
+    colliders = _pipe_chunks(path, r, spacing)
     flange_gap = float(rng.uniform(*size.flange_spacing))
-    for sf in np.arange(s0 + flange_gap / 2, s1 - 0.2, flange_gap):
-        k = int(np.argmin(np.abs(st - sf)))
-        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k])))
-        parts.append(cylinder(1.6 * r, 0.05, 24).transformed(place(tang[k], path[k] + 0.06 * tang[k])))
-    for sb in np.arange(s0 + 1.0, s1 - 0.5, 3.0):
-        k = int(np.argmin(np.abs(st - sb)))
-        into = side * n[k]
-        half = (0.03, gap / 2 + r / 2 + 0.02, 0.03)
-        c = path[k] + into * (r / 2 + gap / 2 + 0.02)
-        m = np.eye(4)
-        m[:3, :3] = np.stack([tang[k], into, np.cross(tang[k], into)], -1)
-        m[:3, 3] = c
-        parts.append(box(half).transformed(m))
-        colliders.append(box_obb(half, pass_through=True).transformed(m))
-    for end, go in zip((0, len(path) - 1), through):
-        if not go:
-            continue
-        into = side * n[end]
-        stub = gap + r + 0.6
-        ctr = path[end] + into * stub / 2
-        parts.append(ellipsoid((r, r, r), 16, 8).transformed(place(into, path[end])))
-        parts.append(cylinder(r, stub, 20).transformed(place(into, ctr)))
-        colliders.append(OBB(ctr, place(into, ctr)[:3, :3], np.array([r, r, stub / 2]), pass_through=True))
+    _pipe_fittings(parts, colliders, path, tang, side * n, st, (s0, s1), r, gap, flange_gap, through)
     run = dict(side=side, radius=r, s0=s0, s1=s1, positions=path, tangents=tang)
     params = {"diameter": 2 * r, "length": length, "height": z, "side": "left" if side > 0 else "right",
               "pass_through": [bool(x) for x in through]}
@@ -224,84 +235,108 @@ def _frame_on_wall(samples, s, side):
     return pos, np.stack([x, y, b], -1), n, b
 
 
+@dataclass(frozen=True)
+class _Candidate:
+    """One drawn position of an object, before the rules are checked."""
+
+    mesh: Mesh
+    obbs: tuple[OBB, ...]
+    params: dict
+    ignore: tuple[int, ...] = ()  # colliders it may touch (a valve its host pipe)
+    run: dict | None = None  # a pipe's PipeRun fields
+
+
+def _valve_candidate(rng, entry, key, samples, pipes) -> _Candidate | str:
+    """A valve on a pipe of the chosen side, or the rule it failed."""
+    pl = entry.placement
+    hosts = [p for p in pipes if pl.side == "either" or p.side == (1 if pl.side == "left" else -1)]
+    if not hosts:
+        raise PlacementError(f"{key}: a valve needs a pipe on the {pl.side} wall, and none was placed; add "
+                             "one or change side")
+    host = hosts[int(rng.integers(len(hosts)))]
+    lo, hi = _station_range(pl.station, samples.length)
+    lo, hi = max(lo, host.s0 + 0.5), min(hi, host.s1 - 0.5)
+    if hi <= lo:
+        return "station range outside every host pipe"
+    s = float(rng.uniform(lo, hi))
+    frac = (s - host.s0) / (host.s1 - host.s0)
+    k = int(round(frac * (len(host.positions) - 1)))
+    asset = assets.valve(rng, entry.size, host.radius)
+    _, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+    x = host.tangents[k]
+    up = b if rng.random() < 0.5 else -host.side * n
+    z = up - (up @ x) * x
+    z /= np.linalg.norm(z)
+    m = np.eye(4)
+    m[:3, :3] = np.stack([x, np.cross(z, x), z], -1)
+    m[:3, 3] = host.positions[k]
+    return _Candidate(asset.mesh.transformed(m), tuple(o.transformed(m) for o in asset.colliders),
+                      dict(asset.params, host=host.owner), ignore=(host.owner,))
+
+
+def _wall_candidate(rng, entry, samples, profile) -> _Candidate:
+    """A ladder, or floor equipment, standing against a wall."""
+    cls, pl = entry.cls, entry.placement
+    side = _side_sign(rng, pl.side)
+    lo, hi = _station_range(pl.station, samples.length)
+    s = float(rng.uniform(lo, hi))
+    gap = float(rng.uniform(*pl.wall_gap))
+    pos, rot, n, b = _frame_on_wall(samples, s, side)
+    if cls == "ladder":
+        asset = assets.ladder(rng, entry.size)
+        br_mesh, br_obbs = assets.ladder_brackets(asset.params["width"], asset.params["height"], gap)
+        local_mesh = Mesh.merge([asset.mesh, br_mesh])
+        local_obbs = asset.colliders + br_obbs
+        offset = profile.width / 2 - gap
+    else:
+        asset = assets.FLOOR_ASSETS[cls](rng, entry.size)
+        # centre the footprint on the local origin
+        lo_v, hi_v = asset.mesh.vertices.min(0), asset.mesh.vertices.max(0)
+        shift = np.eye(4)
+        shift[:2, 3] = -(lo_v[:2] + hi_v[:2]) / 2
+        local_mesh = asset.mesh.transformed(shift)
+        local_obbs = tuple(o.transformed(shift) for o in asset.colliders)
+        offset = profile.width / 2 - gap - (hi_v[1] - lo_v[1]) / 2
+    m = np.eye(4)
+    m[:3, :3] = rot
+    m[:3, 3] = pos + side * offset * n
+    return _Candidate(local_mesh.transformed(m), tuple(o.transformed(m) for o in local_obbs),
+                      dict(asset.params, station=s, side="left" if side > 0 else "right"))
+
+
+def _candidate(rng, entry, key, samples, profile, pipes, spacing) -> _Candidate | str:
+    """One drawn candidate of ``entry``'s class, or the rule it failed already."""
+    if entry.cls == "pipe":
+        built = build_pipe(rng, samples, profile, entry.placement, entry.size, spacing)
+        if built is None:
+            return "station range shorter than 1 m"
+        mesh, obbs, run, params = built
+        return _Candidate(mesh, obbs, params, run=run)
+    if entry.cls == "valve":
+        return _valve_candidate(rng, entry, key, samples, pipes)
+    return _wall_candidate(rng, entry, samples, profile)
+
+
 def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, colliders: ColliderSet,
                  pipes: list[PipeRun], owner: int, spacing: float) -> Placed:
     """Draw candidates for one object until one satisfies every rule."""
     cls, pl = entry.cls, entry.placement
     failures: Counter = Counter()
     for _ in range(pl.max_tries):
-        ignore: tuple[int, ...] = ()
-        run = None
-        if cls == "pipe":
-            built = build_pipe(rng, samples, profile, pl, entry.size, spacing)
-            if built is None:
-                failures["station range shorter than 1 m"] += 1
-                continue
-            mesh, obbs, run, params = built
-        elif cls == "valve":
-            hosts = [p for p in pipes if pl.side == "either" or p.side == (1 if pl.side == "left" else -1)]
-            if not hosts:
-                raise PlacementError(f"{key}: a valve needs a pipe on the {pl.side} wall, and none was placed; add "
-                                     "one or change side")
-            host = hosts[int(rng.integers(len(hosts)))]
-            lo, hi = _station_range(pl.station, samples.length)
-            lo, hi = max(lo, host.s0 + 0.5), min(hi, host.s1 - 0.5)
-            if hi <= lo:
-                failures["station range outside every host pipe"] += 1
-                continue
-            s = float(rng.uniform(lo, hi))
-            frac = (s - host.s0) / (host.s1 - host.s0)
-            k = int(round(frac * (len(host.positions) - 1)))
-            asset = assets.valve(rng, entry.size, host.radius)
-            _, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
-            x = host.tangents[k]
-            up = b if rng.random() < 0.5 else -host.side * n
-            z = up - (up @ x) * x
-            z /= np.linalg.norm(z)
-            m = np.eye(4)
-            m[:3, :3] = np.stack([x, np.cross(z, x), z], -1)
-            m[:3, 3] = host.positions[k]
-            mesh = asset.mesh.transformed(m)
-            obbs = tuple(o.transformed(m) for o in asset.colliders)
-            params = dict(asset.params, host=host.owner)
-            ignore = (host.owner,)
-        else:
-            side = _side_sign(rng, pl.side)
-            lo, hi = _station_range(pl.station, samples.length)
-            s = float(rng.uniform(lo, hi))
-            gap = float(rng.uniform(*pl.wall_gap))
-            pos, rot, n, b = _frame_on_wall(samples, s, side)
-            if cls == "ladder":
-                asset = assets.ladder(rng, entry.size)
-                br_mesh, br_obbs = assets.ladder_brackets(asset.params["width"], asset.params["height"], gap)
-                local_mesh = Mesh.merge([asset.mesh, br_mesh])
-                local_obbs = asset.colliders + br_obbs
-                offset = profile.width / 2 - gap
-            else:
-                asset = assets.FLOOR_ASSETS[cls](rng, entry.size)
-                # centre the footprint on the local origin
-                lo_v, hi_v = asset.mesh.vertices.min(0), asset.mesh.vertices.max(0)
-                shift = np.eye(4)
-                shift[:2, 3] = -(lo_v[:2] + hi_v[:2]) / 2
-                local_mesh = asset.mesh.transformed(shift)
-                local_obbs = tuple(o.transformed(shift) for o in asset.colliders)
-                offset = profile.width / 2 - gap - (hi_v[1] - lo_v[1]) / 2
-            m = np.eye(4)
-            m[:3, :3] = rot
-            m[:3, 3] = pos + side * offset * n
-            mesh = local_mesh.transformed(m)
-            obbs = tuple(o.transformed(m) for o in local_obbs)
-            params = dict(asset.params, station=s, side="left" if side > 0 else "right")
-        if not inside_tunnel(obbs, samples, profile):
+        c = _candidate(rng, entry, key, samples, profile, pipes, spacing)
+        if isinstance(c, str):
+            failures[c] += 1
+            continue
+        if not inside_tunnel(c.obbs, samples, profile):
             failures["stays inside the tunnel"] += 1
             continue
-        hit = colliders.first_hit(obbs, pl.clearance, ignore)
+        hit = colliders.first_hit(c.obbs, pl.clearance, c.ignore)
         if hit is not None:
             failures[f"no overlap with the {colliders.labels[hit].split('#')[0]}"] += 1
             continue
-        if run is not None:
-            pipes.append(PipeRun(owner=owner, **run))
-        return Placed(cls, mesh, obbs, params)
+        if c.run is not None:
+            pipes.append(PipeRun(owner=owner, **c.run))
+        return Placed(cls, c.mesh, c.obbs, c.params)
     rule, n = failures.most_common(1)[0] if failures else ("unknown", 0)
     raise PlacementError(
         f"{key}: could not place a {cls} in {pl.max_tries} tries; {n} failed the rule '{rule}'; "
