@@ -241,10 +241,14 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
     pixels of a ``width × height`` image.
 
     RLE, area and bbox come from the grid mapped to the image by
-    :func:`upsample_nearest` (exact). With ``polygons``, masks without holes
-    get polygons traced on the grid and scaled to the image (corner (c, r) →
-    (c·W/cols, r·H/rows)); masks with holes keep RLE, since COCO polygons
-    cannot hold holes (pycocotools unions the parts).
+    :func:`upsample_nearest` (exact). With ``polygons``, a mask gets polygons
+    only where pycocotools decodes them to exactly the RLE's pixels (so area
+    and bbox describe the decoded mask too); otherwise it keeps RLE: masks
+    with holes (COCO polygons cannot hold them) and any outline that would
+    rasterise differently. Outlines are traced on the grid and scaled when the
+    image is a whole multiple of the grid (corners stay on pixel corners), and
+    on the image-resolution mask otherwise (scaled corners would fall between
+    pixel corners).
     min_area : instances with fewer image pixels are left out.
     runs : the image map's :class:`Runs`, if the caller already has them.
     """
@@ -253,17 +257,25 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
     runs = Runs(image_map) if runs is None else runs
     keep = [i for i in ids if 0 < i < len(runs.area) and runs.area[i] >= min_area]
     runs.encode(keep)
-    grid_slices = ndimage.find_objects(grid_map) if polygons and keep else None
-    scale = np.array([width / cols, height / rows])
+    whole = width % cols == 0 and height % rows == 0
+    grid_slices = ndimage.find_objects(grid_map) if polygons and whole and keep else None
+    scale = np.array([width // cols, height // rows], dtype=np.float64)
     out = []
     for i in keep:
         x0, y0, bw, bh = runs.bbox_xywh(i)
         seg: object = runs.rle(i)
         if polygons:
-            gs = grid_slices[i - 1]
-            lines = trace(grid_map[gs] == i, (gs[1].start, gs[0].start))
+            if whole:
+                gs = grid_slices[i - 1]
+                lines = trace(grid_map[gs] == i, (gs[1].start, gs[0].start))
+                outer = [p * scale for p in lines.outer]
+            else:
+                lines = trace(image_map[y0 : y0 + bh, x0 : x0 + bw] == i, (x0, y0))
+                outer = lines.outer
             if not lines.holes:
-                seg = [[round(float(v), 4) for v in (p * scale).ravel()] for p in lines.outer]
+                poly = [[round(float(v), 4) for v in p.ravel()] for p in outer]
+                if _decodes_to(poly, seg, height, width):
+                    seg = poly
             pieces = len(lines.outer)
         else:
             crop = image_map[y0 : y0 + bh, x0 : x0 + bw]
@@ -271,6 +283,15 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
             pieces = count_pieces(cv2.compare(crop, int(i), cv2.CMP_EQ) if cv_ok else crop == i)  # 0/255 mask in one step
         out.append(InstanceAnnotation(int(i), int(runs.area[i]), (x0, y0, bw, bh), pieces, seg))
     return out
+
+
+def _decodes_to(poly: list[list[float]], rle: dict, height: int, width: int) -> bool:
+    """Whether pycocotools rasterises ``poly`` to exactly the mask of ``rle``:
+    the same calls a COCO loader makes (frPyObjects, merge), and equal
+    compressed RLE strings mean equal masks."""
+    merged = mask_utils.merge(mask_utils.frPyObjects(poly, height, width))
+    counts = merged["counts"]
+    return (counts.decode("ascii") if isinstance(counts, bytes) else counts) == rle["counts"]
 
 
 def panoptic_segments(image_map: np.ndarray, category_of: dict[int, int], min_area: int,

@@ -166,3 +166,53 @@ def test_panoptic_segments_void_small_ones(dtype):
     expect[m == 300] = 0
     assert seg.dtype == m.dtype and np.array_equal(seg, expect)
     assert [(s["id"], s["category_id"], s["area"], s["bbox"]) for s in info] == [(9, 2, 10, [2, 2, 5, 2])]
+
+
+def blobs(rows, cols, n=36, seed=0):
+    """A (rows, cols) map of overlapping ellipses of ids 4 … n + 3 (pieces and holes arise)."""
+    rng = np.random.default_rng(seed)
+    g = np.zeros((rows, cols), np.uint16)
+    yy, xx = np.ogrid[:rows, :cols]
+    for k in range(4, n + 4):
+        cy, cx, r = rng.integers(0, rows), rng.integers(0, cols), rng.integers(2, rows // 8)
+        g[(yy - cy) ** 2 / r**2 + (xx - cx) ** 2 / (r**2 * rng.uniform(0.2, 3.0)) < 1] = k
+    return g
+
+
+@pytest.mark.parametrize("grid, image", [((256, 256), (640, 480)), ((640, 480), (640, 480)), ((320, 240), (640, 480)),
+                                         ((100, 75), (128, 96))])
+def test_polygons_decode_exactly_for_any_grid_and_agree_with_area_and_bbox(grid, image):
+    # grid 256×256 on a 640×480 image: scaled grid corners would fall between
+    # pixel corners (2.5 px per cell across, 1.875 down)
+    (cols, rows), (w, h) = grid, image
+    g = blobs(rows, cols)
+    ids = [int(i) for i in np.unique(g) if i]
+    img = upsample_nearest(g, w, h)
+    anns = annotate(g, ids, w, h, polygons=True, min_area=1)
+    assert [a.instance_id for a in anns] == ids
+    n_poly = 0
+    for a in anns:
+        truth = (img == a.instance_id).astype(np.uint8)
+        if isinstance(a.segmentation, list):
+            n_poly += 1
+            rle = mask_utils.merge(mask_utils.frPyObjects(a.segmentation, h, w))
+            assert all(float(v).is_integer() for p in a.segmentation for v in p)  # on pixel corners
+        else:
+            rle = a.segmentation
+        np.testing.assert_array_equal(mask_utils.decode(rle), truth)
+        assert a.area == int(mask_utils.area(rle))  # pycocotools' own area and box of the decoded mask
+        assert list(a.bbox_xywh) == [int(v) for v in mask_utils.toBbox(rle)]
+    assert n_poly >= len(ids) // 2  # most masks here have no hole: they do get polygons
+
+
+def test_polygons_that_would_not_decode_exactly_stay_rle():
+    from mine_o3d.annotate import _decodes_to
+
+    m = np.zeros((20, 24), np.uint8)
+    m[3:9, 4:12] = 1
+    rle = mask_utils.encode(np.asfortranarray(m))
+    rle["counts"] = rle["counts"].decode("ascii")
+    exact = [[4.0, 3.0, 12.0, 3.0, 12.0, 9.0, 4.0, 9.0]]
+    shifted = [[4.6, 3.0, 12.6, 3.0, 12.6, 9.0, 4.6, 9.0]]  # fractional corners rasterise a column off
+    assert _decodes_to(exact, rle, 20, 24)
+    assert not _decodes_to(shifted, rle, 20, 24)

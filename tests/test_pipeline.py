@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import open3d as o3d
 import pytest
+from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
 from mine_o3d.annotate import upsample_nearest
@@ -139,7 +140,7 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
 
 def test_coarse_grid_and_polygons(tmp_path):
     cfg = copy.deepcopy(TINY)
-    cfg["camera"]["grid"] = [64, 48]
+    cfg["camera"]["grid"] = [96, 64]  # 1.33 and 1.5 image pixels per cell: polygons traced at image size
     cfg["outputs"] = {"polygons": True, "panoptic": False, "meshes": False, "depth": False}
     out = tmp_path / "grid"
     run(parse_config(cfg), out)
@@ -149,15 +150,12 @@ def test_coarse_grid_and_polygons(tmp_path):
     for ann in coco.loadAnns(coco.getAnnIds()):
         img = coco.loadImgs(ann["image_id"])[0]
         grid = read(out / img["label_file"])
-        assert grid.shape == (48, 64)
+        assert grid.shape == (64, 96)
         truth = upsample_nearest(grid, 128, 96) == ann["instance_id"]
-        m = coco.annToMask(ann).astype(bool)
-        if isinstance(ann["segmentation"], list):
-            n_poly += 1
-            if truth.sum() > 100:
-                assert (m & truth).sum() / (m | truth).sum() >= 0.98
-        else:
-            np.testing.assert_array_equal(m, truth)
+        n_poly += isinstance(ann["segmentation"], list)
+        m = coco.annToMask(ann)
+        np.testing.assert_array_equal(m, truth)  # polygons and RLE alike decode to the instance map
+        assert ann["area"] == int(m.sum()) and ann["bbox"] == [int(v) for v in mask_utils.toBbox(coco.annToRLE(ann))]
     assert n_poly > 0
 
 
