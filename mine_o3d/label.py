@@ -80,6 +80,8 @@ class Labeller:
             self._build(list(range(len(scene.objects))), None)
         dirs = dirs.astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
+        # an even s puts no sample on a cell centre: the centre rays, cast apart for depth and normals
+        self._centre_dirs = None if supersample % 2 else grid_directions(intr, *grid).astype(np.float32)
         # Large grids are cast in bands of rows so that rays and results stay
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
@@ -148,11 +150,15 @@ class Labeller:
         the raycast's (measured: +15 ms per 640x480 cast with numpy's).
         """
         rows = self.band_rows if rows is None else rows
+        hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
+        return hom.matmul(self._pose_matrix(world_from_camera))
+
+    def _pose_matrix(self, world_from_camera: np.ndarray) -> o3d.core.Tensor:
+        """M = [[0, Rᵀ], [o, 0]] (4, 6) float32 of :meth:`rays`, o relative to the local origin."""
         m = np.zeros((4, 6), np.float32)
         m[3, :3] = world_from_camera[:3, 3] - self.origin  # float64 difference, then float32
         m[:3, 3:] = world_from_camera[:3, :3].T
-        hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
-        return hom.matmul(o3d.core.Tensor(m))
+        return o3d.core.Tensor(m)
 
     def cast_raw(self, rays: o3d.core.Tensor, threads: int | None = None) -> dict:
         """Open3D's cast_rays on rays from :meth:`rays`, nothing else, on
@@ -201,23 +207,49 @@ class Labeller:
                         np.copyto(normals[band], 0.0, where=far[..., None])
         if self.supersample == 1:
             return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)
-        return self._reduce(instance, depth, normals)
+        return self._reduce(instance, depth, normals, world_from_camera)
 
-    def _reduce(self, instance, depth, normals) -> Labels:
-        """Majority instance per output cell; depth (and normal) averaged over
-        the samples of that instance; ``coverage`` = its share of the samples."""
-        s, h, w = self.supersample, self.out_rows, self.out_cols
-        mode, cover = majority(instance, s)
+    def _reduce(self, instance, depth, normals, world_from_camera) -> Labels:
+        """Majority instance per output cell and ``coverage``, its share of the
+        samples. Depth and normal are those of the cell's centre ray where that
+        ray hits the majority instance, and none (inf, zero normal) elsewhere:
+        any other sample's depth, or a mean, back-projected through the pixel
+        centre misses the surface (a mean can land in empty space)."""
+        mode, cover = majority(instance, self.supersample)
         idx = np.searchsorted(self._lut_instance_sorted, mode)
         class_id = self._lut_class_by_sorted[idx]
-        same = instance.reshape(h, s, w, s) == mode[:, None, :, None]
-        d = np.where(same, depth.reshape(h, s, w, s), 0.0).sum(axis=(1, 3)) / np.maximum(same.sum(axis=(1, 3)), 1)
-        d = np.where(mode > 0, d, np.inf).astype(np.float32)
-        nrm = None
-        if normals is not None:
-            nrm = np.where(same[..., None], normals.reshape(h, s, w, s, 3), 0.0).sum(axis=(1, 3))
-            nrm = (nrm / np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-12)).astype(np.float32)
+        c_inst, c_depth, c_nrm = self._centre(instance, depth, normals, world_from_camera)
+        on = (c_inst == mode) & (mode > 0)
+        d = np.where(on, c_depth, np.float32(np.inf)).astype(np.float32)
+        nrm = None if normals is None else np.where(on[..., None], c_nrm, np.float32(0.0)).astype(np.float32)
         return Labels(instance=mode, class_id=class_id, depth=d, normals=nrm, coverage=cover)
+
+    def _centre(self, instance, depth, normals, world_from_camera):
+        """(instance, depth, normals | None) of the output cells' centre rays:
+        the middle sample of each s×s block for an odd s, a cast of its own for
+        an even s (the rays a one-sample-per-cell cast would shoot)."""
+        s = self.supersample
+        if self._centre_dirs is None:
+            c = slice(s // 2, None, s)
+            return instance[c, c], depth[c, c], None if normals is None else normals[c, c]
+        h, w = self.out_rows, self.out_cols
+        c_inst, c_depth = np.empty((h, w), np.uint16), np.empty((h, w), np.float32)
+        c_nrm = np.empty((h, w, 3), np.float32) if normals is not None else None
+        band, m = max(1, MAX_RAYS_PER_CAST // w), self._pose_matrix(world_from_camera)
+        for r0 in range(0, h, band):
+            d = self._centre_dirs[r0 : r0 + band]
+            hom = np.concatenate([d, np.ones((*d.shape[:2], 1), np.float32)], axis=-1).reshape(-1, 4)
+            ans = self.cast_raw(o3d.core.Tensor(hom).matmul(m))
+            n = d.shape[0]
+            t_hit = ans["t_hit"].numpy().reshape(n, w)
+            gid = ans["geometry_ids"].numpy().reshape(n, w)
+            inst = np.take(self._lut_instance, gid, mode="clip")  # INVALID_ID → the last entry: a miss
+            if self.max_range is not None:
+                inst = np.where(t_hit > self.max_range, 0, inst)
+            c_inst[r0 : r0 + n], c_depth[r0 : r0 + n] = inst, t_hit
+            if c_nrm is not None:
+                c_nrm[r0 : r0 + n] = ans["primitive_normals"].numpy().reshape(n, w, 3)
+        return c_inst, c_depth, c_nrm
 
 
 def majority(ids_hi: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:

@@ -90,3 +90,64 @@ def test_normals_only_when_asked():
     lab = Labeller(box_scene(), intr, (16, 12), normals=True).cast(pose_looking_x())
     assert lab.normals.shape == (12, 16, 3)
     np.testing.assert_allclose(np.abs(lab.normals[lab.instance == 4][:, 0]), 1.0, atol=1e-6)
+
+
+def distance_to_triangles(p, a, b, c):
+    """(n,) float64 exact distance of points p to triangles (a, b, c), all (n, 3)
+    (Open3D's compute_distance works in float32 and is ~1 mm off on long thin
+    triangles such as a ladder's stile)."""
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    inside = np.ones(len(p), bool)
+    edge = np.full(len(p), np.inf)
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("ij,ij->i", np.cross(v - u, p - u), n) >= 0
+        t = np.clip(np.einsum("ij,ij->i", p - u, v - u) / np.einsum("ij,ij->i", v - u, v - u), 0, 1)
+        edge = np.minimum(edge, np.linalg.norm(p - (u + t[:, None] * (v - u)), axis=-1))
+    return np.where(inside, np.abs(np.einsum("ij,ij->i", p - a, n)), edge)
+
+
+@pytest.mark.parametrize("s", [2, 3])
+def test_supersampled_depth_back_projects_onto_the_mesh(s):
+    """Every supersampled depth pixel, back-projected through its pixel centre
+    (+0.5 intrinsics), lies on its label's mesh within the export quantum;
+    depth and normals are the centre ray's, so they equal a one-sample cast's."""
+    from mine_o3d import build_variation
+    from mine_o3d.config import parse_config
+
+    from .conftest import tiny_config
+
+    var = build_variation(parse_config(tiny_config(6)), 0, None)
+    scene, intr = var.scene, var.intrinsics
+    w, h = intr.width, intr.height
+    ss = Labeller(scene, intr, (w, h), supersample=s, normals=True, max_range=60.0)
+    one = Labeller(scene, intr, (w, h), normals=True, max_range=60.0)
+    meshes = {obj.id: obj.mesh for obj in scene.objects}
+    quantum = 1e-3  # depth_scale 1000: the PNG keeps millimetres
+    rays = grid_directions(intr, w, h)  # camera frame, z = 1, through (u + 0.5, v + 0.5)
+    n_depth = 0
+    for pose in var.walk.world_from_camera[::2]:
+        a, b = ss.cast(pose), one.cast(pose)
+        hit = np.isfinite(a.depth)
+        assert np.all(a.instance[hit] > 0) and np.all(a.instance[hit] == b.instance[hit])
+        for depth, tol in ((a.depth, 1e-5), (np.round(a.depth * 1000) / 1000, 1e-5 + quantum / 2)):
+            world = (rays[hit] * depth[hit][:, None].astype(np.float64)) @ pose[:3, :3].T + pose[:3, 3]
+            for i in np.unique(a.instance[hit]):  # on the mesh of the pixel's own label
+                m, pts = meshes[int(i)], world[a.instance[hit] == i]
+                near = o3d.t.geometry.RaycastingScene()
+                near.add_triangles(o3d.core.Tensor(m.vertices.astype(np.float32)), o3d.core.Tensor(m.triangles.astype(np.uint32)))
+                # candidates: the triangle nearest each point and the one its pixel-centre ray meets
+                d_world = rays[hit][a.instance[hit] == i] @ pose[:3, :3].T
+                o = np.broadcast_to(pose[:3, 3], d_world.shape)
+                hit_tri = near.cast_rays(o3d.core.Tensor(np.hstack([o, d_world]).astype(np.float32)))["primitive_ids"].numpy()
+                close_tri = near.compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))["primitive_ids"].numpy()
+                dist = np.inf
+                for t in (close_tri, hit_tri):
+                    tri = m.triangles[np.minimum(t, len(m.triangles) - 1)]  # a miss (INVALID_ID) gives some triangle: an upper bound
+                    dist = np.minimum(dist, distance_to_triangles(pts, *(m.vertices[tri[:, k]] for k in range(3))))
+                assert dist.max() <= tol * np.linalg.norm(rays, axis=-1).max(), (i, dist.max())
+        np.testing.assert_allclose(a.depth[hit], b.depth[hit], rtol=1e-6)
+        np.testing.assert_allclose(a.normals[hit], b.normals[hit], atol=1e-6)
+        assert np.all(a.normals[~hit] == 0)
+        n_depth += hit.sum()
+    assert n_depth > 0.5 * w * h * 3  # most pixels keep depth
