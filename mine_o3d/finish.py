@@ -71,6 +71,20 @@ def write_npy(path: Path, array: np.ndarray) -> str:
     return hashlib.sha256(buf.getvalue()).hexdigest()
 
 
+def image_file(ctx: FrameContext, stem: str) -> str:
+    """What COCO's ``images[*].file_name`` names, relative to the dataset root:
+    a file this frame writes, because loaders open it. The RGB frame when it is
+    rendered; else the panoptic PNG (8-bit RGB at image size, like a photo);
+    else the label map, else the depth map (both at grid resolution)."""
+    name = ctx.scene
+    for on, rel in ((ctx.rgb, f"scenes/{name}/rgb/{stem}.png"), (ctx.panoptic, f"panoptic/{name}_{stem}.png"),
+                    (ctx.labels, f"scenes/{name}/labels/{stem}.png"), (ctx.depth, f"scenes/{name}/depth/{stem}.png")):
+        if on:
+            return rel
+    raise ValueError("outputs.coco needs an image file for images[*].file_name: turn on outputs.rgb, "
+                     "outputs.panoptic, outputs.labels or outputs.depth")
+
+
 def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer) -> None:
     """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
     and, as configured, normals, coverage, rgb) and then its record, which
@@ -101,7 +115,7 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
     record = {"version": RECORD_VERSION, "scene": name, "variation": ctx.variation, "frame": f}
     if ctx.coco or ctx.panoptic:
         record["image"] = {
-            "file_name": f"scenes/{name}/rgb/{stem}.png", "width": W, "height": H, "scene": name, "frame": f,
+            "file_name": image_file(ctx, stem), "width": W, "height": H, "scene": name, "frame": f,
             "timestamp": round(float(timestamp), 6),
             "label_file": f"scenes/{name}/labels/{stem}.png" if ctx.labels else None,
             "depth_file": f"scenes/{name}/depth/{stem}.png" if ctx.depth else None,

@@ -199,3 +199,30 @@ def test_cocoeval_scores_ground_truth_against_itself_perfectly(dataset):
         ev.accumulate()
         ev.summarize()
     assert ev.stats[0] == pytest.approx(1.0)  # AP@[.5:.95]
+
+
+@pytest.mark.parametrize("outputs, expect", [
+    ({"rgb": True}, "scenes/scene_000/rgb/000000.png"),
+    ({"rgb": False}, "panoptic/scene_000_000000.png"),
+    ({"rgb": False, "panoptic": False}, "scenes/scene_000/labels/000000.png"),
+    ({"rgb": False, "panoptic": False, "labels": False}, "scenes/scene_000/depth/000000.png"),
+])
+def test_every_coco_file_name_is_a_file_the_dataset_has(tmp_path, outputs, expect):
+    # TINY's image size: the one offscreen renderer of this process, if rgb is on
+    cfg = tiny_config(2)
+    cfg["outputs"] = dict(outputs, meshes=False)
+    out = tmp_path / "o"
+    run(parse_config(cfg), out)
+    inst = json.loads((out / "annotations" / "instances.json").read_text())
+    jsons = [inst] + ([json.loads((out / "annotations" / "panoptic.json").read_text())] if outputs.get("panoptic", True) else [])
+    assert inst["images"][0]["file_name"] == expect
+    for data in jsons:
+        assert len(data["images"]) == 2
+        for im in data["images"]:
+            image = read(out / im["file_name"])  # what a loader opens
+            assert image is not None, im["file_name"]
+            if "labels/" not in im["file_name"] and "depth/" not in im["file_name"]:
+                assert image.shape[:2] == (im["height"], im["width"])
+    for im in inst["images"]:
+        for key in ("label_file", "depth_file"):
+            assert im[key] is None or (out / im[key]).is_file()
