@@ -16,6 +16,17 @@ from skimage import measure
 from .annotate import trace, upsample_nearest
 from .label import majority
 
+# The fidelity criterion the default labels are held to, against the REFERENCE_S×REFERENCE_S
+# reference (docs/fidelity.md): IoU pooled over every thing instance of at least MIN_PX
+# reference pixels, and the per-instance mean over those of at least MEAN_MIN_PX. A mean
+# over instances of a few pixels is not used: there it measures the reference's own
+# aliasing (bench/reference_check.py compares 8×8 with 16×16).
+REFERENCE_S = 8
+MIN_PX = 4
+MEAN_MIN_PX = 100
+POOLED_IOU_MIN = 0.995
+MEAN_IOU_MIN = 0.985
+
 
 def reference(labeller_hi, world_from_camera: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:
     """Majority instance map and coverage from a Labeller built with an
@@ -82,3 +93,28 @@ def variant_mask(grid_map: np.ndarray, i: int, width: int, height: int, *, mappi
     polys = [simplify(p * scale, tol_px) for p in polys]
     m = decode_polygons(polys, height, width)
     return m, {"segmentation": [[round(float(v), 2) for v in p.ravel()] for p in polys]}
+
+
+def overlaps(pred_map: np.ndarray, ref_map: np.ndarray, first_id: int) -> np.ndarray:
+    """(n, 3) int64 rows (reference area, intersection, union) of every
+    instance id ≥ ``first_id`` with at least MIN_PX pixels in ``ref_map``;
+    both maps (H, W) at image resolution."""
+    ids, areas = np.unique(ref_map, return_counts=True)
+    rows = []
+    for i, a in zip(ids, areas):
+        if i < first_id or a < MIN_PX:
+            continue
+        p, r = pred_map == i, ref_map == i
+        rows.append((int(a), int(np.count_nonzero(p & r)), int(np.count_nonzero(p | r))))
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)
+
+
+def criterion(rows: np.ndarray) -> dict:
+    """The fidelity criterion on :func:`overlaps` rows (of any number of poses):
+    pooled IoU, mean IoU over instances of ≥ MEAN_MIN_PX, and whether both pass."""
+    rows = np.asarray(rows, dtype=np.int64).reshape(-1, 3)
+    big = rows[rows[:, 0] >= MEAN_MIN_PX]
+    pooled = float(rows[:, 1].sum() / rows[:, 2].sum()) if len(rows) else float("nan")
+    mean = float(np.mean(big[:, 1] / big[:, 2])) if len(big) else float("nan")
+    return {"pooled_iou": pooled, "mean_iou_100": mean, "instances": len(rows), "instances_100": len(big),
+            "passes": bool(pooled >= POOLED_IOU_MIN and mean >= MEAN_IOU_MIN)}

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mine_o3d.fidelity import majority, reference, variant_mask
+from mine_o3d.fidelity import MEAN_IOU_MIN, POOLED_IOU_MIN, REFERENCE_S, criterion, majority, overlaps, reference, variant_mask
 from mine_o3d.label import Labeller
 from mine_o3d.metrics import boundary_f, dice, iou, max_inscribed_width, panoptic_quality
 from mine_o3d.scene.primitives import box
@@ -123,3 +123,46 @@ def test_coverage_needs_supersampling(tiny_dict):
     tiny_dict["outputs"] = {"coverage": True}
     with pytest.raises(ConfigError, match="outputs.coverage: needs camera.supersample > 1"):
         parse_config(tiny_dict)
+
+
+def test_criterion_by_hand():
+    ref = np.zeros((20, 20), np.uint16)
+    ref[0:10, 0:10] = 4  # 100 px: counts for the mean
+    ref[15:17, 15:17] = 5  # 4 px: pooled only
+    ref[19, 0:3] = 6  # 3 px: under MIN_PX, left out
+    ref[12:20, 0:2] = 2  # stuff: left out
+    pred = ref.copy()
+    pred[0:10, 9] = 0  # instance 4: IoU 90 / 100
+    pred[15, 15] = 0  # instance 5: IoU 3 / 4
+    rows = overlaps(pred, ref, first_id=4)
+    assert rows.tolist() == [[100, 90, 100], [4, 3, 4]]
+    c = criterion(rows)
+    assert c["pooled_iou"] == pytest.approx(93 / 104) and c["mean_iou_100"] == pytest.approx(0.9)
+    assert (c["instances"], c["instances_100"], c["passes"]) == (2, 1, False)
+    assert criterion(overlaps(ref, ref, first_id=4))["passes"]
+
+
+@pytest.mark.slow
+def test_default_labels_meet_the_fidelity_criterion_on_real_casts():
+    """The default (one ray per pixel at image size) against the 8×8 reference,
+    on four of the 30 bench poses (docs/fidelity.md holds all 30; a reference
+    cast is ~20 Mrays, so the test takes a sample of them)."""
+    from mine_o3d import build_variation
+    from mine_o3d.config import load_config
+    from mine_o3d.scene.build import FIRST_THING_ID
+
+    cfg = load_config("trajectories/tunnel.yaml", {"outputs.rgb": False})
+    var = build_variation(cfg, 0, None)
+    intr, reach, cull = var.intrinsics, cfg.camera.max_depth_m, cfg.tunnel.cull_segment_m
+    assert cfg.grid == (intr.width, intr.height) and cfg.camera.supersample == 1  # the default
+    ref = Labeller(var.scene, intr, (intr.width * REFERENCE_S, intr.height * REFERENCE_S), max_range=reach, cull_segment=cull)
+    lab = Labeller(var.scene, intr, cfg.grid, max_range=reach, cull_segment=cull)
+    bench_poses = np.linspace(0, len(var.walk.times) - 1, 30).round().astype(int)  # as bench/fidelity.py
+    rows = []
+    for f in bench_poses[[10, 13, 16, 19]]:
+        pose, station = var.walk.world_from_camera[f], float(var.walk.stations[f])
+        ref_map, _ = majority(ref.cast(pose, station).instance, REFERENCE_S)
+        rows.append(overlaps(lab.cast(pose, station).instance, ref_map, FIRST_THING_ID))
+    c = criterion(np.concatenate(rows))
+    assert c["instances_100"] >= 20
+    assert c["pooled_iou"] >= POOLED_IOU_MIN and c["mean_iou_100"] >= MEAN_IOU_MIN, c
