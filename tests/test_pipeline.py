@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import open3d as o3d
 import pytest
+from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
 from mine_o3d.annotate import upsample_nearest
@@ -145,7 +146,7 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
 
 def test_coarse_grid_and_polygons(tmp_path):
     cfg = copy.deepcopy(TINY)
-    cfg["camera"]["grid"] = [64, 48]
+    cfg["camera"]["grid"] = [96, 64]  # 1.33 and 1.5 image pixels per cell: polygons traced at image size
     cfg["outputs"] = {"polygons": True, "panoptic": False, "meshes": False, "depth": False}
     out = tmp_path / "grid"
     run(parse_config(cfg), out)
@@ -155,15 +156,12 @@ def test_coarse_grid_and_polygons(tmp_path):
     for ann in coco.loadAnns(coco.getAnnIds()):
         img = coco.loadImgs(ann["image_id"])[0]
         grid = read(out / img["label_file"])
-        assert grid.shape == (48, 64)
+        assert grid.shape == (64, 96)
         truth = upsample_nearest(grid, 128, 96) == ann["instance_id"]
-        m = coco.annToMask(ann).astype(bool)
-        if isinstance(ann["segmentation"], list):
-            n_poly += 1
-            if truth.sum() > 100:
-                assert (m & truth).sum() / (m | truth).sum() >= 0.98
-        else:
-            np.testing.assert_array_equal(m, truth)
+        n_poly += isinstance(ann["segmentation"], list)
+        m = coco.annToMask(ann)
+        np.testing.assert_array_equal(m, truth)  # polygons and RLE alike decode to the instance map
+        assert ann["area"] == int(m.sum()) and ann["bbox"] == [int(v) for v in mask_utils.toBbox(coco.annToRLE(ann))]
     assert n_poly > 0
 
 
@@ -208,3 +206,31 @@ def test_cocoeval_scores_ground_truth_against_itself_perfectly(dataset):
         ev.accumulate()
         ev.summarize()
     assert ev.stats[0] == pytest.approx(1.0)  # AP@[.5:.95]
+
+
+@pytest.mark.parametrize("outputs, expect", [
+    ({"rgb": True}, "scenes/scene_000/rgb/000000.png"),
+    ({"rgb": False}, "panoptic/scene_000_000000.png"),
+    ({"rgb": False, "panoptic": False}, "scenes/scene_000/labels/000000.png"),
+    ({"rgb": False, "panoptic": False, "labels": False}, "scenes/scene_000/depth/000000.png"),
+])
+def test_every_coco_file_name_is_a_file_the_dataset_has(tmp_path, outputs, expect):
+    # TINY's image size: the one offscreen renderer of this process, if rgb is on
+    cfg = tiny_config(2)
+    cfg["outputs"] = dict(outputs, meshes=False)
+    out = tmp_path / "o"
+    run(parse_config(cfg), out)
+    inst = json.loads((out / "annotations" / "instances.json").read_text())
+    jsons = [inst] + ([json.loads((out / "annotations" / "panoptic.json").read_text())] if outputs.get("panoptic",
+                                                                                                       True) else [])
+    assert inst["images"][0]["file_name"] == expect
+    for data in jsons:
+        assert len(data["images"]) == 2
+        for im in data["images"]:
+            image = read(out / im["file_name"])  # what a loader opens
+            assert image is not None, im["file_name"]
+            if "labels/" not in im["file_name"] and "depth/" not in im["file_name"]:
+                assert image.shape[:2] == (im["height"], im["width"])
+    for im in inst["images"]:
+        for key in ("label_file", "depth_file"):
+            assert im[key] is None or (out / im[key]).is_file()
