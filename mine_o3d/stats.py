@@ -60,6 +60,20 @@ def trajectory_coverage(out: Path) -> list[dict]:
     return coverage
 
 
+def class_summary(areas: list, pieces: list, distances: list) -> dict:
+    """One class's figures from its annotations' areas, piece counts and median distances."""
+    a = np.array(areas, dtype=np.float64)
+    return {
+        "count": int(len(a)),
+        "total_area": int(a.sum()),
+        "mean_area": float(a.mean()) if len(a) else 0.0,
+        "size_buckets": {b: int(((a >= lo) & (a < hi)).sum()) for b, lo, hi in SIZE_BUCKETS},
+        "mean_pieces": float(np.mean(pieces)) if pieces else 0.0,
+        "multi_piece": int(np.sum(np.array(pieces) > 1)),
+        "median_distance_m": float(np.median(distances)) if distances else None,
+    }
+
+
 def compute(out: Path) -> dict:
     """Statistics of the dataset in ``out`` as a JSON-ready dict."""
     from pycocotools.coco import COCO
@@ -73,7 +87,6 @@ def compute(out: Path) -> dict:
     read_json(ann_file)  # a truncated or corrupt file fails here, with its name
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
         coco = COCO(str(ann_file))
-    per_class: dict[str, dict] = {}
     dist: dict[str, list] = defaultdict(list)
     pieces: dict[str, list] = defaultdict(list)
     areas: dict[str, list] = defaultdict(list)
@@ -98,18 +111,8 @@ def compute(out: Path) -> dict:
                 m = (lab == a["instance_id"]) & (dep > 0)
                 if m.any():
                     dist[name].append(float(np.median(dep[m])))
-    for name in THING_NAMES:
-        a = np.array(areas.get(name, []), dtype=np.float64)
-        buckets = {b: int(((a >= lo) & (a < hi)).sum()) for b, lo, hi in SIZE_BUCKETS}
-        per_class[name] = {
-            "count": int(len(a)),
-            "total_area": int(a.sum()),
-            "mean_area": float(a.mean()) if len(a) else 0.0,
-            "size_buckets": buckets,
-            "mean_pieces": float(np.mean(pieces[name])) if pieces.get(name) else 0.0,
-            "multi_piece": int(np.sum(np.array(pieces.get(name, [])) > 1)),
-            "median_distance_m": float(np.median(dist[name])) if dist.get(name) else None,
-        }
+    per_class = {name: class_summary(areas.get(name, []), pieces.get(name, []), dist.get(name, []))
+                 for name in THING_NAMES}
     coverage = trajectory_coverage(out)
     vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
     return {
@@ -123,7 +126,8 @@ def compute(out: Path) -> dict:
     }
 
 
-def write(out: Path, stats: dict) -> Path:
+def _charts(sdir: Path, stats: dict) -> None:
+    """per_class.png and distributions.png."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -131,17 +135,16 @@ def write(out: Path, stats: dict) -> Path:
 
     from .classes import BY_NAME
 
-    sdir = out / "stats"
-    sdir.mkdir(exist_ok=True)
     per = stats["per_class"]
     names = list(per)
+    ticks = (range(len(names)), [n.replace("_", "\n") for n in names])
     colors = [np.array(BY_NAME[n].color) / 255 for n in names]
     charts = (("count", "annotations"), ("total_area", "total area (px)"), ("mean_area", "mean area (px)"))
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
     for ax, (key, title) in zip(axes, charts):
         vals = [per[n][key] for n in names]
         ax.bar(range(len(names)), vals, color=colors)
-        ax.set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+        ax.set_xticks(*ticks, fontsize=8)
         ax.set_title(title)
         for i, v in enumerate(vals):
             ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=7)
@@ -156,12 +159,11 @@ def write(out: Path, stats: dict) -> Path:
         v = np.array([per[n]["size_buckets"][b] for n in names], dtype=float)
         axes[0].bar(range(len(names)), v, bottom=bottom, label=b)
         bottom += v
-    axes[0].set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+    axes[0].set_xticks(*ticks, fontsize=8)
     axes[0].set_title("COCO size buckets")
     axes[0].legend(fontsize=8)
-    d = [per[n]["median_distance_m"] or 0 for n in names]
-    axes[1].bar(range(len(names)), d, color=colors)
-    axes[1].set_xticks(range(len(names)), [n.replace("_", "\n") for n in names], fontsize=8)
+    axes[1].bar(range(len(names)), [per[n]["median_distance_m"] or 0 for n in names], color=colors)
+    axes[1].set_xticks(*ticks, fontsize=8)
     axes[1].set_title("median distance from camera (m)")
     axes[2].plot(stats["per_frame"]["instances"], lw=1)
     axes[2].set_title("instances visible per frame")
@@ -170,13 +172,14 @@ def write(out: Path, stats: dict) -> Path:
     fig.savefig(sdir / "distributions.png")
     plt.close(fig)
 
-    write_json(sdir / "stats.json", stats, indent=2)
+
+def _summary_md(stats: dict) -> str:
+    per = stats["per_class"]
     lines = ["# Dataset statistics", "", f"{stats['images']} images, {stats['annotations']} annotations.", "",
              "| class | count | total area px | mean area px | small / medium / large | mean pieces | median distance "
              "m |",
              "|---|---|---|---|---|---|---|"]
-    for n in names:
-        c = per[n]
+    for n, c in per.items():
         sb = c["size_buckets"]
         md = "–" if c["median_distance_m"] is None else f"{c['median_distance_m']:.1f}"
         lines.append(f"| {n} | {c['count']} | {c['total_area']:,} | {c['mean_area']:,.0f} | {sb['small']} / "
@@ -188,7 +191,16 @@ def write(out: Path, stats: dict) -> Path:
         lines.append(f"Trajectory {t['scene']}: {t['frames']} frames over {t['path_length_m']:.1f} m "
                      f"({t['mean_step_m']:.2f} m per frame).")
     lines += ["", "![per class](per_class.png)", "", "![distributions](distributions.png)", ""]
-    (sdir / "summary.md").write_text("\n".join(lines), encoding="utf-8")
+    return "\n".join(lines)
+
+
+def write(out: Path, stats: dict) -> Path:
+    """OUT/stats/: the charts, stats.json and summary.md."""
+    sdir = out / "stats"
+    sdir.mkdir(exist_ok=True)
+    _charts(sdir, stats)
+    write_json(sdir / "stats.json", stats, indent=2)
+    (sdir / "summary.md").write_text(_summary_md(stats), encoding="utf-8")
     return sdir
 
 
