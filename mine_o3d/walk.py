@@ -49,7 +49,7 @@ def walk(args: argparse.Namespace) -> int:
         overrides["trajectory.frames"] = args.frames
     if args.seed is not None:
         overrides["seed"] = args.seed
-    out = Path(args.out) if args.out is not None else Path("out") / Path(args.trajectory).stem
+    out = args.out if args.out is not None else Path("out") / Path(args.trajectory).stem  # "" is refused by run
     try:
         cfg = load_config(args.trajectory, overrides)
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,

@@ -419,3 +419,82 @@ CASES: list[Case] = [
     C("stats-corrupt-groundtruth", "stats", dataset_with(lambda d: first(d, "scenes/*/groundtruth.txt").write_text("1 2 x\n")), "groundtruth.txt: not a TUM trajectory", "a corrupt groundtruth.txt", cli="stats"),
     C("stats-no-coco", "stats", dataset_with(lambda d: (d / "annotations" / "instances.json").unlink()), "instances.json: not found", "a dataset without instances.json", cli="stats"),
 ]
+
+
+# ---------------------------------------------------------------- the output directory
+def out_case(prepare: Callable[[Path], str], *extra: str) -> Callable[[Path], list[str]]:
+    """Setup: TINY in tmp/t.yaml and ``--out`` as ``prepare(tmp)`` returns it (after making what it needs)."""
+
+    def setup(tmp: Path) -> list[str]:
+        p = tmp / "t.yaml"
+        p.write_text(tiny_text(), encoding="utf-8")
+        return ["--trajectory", str(p), "--out", prepare(tmp), "--no-progress", "--no-stats", *extra]
+
+    return setup
+
+
+def user_files(tmp: Path) -> str:
+    d = tmp / "thesis"
+    (d / "sub").mkdir(parents=True)
+    (d / "thesis.tex").write_text("\\documentclass{book}\n")
+    (d / "sub" / "data.csv").write_text("a,b\n1,2\n")
+    return str(d)
+
+
+def dataset_holding(extra: str, manifest: str = '{"mine_o3d": "0.1.0"}') -> Callable[[Path], str]:
+    """A directory that looks like a dataset (``manifest`` as its dataset.json) and also holds ``extra``."""
+
+    def prepare(tmp: Path) -> str:
+        d = tmp / "ds"
+        (d / "scenes" / "scene_000" / "labels").mkdir(parents=True)
+        (d / "dataset.json").write_text(manifest)
+        (d / "scenes" / "scene_000" / "labels" / "000000.png").write_bytes(b"png")
+        if extra:
+            (d / extra).parent.mkdir(parents=True, exist_ok=True)
+            (d / extra).write_text("mine")
+        return str(d)
+
+    return prepare
+
+
+def partial_run(marker: str | None) -> Callable[[Path], str]:
+    """``tmp/out`` never finished: its staging directory holds a frame and ``run.json`` = ``marker``."""
+
+    def prepare(tmp: Path) -> str:
+        part = tmp / ".out.partial"
+        (part / "scenes" / "scene_000" / "labels").mkdir(parents=True)
+        (part / "scenes" / "scene_000" / "labels" / "000000.png").write_bytes(b"png")
+        if marker is not None:
+            (part / "run.json").write_text(marker)
+        return str(tmp / "out")
+
+    return prepare
+
+
+def a_file(tmp: Path) -> str:
+    (tmp / "file.txt").write_text("x")
+    return str(tmp / "file.txt")
+
+
+OTHER_RUN = '{"mine_o3d": "0.1.0", "config_key": "0000000000000000", "config": {"seed": 99}}'
+
+CASES += [
+    C("out-not-a-dataset", "output directory", out_case(user_files, "--overwrite"), "not replaced: it is not a mine_o3d dataset", "`--overwrite` on a folder with thesis.tex and sub/data.csv"),
+    C("out-not-empty", "output directory", out_case(user_files), "directory is not empty; pass --overwrite", "a non-empty folder without `--overwrite`"),
+    C("out-dataset-with-user-file", "output directory", out_case(dataset_holding("scenes/scene_000/notes.txt"), "--overwrite"), "scenes/scene_000/notes.txt, which mine_o3d did not write", "`--overwrite` on a dataset that also holds a file of the user's"),
+    C("out-dataset-with-user-folder", "output directory", out_case(dataset_holding("mine/keep.txt"), "--overwrite"), "it holds mine/", "`--overwrite` on a dataset with a folder of the user's"),
+    C("out-foreign-manifest", "output directory", out_case(dataset_holding("", '{"name": "other tool"}'), "--overwrite"), "not a mine_o3d dataset", "`--overwrite` on a folder whose dataset.json another tool wrote"),
+    C("out-root", "output directory", out_case(lambda tmp: "/", "--overwrite"), "is the root directory", "`--out / --overwrite`"),
+    C("out-home", "output directory", out_case(lambda tmp: "~", "--overwrite"), "is the home directory", "`--out ~ --overwrite`"),
+    C("out-cwd", "output directory", out_case(lambda tmp: ".", "--overwrite"), "is the current directory or one of its parents", "`--out . --overwrite`"),
+    C("out-parent-of-cwd", "output directory", out_case(lambda tmp: "..", "--overwrite"), "is the current directory or one of its parents", "`--out .. --overwrite`"),
+    C("out-holds-trajectory", "output directory", out_case(lambda tmp: str(tmp), "--overwrite"), "t.yaml; mine_o3d never writes over it", "`--out` the folder that holds the trajectory file"),
+    C("out-is-a-file", "output directory", out_case(a_file), "exists and is not a directory", "`--out` a regular file"),
+    C("out-under-a-file", "output directory", out_case(lambda tmp: a_file(tmp) + "/out"), "a part of the path is a file", "`--out` inside a regular file"),
+    C("out-name-too-long", "output directory", out_case(lambda tmp: str(tmp / ("n" * 250))), "the name is too long", "`--out` with a 250-byte name"),
+    C("out-empty", "output directory", out_case(lambda tmp: ""), "--out is empty", '`--out ""`'),
+    C("resume-other-run", "output directory", out_case(partial_run(OTHER_RUN), "--resume"), "--resume: the interrupted run differs from this one", "`--resume` into a partial run of another config and seed"),
+    C("partial-not-a-run", "output directory", out_case(partial_run(None)), "holds files that are not a mine_o3d run in progress", "a `.out.partial` folder that no run marked as its own"),
+    C("workers-too-many", "output directory", out_case(lambda tmp: str(tmp / "out"), "--workers", "999"), "--workers 999: at most", "`--workers 999`"),
+    C("backend-unknown", "walk arguments", out_case(lambda tmp: str(tmp / "out"), "--backend", "spark"), "argument --backend: invalid choice", "`--backend spark`"),
+]
