@@ -33,7 +33,8 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             got = run_case(case, Path(tmp))
             message = got.stderr.strip().replace(str(Path(tmp).resolve()), "TMP").replace(tmp, "TMP")
-            message = message.replace(str(ROOT), "REPO").replace(str(Path.home()), "HOME")
+            message = message.replace(str(ROOT), "REPO").replace(str(ROOT.parent), "REPO/..")
+            message = message.replace(str(Path.home()), "HOME")
         ok = got.code == case.code and len(message.splitlines()) == 1 and case.message in message and not got.changed
         problems += not ok
         written = "nothing" if not got.changed else ", ".join(got.changed[:3])
