@@ -117,7 +117,8 @@ def test_pipeline_coverage_output(tmp_path, tiny_dict):
     import cv2
 
     from mine_o3d.config import parse_config
-    from mine_o3d.pipeline import run
+
+    from .conftest import run
 
     tiny_dict["trajectory"]["frames"] = 1
     tiny_dict["camera"]["supersample"] = 2

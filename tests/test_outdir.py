@@ -17,9 +17,8 @@ from mine_o3d import walk
 from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
 from mine_o3d.outdir import StagedDir, resolve_out
-from mine_o3d.pipeline import run
 
-from .conftest import tiny_config
+from .conftest import run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

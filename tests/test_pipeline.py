@@ -15,16 +15,14 @@ from pycocotools.coco import COCO
 from mine_o3d.annotate import upsample_nearest
 from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
-from mine_o3d.pipeline import run
 
-from .conftest import TINY, tiny_config
+from .conftest import TINY, run, tiny_config
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ds") / "out"
-    run(parse_config(copy.deepcopy(TINY)), out)
-    return out
+@pytest.fixture
+def dataset(tiny_dataset):
+    """The session's dataset of TINY (read only)."""
+    return tiny_dataset
 
 
 def read(path):

@@ -15,9 +15,8 @@ from mine_o3d.backends import Job, local
 from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import parse_config
 from mine_o3d.errors import ConfigError, OutputError
-from mine_o3d.pipeline import run
 
-from .conftest import tiny_config
+from .conftest import run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
