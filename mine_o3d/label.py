@@ -48,12 +48,15 @@ class Labeller:
     normals : also return world-frame face normals (only when asked)
     threads : raycast threads (0 = Open3D's default, every core); a process
         among N making frames uses cores // N so that they share the cores
+    fast_lookup : map geometry ids through OpenCV's 16-bit LUT where it can
+        (OpenCV ≥ 5, < 65535 geometries); False: always np.take (the same maps)
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
                  supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None,
-                 threads: int = 0):
+                 threads: int = 0, fast_lookup: bool = True):
         self.threads = threads
+        self.fast_lookup = fast_lookup and LUT16
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)
         self.out_cols, self.out_rows = grid
         self.supersample = supersample
@@ -112,7 +115,7 @@ class Labeller:
         # 65535, a miss) and OpenCV's 16-bit LUT maps them without np.take's
         # widening of every index to int64 (bench/labels.py times the maps).
         self._lut16 = None
-        if LUT16 and len(inst) < 0xFFFF:
+        if self.fast_lookup and len(inst) < 0xFFFF:
             self._lut16 = (np.zeros(1 << 16, np.uint16), np.zeros(1 << 16, np.uint8))
             self._lut16[0][: len(inst)] = inst
             self._lut16[1][: len(cls)] = cls

@@ -202,13 +202,11 @@ def test_id_maps_are_the_same_through_either_lookup():
     cfg = parse_config(cfg_frames(6))
     var = build_variation(cfg)
     traj = var.walk
-    lab = label.Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m)
-    if lab._lut16 is None:
+    fast_lab = label.Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m)
+    slow_lab = label.Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m, fast_lookup=False)
+    if not fast_lab.fast_lookup:
         pytest.skip("this OpenCV has no 16-bit LUT: only np.take runs")
     for pose in traj.world_from_camera:
-        fast = lab.cast(pose)
-        lut16, lab._lut16 = lab._lut16, None
-        slow = lab.cast(pose)
-        lab._lut16 = lut16
+        fast, slow = fast_lab.cast(pose), slow_lab.cast(pose)
         assert np.array_equal(fast.instance, slow.instance) and np.array_equal(fast.class_id, slow.class_id)
         assert len(np.unique(fast.instance)) > 3  # stuff and things were both hit
