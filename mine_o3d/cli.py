@@ -55,9 +55,14 @@ def workers_arg(text: str) -> int | str:
 
 
 def one_line_errors(body: Callable[[], int]) -> int:
-    """Run a tool's body: bad input (a MineO3DError) becomes one line on stderr and exit status 2."""
+    """Run a tool's body: bad input (a MineO3DError, or an OSError on a path the user gave) becomes one
+    line on stderr and exit status 2."""
     try:
         return body()
     except MineO3DError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}{err.strerror or err}", file=sys.stderr)
         return 2
