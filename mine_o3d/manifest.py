@@ -37,11 +37,19 @@ def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counte
     return per_class, files
 
 
-def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict, seconds: dict) -> None:
-    """``dataset.json``: what made the dataset (version, config, seed, classes),
-    its counts and the seconds per stage."""
+def versions() -> dict:
+    """The versions that decide a dataset's bytes besides mine_o3d's own."""
     import open3d
 
+    return {"python": platform.python_version(), "numpy": np.__version__, "open3d": open3d.__version__,
+            "platform": sys.platform}
+
+
+def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict, seconds: dict,
+                   files: set[str]) -> None:
+    """``dataset.json``: what made the dataset (version, config, seed, classes),
+    its counts, the seconds per stage and every file it holds (itself
+    included: what ``--overwrite`` may replace)."""
     manifest = {
         "mine_o3d": __version__,
         "config_file": config_path,
@@ -50,11 +58,7 @@ def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict
         "classes": [{"id": c.id, "name": c.name, "isthing": c.isthing, "color": list(c.color)} for c in CLASSES],
         "counts": counts,
         "seconds_per_stage": seconds,
-        "versions": {
-            "python": platform.python_version(),
-            "numpy": np.__version__,
-            "open3d": open3d.__version__,
-            "platform": sys.platform,
-        },
+        "versions": versions(),
+        "files": sorted(files | {"dataset.json"}),
     }
     write_json(tmp / "dataset.json", manifest, indent=2)

@@ -2,13 +2,14 @@
 
 A run writes into ``<parent>/.<name>.partial`` and renames it to OUT at the
 end, so an interrupted run leaves no half dataset under OUT. The staging
-directory is locked (an OS file lock, held by every process of the run) and
-marked with the run it belongs to (``run.json``), so a second run on the same
-OUT refuses at once and ``--resume`` continues only the same run.
+directory is locked (an OS file lock, held by the run's process and its local
+helpers; Ray actors, which may run elsewhere, work under the lock of the run)
+and marked with the run it belongs to (``run.json``), so a second run on the
+same OUT refuses at once and ``--resume`` continues only the same run.
 
 ``--overwrite`` replaces only a mine_o3d dataset: a directory whose
-``dataset.json`` says so and that holds nothing the dataset layout does not
-name. Nothing else is ever deleted.
+``dataset.json`` mine_o3d wrote and that holds nothing but the files that
+manifest lists (and what ``mine_o3d.stats`` adds). Nothing else is ever deleted.
 """
 
 from __future__ import annotations
@@ -17,51 +18,62 @@ import errno
 import fcntl
 import json
 import os
-import re
 import shutil
 from pathlib import Path
 
 from .errors import MineO3DError, OutputError, RunStopped
 
-# Every path a dataset may hold, relative to OUT (POSIX): what a run, the
-# stats and the previews write.
-_NAME = r"[A-Za-z0-9_.\-]+"
-LAYOUT = re.compile("|".join([
-    r"dataset\.json",
-    r"annotations(/(instances|panoptic)\.json)?",
-    rf"panoptic(/{_NAME}_\d{{6}}\.png)?",
-    rf"scenes(/{_NAME}(/(camera\.json|groundtruth\.txt|trajectory\.json|depth\.txt|rgb\.txt))?)?",
-    rf"scenes/{_NAME}/(labels|classes|depth|rgb|coverage)(/\d{{6}}\.png)?",
-    rf"scenes/{_NAME}/normals(/\d{{6}}\.npy)?",
-    rf"scenes/{_NAME}/meshes(/(instances\.json|\d{{4}}_{_NAME}\.ply))?",
-    rf"stats(/{_NAME}\.(json|md|png))?",
-    rf"previews(/{_NAME}\.png)?",
-]))
 RUN_FILE = "run.json"  # in the staging directory only: which run it belongs to
+# what `python -m mine_o3d.stats` (and the walk, unless --no-stats) adds to a dataset
+DERIVED_FILES = frozenset({"stats/stats.json", "stats/summary.md", "stats/per_class.png", "stats/distributions.png",
+                           "previews/contact_sheet.png"})
 
 
-def foreign_entries(out: Path, limit: int = 3) -> list[str]:
-    """Up to ``limit`` entries under ``out`` that a mine_o3d dataset does not
-    hold (a link counts as foreign: the tool writes none)."""
-    found: list[str] = []
-    for root, dirs, files in os.walk(out, followlinks=False):
-        for name in sorted(dirs) + sorted(files):
-            path = Path(root, name)
-            rel = path.relative_to(out).as_posix()
-            if path.is_symlink() or not LAYOUT.fullmatch(rel):
-                found.append(rel + ("/" if name in dirs and not path.is_symlink() else ""))
-                if len(found) >= limit:
-                    return found
-        dirs[:] = [d for d in dirs if not Path(root, d).is_symlink()
-                   and LAYOUT.fullmatch(Path(root, d).relative_to(out).as_posix())]
-    return found
+def staging_path(out: Path) -> Path:
+    """The staging directory of ``out`` (an absolute path with a name)."""
+    return out.with_name(f".{out.name}.partial")
+
+
+def _old_path(out: Path) -> Path:
+    """Where the dataset being replaced goes for the moment of the swap (shorter than the staging name)."""
+    return out.with_name(f".{out.name}.old")
+
+
+def read_manifest(out: Path) -> dict | None:
+    """``out/dataset.json`` if mine_o3d wrote it (a mapping with its version, config, counts and file list)."""
+    try:
+        m = json.loads((out / "dataset.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    ok = (isinstance(m, dict) and isinstance(m.get("mine_o3d"), str) and isinstance(m.get("config"), dict)
+          and isinstance(m.get("counts"), dict) and isinstance(m.get("files"), list)
+          and all(isinstance(f, str) for f in m["files"]))
+    return m if ok else None
 
 
 def is_dataset(out: Path) -> bool:
-    try:
-        return "mine_o3d" in json.loads((out / "dataset.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError, TypeError):
-        return False
+    return read_manifest(out) is not None
+
+
+def foreign_entries(out: Path, files, limit: int = 3) -> list[str]:
+    """Up to ``limit`` entries under ``out`` that are neither in ``files``
+    (relative POSIX paths) nor folders on their way; a link is always foreign."""
+    allowed = set(files) | DERIVED_FILES
+    folders = {str(Path(f).parent.as_posix()) for f in allowed}
+    folders |= {p.as_posix() for f in allowed for p in Path(f).parents}
+    found: list[str] = []
+    for root, dirs, names in os.walk(out, followlinks=False):
+        for name in sorted(dirs) + sorted(names):
+            path = Path(root, name)
+            rel = path.relative_to(out).as_posix()
+            is_dir = name in dirs and not path.is_symlink()
+            if path.is_symlink() or (rel not in folders if is_dir else rel not in allowed):
+                found.append(rel + ("/" if is_dir else ""))
+                if len(found) >= limit:
+                    return found
+        dirs[:] = [d for d in dirs if not Path(root, d).is_symlink() and Path(root, d).relative_to(out).as_posix()
+                   in folders]
+    return found
 
 
 def _protected(out: Path, keep: tuple[Path, ...]) -> str | None:
@@ -79,26 +91,38 @@ def _protected(out: Path, keep: tuple[Path, ...]) -> str | None:
     return None
 
 
+def replaceable(out: Path, what: str = "") -> None:
+    """Refuse unless ``out`` is a mine_o3d dataset holding only its own files."""
+    manifest = read_manifest(out)
+    if manifest is None:
+        raise OutputError(f"{out}: not replaced: {what}it is not a mine_o3d dataset (no dataset.json written by "
+                          "mine_o3d with its list of files); choose another --out")
+    foreign = foreign_entries(out, manifest["files"])
+    if foreign:
+        raise OutputError(f"{out}: not replaced: {what}it holds {', '.join(foreign)}, which mine_o3d did not write; "
+                          "move them away or choose another --out")
+
+
 def check_target(out: Path, overwrite: bool, keep: tuple[Path, ...] = ()) -> None:
     """Refuse what may not become (or be replaced by) a dataset: a file, a
-    protected directory, a non-empty directory without ``overwrite``, and
-    with it anything that is not a mine_o3d dataset."""
+    protected directory, a mount point, a non-empty directory without
+    ``overwrite``, and with it anything that is not a mine_o3d dataset."""
     why = _protected(out, keep)
     if why:
         raise OutputError(f"{out}: {why}; mine_o3d never writes over it: choose a new directory such as out/tunnel")
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a directory; choose another --out")
-    if not out.is_dir() or not any(out.iterdir()):
-        return
+    try:
+        if out.exists() and not out.is_dir():
+            raise OutputError(f"{out}: exists and is not a directory; choose another --out")
+        if not out.is_dir() or not any(out.iterdir()):
+            return
+        if os.path.ismount(out):
+            raise OutputError(f"{out}: is a mount point, which cannot be replaced by renaming; "
+                              "choose a directory inside it")
+    except OSError as err:
+        raise os_error(out, err) from None
     if not overwrite:
         raise OutputError(f"{out}: directory is not empty; pass --overwrite to replace it or choose another --out")
-    if not is_dataset(out):
-        raise OutputError(f"{out}: not replaced: it is not a mine_o3d dataset (no dataset.json written by mine_o3d); "
-                          "choose another --out")
-    foreign = foreign_entries(out)
-    if foreign:
-        raise OutputError(f"{out}: not replaced: it holds {', '.join(foreign)}, which mine_o3d did not write; "
-                          "move them away or choose another --out")
+    replaceable(out)
 
 
 def resolve_out(out: str | Path) -> Path:
@@ -109,7 +133,12 @@ def resolve_out(out: str | Path) -> Path:
         raise OutputError("--out is empty; pass a directory such as out/tunnel")
     try:
         path = Path(text).expanduser().resolve()
+        os.lstat(path)
+    except FileNotFoundError:
+        pass
     except (OSError, RuntimeError) as err:
+        if isinstance(err, OSError) and err.errno in (errno.ENAMETOOLONG, errno.ENOTDIR, errno.EACCES, errno.ELOOP):
+            raise os_error(Path(text), err) from None
         raise OutputError(f"{text}: cannot be resolved ({err.strerror if isinstance(err, OSError) else err}); "
                           "choose another --out") from None
     name_max = 255
@@ -117,7 +146,7 @@ def resolve_out(out: str | Path) -> Path:
         name_max = os.pathconf(_existing_ancestor(path), "PC_NAME_MAX")
     except (OSError, ValueError):
         pass
-    if path.name and len(os.fsencode(f".{path.name}.partial")) > name_max:
+    if path.name and len(os.fsencode(staging_path(path).name)) > name_max:
         raise OutputError(f"{path}: the name is too long ({len(os.fsencode(path.name))} bytes; at most "
                           f"{name_max - 9} here, for the staging directory beside it); choose a shorter --out")
     return path
@@ -141,6 +170,8 @@ def os_error(path: Path, err: OSError) -> OutputError:
         errno.ENAMETOOLONG: "the name is too long; choose a shorter --out",
         errno.ENOSPC: "no space left on the device; free some or choose another --out",
         errno.EDQUOT: "disk quota exceeded; free some or choose another --out",
+        errno.EBUSY: "is busy (a mount point?); choose a directory inside it",
+        errno.ELOOP: "has too many levels of symbolic links; choose another --out",
     }
     return OutputError(f"{path}: {fixes.get(err.errno, f'cannot be written ({err.strerror})')}")
 
@@ -169,9 +200,9 @@ class StagedDir:
     stopped otherwise (Ctrl-C, a kill, a helper that died, a full disk) it
     stays, for ``resume``.
 
-    run : the run's marker (version and resolved config); ``resume`` continues
-    a staging directory only if its marker is the same. keep : paths whose
-    directories must never be replaced (the trajectory file)."""
+    run : the run's marker (versions and resolved config); ``resume``
+    continues a staging directory only if its marker is the same. keep :
+    paths whose directories must never be replaced (the trajectory file)."""
 
     def __init__(self, out: Path, overwrite: bool, *, run: dict, resume: bool = False, keep: tuple[Path, ...] = ()):
         self.out, self.overwrite, self.run, self.resume, self.keep = out, overwrite, run, resume, keep
@@ -180,26 +211,51 @@ class StagedDir:
 
     def __enter__(self) -> Path:
         check_target(self.out, self.overwrite, self.keep)
-        self.path = self.out.with_name(f".{self.out.name}.partial")
+        self.path = staging_path(self.out)
+        old = _old_path(self.out)
+        if old.exists() or old.is_symlink():  # left by a replacement that was cut short
+            replaceable(old, "it was left by an interrupted replacement of --out, but ")
         for d in (self.out.parent, self.path):
             try:
                 d.mkdir(parents=True, exist_ok=True)
             except OSError as err:
                 raise os_error(d, err) from None
-        if self.path.is_symlink() or not self.path.is_dir():
-            raise OutputError(f"{self.path}: is not a directory mine_o3d made; move it away")
-        self.fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
+        self._lock()
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             self._adopt()
-        except BlockingIOError:
-            self._release()
-            raise OutputError(f"{self.out}: another mine_o3d run is writing it now (its staging directory "
-                              f"{self.path.name} is locked); wait for it to end or choose another --out") from None
         except BaseException:
             self._release()
             raise
         return self.path
+
+    def _lock(self) -> None:
+        """Take the staging directory's lock; make sure the directory locked is the one at the path
+        (another run may have renamed it into place between the open and the lock)."""
+        for _ in range(5):
+            if self.path.is_symlink() or not self.path.is_dir():
+                raise OutputError(f"{self.path}: is not a directory mine_o3d made; move it away")
+            try:
+                self.fd = os.open(self.path, os.O_RDONLY | os.O_DIRECTORY)
+            except OSError as err:
+                raise os_error(self.path, err) from None
+            try:
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                self._release()
+                raise OutputError(f"{self.out}: another mine_o3d run is writing it now (its staging directory "
+                                  f"{self.path.name} is locked); wait for it to end or choose another --out") from None
+            st, now = os.fstat(self.fd), self._stat()
+            if now is not None and (st.st_dev, st.st_ino) == (now.st_dev, now.st_ino):
+                return
+            self._release()
+            self.path.mkdir(exist_ok=True)
+        raise OutputError(f"{self.path}: keeps changing under this run; wait for other runs on --out to end")
+
+    def _stat(self):
+        try:
+            return os.stat(self.path)
+        except OSError:
+            return None
 
     def _adopt(self) -> None:
         """Check what the (locked) staging directory holds; clear it unless resuming; mark it as this run's."""
@@ -237,22 +293,35 @@ class StagedDir:
             os.close(self.fd)  # releases the lock (helpers holding it are gone by now)
             self.fd = None
 
+    def _swap(self) -> None:
+        """Put the staging directory in OUT's place; the dataset it replaces goes only once the new one is in."""
+        if not self.out.exists():
+            os.rename(self.path, self.out)
+            return
+        check_target(self.out, self.overwrite, self.keep)  # still only ours to replace
+        old = _old_path(self.out)
+        if old.exists() or old.is_symlink():
+            replaceable(old, "it was left by an interrupted replacement of --out, but ")
+            shutil.rmtree(old)
+        os.rename(self.out, old)
+        try:
+            os.rename(self.path, self.out)
+        except OSError:
+            os.rename(old, self.out)  # put the old dataset back
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+
     def __exit__(self, exc_type, exc, tb) -> bool:
         try:
             if exc_type is not None:
                 if issubclass(exc_type, MineO3DError) and not issubclass(exc_type, RunStopped):
                     shutil.rmtree(self.path, ignore_errors=True)
                 return False
-            if self.out.exists():
-                check_target(self.out, self.overwrite, self.keep)  # still only ours to replace
-            (self.path / RUN_FILE).unlink()
-            if self.out.exists():
-                old = self.out.with_name(f".{self.out.name}.old-{os.getpid()}")
-                os.rename(self.out, old)
-                os.rename(self.path, self.out)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.rename(self.path, self.out)
+            try:
+                self._swap()
+            except OSError as err:
+                raise os_error(self.out, err) from None
+            (self.out / RUN_FILE).unlink()
             return False
         finally:
             self._release()

@@ -21,7 +21,7 @@ from pathlib import Path
 from . import __version__, backends
 from .classes import BY_NAME
 from .config import Config, resolved_dict
-from .manifest import merge_annotations, write_manifest
+from .manifest import merge_annotations, versions, write_manifest
 from .outdir import StagedDir, resolve_out
 from .records import frame_done
 from .work import SceneWork, Timer
@@ -92,7 +92,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
 
     maker = backends.create(backend, workers, rgb=cfg.outputs.rgb) if isinstance(backend, str) else backend
     out, key, timer = resolve_out(out), config_key(cfg), Timer()
-    marker = {"mine_o3d": __version__, "config_key": key, "config": resolved_dict(cfg)}
+    marker = {"mine_o3d": __version__, "versions": versions(), "config_key": key, "config": resolved_dict(cfg)}
     maker.check(cfg)
     keep = (Path(config_path).resolve(),) if config_path else ()  # the trajectory file's folders are never replaced
     stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=keep)
@@ -116,7 +116,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
                   "instances_per_class": dict(sorted(st.instances.items())),
                   "annotations_per_class": dict(sorted(ann_counts.items()))}
-        write_manifest(tmp, cfg, config_path, counts, seconds)
-        written = {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")} | {"dataset.json"}
-        stage.keep_only(st.files | frame_files | written)  # exactly the files of this run
+        files = st.files | frame_files | {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")}
+        write_manifest(tmp, cfg, config_path, counts, seconds, files)
+        stage.keep_only(files | {"dataset.json"})  # exactly the files of this run
     return RunSummary(out, counts["frames"], dict(ann_counts), dict(st.instances), seconds, max(1, len(makers)))

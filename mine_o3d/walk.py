@@ -12,6 +12,7 @@ from pathlib import Path
 
 from . import backends
 from .cli import OneLineParser, one_line_errors, positive_int, seed_int, workers_arg
+from .errors import MineO3DError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,22 +51,21 @@ def walk(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides["seed"] = args.seed
     out = args.out if args.out is not None else Path("out") / Path(args.trajectory).stem  # "" is refused by run
+    cfg = load_config(args.trajectory, overrides)  # bad input: one line, exit 2 (one_line_errors)
     try:
-        cfg = load_config(args.trajectory, overrides)
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,
                       workers=args.workers, resume=args.resume, backend=args.backend)
-        if not args.no_stats:
-            from .stats import write_derived
-
-            write_derived(summary.out, coco=cfg.outputs.coco)
     except OSError as err:  # the machine, not the input: a full disk, a vanished mount
         where = f"{err.filename}: " if err.filename else ""
-        print(f"error: {where}{err.strerror or err}; the frames made so far are kept: run again with --resume",
-              file=sys.stderr)
+        print(f"error: {where}{err.strerror or err}{_kept(out)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("interrupted: the frames made so far are kept; run again with --resume to continue", file=sys.stderr)
+        print(f"interrupted{_kept(out) or ': nothing was written'}", file=sys.stderr)
         return 130
+    if not args.no_stats:
+        from .stats import write_derived
+
+        write_derived(summary.out, coco=cfg.outputs.coco)
     print(f"wrote {summary.frames} frames to {summary.out}")
     print("instances (scene) / annotations (frames) per class:")
     for name in sorted(set(summary.instances_per_class) | set(summary.annotations_per_class)):
@@ -73,6 +73,17 @@ def walk(args: argparse.Namespace) -> int:
               f"{summary.annotations_per_class.get(name, 0):7d}")
     print("seconds per stage: " + ", ".join(f"{k} {v:.2f}" for k, v in summary.seconds.items()))
     return 0
+
+
+def _kept(out) -> str:
+    """The hint to resume, where an interrupted run left its staging directory."""
+    from .outdir import resolve_out, staging_path
+
+    try:
+        kept = staging_path(resolve_out(out)).is_dir()
+    except (MineO3DError, OSError):
+        kept = False
+    return "; the frames made so far are kept: run again with --resume" if kept else ""
 
 
 if __name__ == "__main__":

@@ -441,7 +441,11 @@ def user_files(tmp: Path) -> str:
     return str(d)
 
 
-def dataset_holding(extra: str, manifest: str = '{"mine_o3d": "0.1.0"}') -> Callable[[Path], str]:
+OUR_MANIFEST = ('{"mine_o3d": "0.1.0", "config": {}, "counts": {}, '
+                '"files": ["dataset.json", "scenes/scene_000/labels/000000.png"]}')
+
+
+def dataset_holding(extra: str, manifest: str = OUR_MANIFEST) -> Callable[[Path], str]:
     """A directory that looks like a dataset (``manifest`` as its dataset.json) and also holds ``extra``."""
 
     def prepare(tmp: Path) -> str:

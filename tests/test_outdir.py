@@ -68,6 +68,65 @@ def test_overwrite_refuses_a_dataset_holding_a_file_of_the_user(traj, tmp_path, 
     assert snapshot(out) == before
 
 
+@pytest.mark.parametrize("user_file", ["scenes/my_capture/groundtruth.txt", "scenes/scene_000/rgb/000001.png",
+                                       "stats/thesis_chapter3.md", "previews/paper_figure.png",
+                                       "scenes/scene_000/labels/000009.png", "annotations/extra.json"])
+def test_overwrite_refuses_a_user_file_named_like_ours(user_file, traj, tmp_path, capsys):
+    """Only the files the dataset's own manifest lists (and the stats) may go, not any file with a likely name."""
+    out = tmp_path / "ds"
+    assert cli(["--trajectory", str(traj), "--out", str(out)], capsys)[0] == 0
+    (out / user_file).parent.mkdir(parents=True, exist_ok=True)
+    (out / user_file).write_text("mine")
+    before = snapshot(out)
+    code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+    named = user_file in err or user_file.rsplit("/", 1)[0] + "/" in err  # the file, or its foreign folder
+    assert code == 2 and named and "did not write" in err, err
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("manifest", ['"notes on mine_o3d"', '{"mine_o3d": "0.1.0"}', '["mine_o3d"]'])
+def test_overwrite_refuses_a_manifest_mine_o3d_did_not_write(manifest, traj, tmp_path, capsys):
+    out = tmp_path / "ds"
+    (out / "stats").mkdir(parents=True)
+    (out / "dataset.json").write_text(manifest)
+    (out / "stats" / "chapter1.md").write_text("mine")
+    before = snapshot(out)
+    code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+    assert code == 2 and "not a mine_o3d dataset" in err
+    assert snapshot(out) == before
+
+
+def test_a_dataset_with_its_stats_can_be_replaced(traj, tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert walk.main(["--trajectory", str(traj), "--out", str(out), "--no-progress"]) == 0  # stats and previews too
+    assert (out / "stats" / "stats.json").is_file() and (out / "previews" / "contact_sheet.png").is_file()
+    assert cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)[0] == 0
+    assert not (out / "stats").exists()
+
+
+def test_a_replacement_cut_short_is_finished_or_refused(traj, tmp_path, capsys):
+    """A dataset left aside as .<name>.old by a replacement that was cut short goes with the next one; a
+    .<name>.old that is not ours stops the run before anything is made."""
+    out = tmp_path / "ds"
+    assert cli(["--trajectory", str(traj), "--out", str(out)], capsys)[0] == 0
+    shutil.copytree(out, tmp_path / ".ds.old")
+    assert cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)[0] == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cfg", "ds"]
+    (tmp_path / ".ds.old").mkdir()
+    (tmp_path / ".ds.old" / "mine.txt").write_text("mine")
+    code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+    assert code == 2 and ".ds.old" in err and "interrupted replacement" in err
+    assert (tmp_path / ".ds.old" / "mine.txt").read_text() == "mine"
+
+
+def test_overwrite_with_the_longest_name(traj, tmp_path, capsys):
+    out = tmp_path / ("n" * 246)  # its staging name is the longest this file system allows
+    for _ in range(2):
+        code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+        assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cfg", out.name]
+
+
 def test_overwrite_replaces_a_dataset(traj, tmp_path, capsys):
     out = tmp_path / "ds"
     assert cli(["--trajectory", str(traj), "--out", str(out)], capsys)[0] == 0
@@ -240,10 +299,13 @@ def test_helpers_die_with_a_killed_run_and_resume_is_safe(tmp_path):
     assert helpers, "the helper never started"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    deadline = time.time() + 5
+    made = len(list(records.glob("*.json")))
+    # a helper still starting up notices at its first statement; one making frames is killed by the kernel
+    deadline = time.time() + 20
     while time.time() < deadline and any(_alive(h) for h in helpers):
         time.sleep(0.02)
     assert not any(_alive(h) for h in helpers), "a helper outlived its killed parent"
+    assert len(list(records.glob("*.json"))) == made, "a frame was committed after the run was killed"
     r = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     ref = tmp_path / "ref"

@@ -210,3 +210,11 @@ def test_id_maps_are_the_same_through_either_lookup():
         fast, slow = fast_lab.cast(pose), slow_lab.cast(pose)
         assert np.array_equal(fast.instance, slow.instance) and np.array_equal(fast.class_id, slow.class_id)
         assert len(np.unique(fast.instance)) > 3  # stuff and things were both hit
+
+
+def test_ray_workers_are_bounded():
+    pytest.importorskip("ray")
+    from mine_o3d.backends import ray as ray_backend
+
+    with pytest.raises(OutputError, match="--workers 999: at most"):
+        ray_backend.create(999, rgb=False).check(parse_config(cfg_frames(2)))

@@ -14,8 +14,8 @@ __all__ = ["Backend", "Job", "Unit", "create", "names", "split_units"]
 
 
 def names() -> list[str]:
-    """The backends there are: every module of this package but ``base``."""
-    return sorted(m.name for m in pkgutil.iter_modules(__path__) if m.name != "base")
+    """The backends there are: every module of this package but ``base`` and private ones."""
+    return sorted(m.name for m in pkgutil.iter_modules(__path__) if m.name != "base" and not m.name.startswith("_"))
 
 
 def create(name: str, workers, *, rgb: bool) -> Backend:

@@ -58,6 +58,31 @@ def usable_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+PROCESSES_PER_CORE = 4  # the bound on explicit --workers: more processes than this per core only compete
+MEMORY_PER_PROCESS = 512 << 20  # bytes a process making frames needs at least (Python, Open3D, a scene)
+
+
+def available_memory() -> int | None:
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def max_processes() -> int:
+    """The most processes that may make frames here: PROCESSES_PER_CORE per
+    core, and MEMORY_PER_PROCESS of available memory each."""
+    limit = PROCESSES_PER_CORE * usable_cores()
+    mem = available_memory()
+    if mem is not None:
+        limit = min(limit, max(1, mem // MEMORY_PER_PROCESS))
+    return max(1, limit)
+
+
 def positive_workers(workers) -> int | str:
     """``workers`` checked: an int ≥ 1 or ``"auto"``."""
     if workers == "auto":

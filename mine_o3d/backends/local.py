@@ -18,13 +18,10 @@ staging directory's lock while they live.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import os
 import pickle
 import queue
-import signal
-import sys
 import time
 import traceback
 from multiprocessing import reduction
@@ -32,7 +29,17 @@ from pathlib import Path
 
 from ..errors import OutputError, RunStopped
 from ..work import WorkCache
-from .base import Job, Unit, positive_workers, split_units, usable_cores
+from ._start import helper
+from .base import (
+    MEMORY_PER_PROCESS,
+    PROCESSES_PER_CORE,
+    Job,
+    Unit,
+    max_processes,
+    positive_workers,
+    split_units,
+    usable_cores,
+)
 
 UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish together
 HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
@@ -42,31 +49,6 @@ POLL_S = 0.05
 # and BVH) must pay for itself
 HELPER_PAYOFF_S = 10.0
 AUTO_MAX_PROCESSES = 8  # "auto": at most this many processes (each holds its scene and BVH)
-PROCESSES_PER_CORE = 4  # the bound on explicit --workers: more processes than this per core only compete
-MEMORY_PER_PROCESS = 512 << 20  # bytes a process making frames needs at least (Python, Open3D, a scene)
-
-
-def available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def max_processes() -> int:
-    """The most processes that may make frames here: PROCESSES_PER_CORE per
-    core, and MEMORY_PER_PROCESS of available memory each."""
-    limit = PROCESSES_PER_CORE * usable_cores()
-    mem = available_memory()
-    if mem is not None:
-        limit = min(limit, max(1, mem // MEMORY_PER_PROCESS))
-    return max(1, limit)
-
-
 def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBackend:
     """``workers``: processes, or ``"auto"`` = one per core (at most
     AUTO_MAX_PROCESSES) for labels, helpers started only when the frames left
@@ -126,33 +108,30 @@ def _detach(dup) -> int:
     return dup.detach()
 
 
-def _die_with_parent(parent: int) -> None:
-    """Ask the kernel to kill this process when its parent dies (Linux), and
-    stop at once if the parent is already gone."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-def _portable(err: BaseException) -> BaseException:
-    """The error itself if it survives pickling (ours do), else an OutputError
-    carrying its text and the helper's traceback."""
+def _portable(err: BaseException, tmp: str) -> BaseException:
+    """The error itself if it survives pickling (ours do), else a one-line
+    RunStopped naming the file (in the staging directory) that holds the
+    helper's traceback."""
     try:
         pickle.loads(pickle.dumps(err))
         return err
     except Exception:
-        return OutputError(f"a helper process failed: {err!r}\n{traceback.format_exc()}")
+        path = Path(tmp) / "errors" / f"helper-{os.getpid()}.txt"
+        try:
+            path.parent.mkdir(exist_ok=True)
+            path.write_text(traceback.format_exc(), encoding="utf-8")
+        except OSError:
+            path = None
+        where = f" (traceback in {path})" if path else ""
+        text = " ".join(str(err).split())[:200]
+        return RunStopped(f"a helper process failed: {type(err).__name__}: {text}{where}; run again with --resume")
 
 
-def _helper(data, tmp, config_path, key, units, threads, counter, ready, results, parent, lock_fd) -> None:
-    """A helper process: set up the scene of the next unit, say so, then take
-    units until none are left (or it has made HELPER_FRAMES frames).
+def helper_loop(parent, data, tmp, config_path, key, units, threads, counter, ready, results, lock_fd) -> None:
+    """A helper process (started by mine_o3d.backends._start.helper): set up
+    the scene of the next unit, say so, then take units until none are left
+    (or it has made HELPER_FRAMES frames, or its parent is gone).
     ``lock_fd`` (the staging directory's lock) is held until it exits."""
-    _die_with_parent(parent)
     try:
         from ..config import parse_config
 
@@ -176,7 +155,7 @@ def _helper(data, tmp, config_path, key, units, threads, counter, ready, results
     except KeyboardInterrupt:
         pass  # the parent got it too and stops the run
     except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
-        results.put(("error", os.getpid(), _portable(err)))
+        results.put(("error", os.getpid(), _portable(err, tmp)))
 
 
 def _claim(counter) -> int:
@@ -228,9 +207,9 @@ class Team:
         j = self.job
         lock = _Inherited(j.lock_fd) if j.lock_fd is not None else None
         for _ in range(n):
-            p = self.ctx.Process(target=_helper, daemon=True, args=(
-                j.data, str(j.tmp), j.config_path, j.key, self.units, self.threads, self.counter, self.ready,
-                self.results, os.getpid(), lock))
+            p = self.ctx.Process(target=helper, daemon=True, args=(
+                os.getpid(), j.data, str(j.tmp), j.config_path, j.key, self.units, self.threads, self.counter,
+                self.ready, self.results, lock))
             p.start()
             self.helpers[p.pid] = p
 

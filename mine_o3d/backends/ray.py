@@ -3,13 +3,15 @@ machine (``--backend ray``; OUT's parent must then be a shared filesystem).
 
 Each actor holds one scene at a time, as a local helper process does, and is
 replaced after HELPER_FRAMES frames (the renderer's long-run limits). Without
-a connected cluster, a local one of ``workers`` CPUs is started.
+a connected cluster, a local one of ``workers`` CPUs is started. Actors may run
+on other machines, so they do not hold the staging directory's lock: the run
+that started them does, while they work.
 """
 
 from __future__ import annotations
 
 from ..errors import OutputError
-from .base import Job, Unit, positive_workers, split_units, usable_cores
+from .base import Job, Unit, max_processes, positive_workers, split_units, usable_cores
 
 CHUNK_FRAMES = 25  # frames per task
 HELPER_FRAMES = 5000  # frames an actor makes before a fresh one takes over
@@ -41,7 +43,16 @@ class RayBackend:
         self.processes = processes
 
     def check(self, cfg) -> None:
-        self._ray()
+        """Ray is there, and ``workers`` is no more than the cluster's CPUs
+        (or, for the local cluster this run would start, this machine's bound)."""
+        ray = self._ray()
+        if ray.is_initialized():
+            limit, where = int(ray.cluster_resources().get("CPU", 0)), "the connected Ray cluster's CPUs"
+        else:
+            limit, where = max_processes(), "what this machine can hold (cores and memory)"
+        if self.processes > max(limit, 1):
+            raise OutputError(f"--workers {self.processes}: at most {max(limit, 1)} Ray actors here ({where}); "
+                              "use --workers auto or a smaller number")
 
     @staticmethod
     def _ray():
