@@ -6,8 +6,8 @@ On real maps of the bundled walk (instance ids uint16, class ids uint8, depth
 uint16, panoptic RGB and, when the renderer starts, the RGB frame): mean
 milliseconds per image and kilobytes, for ``mine_o3d.writers.png.encode_png``
 at level 1 and for ``cv2.imencode`` at compression 1 with the SUB filter and
-zlib's RLE strategy for maps (default strategy for smooth images): the
-settings the pipeline used before. Both decode to the same pixels
+zlib's RLE strategy for maps (default strategy for smooth images), OpenCV's
+best settings for these images. Both decode to the same pixels
 (checked here on every image). Printed and written to the ``png`` block of
 docs/performance.md; ``--quick`` encodes 4 frames.
 """
@@ -33,7 +33,7 @@ from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.writers.images import encode_depth, panoptic_rgb  # noqa: E402
 from mine_o3d.writers.png import encode_png  # noqa: E402
 
-# the OpenCV settings the pipeline used before its own encoder: SUB filter,
+# OpenCV's best settings for these images: SUB filter,
 # zlib's RLE strategy for piecewise-constant maps, the default one for smooth images
 SMOOTH = {"instance ids (uint16)": False, "class ids (uint8)": False, "depth (uint16)": True,
           "panoptic (RGB)": False, "render (RGB)": True}

@@ -2,10 +2,10 @@
 
 This runs in the thread that raycasts, between casts: Open3D's ``cast_rays``
 holds the GIL for the whole cast while it uses every core, so a writer thread
-or a finishing process beside it was no faster; what does overlap writing with
-casting is whole frames made by several processes with fewer raycast threads
-each (``python bench/labels.py`` measures both; docs/performance.md). It needs
-no Open3D, only the maps.
+cannot run beside it; what can overlap writing with casting is whole frames
+made by several processes with fewer raycast threads each (mine_o3d.backends.local;
+``python bench/labels.py`` compares one process with several). It needs no
+Open3D, only the maps.
 """
 
 from __future__ import annotations

@@ -169,6 +169,3 @@ class WorkCache:
         self._threads = n
         if self._work is not None:
             self._work.threads = n
-
-    def clear(self) -> None:
-        self._work = None

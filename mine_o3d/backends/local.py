@@ -5,8 +5,8 @@ Why more than one process: Open3D's ``cast_rays`` holds the GIL for the whole
 cast and uses every core it is given, while the rest of a frame (map files,
 RLE, panoptic, record) is single-threaded, so one process leaves all but one
 core idle between casts. ``n`` processes with ``cores // n`` raycast threads
-each keep every core busy: one writes its frame while another casts
-(``python bench/labels.py`` measures it).
+each can keep every core busy, one writing its frame while another casts
+(``python bench/labels.py`` measures whether it pays).
 
 This process makes frames itself, so a helper that is still starting costs
 only its start-up: units of a few frames are taken in order from one shared
