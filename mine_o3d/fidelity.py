@@ -8,6 +8,8 @@ The reference casts s×s rays per image pixel through sub-pixel centres
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
@@ -56,7 +58,7 @@ def polygons_skimage(mask: np.ndarray) -> tuple[list[np.ndarray], bool]:
     return [c[:, ::-1] - 1.0 for c in cs], False  # holes are not told apart from pieces
 
 
-TRACERS = {"package": polygons_package, "opencv": polygons_opencv, "skimage": polygons_skimage}
+TRACERS = MappingProxyType({"package": polygons_package, "opencv": polygons_opencv, "skimage": polygons_skimage})
 
 
 def simplify(poly: np.ndarray, tol_px: float) -> np.ndarray:

@@ -17,6 +17,7 @@ import numpy as np
 from .errors import GeometryError
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
+WORLD_UP.setflags(write=False)  # a constant: shared by every caller
 
 # Control points closer than this to their predecessor are dropped as duplicates.
 MIN_CONTROL_SPACING_M = 1e-3
