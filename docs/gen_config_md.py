@@ -21,6 +21,8 @@ from mine_o3d.config import (
     MAX_YAML_BYTES,
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
+    AssetObject,
+    ClassEntry,
     Config,
 )
 
@@ -44,9 +46,21 @@ def type_name(annotation) -> str:
         return " \\| ".join(repr(x) for x in typing.get_args(annotation))
     if "PipeObject" in text:
         return "list of objects"
+    if "AssetEntry" in text:
+        return "list of assets"
+    if "ClassEntry" in text:
+        return "list of classes"
+    if "dict[" in text:
+        return "{name: weight} or null"
+    if "list[str]" in text:
+        return "list of paths"
+    if "list[typing.Annotated[list[typing.Annotated[float" in text:
+        return "list of [r, g, b]"
+    if "le=255" in text:
+        return "[r, g, b]"
     if "min_length=3" in text:
         return "list of [x, y, z]"
-    if "list[float]" in text:
+    if "list[float]" in text or "list[typing.Annotated[float" in text:
         return "[min, max] or null" if "None" in text else "[min, max]"
     if "list[" in text:
         return "[cols, rows] or null"
@@ -80,6 +94,17 @@ def table(model: type[BaseModel], title: str) -> tuple[list[str], list[tuple[typ
     return lines + [""], nested
 
 
+def tables(model: type[BaseModel], title: str) -> list[str]:
+    """The tables of ``model`` and of every model it holds, depth first."""
+    lines, pending = [], [(model, title)]
+    while pending:
+        sub, t = pending.pop(0)
+        body, nested = table(sub, t)
+        lines += body
+        pending = nested + pending
+    return lines
+
+
 def document() -> str:
     lines = [
         "# Config reference",
@@ -108,8 +133,10 @@ def document() -> str:
         lines += body
         pending = nested + pending
     lines += ["## `objects[i]` by class", ""]
-    for name, model in CLASS_MODELS.items():
-        pending = [(model, f"objects[i] (class: {name})")]
+    models = [(f"objects[i] (class: {n})", m) for n, m in CLASS_MODELS.items()]
+    models += [("objects[i] (a class added under classes:)", AssetObject), ("classes[i]", ClassEntry)]
+    for title, model in models:
+        pending = [(model, title)]
         while pending:
             sub, title = pending.pop(0)
             body, nested = table(sub, title)

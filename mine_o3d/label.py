@@ -18,7 +18,6 @@ import numpy as np
 import open3d as o3d
 
 from ._cv import LUT16
-from .classes import BY_NAME
 from .scene.segments import SegmentPlan
 from .types import Intrinsics, Labels, Scene
 
@@ -64,7 +63,7 @@ class Labeller:
         self._verts = [(obj.mesh.vertices - self.origin).astype(np.float32) for obj in scene.objects]
         self._tris = [obj.mesh.triangles.astype(np.uint32) for obj in scene.objects]
         self._obj_instance = np.array([obj.id for obj in scene.objects], dtype=np.uint16)
-        self._obj_class = np.array([BY_NAME[obj.class_name].id for obj in scene.objects], dtype=np.uint8)
+        self._obj_class = np.array([scene.classes.by_name[obj.class_name].id for obj in scene.objects], dtype=np.uint8)
         all_inst = np.append(self._obj_instance, np.uint16(0))
         order = np.argsort(all_inst, kind="stable")  # instance id → class, for reduced maps
         self._lut_instance_sorted = all_inst[order]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .classes import CLASSES
+from .classes import class_table
 from .config import Config, resolved_dict
 from .records import read_record
 from .writers.coco import CocoStreamWriter
@@ -23,7 +23,9 @@ def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counte
     one record at a time (memory stays flat). Returns the annotations per
     class name and every file the records name (relative to ``tmp``)."""
     o = cfg.outputs
-    coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic)
+    table = class_table(cfg)
+    coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic,
+                            classes=table)
     per_class: Counter = Counter()
     files: set[str] = set()
     for name in scenes:
@@ -32,7 +34,7 @@ def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counte
             files.update(rec["sha256"])
             if "image" in rec:
                 for a in coco.add_frame(rec):
-                    per_class[CLASSES[a["category_id"] - 1].name] += 1
+                    per_class[table.by_id[a["category_id"]].name] += 1
     coco.close()
     return per_class, files
 
@@ -47,7 +49,7 @@ def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict
         "config_file": config_path,
         "config": resolved_dict(cfg),
         "seed": cfg.seed,
-        "classes": [{"id": c.id, "name": c.name, "isthing": c.isthing, "color": list(c.color)} for c in CLASSES],
+        "classes": class_table(cfg).manifest(),
         "counts": counts,
         "seconds_per_stage": seconds,
         "versions": {

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__, backends
-from .classes import BY_NAME
 from .config import Config, resolved_dict
 from .manifest import merge_annotations, write_manifest
 from .outdir import StagedDir, resolve_out
@@ -64,7 +63,7 @@ def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str,
         st.files.update(write_scene_files(tmp, cfg, w.variation))
         timer.add("scene_files", t0)
         st.names.append(w.scene.name)
-        st.instances.update(obj.class_name for obj in w.scene.objects if BY_NAME[obj.class_name].isthing)
+        st.instances.update(o.class_name for o in w.scene.objects if w.scene.classes.by_name[o.class_name].isthing)
         frames = [f for f in range(len(w.traj.times)) if not (resume and frame_done(tmp, w.scene.name, f, key))]
         bar.update(len(w.traj.times) - len(frames))
         st.todo.append((v, frames))

@@ -8,11 +8,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .classes import BY_ID, CLASSES
+from .classes import BUILTIN, ClassTable, table_from_manifest
 
-_PALETTE = np.zeros((256, 3), np.float32)
-for _c in CLASSES:
-    _PALETTE[_c.id] = _c.color
+
+def palette(classes: ClassTable) -> np.ndarray:
+    """(256, 3) float32 RGB of each class id (0 = black)."""
+    pal = np.zeros((256, 3), np.float32)
+    for c in classes.classes:
+        pal[c.id] = c.color
+    return pal
 
 
 def shaded_depth(depth_m: np.ndarray, far_m: float = 40.0) -> np.ndarray:
@@ -22,17 +26,20 @@ def shaded_depth(depth_m: np.ndarray, far_m: float = 40.0) -> np.ndarray:
     return cv2.cvtColor(cv2.applyColorMap(g, cv2.COLORMAP_INFERNO), cv2.COLOR_BGR2RGB)
 
 
-def overlay(rgb: np.ndarray, instance: np.ndarray, class_id: np.ndarray, min_px: int = 150) -> np.ndarray:
-    """RGB (H, W, 3) with things tinted by class, outlined and named. Label maps
+def overlay(rgb: np.ndarray, instance: np.ndarray, class_id: np.ndarray, min_px: int = 150,
+            classes: ClassTable = BUILTIN) -> np.ndarray:
+    """RGB (H, W, 3) with things (of ``classes``) tinted by class, outlined and named. Label maps
     at another resolution are mapped to the image by nearest pixel centres."""
     from .annotate import upsample_nearest
 
     h, w = rgb.shape[:2]
     instance = upsample_nearest(instance, w, h)
     class_id = upsample_nearest(class_id, w, h)
-    thing = (class_id > 0) & (class_id <= 6)
+    things = np.zeros(256, bool)
+    things[[c.id for c in classes.classes if c.isthing]] = True
+    thing = things[class_id]
     out = rgb.astype(np.float32)
-    out[thing] = 0.45 * out[thing] + 0.55 * _PALETTE[class_id[thing]]
+    out[thing] = 0.45 * out[thing] + 0.55 * palette(classes)[class_id[thing]]
     out = np.clip(out, 0, 255).astype(np.uint8)
     for i in np.unique(instance[thing]):
         m = (instance == i).astype(np.uint8)
@@ -41,7 +48,7 @@ def overlay(rgb: np.ndarray, instance: np.ndarray, class_id: np.ndarray, min_px:
         contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         cv2.drawContours(out, contours, -1, (255, 255, 255), 1)
         x, y = _label_anchor(max(contours, key=cv2.contourArea))  # name the largest piece
-        name = BY_ID[int(class_id[instance == i][0])].name
+        name = classes.by_id[int(class_id[instance == i][0])].name
         cv2.putText(out, name, (x, max(10, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 
@@ -67,6 +74,8 @@ def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int
         return None
     s = scenes[0]
     cam = json.loads((s / "camera.json").read_text())
+    manifest = out / "dataset.json"
+    classes = table_from_manifest(json.loads(manifest.read_text())["classes"]) if manifest.is_file() else BUILTIN
     tiles = []
     for lp in sorted((s / "labels").glob("*.png"))[:frames]:
         inst = cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
@@ -79,7 +88,7 @@ def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int
             base = cv2.resize(shaded_depth(d), (cam["width"], cam["height"]), interpolation=cv2.INTER_NEAREST)
         else:
             base = np.full((cam["height"], cam["width"], 3), 40, np.uint8)
-        tile = overlay(base, inst, cls)
+        tile = overlay(base, inst, cls, classes=classes)
         th = int(round(tile.shape[0] * tile_width / tile.shape[1]))
         tile = cv2.resize(tile, (tile_width, th), interpolation=cv2.INTER_AREA)
         cv2.putText(tile, lp.stem, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)

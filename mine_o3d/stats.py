@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .classes import BY_ID, THING_NAMES
+from .classes import BUILTIN, table_from_manifest
 from .cli import OneLineParser, one_line_errors
 from .errors import OutputError
 from .writers.files import write_json
@@ -85,6 +85,8 @@ def compute(out: Path) -> dict:
     import io
 
     read_json(ann_file)  # a truncated or corrupt file fails here, with its name
+    manifest = out / "dataset.json"
+    table = table_from_manifest(read_json(manifest)["classes"]) if manifest.is_file() else BUILTIN
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
         coco = COCO(str(ann_file))
     dist: dict[str, list] = defaultdict(list)
@@ -104,7 +106,7 @@ def compute(out: Path) -> dict:
             dep = read_png(out / dpath).astype(np.float64) / cameras[scene]["depth_scale"]
             lab = read_png(out / lpath)
         for a in anns:
-            name = BY_ID[a["category_id"]].name
+            name = table.by_id[a["category_id"]].name
             areas[name].append(a["area"])
             pieces[name].append(a.get("num_pieces", 1))
             if lab is not None:  # label and depth maps are at grid resolution, like each other
@@ -112,13 +114,14 @@ def compute(out: Path) -> dict:
                 if m.any():
                     dist[name].append(float(np.median(dep[m])))
     per_class = {name: class_summary(areas.get(name, []), pieces.get(name, []), dist.get(name, []))
-                 for name in THING_NAMES}
+                 for name in table.thing_names}
     coverage = trajectory_coverage(out)
     vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
     return {
         "images": len(per_frame),
         "annotations": int(sum(c["count"] for c in per_class.values())),
         "per_class": per_class,
+        "colors": {c.name: list(c.color) for c in table.classes if c.isthing},
         "per_frame": {"mean_instances": float(vis.mean()), "max_instances": int(vis.max()),
                       "frames_without_instances": int((vis == 0).sum()),
                       "instances": [f["instances"] for f in per_frame]},
@@ -133,12 +136,10 @@ def _charts(sdir: Path, stats: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .classes import BY_NAME
-
     per = stats["per_class"]
     names = list(per)
     ticks = (range(len(names)), [n.replace("_", "\n") for n in names])
-    colors = [np.array(BY_NAME[n].color) / 255 for n in names]
+    colors = [np.array(stats["colors"][n]) / 255 for n in names]
     charts = (("count", "annotations"), ("total_area", "total area (px)"), ("mean_area", "mean area (px)"))
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
     for ax, (key, title) in zip(axes, charts):

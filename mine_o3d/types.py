@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .classes import BUILTIN, ClassTable
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -111,6 +113,7 @@ class SceneObject:
     mesh: Mesh
     colliders: tuple[OBB, ...] = ()
     attributes: dict = field(default_factory=dict)
+    texture: np.ndarray | None = field(default=None, compare=False, repr=False)  # albedo of an asset file, uint8 RGB
 
 
 @dataclass(frozen=True)
@@ -125,6 +128,7 @@ class Scene:
     profile: object  # scene.tunnel.Profile
     seed_entropy: int
     variation: int
+    classes: ClassTable = BUILTIN  # the class registry of the config that built it
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .classes import BY_NAME
 from .cli import OneLineParser, one_line_errors, positive_int
 from .errors import OutputError
 
@@ -56,7 +55,7 @@ def write_html(path: Path, scene, traj, intr) -> int:
             continue
         v = obj.mesh.vertices - o
         t = obj.mesh.triangles
-        r, g, b = BY_NAME[obj.class_name].color
+        r, g, b = scene.classes.by_name[obj.class_name].color
         data.append(go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=t[:, 0], j=t[:, 1], k=t[:, 2],
                               color=f"rgb({r},{g},{b})", opacity=0.35 if obj.class_name in ("floor", "wall") else 1.0,
                               name=obj.name, hoverinfo="name", flatshading=True))
@@ -96,7 +95,7 @@ def overview_geometries(scene, traj, intr, skip=("roof",)):
     for obj in scene.objects:
         if obj.class_name in skip:
             continue
-        m = legacy_mesh(obj.mesh, o, color=np.array(BY_NAME[obj.class_name].color) / 255.0)
+        m = legacy_mesh(obj.mesh, o, color=np.array(scene.classes.by_name[obj.class_name].color) / 255.0)
         m.compute_vertex_normals()
         out.append((obj.name, m, "mesh"))
     p = traj.world_from_camera[:, :3, 3] - o
@@ -184,7 +183,7 @@ def interactive(scene, traj, intr, cfg) -> None:  # tested under Xvfb
         v.get_view_control().convert_from_pinhole_camera_parameters(params, allow_arbitrary=True)
         labels = lab.cast(traj.world_from_camera[state["i"]])
         img = o3d.geometry.Image(np.ascontiguousarray(overlay(shaded_depth(labels.depth), labels.instance,
-                                                              labels.class_id)))
+                                                              labels.class_id, classes=scene.classes)))
         if state["img"] is not None:
             side.remove_geometry(state["img"])
         side.add_geometry(img)

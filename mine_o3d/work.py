@@ -12,7 +12,6 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .classes import BY_NAME
 from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
@@ -54,8 +53,9 @@ class SceneWork:
         self.variation = variation
         self.cfg, self.v = cfg, variation.index
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
-        self.category_of = {obj.id: BY_NAME[obj.class_name].id for obj in self.scene.objects}
-        self.thing_ids = [obj.id for obj in self.scene.objects if BY_NAME[obj.class_name].isthing]
+        by_name = self.scene.classes.by_name
+        self.category_of = {obj.id: by_name[obj.class_name].id for obj in self.scene.objects}
+        self.thing_ids = [obj.id for obj in self.scene.objects if by_name[obj.class_name].isthing]
         self._render = render
         self._threads = threads
         self.labeller: Labeller | None = None

@@ -339,8 +339,8 @@ CASES: list[Case] = [
     C("wall-above-roof", "config keys", tiny_with(tunnel__profile__wall_height=5.0), "tunnel.profile.wall_height: must be below height", "`wall_height: 5` under a 4.5 m roof"),
     C("wall-height-rectangular", "config keys", tiny_with(tunnel__profile__shape="rectangular"), "tunnel.profile.wall_height: only applies to shape: arched", "`wall_height` on a rectangular profile"),
     C("spacing-zero", "config keys", tiny_with(tunnel__sample_spacing=0), "tunnel.sample_spacing: input should be greater than or equal to 0.01", "`sample_spacing: 0`"),
-    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0]: input tag "
-                                                                              "'conveyor'", "`class: conveyor`"),
+    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0].class: "
+                                                                              "unknown class 'conveyor'", "`class: conveyor`"),
     C("object-no-class", "config keys", tiny_with(objects__1__class=DELETE), "objects[1]", "an object without `class`"),
     C("objects-mapping", "config keys", tiny_with(objects={"class": "pipe"}), "objects: input should be a valid "
                                                                               "list", "`objects:` a mapping"),

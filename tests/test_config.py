@@ -49,7 +49,7 @@ def test_wrong_type_and_out_of_range(tiny_dict, write_cfg):
 
 def test_unknown_class(tiny_dict, write_cfg):
     tiny_dict["objects"][0]["class"] = "conveyor"
-    expect_error(write_cfg, tiny_dict, "objects[0]: input tag 'conveyor'")
+    expect_error(write_cfg, tiny_dict, "objects[0].class: unknown class 'conveyor'; use one of pipe")
 
 
 def test_reversed_range(tiny_dict, write_cfg):

@@ -20,7 +20,10 @@ from .load import allowed_keys, dotted_key, format_validation_error, load_config
 from .models import (
     CLASS_MODELS,
     SUPPORTED_VERSION,
+    AssetObject,
+    AssetPlacement,
     CameraConfig,
+    ClassEntry,
     Config,
     ExchangerObject,
     ExchangerSize,
@@ -50,8 +53,11 @@ from .models import (
 from .reading import MAX_QUOTE_CHARS, MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES, read_yaml
 
 __all__ = [
+    "AssetObject",
+    "AssetPlacement",
     "CLASS_MODELS",
     "CameraConfig",
+    "ClassEntry",
     "Config",
     "ConfigError",
     "ExchangerObject",

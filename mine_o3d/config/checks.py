@@ -30,6 +30,7 @@ def cross_checks(cfg: Config, path: str) -> None:
     _camera_checks(cfg, path)
     _profile_checks(cfg, path)
     _object_checks(cfg, path)
+    _class_checks(cfg, path)
     _lighting_checks(cfg, path)
     _budget_checks(cfg, path)
 
@@ -123,3 +124,21 @@ def _budget_checks(cfg: Config, path: str) -> None:
                            f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {gx}×{gy} pixels = "
                            f"{pixels:.3g} pixels, "
                            f"over the budget of {MAX_RUN_PIXELS:.0e}; lower frames, variations or the image size")
+
+
+def _class_checks(cfg: Config, path: str) -> None:
+    """Added classes have new, unique names; every entry's class is built in or added."""
+    from ..classes import BY_NAME, CLUTTER
+
+    added: dict[str, int] = {}
+    for i, c in enumerate(cfg.classes):
+        if c.name in BY_NAME or c.name == CLUTTER:
+            raise config_error(path, f"classes[{i}].name", f"{c.name!r} is a built-in class; choose another name")
+        if c.name in added:
+            raise config_error(path, f"classes[{i}].name", f"{c.name!r} is already classes[{added[c.name]}]")
+        added[c.name] = i
+    for i, entry in enumerate(cfg.objects):
+        if not entry.is_builtin and entry.cls not in added:
+            known = ", ".join(list(BY_NAME)[:6] + list(added))
+            raise config_error(path, f"objects[{i}].class", f"unknown class {entry.cls!r}; use one of {known} or add "
+                                                            "it under classes:")

@@ -10,8 +10,10 @@ from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError
 from .checks import cross_checks
-from .models import CLASS_MODELS, SUPPORTED_VERSION, Config
+from .models import CLASS_MODELS, SUPPORTED_VERSION, AssetObject, Config
 from .reading import quote, read_yaml
+
+_TAGS = {**CLASS_MODELS, "added": AssetObject}  # the model of each objects[i] tag pydantic reports
 
 
 def dotted_key(loc: tuple) -> str:
@@ -24,7 +26,7 @@ def dotted_key(loc: tuple) -> str:
             out += f"[{part}]"
             after_index = True
             continue
-        if not (after_index and part in CLASS_MODELS):
+        if not (after_index and part in _TAGS):
             out += ("." if out else "") + str(part)
         after_index = False
     return out or "(top level)"
@@ -47,8 +49,8 @@ def allowed_keys(loc: tuple) -> list[str] | None:
     for part in loc[:-1]:
         if isinstance(part, int):
             continue
-        if part in CLASS_MODELS:  # the class tag of an objects[i] entry
-            model = CLASS_MODELS[part]
+        if part in _TAGS:  # the class tag of an objects[i] entry
+            model = _TAGS[part]
             continue
         field = model.model_fields.get(part) if model is not None else None
         model = _model_in(field.annotation) if field is not None else None
@@ -85,12 +87,39 @@ def parse_config(data: Any, path: str = "<config>") -> Config:
     if data["version"] != SUPPORTED_VERSION or isinstance(data["version"], bool):
         raise ConfigError(f"{path}: version: this mine_o3d reads version {SUPPORTED_VERSION}; got "
                           f"{quote(data['version'])}")
+    _known_classes(data, path)
     try:
         cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(format_validation_error(path, err)) from None
     cross_checks(cfg, path)
+    _load_assets(cfg, path)
     return cfg
+
+
+def _known_classes(data: dict, path: str) -> None:
+    """Every objects[i].class is built in or listed under classes: (before the entry's keys are checked
+    against a model it does not have)."""
+    objects, classes = data.get("objects"), data.get("classes")
+    if not isinstance(objects, list):
+        return
+    added = [c.get("name") for c in classes if isinstance(c, dict)] if isinstance(classes, list) else []
+    for i, entry in enumerate(objects):
+        name = entry.get("class") if isinstance(entry, dict) else None
+        if isinstance(name, str) and name not in CLASS_MODELS and name not in added:
+            known = ", ".join(list(CLASS_MODELS) + [str(a) for a in added])
+            raise ConfigError(f"{path}: objects[{i}].class: unknown class {quote(name)}; use one of {known}, or add "
+                              "it under classes:")
+
+
+def _load_assets(cfg: Config, path: str) -> None:
+    """Read the assets the entries use (once, here: a bad file fails before anything is written)."""
+    from ..classes import class_table
+    from ..library import load_library
+
+    p = Path(path)
+    base = p.resolve().parent if p.is_file() else None
+    cfg._library = load_library(cfg, base, path, class_table(cfg))
 
 
 def apply_overrides(data: Any, overrides: dict, path: str) -> None:

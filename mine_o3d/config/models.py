@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, PrivateAttr, Tag, create_model, field_validator
 
 SUPPORTED_VERSION = 1
 
@@ -173,8 +173,26 @@ _PLACEMENT_DOC = "placement rules (see the placement table of this class)"
 _SIZE_DOC = "size ranges (see the size table of this class)"
 
 
+_ASSETS_DOC = ("{catalogue asset name: weight ≥ 0} drawn per object ('parametric' = the class's own builder); "
+               "null = the builder only")
+AssetName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,47}$")]
+Weights = Annotated[dict[AssetName, Annotated[float, Field(ge=0, le=1e6)]], Field(min_length=1, max_length=64)]
+
+
 class _Object(_Strict):
     count: int = Field(1, ge=0, le=10000, description=_COUNT_DOC)
+    assets: Weights | None = Field(None, description=_ASSETS_DOC)
+
+    @field_validator("assets")
+    @classmethod
+    def _some_weight(cls, v):
+        if v is not None and sum(v.values()) <= 0:
+            raise ValueError("at least one asset weight must be above 0")
+        return v
+
+    @property
+    def is_builtin(self) -> bool:
+        return True
 
 
 def _object_model(model: str, class_name: str, placement: type[BaseModel], size: type[BaseModel]) -> type[_Object]:
@@ -205,10 +223,54 @@ CLASS_MODELS: dict[str, type[BaseModel]] = {
     "centrifugal_pump": PumpObject,
 }
 
+
+
+class AssetPlacement(_Placement):
+    """Where an object of a class the trajectory adds goes; the keys its class's rule does not use are ignored."""
+
+    wall_gap: FloatRange = Field([0.15, 0.6], description="[min, max] gap between the wall and the object, metres "
+                                                          "(floor, wall)")
+    height: FloatRange = Field([1.0, 2.5], description="[min, max] height of the object's centre above the floor, "
+                                                       "metres (wall)")
+    roof_gap: FloatRange = Field([0.05, 0.3], description="[min, max] gap between the roof and the object's top, "
+                                                          "metres (roof)")
+
+
+class AssetObject(_Object):
+    """An entry of a class the trajectory adds under ``classes:``: its objects come from catalogue assets."""
+
+    cls: AssetName = Field(alias="class", description="a class listed under classes:")
+    placement: AssetPlacement = Field(AssetPlacement(), description=_PLACEMENT_DOC)
+
+    @property
+    def is_builtin(self) -> bool:
+        return False
+
+
+def _object_tag(v: Any) -> str:
+    """The model of an objects[i] entry: its built-in class's, or the added-class model."""
+    name = v.get("class") if isinstance(v, dict) else getattr(v, "cls", None)
+    return name if name in CLASS_MODELS else "added"
+
+
 ObjectConfig = Annotated[
-    Union[PipeObject, ValveObject, LadderObject, MotorObject, ExchangerObject, PumpObject],
-    Field(discriminator="cls"),
+    Union[tuple(Annotated[m, Tag(n)] for n, m in {**CLASS_MODELS, "added": AssetObject}.items())],
+    Discriminator(_object_tag),
 ]
+
+
+class ClassEntry(_Strict):
+    """A class the trajectory adds: objects of it come from catalogue assets of that class."""
+
+    name: AssetName = Field(description="class name (lower case, digits, _), not a built-in one")
+    color: Annotated[list[Annotated[int, Field(ge=0, le=255)]], Field(min_length=3, max_length=3)] = Field(
+        description="[r, g, b] 0–255 of its panoptic category and overlays")
+    placement: Literal["floor", "wall", "roof", "free"] = Field("floor", description="placement rule of its objects "
+                                                                                     "(the assets' placement)")
+    supercategory: str = Field("equipment", max_length=48, description="COCO supercategory")
+    paints: list[Annotated[list[Annotated[float, Field(ge=0, le=1)]], Field(min_length=3, max_length=3)]] = Field(
+        [], max_length=16, description="[r, g, b] 0–1 paints of untextured assets, one drawn per object; [] = "
+                                       "defaults")
 
 
 # ---------------------------------------------------------------- walk
@@ -284,11 +346,21 @@ class Config(_Strict):
     variations: int = Field(1, ge=1, le=100000, description="scene variations drawn from this description (count)")
     camera: CameraConfig = Field(CameraConfig(), description="image size and camera (see camera)")
     tunnel: TunnelConfig = Field(description="centreline and cross-section (see tunnel)")
+    catalogues: list[str] = Field([], max_length=32, description="asset catalogue files relative to this file's "
+                                                                 "folder, besides assets/catalogue.yaml")
+    classes: list[ClassEntry] = Field([], max_length=200, description="classes this trajectory adds (see classes[i])")
     objects: list[ObjectConfig] = Field([], description="equipment entries, each with a class (see objects[i] by "
                                                         "class)")
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+
+    _library: Any = PrivateAttr(None)  # the loaded assets (mine_o3d.library.AssetLibrary), set by parse_config
+
+    @property
+    def library(self):
+        """The assets the entries use, loaded when the config was parsed."""
+        return self._library
 
     @property
     def grid(self) -> tuple[int, int]:

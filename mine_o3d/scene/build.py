@@ -12,8 +12,10 @@ from types import MappingProxyType
 
 import numpy as np
 
+from ..classes import class_table
 from ..errors import PlacementError
 from ..geometry import Centreline
+from ..library import AssetLibrary
 from ..types import Scene, SceneObject
 from .placement import WALKWAY, ColliderSet, place_object, walkway_colliders
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
@@ -24,9 +26,28 @@ STREAM_LOOKS = 3
 
 STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
 FIRST_THING_ID = 4
-# Valves need their pipes, and big floor items are easier to fit first.
-_ORDER = MappingProxyType({"pipe": 0, "heat_exchanger": 1, "centrifugal_pump": 2, "induction_motor": 3, "ladder": 4,
-                           "valve": 5})
+
+
+def asset_weights(entry, library) -> tuple[list[str], np.ndarray] | None:
+    """(names, probabilities) an entry draws its objects' assets from; None = its parametric builder only."""
+    if entry.assets is not None:
+        names = list(entry.assets)
+        w = np.array([entry.assets[n] for n in names], dtype=np.float64)
+    elif not entry.is_builtin:
+        names = sorted(n for n, a in library.assets.items() if a.entry.cls == entry.cls)
+        w = np.ones(len(names))
+    else:
+        return None
+    return names, w / w.sum()
+
+
+def _draw_asset(rng, choice, library):
+    """The loaded asset of one object (None = the parametric builder); draws only when the entry has assets."""
+    if choice is None:
+        return None
+    names, p = choice
+    name = names[int(rng.choice(len(names), p=p))] if len(names) > 1 else names[0]
+    return None if name == "parametric" else library.assets[name]
 
 
 def rng_for(seed: int, *key: int) -> np.random.Generator:
@@ -53,6 +74,7 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     profile = profile_from_config(cfg.tunnel.profile)
     check_bends(samples, profile, centre)
     check_stations(cfg.objects, samples.length)
+    table = class_table(cfg)
     objects: list[SceneObject] = []
     for name, mesh in tunnel_meshes(samples, profile, cfg.tunnel.texture_scale_m).items():
         objects.append(SceneObject(STUFF_IDS[name], name, name, mesh))
@@ -65,26 +87,7 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         WALKWAY,
         "walkway",
     )
-    pipes: list = []
-    next_id = FIRST_THING_ID
-    order = sorted(range(len(cfg.objects)), key=lambda i: (_ORDER[cfg.objects[i].cls], i))
-    counts: dict[str, int] = {}
-    for i in order:
-        entry = cfg.objects[i]
-        for k in range(entry.count):
-            rng = rng_for(cfg.seed, variation, STREAM_SCENE, i, k)
-            placed = place_object(
-                rng, entry, f"objects[{i}] "
-                            f"#{k + 1}", samples, profile, colliders, pipes, next_id, cfg.tunnel.sample_spacing
-            )
-            counts[entry.cls] = counts.get(entry.cls, 0) + 1
-            name = f"{entry.cls}_{counts[entry.cls]:03d}"
-            colliders.add(placed.colliders, next_id, f"{entry.cls}#{next_id}")
-            objects.append(
-                SceneObject(next_id, entry.cls, name, placed.mesh, placed.colliders, dict(placed.params,
-                                                                                          config_entry=i))
-            )
-            next_id += 1
+    objects += _place_entries(cfg, variation, table, samples, profile, colliders)
     lo, hi = samples.position.min(0), samples.position.max(0)
     origin = np.round((lo + hi) / 2)
     return Scene(
@@ -95,4 +98,30 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         profile=profile,
         seed_entropy=int(cfg.seed),
         variation=variation,
+        classes=table,
     )
+
+
+def _place_entries(cfg, variation: int, table, samples, profile, colliders) -> list[SceneObject]:
+    """Every object of every entry, entries in their classes' build order (valves after pipes)."""
+    library = cfg.library if cfg.library is not None else AssetLibrary(MappingProxyType({}))
+    pipes: list = []
+    out: list[SceneObject] = []
+    next_id = FIRST_THING_ID
+    order = sorted(range(len(cfg.objects)), key=lambda i: (table.by_name[cfg.objects[i].cls].order, i))
+    counts: dict[str, int] = {}
+    for i in order:
+        entry = cfg.objects[i]
+        choice = asset_weights(entry, library) if entry.count else None
+        for k in range(entry.count):
+            rng = rng_for(cfg.seed, variation, STREAM_SCENE, i, k)
+            asset = _draw_asset(rng, choice, library)
+            placed = place_object(rng, entry, f"objects[{i}] #{k + 1}", samples, profile, colliders, pipes, next_id,
+                                  cfg.tunnel.sample_spacing, asset)
+            counts[entry.cls] = counts.get(entry.cls, 0) + 1
+            name = f"{entry.cls}_{counts[entry.cls]:03d}"
+            colliders.add(placed.colliders, next_id, f"{entry.cls}#{next_id}")
+            out.append(SceneObject(next_id, entry.cls, name, placed.mesh, placed.colliders,
+                                   dict(placed.params, config_entry=i), placed.texture))
+            next_id += 1
+    return out

@@ -6,22 +6,13 @@ albedo image plus PBR scalars; mine_o3d.render turns it into Open3D materials.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import MappingProxyType
 
 import cv2
 import numpy as np
 
 TEXTURE_SIZE = 256
 
-# Plausible paint colours per class (linear-ish sRGB 0-1); one is drawn per scene.
-PAINTS = MappingProxyType({
-    "pipe": [(0.15, 0.35, 0.15), (0.55, 0.45, 0.10), (0.12, 0.22, 0.45), (0.45, 0.45, 0.45)],
-    "valve": [(0.55, 0.08, 0.06), (0.15, 0.15, 0.55), (0.10, 0.10, 0.10)],
-    "ladder": [(0.75, 0.62, 0.10), (0.62, 0.62, 0.60)],
-    "induction_motor": [(0.10, 0.25, 0.50), (0.35, 0.40, 0.42), (0.15, 0.35, 0.20)],
-    "heat_exchanger": [(0.55, 0.56, 0.55), (0.25, 0.40, 0.30), (0.70, 0.68, 0.60)],
-    "centrifugal_pump": [(0.12, 0.20, 0.55), (0.55, 0.10, 0.08), (0.25, 0.45, 0.30)],
-})
+STUFF = frozenset({"floor", "wall", "roof"})  # the tunnel surfaces (their own looks)
 
 
 @dataclass(frozen=True)
@@ -68,8 +59,8 @@ def stuff_look(rng: np.random.Generator, name: str) -> Look:
     return Look(_tint(n**1.4, (0.08, 0.07, 0.06), (0.45 * shade, 0.40 * shade, 0.34 * shade)), 0.85, 0.0)
 
 
-def thing_look(rng: np.random.Generator, class_name: str) -> Look:
-    paints = PAINTS[class_name]
+def thing_look(rng: np.random.Generator, paints) -> Look:
+    """Painted metal in one of ``paints`` (the class's, from its registry entry), with grime and rust."""
     base = np.asarray(paints[int(rng.integers(len(paints)))], np.float32)
     n = fractal_noise(rng)
     rust_amount = rng.uniform(0.0, 0.5)
@@ -82,9 +73,14 @@ def thing_look(rng: np.random.Generator, class_name: str) -> Look:
 
 def scene_looks(rng: np.random.Generator, scene) -> dict[int, Look]:
     """A look per object of ``scene`` (instance id → Look): the tunnel surfaces
-    and every piece of equipment get their own texture draw."""
-    stuff = {"floor", "wall", "roof"}
-    return {
-        o.id: (stuff_look(rng, o.class_name) if o.class_name in stuff else thing_look(rng, o.class_name))
-        for o in scene.objects
-    }
+    and every piece of equipment get their own texture draw; an asset file's
+    own texture is its look."""
+    return {o.id: _look(rng, scene, o) for o in scene.objects}
+
+
+def _look(rng: np.random.Generator, scene, o) -> Look:
+    if o.texture is not None:
+        return Look(o.texture, float(o.attributes.get("roughness", 0.6)), float(o.attributes.get("metallic", 0.2)))
+    if o.class_name in STUFF:
+        return stuff_look(rng, o.class_name)
+    return thing_look(rng, scene.classes.by_name[o.class_name].paints)

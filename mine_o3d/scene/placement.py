@@ -26,6 +26,7 @@ from ..errors import PlacementError
 from ..geometry import FrameSamples, rotation_minimising_normals
 from ..types import OBB, Mesh
 from . import assets
+from .placed_assets import asset_candidate
 from .primitives import box, box_obb, circle, cylinder, ellipsoid, place, sweep
 from .tunnel import Profile
 
@@ -226,6 +227,7 @@ class Placed:
     mesh: Mesh
     colliders: tuple[OBB, ...]
     params: dict
+    texture: np.ndarray | None = None
 
 
 def _frame_on_wall(samples, s, side):
@@ -304,8 +306,30 @@ def _wall_candidate(rng, entry, samples, profile) -> _Candidate:
                       dict(asset.params, station=s, side="left" if side > 0 else "right"))
 
 
-def _candidate(rng, entry, key, samples, profile, pipes, spacing) -> _Candidate | str:
-    """One drawn candidate of ``entry``'s class, or the rule it failed already."""
+def _from_asset(rng, entry, key, samples, profile, pipes, asset) -> _Candidate | str:
+    """A candidate made from a loaded asset file (mine_o3d.scene.placed_assets)."""
+    pl = entry.placement
+    want = {"left": 1, "right": -1}.get(pl.side)
+
+    def host_pipe(r):
+        hosts = [p for p in pipes if want is None or p.side == want]
+        if not hosts:
+            raise PlacementError(f"{key}: {asset.name} sits on a pipe on the {pl.side} wall, and none was placed; "
+                                 "add one or change side")
+        return hosts[int(r.integers(len(hosts)))]
+
+    got = asset_candidate(rng, entry, asset, samples, profile, _station_range(pl.station, samples.length),
+                          lambda r: _side_sign(r, pl.side), host_pipe)
+    if isinstance(got, str):
+        return got
+    mesh, obbs, params, ignore = got
+    return _Candidate(mesh, obbs, params, ignore=ignore)
+
+
+def _candidate(rng, entry, key, samples, profile, pipes, spacing, asset=None) -> _Candidate | str:
+    """One drawn candidate of ``entry``'s class (from ``asset`` when one is given), or the rule it failed."""
+    if asset is not None:
+        return _from_asset(rng, entry, key, samples, profile, pipes, asset)
     if entry.cls == "pipe":
         built = build_pipe(rng, samples, profile, entry.placement, entry.size, spacing)
         if built is None:
@@ -318,27 +342,30 @@ def _candidate(rng, entry, key, samples, profile, pipes, spacing) -> _Candidate 
 
 
 def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, colliders: ColliderSet,
-                 pipes: list[PipeRun], owner: int, spacing: float) -> Placed:
-    """Draw candidates for one object until one satisfies every rule."""
+                 pipes: list[PipeRun], owner: int, spacing: float, asset=None) -> Placed:
+    """Draw candidates for one object (of ``asset``, a loaded asset file, when given) until one satisfies
+    every rule."""
     cls, pl = entry.cls, entry.placement
+    clearance = pl.clearance if asset is None else max(pl.clearance, asset.entry.clearance)
     failures: Counter = Counter()
     for _ in range(pl.max_tries):
-        c = _candidate(rng, entry, key, samples, profile, pipes, spacing)
+        c = _candidate(rng, entry, key, samples, profile, pipes, spacing, asset)
         if isinstance(c, str):
             failures[c] += 1
             continue
         if not inside_tunnel(c.obbs, samples, profile):
             failures["stays inside the tunnel"] += 1
             continue
-        hit = colliders.first_hit(c.obbs, pl.clearance, c.ignore)
+        hit = colliders.first_hit(c.obbs, clearance, c.ignore)
         if hit is not None:
             failures[f"no overlap with the {colliders.labels[hit].split('#')[0]}"] += 1
             continue
         if c.run is not None:
             pipes.append(PipeRun(owner=owner, **c.run))
-        return Placed(cls, c.mesh, c.obbs, c.params)
+        return Placed(cls, c.mesh, c.obbs, c.params, None if asset is None else asset.texture)
     rule, n = failures.most_common(1)[0] if failures else ("unknown", 0)
     raise PlacementError(
-        f"{key}: could not place a {cls} in {pl.max_tries} tries; {n} failed the rule '{rule}'; "
+        f"{key}: could not place a {cls}{'' if asset is None else f' ({asset.name})'} in {pl.max_tries} tries;"
+        f" {n} failed the rule '{rule}'; "
         "lower count, widen placement.station or shrink size"
     )

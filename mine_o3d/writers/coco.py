@@ -18,7 +18,7 @@ import os
 from pathlib import Path
 from types import MappingProxyType
 
-from ..classes import coco_categories, panoptic_categories
+from ..classes import BUILTIN
 
 INFO = MappingProxyType({
     "description": "mine_o3d synthetic underground mine tunnel dataset",
@@ -55,8 +55,9 @@ class _JsonArrayFile:
 
 
 class CocoStreamWriter:
-    def __init__(self, folder: Path, version: str, seed: int, *, instances: bool, panoptic: bool):
+    def __init__(self, folder: Path, version: str, seed: int, *, instances: bool, panoptic: bool, classes=BUILTIN):
         self.info = dict(INFO, version=version, seed=seed)
+        self.classes = classes  # the run's class table (its categories)
         self.instances = _JsonArrayFile(folder / "instances.json") if instances else None
         self.panoptic = _JsonArrayFile(folder / "panoptic.json") if panoptic else None
         self.images: list[dict] = []
@@ -82,10 +83,10 @@ class CocoStreamWriter:
     def close(self) -> None:
         if self.instances:
             self.instances.close(
-                {"categories": coco_categories(), "images": self.images, "info": self.info, "licenses": []}
+                {"categories": self.classes.coco_categories(), "images": self.images, "info": self.info, "licenses": []}
             )
         if self.panoptic:
             images = [{k: im[k] for k in ("file_name", "height", "id", "width")} for im in self.images]
             self.panoptic.close(
-                {"categories": panoptic_categories(), "images": images, "info": self.info, "licenses": []}
+                {"categories": self.classes.panoptic_categories(), "images": images, "info": self.info, "licenses": []}
             )

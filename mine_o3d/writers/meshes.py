@@ -7,7 +7,6 @@ from pathlib import Path
 
 import open3d as o3d
 
-from ..classes import BY_NAME
 from ..errors import OutputError
 from ..o3d_convert import legacy_mesh
 from ..types import Scene
@@ -23,7 +22,7 @@ def write_meshes(folder: Path, scene: Scene) -> list[dict]:
                                           write_vertex_normals=False, write_vertex_colors=False,
                                           write_triangle_uvs=False, print_progress=False):
             raise OutputError(f"{folder / name}: Open3D could not write the mesh")
-        info = BY_NAME[obj.class_name]
+        info = scene.classes.by_name[obj.class_name]
         index.append({
             "id": obj.id,
             "name": obj.name,

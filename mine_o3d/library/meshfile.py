@@ -1,0 +1,174 @@
+"""One asset file → a checked, repaired mesh in the object frame, in metres.
+
+Open3D reads the file (it parses, nothing is executed); then every check is
+ours, so a bad file fails in one line naming the file and the catalogue key:
+an unreadable or empty mesh, NaN/Inf vertices and an implausible size after
+unit conversion are refused; degenerate and duplicate triangles and
+unreferenced vertices are removed; a mesh over its triangle budget is
+decimated (quadric decimation, the geometric error measured) or refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..types import Mesh
+from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry
+
+_AXES = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
+
+
+@dataclass(frozen=True)
+class LoadedAsset:
+    """A catalogue entry's mesh, in metres, turned into the object frame (x along the tunnel or the pipe, +y
+    toward the wall, z up) and shifted so that its anchor is the origin; ``texture`` is its albedo image
+    (uint8 RGB) when the file has one and UVs."""
+
+    name: str
+    entry: AssetEntry
+    file: str  # as the catalogue names it (messages, mesh attributes)
+    mesh: Mesh
+    texture: np.ndarray | None = field(default=None, repr=False)
+    report: dict = field(default_factory=dict)  # repairs and decimation (its error in metres)
+
+
+def _read(path: Path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged. Open3D's model reader
+    (assimp) handles every format and gives glTF materials; UVs and the texture are kept when every part
+    shares one textured material."""
+    import open3d as o3d
+
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise ConfigError(f"{where}: '{path.suffix}' is not a mesh format mine_o3d reads; use one of "
+                          f"{', '.join(MESH_SUFFIXES)}")
+    if not path.is_file():
+        raise ConfigError(f"{where}: no such file; put the mesh there or fix the catalogue's file key")
+    model = o3d.io.read_triangle_model(str(path), print_progress=False)
+    parts = [m for m in model.meshes if len(m.mesh.triangles) > 0]
+    if not parts:
+        raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file); export it again "
+                          "as a triangle mesh")
+    verts, tris, off = [], [], 0
+    for m in parts:
+        verts.append(np.asarray(m.mesh.vertices, dtype=np.float64))
+        tris.append(np.asarray(m.mesh.triangles, dtype=np.int64) + off)
+        off += len(verts[-1])
+    uv, texture = None, None
+    mats = {m.material_idx for m in parts}
+    if len(mats) == 1 and all(m.mesh.has_triangle_uvs() for m in parts):
+        texture = _albedo(model.materials[mats.pop()]) if model.materials else None
+        uv = np.concatenate([np.asarray(m.mesh.triangle_uvs, dtype=np.float64) for m in parts]) if texture is not None \
+            else None
+    return np.concatenate(verts), np.concatenate(tris), uv, texture
+
+
+def _albedo(material) -> np.ndarray | None:
+    """The material's albedo image as (h, w, 3) uint8, or None."""
+    img = material.albedo_img
+    if img is None:
+        return None
+    a = np.asarray(img)
+    if a.ndim != 3 or a.shape[2] < 3 or a.size == 0:
+        return None
+    if a.dtype != np.uint8:
+        a = np.clip(a.astype(np.float64) * (255.0 if a.max() <= 1.0 else 1.0), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(a[:, :, :3])
+
+
+def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                                                          dict]:
+    """Drop degenerate (repeated corner or zero area) and duplicate triangles, then unreferenced vertices;
+    per-corner UVs follow their triangles. Returns (vertices, triangles, uvs, counts removed)."""
+    area2 = np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-300)
+    good = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 1e-12 * scale * scale)
+    degenerate = int((~good).sum())
+    keep = np.flatnonzero(good)
+    _, first = np.unique(np.sort(t[keep], axis=1), axis=0, return_index=True)
+    unique = keep[np.sort(first)]
+    duplicate = len(keep) - len(unique)
+    t = t[unique]
+    uv = None if uv is None else uv.reshape(-1, 3, 2)[unique].reshape(-1, 2)
+    used, inverse = np.unique(t, return_inverse=True)
+    counts = {"degenerate_triangles": degenerate, "duplicate_triangles": duplicate,
+              "unreferenced_vertices": int(len(v) - len(used))}
+    return v[used], inverse.reshape(-1, 3).astype(np.int64), uv, counts
+
+
+def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Quadric decimation to ``budget`` triangles; the third value is the geometric error: the largest
+    distance (metres of the input) from an input vertex to the decimated surface."""
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t.astype(np.int32)))
+    m.remove_duplicated_vertices()  # a triangle soup (STL) decimates only once its corners are shared
+    d = m.simplify_quadric_decimation(int(budget))
+    dv, dt = np.asarray(d.vertices, np.float64), np.asarray(d.triangles, np.int64)
+    rs = o3d.t.geometry.RaycastingScene()
+    rs.add_triangles(o3d.core.Tensor(dv.astype(np.float32)), o3d.core.Tensor(dt.astype(np.uint32)))
+    probe = v[:: max(1, len(v) // 200_000)].astype(np.float32)
+    err = float(rs.compute_distance(o3d.core.Tensor(probe)).numpy().max()) if len(dt) else float("inf")
+    return dv, dt, err
+
+
+def frame_rotation(entry: AssetEntry, where: str) -> np.ndarray:
+    """File axes → object frame: ``up`` → +z, ``front`` → −y (+x along the pipe for on_pipe)."""
+    up, front = np.array(_AXES[entry.up], float), np.array(_AXES[entry.front], float)
+    if abs(up @ front) > 0.5:
+        raise ConfigError(f"{where}: up ({entry.up}) and front ({entry.front}) must be different axes")
+    rows = np.stack([front, np.cross(up, front), up]) if entry.placement == "on_pipe" else \
+        np.stack([np.cross(-front, up), -front, up])
+    return rows  # object = rows @ file
+
+
+def _plausible(extent: float, entry: AssetEntry, where: str) -> None:
+    lo, hi = entry.plausible
+    if lo <= extent <= hi:
+        return
+    raw = extent / UNITS[entry.units]
+    likely = [u for u, f in UNITS.items() if u != entry.units and lo <= raw * f <= hi]
+    hint = f"; the file is likely in {likely[0]} (then {raw * UNITS[likely[0]]:.3g} m): set units: {likely[0]}" \
+        if likely else "; fix units or the plausible range"
+    raise ConfigError(f"{where}: measures {extent:.4g} m across after reading it in {entry.units}, outside the "
+                      f"plausible [{lo:g}, {hi:g}] m{hint}")
+
+
+def _anchor_shift(v: np.ndarray, anchor: str) -> np.ndarray:
+    lo, hi = v.min(0), v.max(0)
+    c = (lo + hi) / 2
+    return {"floor": np.array([c[0], c[1], lo[2]]), "wall": np.array([c[0], hi[1], c[2]]),
+            "roof": np.array([c[0], c[1], hi[2]]), "centre": c, "pipe_axis": np.zeros(3)}[anchor]
+
+
+def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
+    """Read, check, repair, convert and anchor one asset file (``where`` names the file and catalogue key)."""
+    v, t, uv, texture = _read(path, where)
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        raise ConfigError(f"{where}: {int(bad.sum())} vertices are NaN or Inf (first: vertex {int(np.argmax(bad))}); "
+                          "fix the export")
+    if t.min() < 0 or t.max() >= len(v):
+        raise ConfigError(f"{where}: triangles index vertices that do not exist; export it again")
+    v, t, uv, report = repair(v, t, uv)
+    if len(t) == 0:
+        raise ConfigError(f"{where}: every triangle is degenerate (zero area); the mesh is empty")
+    if len(t) > entry.max_triangles:
+        if entry.over_budget == "refuse":
+            raise ConfigError(f"{where}: {len(t)} triangles exceed max_triangles = {entry.max_triangles}; decimate "
+                              "it, raise the budget or set over_budget: decimate")
+        n0 = len(t)
+        v, t, err = decimate(v, t, entry.max_triangles)
+        uv, texture = None, None  # decimation does not carry UVs
+        report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
+    v = v * UNITS[entry.units]
+    _plausible(float(np.ptp(v, axis=0).max()), entry, where)
+    v = v @ frame_rotation(entry, where).T
+    v = v - _anchor_shift(v, entry.anchor)
+    if uv is not None:  # one vertex per corner: Mesh keeps UVs per vertex
+        v, t = v[t].reshape(-1, 3), np.arange(3 * len(t), dtype=np.int64).reshape(-1, 3)
+    report["triangles"] = int(len(t))
+    return LoadedAsset(entry.name, entry, entry.file, Mesh(v, t, uv), texture, report)
