@@ -130,7 +130,9 @@ def _plausible(extent: float, entry: AssetEntry, where: str) -> None:
     if lo <= extent <= hi:
         return
     raw = extent / UNITS[entry.units]
-    likely = [u for u, f in UNITS.items() if u != entry.units and lo <= raw * f <= hi]
+    mid = np.sqrt(lo * hi)  # the likeliest unit puts the size nearest the middle of the plausible range (log scale)
+    likely = sorted((u for u, f in UNITS.items() if u != entry.units and lo <= raw * f <= hi),
+                    key=lambda u: abs(np.log(raw * UNITS[u] / mid)))
     hint = f"; the file is likely in {likely[0]} (then {raw * UNITS[likely[0]]:.3g} m): set units: {likely[0]}" \
         if likely else "; fix units or the plausible range"
     raise ConfigError(f"{where}: measures {extent:.4g} m across after reading it in {entry.units}, outside the "

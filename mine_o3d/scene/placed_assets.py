@@ -67,10 +67,12 @@ def asset_candidate(rng, entry, asset, samples, profile, station, side_of, host_
             return "station range outside every host pipe"
         st = float(rng.uniform(lo, hi))
         k = int(round((st - host.s0) / (host.s1 - host.s0) * (len(host.positions) - 1)))
-        _, _, _, b = _frame(samples, st)
+        _, _, n, b = _frame(samples, st)
         x = host.tangents[k]
         z = b - (b @ x) * x
         z /= np.linalg.norm(z)
+        if np.cross(z, x) @ n * host.side > 0:  # the asset's +y (a lever, a gearbox) faces away from the wall
+            x = -x
         m = _pose(np.stack([x, np.cross(z, x), z], -1), host.positions[k])
         ignore, params["host"] = (host.owner,), host.owner
     else:

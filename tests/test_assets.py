@@ -1,0 +1,305 @@
+"""Asset files: units, axes and anchors put a mesh where its rule says; bad
+files and paths are refused in one line naming the file and the key; classes
+added in the YAML reach every output."""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from mine_o3d import build_variation
+from mine_o3d.classes import table_from_manifest
+from mine_o3d.config import ConfigError, load_config, parse_config
+from mine_o3d.library.catalogue import ASSETS_DIR, BUNDLED_CATALOGUE, read_catalogue
+from mine_o3d.scene.primitives import box
+
+from .conftest import TINY, run
+
+STRAIGHT = [[0, 0, 0], [10, 0, 0], [20, 0, 0]]
+
+
+def write_obj(path, mesh, scale=1.0, rows=None, nan_vertex=False):
+    v = (mesh.vertices @ (np.eye(3) if rows is None else rows).T) * scale
+    lines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in v]
+    if nan_vertex:
+        lines[0] = "v nan 0 0"
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in mesh.triangles]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def setup(tmp_path, entries, objects, classes=(), centreline=STRAIGHT, name="t.yaml"):
+    """A catalogue of ``entries`` and a trajectory using it, in tmp_path; returns the trajectory's path."""
+    (tmp_path / "cat.yaml").write_text(yaml.safe_dump({"version": 1, "assets": entries}))
+    cfg = copy.deepcopy(TINY)
+    cfg["tunnel"]["centreline"] = centreline
+    cfg["catalogues"] = ["cat.yaml"]
+    cfg["classes"] = list(classes)
+    cfg["objects"] = objects
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(cfg))
+    return p
+
+
+def crate_entry(**kw):
+    return dict({"name": "crate", "file": "crate.obj", "class": "crate", "units": "mm", "up": "+z"}, **kw)
+
+
+CRATE_CLASS = {"name": "crate", "color": [10, 200, 30]}
+
+
+def test_mm_obj_with_z_up_stands_on_the_floor_at_its_metric_size(tmp_path):
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0), (1000.0, -300.0, 2000.0)))  # mm, off-origin
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate", "count": 2}], [CRATE_CLASS])
+    scene = build_variation(load_config(p)).scene
+    crates = [o for o in scene.objects if o.class_name == "crate"]
+    assert len(crates) == 2
+    for o in crates:
+        v = o.mesh.vertices
+        assert abs(v[:, 2].min()) < 1e-3  # the floor of a flat straight drive is z = 0
+        assert np.allclose(np.sort(np.ptp(v, axis=0)), [0.5, 0.8, 1.2], atol=1e-6)
+        assert o.attributes["asset"] == "crate" and o.attributes["file"] == "crate.obj"
+
+
+def test_y_up_file_is_turned_upright(tmp_path):
+    yup = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])  # file = (x, z, -y)
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)), 1.0, yup)
+    p = setup(tmp_path, [crate_entry(up="+y", front="+z")], [{"class": "crate"}], [CRATE_CLASS])
+    o = [o for o in build_variation(load_config(p)).scene.objects if o.class_name == "crate"][0]
+    ext = np.ptp(o.mesh.vertices, axis=0)
+    assert abs(ext[2] - 1.2) < 1e-6 and abs(o.mesh.vertices[:, 2].min()) < 1e-3
+
+
+def test_size_read_in_the_wrong_unit_is_refused_with_the_likely_unit(tmp_path):
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry(units="m")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError) as info:
+        load_config(p)
+    msg = str(info.value)
+    assert "crate.obj" in msg and "assets[0]" in msg and "measures 1200 m" in msg and "likely in mm" in msg
+
+
+@pytest.mark.parametrize("bad, expect", [
+    ("../outside.obj", "outside the folders assets may come from"),
+    ("/etc/passwd.obj", "is an absolute path"),
+    ("link.obj", "outside the folders assets may come from"),
+])
+def test_paths_out_of_the_allowed_folders_are_refused(tmp_path, bad, expect):
+    inner = tmp_path / "inner"
+    inner.mkdir()
+    write_obj(tmp_path / "outside.obj", box((0.3, 0.3, 0.3)))
+    os.symlink(tmp_path / "outside.obj", inner / "link.obj")
+    p = setup(inner, [crate_entry(file=bad, units="m")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match="assets\\[0\\].file") as info:
+        load_config(p)
+    assert expect in str(info.value) and "\n" not in str(info.value)
+
+
+def test_catalogue_path_escaping_the_trajectory_folder_is_refused(tmp_path):
+    inner = tmp_path / "inner"
+    inner.mkdir()
+    p = setup(inner, [], [])
+    data = yaml.safe_load(p.read_text())
+    data["catalogues"] = ["../../cat.yaml"]
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"catalogues\[0\]: '../../cat.yaml' resolves to .* outside"):
+        load_config(p)
+
+
+def test_nan_vertex_is_refused(tmp_path):
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)), nan_vertex=True)
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match=r"crate\.obj: .*cat\.yaml assets\[0\] \(crate\): 1 vertices are NaN"):
+        load_config(p)
+
+
+def test_unreadable_and_empty_files_are_refused(tmp_path):
+    (tmp_path / "crate.obj").write_text("this is not a mesh\n")
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match="no triangles could be read"):
+        load_config(p)
+    p = setup(tmp_path, [crate_entry(file="crate.exe")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match="'.exe' is not a mesh format"):
+        load_config(p)
+
+
+def _dense_sphere(tmp_path):
+    import open3d as o3d
+
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=300.0, resolution=60)  # mm; 14160 triangles
+    v, t = np.asarray(m.vertices), np.asarray(m.triangles)
+    tris = np.vstack([t, t[:5], [[0, 0, 1]]])  # five duplicate triangles and a degenerate one
+    (tmp_path / "crate.obj").write_text("\n".join([f"v {a} {b} {c}" for a, b, c in v]
+                                                  + [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in tris]) + "\n")
+    return len(t)
+
+
+def test_over_budget_mesh_is_decimated_with_its_error_reported(tmp_path):
+    n = _dense_sphere(tmp_path)
+    p = setup(tmp_path, [crate_entry(max_triangles=1000)], [{"class": "crate"}], [CRATE_CLASS])
+    cfg = load_config(p)
+    a = cfg.library.assets["crate"]
+    assert a.report["duplicate_triangles"] == 5 and a.report["degenerate_triangles"] == 1
+    assert a.report["decimated_from"] == n and a.report["decimated_to"] <= 1000
+    assert 0 < a.report["decimation_error_m"] < 0.03  # metres, on a 0.6 m sphere
+    o = [o for o in build_variation(cfg).scene.objects if o.class_name == "crate"][0]
+    assert len(o.mesh.triangles) <= 1000 and o.attributes["decimation_error_m"] == a.report["decimation_error_m"]
+
+
+def test_over_budget_mesh_is_refused_naming_the_budget(tmp_path):
+    _dense_sphere(tmp_path)
+    p = setup(tmp_path, [crate_entry(max_triangles=1000, over_budget="refuse")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match="14160 triangles exceed max_triangles = 1000; decimate it"):
+        load_config(p)
+
+
+def test_wrong_asset_class_rule_and_name_are_refused(tmp_path):
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry()], [{"class": "centrifugal_pump", "assets": {"crate": 1}}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match=r"objects\[0\]\.assets\.crate: asset 'crate' is a crate, not a "):
+        load_config(p)
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate", "assets": {"nothing": 1}}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match=r"objects\[0\]\.assets\.nothing: no asset 'nothing'"):
+        load_config(p)
+    p = setup(tmp_path, [crate_entry(**{"class": "pipe"})], [{"class": "pipe", "assets": {"crate": 1}}])
+    with pytest.raises(ConfigError, match="parametric only"):
+        load_config(p)
+
+
+def test_count_zero_reads_no_file(tmp_path):
+    (tmp_path / "crate.obj").write_text("broken\n")
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate", "count": 0}], [CRATE_CLASS])
+    assert load_config(p).library.assets == {}
+
+
+def test_bundled_catalogue_loads_every_asset_and_its_texture():
+    from mine_o3d.library.meshfile import load_asset
+
+    cat = read_catalogue(BUNDLED_CATALOGUE, "assets/catalogue.yaml")
+    formats = {e.file.rsplit(".", 1)[1] for e in cat.assets}
+    assert {"obj", "ply", "stl", "off", "gltf"} <= formats
+    for e in cat.assets:
+        a = load_asset(ASSETS_DIR / e.file, e, e.name)
+        assert len(a.mesh.triangles) > 100 and np.isfinite(a.mesh.vertices).all()
+        assert (a.texture is not None) == (e.file.endswith(".gltf"))
+
+
+def test_bundled_assets_are_what_the_generator_makes(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.HERE = tmp_path
+    mod.main()
+    for f in tmp_path.iterdir():
+        assert f.read_bytes() == (ASSETS_DIR / f.name).read_bytes(), f.name
+
+
+ADDED = {
+    "classes": [{"name": "transformer", "color": [150, 60, 200]}],
+    "objects": [{"class": "pipe", "count": 1, "size": {"length": [10, 20]}},
+                {"class": "valve", "count": 1, "assets": {"butterfly_valve": 1}},
+                {"class": "centrifugal_pump", "count": 1, "assets": {"split_case_pump": 1}},
+                {"class": "transformer", "count": 2}],
+}
+
+
+@pytest.fixture(scope="module")
+def added_dataset(tmp_path_factory):
+    cfg = dict(copy.deepcopy(TINY), **copy.deepcopy(ADDED))
+    cfg["trajectory"]["frames"] = 8
+    out = tmp_path_factory.mktemp("added") / "out"
+    run(parse_config(cfg), out)
+    return out
+
+
+def test_added_class_is_in_coco_panoptic_manifest_and_stats(added_dataset):
+    from mine_o3d import stats
+
+    out = added_dataset
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert {"id": 10, "name": "transformer", "isthing": True, "color": [150, 60, 200]} in manifest["classes"]
+    inst = json.loads((out / "annotations" / "instances.json").read_text())
+    assert {"id": 10, "name": "transformer", "supercategory": "equipment"} in inst["categories"]
+    assert any(a["category_id"] == 10 for a in inst["annotations"])
+    pan = json.loads((out / "annotations" / "panoptic.json").read_text())
+    assert any(c["id"] == 10 and c["isthing"] == 1 for c in pan["categories"])
+    assert any(s["category_id"] == 10 for a in pan["annotations"] for s in a["segments_info"])
+    st = stats.compute(out)
+    assert st["per_class"]["transformer"]["count"] > 0
+    index = json.loads((out / "scenes" / "scene_000" / "meshes" / "instances.json").read_text())["instances"]
+    assert sum(e["class"] == "transformer" and e["category_id"] == 10 for e in index) == 2
+
+
+def test_added_class_is_drawn_in_the_previews(added_dataset):
+    import cv2
+
+    from mine_o3d.preview import overlay
+
+    out = added_dataset
+    table = table_from_manifest(json.loads((out / "dataset.json").read_text())["classes"])
+    s = out / "scenes" / "scene_000"
+    for lp in sorted((s / "labels").glob("*.png")):
+        cls = cv2.imread(str(s / "classes" / lp.name), cv2.IMREAD_UNCHANGED)
+        if (cls == 10).sum() > 200:
+            break
+    else:
+        pytest.fail("no frame shows a transformer")
+    inst = cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
+    grey = np.full(cls.shape + (3,), 100, np.uint8)
+    tinted = overlay(grey, inst, cls, classes=table).astype(int)
+    m = cls == 10
+    expect = 0.45 * 100 + 0.55 * np.array([150, 60, 200])
+    inner = m & (cv2.erode(m.astype(np.uint8), np.ones((5, 5))) > 0)
+    assert np.abs(tinted[inner] - expect).max() <= 1
+
+
+def test_textured_gltf_renders_its_texture(tmp_path):
+    import importlib.util
+
+    from mine_o3d.label import Labeller
+    from mine_o3d.render import renderer_for
+    from mine_o3d.scene.lighting import scene_appearance
+    from mine_o3d.scene.materials import Look
+
+    spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    import cv2
+
+    tex = np.zeros((64, 64, 3), np.uint8)
+    tex[...] = (200, 70, 40)
+    tex[::2, :, 1] = 90  # a texture with structure, mean (200, 80, 40)
+    cv2.imwrite(str(tmp_path / "crate.png"), cv2.cvtColor(tex, cv2.COLOR_RGB2BGR))
+    mod.write_gltf(tmp_path / "crate.gltf", box((0.6, 0.6, 0.6)), "crate.png")
+    p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m")], [{"class": "crate", "count": 1,
+                                                                       "placement": {"station": [8, 9]}}],
+              [CRATE_CLASS])
+    cfg = load_config(p)
+    var = build_variation(cfg)
+    obj = [o for o in var.scene.objects if o.class_name == "crate"][0]
+    assert obj.texture is not None and obj.mesh.uvs is not None
+    pose = var.walk.world_from_camera[0]
+    mask = Labeller(var.scene, var.intrinsics, cfg.grid).cast(pose).instance == obj.id
+    assert mask.sum() > 100
+    r = renderer_for(cfg, var.scene)
+    looks, lighting = scene_appearance(cfg, var.scene, 0)
+    textured = r.render(var.intrinsics, pose).astype(float)
+    flat = dict(looks)
+    flat[obj.id] = Look(np.full_like(tex, tex.reshape(-1, 3).mean(0).round().astype(np.uint8)), looks[obj.id].roughness,
+                        looks[obj.id].metallic)
+    r.load(var.scene, flat, lighting)
+    mean_colour = r.render(var.intrinsics, pose).astype(float)
+    plain = dict(looks)
+    plain[obj.id] = Look(np.full_like(tex, 128), looks[obj.id].roughness, looks[obj.id].metallic)
+    r.load(var.scene, plain, lighting)
+    untextured = r.render(var.intrinsics, pose).astype(float)
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
+    got, want, other = (img[inner].mean(0) for img in (textured, mean_colour, untextured))
+    assert np.abs(got - want).max() < 6, (got, want)
+    assert np.abs(got - other).max() > 20, (got, other)
