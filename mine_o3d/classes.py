@@ -85,9 +85,9 @@ class ClassTable:
         return [{"id": c.id, "name": c.name, "supercategory": c.supercategory} for c in self.classes if c.isthing]
 
     def panoptic_categories(self) -> list[dict]:
-        """Categories for panoptic.json (things and stuff; clutter is one stuff class)."""
+        """Categories for panoptic.json (things and stuff; clutter is void there, so not a category)."""
         return [{"id": c.id, "name": c.name, "supercategory": c.supercategory, "isthing": int(c.isthing),
-                 "color": list(c.color)} for c in self.classes]
+                 "color": list(c.color)} for c in self.classes if c.labelled]
 
     def manifest(self) -> list[dict]:
         return [c.manifest() for c in self.classes]

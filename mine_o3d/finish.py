@@ -48,6 +48,7 @@ class FrameContext:
     max_depth_m: float
     category_of: dict = field(default_factory=dict)
     thing_ids: tuple = ()
+    void_ids: tuple = ()  # instance ids that are void in panoptic (clutter)
 
 
 def write_npy(path: Path, array: np.ndarray) -> str:
@@ -121,7 +122,11 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         ]
         t0 = timer.add("annotate", t0)
     if ctx.panoptic:
-        seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+        if ctx.void_ids:  # clutter: void in panoptic
+            pan_map = np.where(np.isin(image_map, ctx.void_ids), 0, image_map).astype(image_map.dtype)
+            seg, info = panoptic_segments(pan_map, ctx.category_of, ctx.min_area_px)
+        else:
+            seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
         pname = f"{name}_{stem}.png"
         put(f"panoptic/{pname}", panoptic_rgb(seg))
         record["panoptic"] = {"file_name": pname, "segments_info": info}

@@ -111,7 +111,8 @@ class SceneWork:
             key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,
             panoptic=o.panoptic, polygons=o.polygons, min_area_px=o.min_area_px, png_level=o.png_compression,
             depth_scale=cfg.camera.depth_scale, max_depth_m=cfg.camera.max_depth_m,
-            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids))
+            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids),
+            void_ids=tuple(o.id for o in self.scene.objects if not self.scene.classes.by_name[o.class_name].labelled))
 
     def maps(self, f: int) -> dict:
         """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""

@@ -1,5 +1,7 @@
 # mine_o3d default walk: a ~100 m arched haulage drive with a bend to the left
-# and a ramp, equipped with all six classes. Units: metres, degrees, seconds.
+# and a ramp, equipped with all six classes (pumps and valves partly from asset
+# files), a transformer class from assets/ and unlabelled clutter. Units: metres,
+# degrees, seconds.
 # Every key is documented in docs/config.md; unknown keys are errors.
 version: 1
 seed: 7
@@ -27,6 +29,9 @@ tunnel:
     wall_height: 3.0    # springline of the arch
   sample_spacing: 0.25
 
+classes:                # classes of this trajectory, beside the six built-in ones (assets/catalogue.yaml)
+  - {name: transformer, color: [148, 103, 189], placement: floor}
+
 objects:
   - class: pipe
     count: 4
@@ -34,6 +39,7 @@ objects:
     size: {diameter: [0.12, 0.3], length: [25, 45]}
   - class: valve
     count: 6
+    assets: {parametric: 3, butterfly_valve: 1}     # weights: the parametric gate valve or an asset file
   - class: ladder
     count: 4
   - class: induction_motor
@@ -42,6 +48,16 @@ objects:
     count: 2
   - class: centrifugal_pump
     count: 4
+    assets: {parametric: 2, split_case_pump: 1, centrifugal_pump_mm: 1}
+  - class: transformer
+    count: 2
+
+clutter:                # unlabelled look-alikes: in the label maps as 'clutter', never COCO instances
+  - {kind: rails, count: 1, length: [70, 95]}
+  - {kind: cables, count: 2, length: [30, 60]}
+  - {kind: duct, count: 1, length: [60, 95]}
+  - {kind: rock_bolts, count: 8}
+  - {kind: grate, count: 3}
 
 trajectory:
   frames: 100

@@ -259,6 +259,23 @@ ObjectConfig = Annotated[
 ]
 
 
+class ClutterEntry(_Ranged):
+    """Unlabelled clutter of one kind: in the label maps (class ``clutter``), never a COCO instance, void in
+    panoptic."""
+
+    kind: Literal["rails", "cables", "duct", "rock_bolts", "grate"] = Field(
+        description="rails on the floor, cables on hangers along a wall, a ventilation duct under the roof, rock "
+                    "bolts with a mesh panel on a wall, or a floor grate")
+    count: int = Field(1, ge=0, le=10000, description="pieces (runs, panels, grates) per scene variation (count); 0 "
+                                                      "= none, nothing computed")
+    station: FloatRange | None = Field(None, description="[from, to] metres along the centreline; null = whole tunnel")
+    length: FloatRange = Field([8.0, 25.0], description="[min, max] length of a run (rails, cables, duct), metres")
+    side: Side = Field("either", description="which wall for cables and rock bolts: left, right or either")
+    clearance: float = Field(0.02, ge=0, le=5, description="minimum gap to other solids, metres")
+    max_tries: int = Field(100, ge=1, le=100000, description="candidate positions drawn before the placement fails "
+                                                             "(count)")
+
+
 class ClassEntry(_Strict):
     """A class the trajectory adds: objects of it come from catalogue assets of that class."""
 
@@ -351,6 +368,8 @@ class Config(_Strict):
     classes: list[ClassEntry] = Field([], max_length=200, description="classes this trajectory adds (see classes[i])")
     objects: list[ObjectConfig] = Field([], description="equipment entries, each with a class (see objects[i] by "
                                                         "class)")
+    clutter: list[ClutterEntry] = Field([], max_length=100, description="unlabelled clutter entries (see "
+                                                                        "clutter[i])")
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")

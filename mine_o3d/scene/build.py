@@ -17,12 +17,14 @@ from ..errors import PlacementError
 from ..geometry import Centreline
 from ..library import AssetLibrary
 from ..types import Scene, SceneObject
+from .clutter import place_clutter
 from .placement import WALKWAY, ColliderSet, place_object, walkway_colliders
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
 
 STREAM_SCENE = 1
 STREAM_TRAJECTORY = 2
 STREAM_LOOKS = 3
+STREAM_CLUTTER = 4
 
 STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
 FIRST_THING_ID = 4
@@ -88,6 +90,9 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         "walkway",
     )
     objects += _place_entries(cfg, variation, table, samples, profile, colliders)
+    if any(c.count for c in cfg.clutter):
+        objects += place_clutter(cfg, variation, samples, profile, colliders, objects[-1].id + 1, rng_for,
+                                 STREAM_CLUTTER)
     lo, hi = samples.position.min(0), samples.position.max(0)
     origin = np.round((lo + hi) / 2)
     return Scene(

@@ -1,0 +1,209 @@
+"""Unlabelled clutter: things in a real drive that look like the classes and
+are none of them — rails on the floor, cables on hangers along a wall, a
+ventilation duct under the roof, rock bolts with mesh panels, floor grates.
+
+Each kind is one function drawing a candidate in tunnel coordinates: (mesh,
+colliders, params, ignore_walkway). Rails and grates lie flat on the floor, so
+the walkway may pass over them; everything else keeps out of it. Clutter is
+placed after the equipment, by the same tests (inside the opening, clear of
+every solid), under the ``clutter`` class: its own instance ids and meshes in
+the label maps, never a COCO instance, void in panoptic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..types import OBB, Mesh
+from .primitives import box, box_obb, circle, cylinder, place, sweep
+
+RECT = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+
+
+def _u(rng, r) -> float:
+    return float(rng.uniform(r[0], r[1])) if r[1] > r[0] else float(r[0])
+
+
+def _span(rng, entry, samples, length: float) -> tuple[float, float] | None:
+    lo, hi = (0.0, samples.length) if entry.station is None else (max(0.0, entry.station[0]),
+                                                                   min(samples.length, entry.station[1]))
+    length = min(length, hi - lo)
+    if length < 1.0:
+        return None
+    s0 = float(rng.uniform(lo, hi - length)) if hi - length > lo else lo
+    return s0, s0 + length
+
+
+def _run(samples, span, y: float, z: float, step: float = 0.5):
+    """Stations, path, and the sweep's normal/binormal along a run at profile (y, z)."""
+    st = np.unique(np.concatenate([np.arange(span[0], span[1], step), [span[1]]]))
+    pos, t, n, b = samples.frame_at(st)
+    return st, pos + y * n[:, :] + z * b, t, n, b
+
+
+def _chunks(path: np.ndarray, t: np.ndarray, n: np.ndarray, half_yz: tuple[float, float], every: int = 2):
+    """Box colliders along a run, one per ``every`` path steps, covering the chord's sag."""
+    out = []
+    idx = np.unique(np.concatenate([np.arange(0, len(path), every), [len(path) - 1]]))
+    for i0, i1 in zip(idx[:-1], idx[1:]):
+        c = (path[i0] + path[i1]) / 2
+        ax = path[i1] - path[i0]
+        half = np.linalg.norm(ax) / 2
+        x = ax / max(2 * half, 1e-12)
+        y = n[i0] - (n[i0] @ x) * x
+        y /= np.linalg.norm(y)
+        out.append(OBB(c, np.stack([x, y, np.cross(x, y)], -1), np.array([half + 0.02, half_yz[0] + 0.02,
+                                                                              half_yz[1] + 0.02])))
+    return out
+
+
+def rails(rng, entry, samples, profile):
+    """A pair of rails on sleepers, along the floor."""
+    span = _span(rng, entry, samples, _u(rng, entry.length))
+    if span is None:
+        return "station range shorter than 1 m"
+    gauge, y = _u(rng, (0.6, 0.9)), float(rng.uniform(-0.25, 0.25)) * profile.width
+    parts, obbs = [], []
+    for side in (-0.5, 0.5):
+        st, path, t, n, b = _run(samples, span, y + side * gauge, 0.13)
+        parts.append(sweep(path, n, b, RECT * [0.07, 0.12], closed=True, caps=True))
+        obbs += _chunks(path, t, n, (0.035, 0.06), every=4)
+    st, path, t, n, b = _run(samples, span, y, 0.035, 0.7)
+    for k in range(len(st)):
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = np.stack([t[k], n[k], b[k]], -1), path[k]
+        parts.append(box((0.1, gauge / 2 + 0.2, 0.035)).transformed(m))
+    return Mesh.merge(parts), tuple(obbs), {"kind": "rails", "gauge": gauge, "from": span[0], "to": span[1]}, True
+
+
+def cables(rng, entry, samples, profile):
+    """Two to four cables along a wall on J-hangers into the rock."""
+    span = _span(rng, entry, samples, _u(rng, entry.length))
+    if span is None:
+        return "station range shorter than 1 m"
+    side = 1 if entry.side == "left" or (entry.side == "either" and rng.random() < 0.5) else -1
+    z0 = _u(rng, (1.2, 2.4))
+    hw = float(profile.half_width(np.array(z0 + 0.3)))
+    parts, obbs, k = [], [], int(rng.integers(2, 5))
+    for j in range(k):
+        r = _u(rng, (0.012, 0.03))
+        st, path, t, n, b = _run(samples, span, side * (hw - 0.12), z0 + 0.07 * j)
+        parts.append(sweep(path, n, b, circle(r, 10), closed=True, caps=True))
+    st, path, t, n, b = _run(samples, span, side * (hw - 0.12), z0 + 0.035 * (k - 1))
+    obbs += _chunks(path, t, n, (0.04, 0.035 * k + 0.03), every=4)
+    st, path, t, n, b = _run(samples, span, side * (hw - 0.06), z0 + 0.035 * (k - 1), 1.5)
+    for i in range(len(st)):
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = np.stack([t[i], n[i], b[i]], -1), path[i]
+        parts.append(box((0.015, 0.09, 0.04 * k + 0.05)).transformed(m))
+        obbs.append(box_obb((0.015, 0.1, 0.04 * k + 0.05), pass_through=True).transformed(m))
+    return Mesh.merge(parts), tuple(obbs), {"kind": "cables", "cables": k, "from": span[0], "to": span[1],
+                                            "side": "left" if side > 0 else "right"}, False
+
+
+def duct(rng, entry, samples, profile):
+    """A ventilation duct under the roof on straps."""
+    span = _span(rng, entry, samples, _u(rng, entry.length))
+    if span is None:
+        return "station range shorter than 1 m"
+    r = _u(rng, (0.25, 0.45))
+    y = float(rng.uniform(-1, 1)) * max(profile.width / 2 - r - 0.6, 0.0)
+    top = float(np.min(_roof(profile, np.array([y - r, y, y + r]))))
+    z = top - r - 0.15
+    st, path, t, n, b = _run(samples, span, y, z)
+    parts = [sweep(path, n, b, circle(r, 24), closed=True, caps=True)]
+    obbs = _chunks(path, t, n, (r, r), every=2)
+    st, path, t, n, b = _run(samples, span, y, z + r + 0.08, 2.0)
+    for i in range(len(st)):
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = np.stack([t[i], n[i], b[i]], -1), path[i]
+        parts.append(box((0.02, 0.02, 0.12)).transformed(m))
+        obbs.append(box_obb((0.02, 0.02, 0.12), pass_through=True).transformed(m))
+    return Mesh.merge(parts), tuple(obbs), {"kind": "duct", "diameter": 2 * r, "from": span[0], "to": span[1]}, False
+
+
+def _roof(profile, y):
+    from .placed_assets import roof_z
+
+    return roof_z(profile, y)
+
+
+def rock_bolts(rng, entry, samples, profile):
+    """A welded-mesh panel on a wall held by a grid of rock bolts (plates and nuts)."""
+    span = _span(rng, entry, samples, _u(rng, (2.0, 3.0)))
+    if span is None:
+        return "station range shorter than 1 m"
+    side = 1 if entry.side == "left" or (entry.side == "either" and rng.random() < 0.5) else -1
+    wall_top = profile.wall_height if profile.shape == "arched" else profile.height
+    z0, z1 = 0.9, min(wall_top - 0.1, 2.9)
+    if z1 - z0 < 0.5:
+        return "a wall tall enough for a panel"
+    s = (span[0] + span[1]) / 2
+    pos, t, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+    hw = profile.width / 2
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = np.stack([t, side * n, b], -1), pos + side * (hw - 0.03) * n + (z0 + z1) / 2 * b
+    half_l, half_h = (span[1] - span[0]) / 2, (z1 - z0) / 2
+    parts = []
+    for x in np.arange(-half_l, half_l + 1e-9, 0.1):
+        parts.append(box((0.003, 0.003, half_h), (x, 0, 0)))
+    for z in np.arange(-half_h, half_h + 1e-9, 0.1):
+        parts.append(box((half_l, 0.003, 0.003), (0, 0, z)))
+    for x in np.arange(-half_l + 0.25, half_l, 1.0):
+        for z in np.arange(-half_h + 0.25, half_h, 1.0):
+            parts.append(box((0.075, 0.006, 0.075), (x, -0.01, z)))
+            nut = place(np.array([0.0, -1.0, 0.0]), np.array([x, -0.04, z]))
+            parts.append(cylinder(0.02, 0.05, 8).transformed(nut))
+    obbs = (box_obb((half_l, 0.03, half_h), (0, -0.03, 0), pass_through=True).transformed(m),)
+    return Mesh.merge(parts).transformed(m), obbs, {"kind": "rock_bolts", "station": s,
+                                                     "side": "left" if side > 0 else "right"}, False
+
+
+def grate(rng, entry, samples, profile):
+    """A floor grate: a frame with bearing bars, flat on the floor."""
+    lo, hi = (0.0, samples.length) if entry.station is None else (max(0.0, entry.station[0]),
+                                                                   min(samples.length, entry.station[1]))
+    if hi - lo < 1.0:
+        return "station range shorter than 1 m"
+    s = float(rng.uniform(lo + 0.5, hi - 0.5))
+    w, d = _u(rng, (0.8, 1.4)), _u(rng, (0.5, 0.9))
+    y = float(rng.uniform(-1, 1)) * (profile.width / 2 - d / 2 - 0.2)
+    pos, t, n, b = (a[0] for a in samples.frame_at(np.array([s])))
+    m = np.eye(4)
+    m[:3, :3], m[:3, 3] = np.stack([t, n, b], -1), pos + y * n + 0.02 * b
+    parts = [box((w / 2, 0.02, 0.02), (0, sgn * d / 2, 0)) for sgn in (-1, 1)]
+    parts += [box((0.02, d / 2, 0.02), (sgn * w / 2, 0, 0)) for sgn in (-1, 1)]
+    parts += [box((0.004, d / 2, 0.018), (x, 0, 0)) for x in np.arange(-w / 2 + 0.04, w / 2 - 0.02, 0.035)]
+    obbs = (box_obb((w / 2 + 0.02, d / 2 + 0.02, 0.02)).transformed(m),)
+    return Mesh.merge(parts).transformed(m), obbs, {"kind": "grate", "station": s, "size": [w, d]}, True
+
+
+KINDS = {"rails": rails, "cables": cables, "duct": duct, "rock_bolts": rock_bolts, "grate": grate}
+
+
+def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: int, rng_for, stream: int) -> list:
+    """Every clutter piece of ``cfg.clutter`` (entries with count 0 cost nothing), ids from ``first_id``."""
+    from ..classes import CLUTTER
+    from ..errors import PlacementError
+    from ..types import SceneObject
+    from .placement import WALKWAY, inside_tunnel
+
+    out, next_id = [], first_id
+    for i, entry in enumerate(cfg.clutter):
+        for k in range(entry.count):
+            rng = rng_for(cfg.seed, variation, stream, i, k)
+            for _ in range(entry.max_tries):
+                c = KINDS[entry.kind](rng, entry, samples, profile)
+                if isinstance(c, str) or not inside_tunnel(c[1], samples, profile):
+                    continue
+                if colliders.first_hit(c[1], entry.clearance, (WALKWAY,) if c[3] else ()) is None:
+                    break
+            else:
+                raise PlacementError(f"clutter[{i}] #{k + 1}: could not place {entry.kind} in {entry.max_tries} "
+                                     "tries clear of the equipment; lower count or widen station")
+            mesh, obbs, params, _ = c
+            colliders.add(obbs, next_id, f"{CLUTTER}#{next_id}")
+            out.append(SceneObject(next_id, CLUTTER, f"{CLUTTER}_{entry.kind}_{k + 1:03d}", mesh, obbs,
+                                   dict(params, clutter_entry=i)))
+            next_id += 1
+    return out
