@@ -29,7 +29,22 @@ def tree_bytes(root: Path) -> dict:
 
 
 def cfg_frames(n: int) -> dict:
-    return tiny_config(n, fps=2.0)
+    """TINY walking ``n`` frames, with objects drawn from asset files, a class added in the YAML and one piece
+    of every clutter kind: what a run is made of must not depend on how it was made, for these too."""
+    c = tiny_config(n, fps=2.0)
+    c["classes"] = [{"name": "transformer", "color": [148, 103, 189]}]
+    c["objects"][1]["assets"] = {"parametric": 1, "butterfly_valve": 1}
+    c["objects"][5]["assets"] = {"parametric": 1, "split_case_pump": 1}
+    c["objects"].append({"class": "transformer", "count": 1})
+    c["clutter"] = [{"kind": k, "count": 1} for k in ("rails", "cables", "duct", "rock_bolts", "grate")]
+    return c
+
+
+def test_the_runs_here_hold_assets_and_clutter():
+    scene = build_variation(parse_config(cfg_frames(2))).scene
+    names = {o.class_name for o in scene.objects}
+    assert {"transformer", "clutter"} <= names
+    assert any(o.attributes.get("asset") == "transformer" for o in scene.objects)
 
 
 def test_two_workers_give_identical_bytes(tmp_path):
