@@ -18,7 +18,8 @@ from ..geometry import Centreline
 from ..library import AssetLibrary
 from ..types import Scene, SceneObject
 from .clutter import place_clutter
-from .placement import WALKWAY, ColliderSet, place_object, walkway_colliders
+from .colliders import WALKWAY, ColliderSet
+from .placement import place_object, walkway_colliders
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
 
 STREAM_SCENE = 1

@@ -186,7 +186,8 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
     from ..classes import CLUTTER
     from ..errors import PlacementError
     from ..types import SceneObject
-    from .placement import WALKWAY, inside_tunnel
+    from .colliders import WALKWAY
+    from .placement import inside_tunnel
 
     out, next_id = [], first_id
     for i, entry in enumerate(cfg.clutter):

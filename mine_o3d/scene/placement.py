@@ -26,71 +26,10 @@ from ..errors import PlacementError
 from ..geometry import FrameSamples, rotation_minimising_normals
 from ..types import OBB, Mesh
 from . import assets
+from .colliders import WALKWAY, ColliderSet, obb_overlap  # noqa: F401 - WALKWAY and obb_overlap re-exported
 from .placed_assets import asset_candidate
 from .primitives import box, box_obb, circle, cylinder, ellipsoid, place, sweep
 from .tunnel import Profile
-
-WALKWAY = -1  # owner id of the walkway colliders
-
-
-class ColliderSet:
-    """All placed oriented boxes, stacked for vectorised separating-axis tests."""
-
-    def __init__(self) -> None:
-        self.centers = np.zeros((0, 3))
-        self.axes = np.zeros((0, 3, 3))
-        self.halves = np.zeros((0, 3))
-        self.owners = np.zeros((0,), dtype=np.int64)
-        self.labels: dict[int, str] = {WALKWAY: "walkway"}
-
-    def add(self, obbs, owner: int, label: str) -> None:
-        if not obbs:
-            return
-        self.centers = np.vstack([self.centers, [o.center for o in obbs]])
-        self.axes = np.concatenate([self.axes, np.stack([o.axes for o in obbs])])
-        self.halves = np.vstack([self.halves, [o.half for o in obbs]])
-        self.owners = np.concatenate([self.owners, np.full(len(obbs), owner)])
-        self.labels[owner] = label
-
-    def first_hit(self, obbs, clearance: float, ignore: tuple[int, ...] = ()) -> int | None:
-        """Owner id of a placed solid that one of ``obbs`` comes within
-        ``clearance`` of, or None."""
-        if len(self.centers) == 0:
-            return None
-        keep = ~np.isin(self.owners, ignore)
-        if not keep.any():
-            return None
-        cb, bx, hb, ow = self.centers[keep], self.axes[keep], self.halves[keep], self.owners[keep]
-        rb = np.linalg.norm(hb, axis=1)
-        for o in obbs:
-            near = np.linalg.norm(cb - o.center, axis=1) <= rb + np.linalg.norm(o.half) + clearance
-            if not near.any():
-                continue
-            hit = obb_overlap(o, cb[near], bx[near], hb[near], clearance)
-            if hit.any():
-                return int(ow[near][np.argmax(hit)])
-        return None
-
-
-def obb_overlap(a: OBB, cb: np.ndarray, bx: np.ndarray, hb: np.ndarray, clearance: float = 0.0) -> np.ndarray:
-    """Separating-axis test of one box against m boxes; (m,) bool, True = the
-    boxes come closer than ``clearance``.
-
-    cb : (m, 3) centres; bx : (m, 3, 3) unit axes as columns; hb : (m, 3) half extents.
-    """
-    m = len(cb)
-    a_rows = a.axes.T  # (3, 3): row i is box A's i-th axis
-    b_rows = bx.transpose(0, 2, 1)  # (m, 3, 3)
-    cross = np.cross(a_rows[None, :, None, :], b_rows[:, None, :, :]).reshape(m, 9, 3)
-    axes = np.concatenate([np.broadcast_to(a_rows, (m, 3, 3)), b_rows, cross], axis=1)  # (m, 15, 3)
-    norm = np.linalg.norm(axes, axis=2)
-    valid = norm > 1e-9
-    axes = axes / np.where(valid, norm, 1.0)[:, :, None]
-    dist = np.abs(np.einsum("mkj,mj->mk", axes, cb - a.center))
-    ra = np.abs(axes @ a.axes) @ a.half  # (m, 15)
-    rb = np.einsum("mki,mi->mk", np.abs(np.einsum("mkj,mji->mki", axes, bx)), hb)
-    separated = valid & (dist > ra + rb + clearance)
-    return ~separated.any(axis=1)
 
 
 # ---------------------------------------------------------------- pipes
