@@ -498,3 +498,40 @@ CASES += [
     C("workers-too-many", "output directory", out_case(lambda tmp: str(tmp / "out"), "--workers", "999"), "--workers 999: at most", "`--workers 999`"),
     C("backend-unknown", "walk arguments", out_case(lambda tmp: str(tmp / "out"), "--backend", "spark"), "argument --backend: invalid choice", "`--backend spark`"),
 ]
+
+
+# ---------------------------------------------------------------- asset files
+def asset_case(file_text: str | None, file: str = "thing.obj", **entry) -> Callable[[Path], list[str]]:
+    """Setup: a catalogue with one asset (``file``, holding ``file_text`` unless None) of an added class, and a
+    trajectory that places one."""
+
+    def setup(tmp: Path) -> list[str]:
+        if file_text is not None:
+            (tmp / "thing.obj").write_text(file_text, encoding="utf-8")
+        e = dict({"name": "thing", "file": file, "class": "thing"}, **entry)
+        (tmp / "cat.yaml").write_text(yaml.safe_dump({"version": 1, "assets": [e]}), encoding="utf-8")
+        data = copy.deepcopy(TINY)
+        data.update(catalogues=["cat.yaml"], classes=[{"name": "thing", "color": [1, 2, 3]}])
+        data["objects"].append({"class": "thing", "count": 1})
+        p = tmp / "t.yaml"
+        p.write_text(yaml.safe_dump(data), encoding="utf-8")
+        return walk_argv(tmp, p)
+
+    return setup
+
+
+CUBE_MM = "".join(f"v {x} {y} {z}\n" for x in (0, 500) for y in (0, 500) for z in (0, 500)) + \
+    "f 1 2 4\nf 1 4 3\nf 5 7 8\nf 5 8 6\nf 1 5 6\nf 1 6 2\nf 3 4 8\nf 3 8 7\nf 1 3 7\nf 1 7 5\nf 2 6 8\nf 2 8 4\n"
+
+CASES += [
+    C("asset-dotdot", "asset files", asset_case(CUBE_MM, "../thing.obj", units="mm"), "outside the folders assets may come from", "an asset `file: ../thing.obj`"),
+    C("asset-absolute", "asset files", asset_case(CUBE_MM, "/etc/thing.obj", units="mm"), "is an absolute path", "an asset `file: /etc/thing.obj`"),
+    C("asset-missing", "asset files", asset_case(None, units="mm"), "no such file", "an asset file that does not exist"),
+    C("asset-not-a-mesh", "asset files", asset_case("hello\n"), "no triangles could be read", "an asset file that is not a mesh"),
+    C("asset-nan", "asset files", asset_case(CUBE_MM.replace("v 0 0 0", "v nan 0 0"), units="mm"), "vertices are NaN or Inf", "an OBJ with a NaN vertex"),
+    C("asset-units", "asset files", asset_case(CUBE_MM), "likely in mm", "a millimetre OBJ read as metres (500 m)"),
+    C("asset-budget", "asset files", asset_case(CUBE_MM, units="mm", max_triangles=4, over_budget="refuse"), "12 triangles exceed max_triangles = 4", "a mesh over its triangle budget with `over_budget: refuse`"),
+    C("asset-unknown-name", "asset files", tiny_with(objects__5__assets={"no_such_pump": 1}), "objects[5].assets.no_such_pump: no asset 'no_such_pump'", "`assets: {no_such_pump: 1}`"),
+    C("asset-catalogue-escape", "asset files", tiny_with(catalogues=["../../cat.yaml"]), "catalogues[0]: '../../cat.yaml' resolves to", "`catalogues: [../../cat.yaml]`"),
+    C("class-builtin-name", "asset files", tiny_with(classes=[{"name": "pipe", "color": [1, 2, 3]}]), "classes[0].name: 'pipe' is a built-in class", "an added class named `pipe`"),
+]

@@ -303,3 +303,21 @@ def test_textured_gltf_renders_its_texture(tmp_path):
     got, want, other = (img[inner].mean(0) for img in (textured, mean_colour, untextured))
     assert np.abs(got - want).max() < 6, (got, want)
     assert np.abs(got - other).max() > 20, (got, other)
+
+
+def test_the_readme_example_loads_and_places_its_pump(tmp_path):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = {b.splitlines()[0]: yaml.safe_load(b) for b in re.findall(r"```yaml\n(.*?)```", text, re.S)}
+    cat, drive = blocks["# my_plant/catalogue.yaml"], blocks["# my_plant/drive.yaml"]
+    yup = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])
+    write_obj(tmp_path / "booster_pump.obj", box((700.0, 300.0, 400.0), (0, 0, 400.0)), 1.0, yup)  # mm, Y up
+    (tmp_path / "catalogue.yaml").write_text(yaml.safe_dump(cat))
+    cfg = dict(copy.deepcopy(TINY), **drive)
+    (tmp_path / "drive.yaml").write_text(yaml.safe_dump(cfg))
+    scene = build_variation(load_config(tmp_path / "drive.yaml")).scene
+    pumps = [o for o in scene.objects if o.class_name == "booster_pump"]
+    assert len(pumps) == 3
+    assert all(1.2 - 1e-9 <= np.ptp(o.mesh.vertices, axis=0).max() <= 1.6 + 1e-9 for o in pumps)
