@@ -23,6 +23,7 @@ from mine_o3d.config import (
     MAX_YAML_NODES,
     AssetObject,
     ClassEntry,
+    ClutterEntry,
     Config,
 )
 
@@ -48,6 +49,8 @@ def type_name(annotation) -> str:
         return "list of objects"
     if "AssetEntry" in text:
         return "list of assets"
+    if "ClutterEntry" in text:
+        return "list of clutter entries"
     if "ClassEntry" in text:
         return "list of classes"
     if "dict[" in text:
@@ -134,7 +137,8 @@ def document() -> str:
         pending = nested + pending
     lines += ["## `objects[i]` by class", ""]
     models = [(f"objects[i] (class: {n})", m) for n, m in CLASS_MODELS.items()]
-    models += [("objects[i] (a class added under classes:)", AssetObject), ("classes[i]", ClassEntry)]
+    models += [("objects[i] (a class added under classes:)", AssetObject), ("classes[i]", ClassEntry),
+               ("clutter[i]", ClutterEntry)]
     for title, model in models:
         pending = [(model, title)]
         while pending:

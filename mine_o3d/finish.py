@@ -51,6 +51,14 @@ class FrameContext:
     void_ids: tuple = ()  # instance ids that are void in panoptic (clutter)
 
 
+def _panoptic(ctx: FrameContext, image_map: np.ndarray, runs: Runs):
+    """Panoptic segments of a frame; clutter (``ctx.void_ids``) is void, so its pixels are cleared first."""
+    if not ctx.void_ids:
+        return panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+    pan_map = np.where(np.isin(image_map, ctx.void_ids), 0, image_map).astype(image_map.dtype)
+    return panoptic_segments(pan_map, ctx.category_of, ctx.min_area_px)
+
+
 def write_npy(path: Path, array: np.ndarray) -> str:
     """``np.save`` to ``path``; returns the sha256 of the bytes written."""
     import hashlib
@@ -122,11 +130,7 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         ]
         t0 = timer.add("annotate", t0)
     if ctx.panoptic:
-        if ctx.void_ids:  # clutter: void in panoptic
-            pan_map = np.where(np.isin(image_map, ctx.void_ids), 0, image_map).astype(image_map.dtype)
-            seg, info = panoptic_segments(pan_map, ctx.category_of, ctx.min_area_px)
-        else:
-            seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+        seg, info = _panoptic(ctx, image_map, runs)
         pname = f"{name}_{stem}.png"
         put(f"panoptic/{pname}", panoptic_rgb(seg))
         record["panoptic"] = {"file_name": pname, "segments_info": info}

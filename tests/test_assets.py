@@ -321,3 +321,17 @@ def test_the_readme_example_loads_and_places_its_pump(tmp_path):
     pumps = [o for o in scene.objects if o.class_name == "booster_pump"]
     assert len(pumps) == 3
     assert all(1.2 - 1e-9 <= np.ptp(o.mesh.vertices, axis=0).max() <= 1.6 + 1e-9 for o in pumps)
+
+
+def test_assets_md_is_generated_and_current():
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("gen_assets_md", root / "docs" / "gen_assets_md.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    text = (root / "docs" / "assets.md").read_text(encoding="utf-8")
+    assert text == mod.document()
+    rows = [r for r in text.splitlines() if r.startswith("| `")]
+    assert len(rows) >= 17 and all(r.rstrip().rstrip("|").split("|")[-1].strip() for r in rows)

@@ -4,6 +4,7 @@ the file and the dotted key, e.g. ``objects[2].placement.side``."""
 from __future__ import annotations
 
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
@@ -13,7 +14,7 @@ from .checks import cross_checks
 from .models import CLASS_MODELS, SUPPORTED_VERSION, AssetObject, Config
 from .reading import quote, read_yaml
 
-_TAGS = {**CLASS_MODELS, "added": AssetObject}  # the model of each objects[i] tag pydantic reports
+_TAGS = MappingProxyType({**CLASS_MODELS, "added": AssetObject})  # the model of each objects[i] tag pydantic reports
 
 
 def dotted_key(loc: tuple) -> str:

@@ -11,6 +11,7 @@ ever executed.
 from __future__ import annotations
 
 from pathlib import Path
+from types import MappingProxyType
 from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -20,7 +21,7 @@ from ..errors import ConfigError
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"  # the project's own assets/ folder
 BUNDLED_CATALOGUE = ASSETS_DIR / "catalogue.yaml"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".gltf", ".glb")
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254}
+UNITS = MappingProxyType({"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254})
 Axis = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
 Name = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,47}$")]
 Range = Annotated[list[Annotated[float, Field(gt=0, le=1e4)]], Field(min_length=2, max_length=2)]

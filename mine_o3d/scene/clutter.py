@@ -12,6 +12,8 @@ the label maps, never a COCO instance, void in panoptic.
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 
 from ..types import OBB, Mesh
@@ -178,7 +180,7 @@ def grate(rng, entry, samples, profile):
     return Mesh.merge(parts).transformed(m), obbs, {"kind": "grate", "station": s, "size": [w, d]}, True
 
 
-KINDS = {"rails": rails, "cables": cables, "duct": duct, "rock_bolts": rock_bolts, "grate": grate}
+KINDS = MappingProxyType({"rails": rails, "cables": cables, "duct": duct, "rock_bolts": rock_bolts, "grate": grate})
 
 
 def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: int, rng_for, stream: int) -> list:
