@@ -50,6 +50,7 @@ def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict
         "config": resolved_dict(cfg),
         "seed": cfg.seed,
         "classes": class_table(cfg).manifest(),
+        **({"assets": cfg.library.manifest()} if cfg.library is not None and cfg.library.assets else {}),
         "counts": counts,
         "seconds_per_stage": seconds,
         "versions": {

@@ -38,8 +38,12 @@ class RunSummary:
 
 
 def config_key(cfg: Config) -> str:
-    """The run's identity: a hash of the resolved config (seed, frames and outputs included)."""
-    return hashlib.sha256(json.dumps(resolved_dict(cfg), sort_keys=True).encode()).hexdigest()[:16]
+    """The run's identity: a hash of the resolved config (seed, frames and outputs included) and of the
+    asset files it reads (a changed file is another run)."""
+    data = resolved_dict(cfg)
+    if cfg.library is not None and cfg.library.key:
+        data = {"config": data, "assets": [list(k) for k in cfg.library.key]}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
 @dataclass

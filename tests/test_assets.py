@@ -21,6 +21,7 @@ from mine_o3d.scene.primitives import box
 from .conftest import TINY, run
 
 STRAIGHT = [[0, 0, 0], [10, 0, 0], [20, 0, 0]]
+ROOT_TRAJ = ASSETS_DIR.parent / "trajectories"
 
 
 def write_obj(path, mesh, scale=1.0, rows=None, nan_vertex=False):
@@ -335,3 +336,32 @@ def test_assets_md_is_generated_and_current():
     assert text == mod.document()
     rows = [r for r in text.splitlines() if r.startswith("| `")]
     assert len(rows) >= 17 and all(r.rstrip().rstrip("|").split("|")[-1].strip() for r in rows)
+
+
+def test_a_changed_asset_file_is_another_run(tmp_path):
+    from mine_o3d.pipeline import config_key
+
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    before = config_key(load_config(p))
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 610.0)))
+    assert config_key(load_config(p)) != before
+    assert config_key(parse_config(copy.deepcopy(TINY))) == config_key(parse_config(copy.deepcopy(TINY)))
+
+
+def test_the_open_fan_ring_is_not_watertight_and_still_collides_as_a_box():
+    import open3d as o3d
+
+    from mine_o3d.library.meshfile import load_asset
+
+    e = [a for a in read_catalogue(BUNDLED_CATALOGUE, "k").assets if a.name == "axial_fan"][0]
+    a = load_asset(ASSETS_DIR / e.file, e, e.name)
+    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(a.mesh.vertices),
+                                  o3d.utility.Vector3iVector(a.mesh.triangles.astype(np.int32)))
+    m.remove_duplicated_vertices()
+    assert not m.is_watertight()
+    cfg = load_config(ROOT_TRAJ / "warehouse.yaml")
+    fans = [o for o in build_variation(cfg).scene.objects if o.class_name == "axial_fan"]
+    assert len(fans) == 4 and all(len(o.colliders) == 1 for o in fans)
+    lo, hi = fans[0].colliders[0].corners().min(0), fans[0].colliders[0].corners().max(0)
+    assert (fans[0].mesh.vertices >= lo - 1e-9).all() and (fans[0].mesh.vertices <= hi + 1e-9).all()

@@ -28,7 +28,11 @@ class AssetLibrary:
     """The loaded assets a config's entries use, by catalogue name. Equal when the same files were loaded."""
 
     assets: MappingProxyType = field(compare=False)
-    key: tuple = ()  # (name, file, triangles) of every loaded asset
+    key: tuple = ()  # (name, file, sha256) of every loaded asset
+
+    def manifest(self) -> list[dict]:
+        """What ``dataset.json`` records of each loaded asset: its file, its bytes' digest, its repairs."""
+        return [{"name": n, "file": a.file, "class": a.entry.cls, **a.report} for n, a in sorted(self.assets.items())]
 
 
 @dataclass(frozen=True)
@@ -106,5 +110,5 @@ def load_library(cfg, base: Path | None, cfg_path: str, table) -> AssetLibrary:
             if name != PARAMETRIC and name not in loaded:
                 it = listed[name]
                 loaded[name] = load_asset(it.path, it.entry, it.where)
-    key = tuple((n, a.file, a.report["triangles"]) for n, a in sorted(loaded.items()))
+    key = tuple((n, a.file, a.report["sha256"]) for n, a in sorted(loaded.items()))
     return AssetLibrary(MappingProxyType(loaded), key)

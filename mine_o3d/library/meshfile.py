@@ -10,6 +10,7 @@ decimated (quadric decimation, the geometric error measured) or refused.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -166,6 +167,9 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
                               "it, raise the budget or set over_budget: decimate")
         n0 = len(t)
         v, t, err = decimate(v, t, entry.max_triangles)
+        if len(t) == 0 or not np.isfinite(err):
+            raise ConfigError(f"{where}: quadric decimation to {entry.max_triangles} triangles left no surface; "
+                              "raise max_triangles or set over_budget: refuse and simplify it yourself")
         uv, texture = None, None  # decimation does not carry UVs
         report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
     v = v * UNITS[entry.units]
@@ -175,4 +179,5 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
     if uv is not None:  # one vertex per corner: Mesh keeps UVs per vertex
         v, t = v[t].reshape(-1, 3), np.arange(3 * len(t), dtype=np.int64).reshape(-1, 3)
     report["triangles"] = int(len(t))
+    report["sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()  # the run's identity includes the file
     return LoadedAsset(entry.name, entry, entry.file, Mesh(v, t, uv), texture, report)
