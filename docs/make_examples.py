@@ -36,7 +36,7 @@ def main() -> None:
         rgb = r.render(intr, pose)
         labels = lab.cast(pose)
         rows["rgb"].append(rgb)
-        rows["overlay"].append(overlay(rgb, labels.instance, labels.class_id))
+        rows["overlay"].append(overlay(rgb, labels.instance, labels.class_id, classes=scene.classes))
         rows["depth"].append(shaded_depth(labels.depth))
     out = HERE / "images"
     out.mkdir(exist_ok=True)

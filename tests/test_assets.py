@@ -365,3 +365,16 @@ def test_the_open_fan_ring_is_not_watertight_and_still_collides_as_a_box():
     assert len(fans) == 4 and all(len(o.colliders) == 1 for o in fans)
     lo, hi = fans[0].colliders[0].corners().min(0), fans[0].colliders[0].corners().max(0)
     assert (fans[0].mesh.vertices >= lo - 1e-9).all() and (fans[0].mesh.vertices <= hi + 1e-9).all()
+
+
+def test_free_placement_stands_anywhere_across_the_floor_turned(tmp_path):
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 300.0)))
+    p = setup(tmp_path, [crate_entry(placement="free")], [{"class": "crate", "count": 6}],
+              [dict(CRATE_CLASS, placement="free")])
+    crates = [o for o in build_variation(load_config(p)).scene.objects if o.class_name == "crate"]
+    assert len(crates) == 6
+    for o in crates:
+        assert abs(o.mesh.vertices[:, 2].min()) < 1e-3 and abs(np.ptp(o.mesh.vertices[:, 2]) - 0.6) < 1e-6
+    headings = {round(float(np.degrees(np.arctan2(o.colliders[0].axes[1, 0], o.colliders[0].axes[0, 0])))) % 180
+                for o in crates}
+    assert len(headings) > 1  # not all facing one way
