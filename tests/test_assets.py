@@ -378,3 +378,12 @@ def test_free_placement_stands_anywhere_across_the_floor_turned(tmp_path):
     headings = {round(float(np.degrees(np.arctan2(o.colliders[0].axes[1, 0], o.colliders[0].axes[0, 0])))) % 180
                 for o in crates}
     assert len(headings) > 1  # not all facing one way
+
+
+def test_asset_weights_are_a_mapping_not_a_sequence():
+    a, b = copy.deepcopy(TINY), copy.deepcopy(TINY)
+    a["objects"][5]["assets"] = {"parametric": 1, "split_case_pump": 2}
+    b["objects"][5]["assets"] = {"split_case_pump": 2, "parametric": 1}
+    sa, sb = build_variation(parse_config(a)).scene, build_variation(parse_config(b)).scene
+    assert [o.name for o in sa.objects] == [o.name for o in sb.objects]
+    assert all((x.mesh.vertices == y.mesh.vertices).all() for x, y in zip(sa.objects, sb.objects))

@@ -23,7 +23,7 @@ def expect_error(write_cfg, data, pattern):
 def test_bundled_trajectory_loads():
     cfg = load_config(Path(__file__).resolve().parents[1] / "trajectories" / "tunnel.yaml")
     assert {o.cls for o in cfg.objects} == {"pipe", "valve", "ladder", "induction_motor", "heat_exchanger",
-                                            "centrifugal_pump"}
+                                            "centrifugal_pump", "transformer"}  # all six, and a class from assets/
     assert cfg.grid == (640, 480)
 
 

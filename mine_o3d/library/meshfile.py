@@ -107,7 +107,9 @@ def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.
     distance (metres of the input) from an input vertex to the decimated surface."""
     import open3d as o3d
 
-    m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t.astype(np.int32)))
+    from ..o3d_convert import legacy_mesh
+
+    m = legacy_mesh(Mesh(v, t))
     m.remove_duplicated_vertices()  # a triangle soup (STL) decimates only once its corners are shared
     d = m.simplify_quadric_decimation(int(budget))
     dv, dt = np.asarray(d.vertices, np.float64), np.asarray(d.triangles, np.int64)

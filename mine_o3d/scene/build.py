@@ -34,7 +34,7 @@ FIRST_THING_ID = 4
 def asset_weights(entry, library) -> tuple[list[str], np.ndarray] | None:
     """(names, probabilities) an entry draws its objects' assets from; None = its parametric builder only."""
     if entry.assets is not None:
-        names = list(entry.assets)
+        names = sorted(entry.assets)  # a mapping: its draws must not depend on the order the YAML lists it in
         w = np.array([entry.assets[n] for n in names], dtype=np.float64)
     elif not entry.is_builtin:
         names = sorted(n for n, a in library.assets.items() if a.entry.cls == entry.cls)
