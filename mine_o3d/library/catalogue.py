@@ -77,7 +77,7 @@ def confined(path_text: str, roots: tuple[Path, ...], what: str) -> Path:
     if p.is_absolute() or path_text.startswith("~"):
         raise ConfigError(f"{what}: {path_text!r} is an absolute path; give it relative to {roots[0]}")
     resolved = (roots[0] / p).resolve()
-    allowed = [r.resolve() for r in roots]
+    allowed = list(dict.fromkeys(r.resolve() for r in roots))  # each folder once, in order
     if not any(resolved == r or r in resolved.parents for r in allowed):
         raise ConfigError(f"{what}: {path_text!r} resolves to {resolved}, outside the folders assets may come from "
                           f"({', '.join(str(r) for r in allowed)}); move the file inside one of them")
