@@ -10,7 +10,8 @@
   ladder and one pipe per 10 m; seconds to place them all and seconds per
   object (flat = O(N): the spatial hash, not all pairs).
 * **Bundled walk**: labels (no RGB) of ``trajectories/tunnel.yaml`` against the
-  same walk without its asset files and clutter, ms per frame.
+  same walk without its asset files and clutter, ms per frame (rounds interleaved,
+  medians: the RGB render, the larger share of ``make walk``, is not measured here).
 
 ``--quick`` runs 50 k / 500 k triangles, 1 and 2.5 km: a check that it runs.
 """
@@ -107,7 +108,9 @@ def placement_rows(lengths: list[float]) -> list[list[str]]:
     return rows
 
 
-def walk_rows(frames: int) -> list[list[str]]:
+def walk_rows(frames: int, rounds: int = 5) -> list[list[str]]:
+    """Labels of the bundled walk with and without its asset files and clutter, rounds interleaved (medians):
+    on a shared machine the two are measured under the same load."""
     from mine_o3d.config import parse_config
 
     data = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
@@ -116,18 +119,24 @@ def walk_rows(frames: int) -> list[list[str]]:
     plain.pop("classes")
     plain["objects"] = [{k: v for k, v in o.items() if k != "assets"} for o in plain["objects"]
                         if o["class"] != "transformer"]
-    rows = []
+    built = []
     for name, d in (("without asset files and clutter", plain), ("trajectories/tunnel.yaml", data)):
         d = copy.deepcopy(d)
         d["outputs"]["rgb"] = False
         t0 = time.perf_counter()
         cfg = parse_config(d)
         var = build_variation(cfg)
-        build = time.perf_counter() - t0
+        built.append((name, cfg, var, time.perf_counter() - t0, []))
+    for _ in range(rounds):
+        for _name, cfg, var, _build, ms in built:
+            ms.append(label_ms(var, cfg, frames))
+    rows = []
+    for name, _cfg, var, build, ms in built:
         tris = sum(len(o.mesh.triangles) for o in var.scene.objects)
-        ms = label_ms(var, cfg, frames)
-        rows.append([name, f"{len(var.scene.objects)}", f"{tris:,}", f"{build:.2f}", f"{ms:.1f}"])
+        rows.append([name, f"{len(var.scene.objects)}", f"{tris:,}", f"{build:.2f}", f"{np.median(ms):.1f}"])
         print(" | ".join(rows[-1]), flush=True)
+    ratio = np.median(built[1][4]) / np.median(built[0][4])
+    rows.append(["ratio", "", "", "", f"{ratio:.2f}"])
     return rows
 
 
@@ -142,12 +151,13 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         a = asset_rows(sizes, Path(tmp))
     p = placement_rows(lengths)
-    w = walk_rows(30 if args.quick else 100)
+    w = walk_rows(30, 2) if args.quick else walk_rows(100)
     body = "\n\n".join([
         table(["asset triangles", "read + check s", "scene build s",
                f"labels ms/frame ({GRID[0]}×{GRID[1]}, 1 thread)"], a),
         table(["drive", "objects", "placement s", "ms per object"], p),
-        table(["bundled walk", "objects", "triangles", "scene build s", "labels ms/frame"], w),
+        table(["bundled walk", "objects", "triangles", "scene build s",
+               f"labels ms/frame (median of {5 if not args.quick else 2} interleaved rounds)"], w),
     ])
     publish("assets", "### Asset files and placement at scale", body)
 

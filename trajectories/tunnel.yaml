@@ -56,7 +56,7 @@ clutter:                # unlabelled look-alikes: in the label maps as 'clutter'
   - {kind: rails, count: 1, length: [70, 95]}
   - {kind: cables, count: 2, length: [30, 60]}
   - {kind: duct, count: 1, length: [60, 95]}
-  - {kind: rock_bolts, count: 8}
+  - {kind: rock_bolts, count: 6}
   - {kind: grate, count: 3}
 
 trajectory:

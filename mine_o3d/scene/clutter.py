@@ -146,11 +146,7 @@ def rock_bolts(rng, entry, samples, profile):
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = np.stack([t, side * n, b], -1), pos + side * (hw - 0.03) * n + (z0 + z1) / 2 * b
     half_l, half_h = (span[1] - span[0]) / 2, (z1 - z0) / 2
-    parts = []
-    for x in np.arange(-half_l, half_l + 1e-9, 0.1):
-        parts.append(box((0.003, 0.003, half_h), (x, 0, 0)))
-    for z in np.arange(-half_h, half_h + 1e-9, 0.1):
-        parts.append(box((half_l, 0.003, 0.003), (0, 0, z)))
+    parts = _wire_mesh(half_l, half_h, 0.15, 0.45)
     for x in np.arange(-half_l + 0.25, half_l, 1.0):
         for z in np.arange(-half_h + 0.25, half_h, 1.0):
             parts.append(box((0.075, 0.006, 0.075), (x, -0.01, z)))
@@ -159,6 +155,21 @@ def rock_bolts(rng, entry, samples, profile):
     obbs = (box_obb((half_l, 0.03, half_h), (0, -0.03, 0), pass_through=True).transformed(m),)
     return Mesh.merge(parts).transformed(m), obbs, {"kind": "rock_bolts", "station": s,
                                                      "side": "left" if side > 0 else "right"}, False
+
+
+def _wire_mesh(half_l: float, half_h: float, pitch: float, piece: float) -> list[Mesh]:
+    """A welded-wire panel in the plane y = 0: wires every ``pitch`` metres, each cut into pieces of about
+    ``piece`` metres, so that the raycaster's BVH holds small boxes instead of long overlapping ones."""
+    parts = []
+    for along, across, half_a, half_b in ((0, 2, half_l, half_h), (2, 0, half_h, half_l)):
+        n = max(1, int(np.ceil(2 * half_b / piece)))
+        for a in np.arange(-half_a, half_a + 1e-9, pitch):
+            for k in range(n):
+                lo, hi = -half_b + 2 * half_b * k / n, -half_b + 2 * half_b * (k + 1) / n
+                half, c = [0.003, 0.003, 0.003], [0.0, 0.0, 0.0]
+                half[across], c[across], c[along] = (hi - lo) / 2, (hi + lo) / 2, a
+                parts.append(box(tuple(half), tuple(c)))
+    return parts
 
 
 def grate(rng, entry, samples, profile):
