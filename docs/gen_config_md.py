@@ -21,6 +21,9 @@ from mine_o3d.config import (
     MAX_YAML_BYTES,
     MAX_YAML_DEPTH,
     MAX_YAML_NODES,
+    AssetObject,
+    ClassEntry,
+    ClutterEntry,
     Config,
 )
 
@@ -44,9 +47,23 @@ def type_name(annotation) -> str:
         return " \\| ".join(repr(x) for x in typing.get_args(annotation))
     if "PipeObject" in text:
         return "list of objects"
+    if "AssetEntry" in text:
+        return "list of assets"
+    if "ClutterEntry" in text:
+        return "list of clutter entries"
+    if "ClassEntry" in text:
+        return "list of classes"
+    if "dict[" in text:
+        return "{name: weight} or null"
+    if "list[str]" in text:
+        return "list of paths"
+    if "list[typing.Annotated[list[typing.Annotated[float" in text:
+        return "list of [r, g, b]"
+    if "le=255" in text:
+        return "[r, g, b]"
     if "min_length=3" in text:
         return "list of [x, y, z]"
-    if "list[float]" in text:
+    if "list[float]" in text or "list[typing.Annotated[float" in text:
         return "[min, max] or null" if "None" in text else "[min, max]"
     if "list[" in text:
         return "[cols, rows] or null"
@@ -80,6 +97,17 @@ def table(model: type[BaseModel], title: str) -> tuple[list[str], list[tuple[typ
     return lines + [""], nested
 
 
+def tables(model: type[BaseModel], title: str) -> list[str]:
+    """The tables of ``model`` and of every model it holds, depth first."""
+    lines, pending = [], [(model, title)]
+    while pending:
+        sub, t = pending.pop(0)
+        body, nested = table(sub, t)
+        lines += body
+        pending = nested + pending
+    return lines
+
+
 def document() -> str:
     lines = [
         "# Config reference",
@@ -108,8 +136,11 @@ def document() -> str:
         lines += body
         pending = nested + pending
     lines += ["## `objects[i]` by class", ""]
-    for name, model in CLASS_MODELS.items():
-        pending = [(model, f"objects[i] (class: {name})")]
+    models = [(f"objects[i] (class: {n})", m) for n, m in CLASS_MODELS.items()]
+    models += [("objects[i] (a class added under classes:)", AssetObject), ("classes[i]", ClassEntry),
+               ("clutter[i]", ClutterEntry)]
+    for title, model in models:
+        pending = [(model, title)]
         while pending:
             sub, title = pending.pop(0)
             body, nested = table(sub, title)

@@ -23,7 +23,7 @@ def expect_error(write_cfg, data, pattern):
 def test_bundled_trajectory_loads():
     cfg = load_config(Path(__file__).resolve().parents[1] / "trajectories" / "tunnel.yaml")
     assert {o.cls for o in cfg.objects} == {"pipe", "valve", "ladder", "induction_motor", "heat_exchanger",
-                                            "centrifugal_pump"}
+                                            "centrifugal_pump", "transformer"}  # all six, and a class from assets/
     assert cfg.grid == (640, 480)
 
 
@@ -49,7 +49,7 @@ def test_wrong_type_and_out_of_range(tiny_dict, write_cfg):
 
 def test_unknown_class(tiny_dict, write_cfg):
     tiny_dict["objects"][0]["class"] = "conveyor"
-    expect_error(write_cfg, tiny_dict, "objects[0]: input tag 'conveyor'")
+    expect_error(write_cfg, tiny_dict, "objects[0].class: unknown class 'conveyor'; use one of pipe")
 
 
 def test_reversed_range(tiny_dict, write_cfg):
