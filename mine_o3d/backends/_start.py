@@ -23,8 +23,8 @@ def die_with_parent(parent: int) -> None:
 
 
 def helper(parent: int, *args) -> None:
-    """A helper process's target: watch the parent, then make frames (mine_o3d.backends.local)."""
+    """A helper process's target: watch the parent, then make frames (mine_o3d.backends._helper)."""
     die_with_parent(parent)
-    from .local import helper_loop
+    from ._helper import helper_loop
 
     helper_loop(parent, *args)

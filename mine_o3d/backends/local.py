@@ -20,15 +20,13 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import pickle
 import queue
 import time
-import traceback
 from multiprocessing import reduction
-from pathlib import Path
 
 from ..errors import OutputError, RunStopped
 from ..work import WorkCache
+from ._helper import claim
 from ._start import helper
 from .base import (
     MEMORY_PER_PROCESS,
@@ -42,13 +40,14 @@ from .base import (
 )
 
 UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish together
-HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
 POLL_S = 0.05
 # "auto" starts helpers once this process alone would need more than this many
 # seconds for the frames left: a helper's start-up (Python, Open3D, its scene
 # and BVH) must pay for itself
 HELPER_PAYOFF_S = 10.0
 AUTO_MAX_PROCESSES = 8  # "auto": at most this many processes (each holds its scene and BVH)
+
+
 def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBackend:
     """``workers``: processes, or ``"auto"`` = one per core (at most
     AUTO_MAX_PROCESSES) for labels, helpers started only when the frames left
@@ -106,63 +105,6 @@ class _Inherited:
 
 def _detach(dup) -> int:
     return dup.detach()
-
-
-def _portable(err: BaseException, tmp: str) -> BaseException:
-    """The error itself if it survives pickling (ours do), else a one-line
-    RunStopped naming the file (in the staging directory) that holds the
-    helper's traceback."""
-    try:
-        pickle.loads(pickle.dumps(err))
-        return err
-    except Exception:
-        path = Path(tmp) / "errors" / f"helper-{os.getpid()}.txt"
-        try:
-            path.parent.mkdir(exist_ok=True)
-            path.write_text(traceback.format_exc(), encoding="utf-8")
-        except OSError:
-            path = None
-        where = f" (traceback in {path})" if path else ""
-        text = " ".join(str(err).split())[:200]
-        return RunStopped(f"a helper process failed: {type(err).__name__}: {text}{where}; run again with --resume")
-
-
-def helper_loop(parent, data, tmp, config_path, key, units, threads, counter, ready, results, lock_fd) -> None:
-    """A helper process (started by mine_o3d.backends._start.helper): set up
-    the scene of the next unit, say so, then take units until none are left
-    (or it has made HELPER_FRAMES frames, or its parent is gone).
-    ``lock_fd`` (the staging directory's lock) is held until it exits."""
-    try:
-        from ..config import parse_config
-
-        cache = WorkCache(parse_config(data, config_path or "<config>"), config_path, threads=threads)
-        nxt = counter.value
-        if nxt < len(units):  # set up the scene the next unit needs before taking any
-            v, frames = units[nxt]
-            cache.get(v).prepare(frames[0])
-        with ready.get_lock():  # helpers that ever got ready (the parent counts those that left)
-            ready.value += 1
-        made = 0
-        while made < HELPER_FRAMES and os.getppid() == parent:
-            i = _claim(counter)
-            if i >= len(units):
-                break
-            v, frames = units[i]
-            res = cache.get(v).make_frames(Path(tmp), frames, key)
-            made += res["frames"]
-            results.put(("unit", i, res))
-        results.put(("exit", os.getpid(), None))
-    except KeyboardInterrupt:
-        pass  # the parent got it too and stops the run
-    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
-        results.put(("error", os.getpid(), _portable(err, tmp)))
-
-
-def _claim(counter) -> int:
-    with counter.get_lock():
-        i = counter.value
-        counter.value = i + 1
-    return i
 
 
 class Team:
@@ -267,7 +209,7 @@ class Team:
             while (res := self.drain(block=False)) is not None:
                 yield res
             self.reap()
-            i = _claim(self.counter)
+            i = claim(self.counter)
             if i >= len(self.units):
                 return
             v, frames = self.units[i]
