@@ -34,6 +34,8 @@ LAYOUT = re.compile("|".join([
     rf"scenes/{_NAME}/(labels|classes|depth|rgb|coverage)(/\d{{6}}\.png)?",
     rf"scenes/{_NAME}/normals(/\d{{6}}\.npy)?",
     rf"scenes/{_NAME}/meshes(/(instances\.json|\d{{4}}_{_NAME}\.ply))?",
+    rf"scenes/{_NAME}/transforms\.json",  # python -m mine_o3d.map --formats transforms
+    rf"scenes/{_NAME}/colmap(/(cameras|images|points3D)\.txt)?",  # --formats colmap
     rf"stats(/{_NAME}\.(json|md|png))?",
     rf"previews(/{_NAME}\.png)?",
 ]))

@@ -1,0 +1,193 @@
+"""CLI: ``python -m mine_o3d.map OUT --out DIR [--scene S] [--voxel 0.05] [--poses gt|noisy|odometry]``.
+
+Fuses one scene of dataset OUT with Open3D's VoxelBlockGrid and scores the
+map against the exported meshes (DIR/fused.ply, metrics.json, report.md,
+map.png); ``--formats colmap,transforms`` writes the scene's poses for COLMAP
+and nerfstudio/instant-ngp beside its groundtruth.txt. Exit status 2 on bad
+input, with nothing written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .cli import OneLineParser, one_line_errors, positive_int, seed_int
+from .errors import OutputError
+from .sensors import PRESETS
+
+MAP_FILES = {"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt"}
+FORMATS = ("colmap", "transforms")
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (metres, rates)."""
+    try:
+        x = float(text)
+    except ValueError:
+        x = -1.0
+    if not (np.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return x
+
+
+def rate(text: str) -> float:
+    """A finite number >= 0 (drift rates)."""
+    return 0.0 if text.strip() in ("0", "0.0") else positive_float(text)
+
+
+def formats_arg(text: str) -> tuple[str, ...]:
+    names = tuple(t for t in text.split(",") if t)
+    bad = [n for n in names if n not in FORMATS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(FORMATS)}, got {text!r}")
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog="python -m mine_o3d.map", description=__doc__.split("\n\n")[0])
+    p.add_argument("dataset", metavar="OUT", help="a dataset written by python -m mine_o3d.walk")
+    p.add_argument("--out", default=None, help="folder for the map, its metrics and report")
+    p.add_argument("--scene", default=None, help="scene to map (default: the first, scene_000)")
+    p.add_argument("--voxel", type=positive_float, default=0.05, help="TSDF voxel size, metres")
+    p.add_argument("--tau", type=positive_float, default=None, help="precision/recall threshold, metres (2 voxels)")
+    p.add_argument("--max-range", type=positive_float, default=10.0, help="fuse depth up to this z, metres")
+    p.add_argument("--poses", choices=("gt", "noisy", "odometry"), default="gt", help="poses to fuse with")
+    p.add_argument("--drift-position", type=rate, default=0.02, help="noisy: position random walk, m/√s")
+    p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
+    p.add_argument("--sensor", choices=tuple(PRESETS), default="ideal", help="depth-sensor model (mine_o3d/sensors.py)")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the drift and sensor noise")
+    p.add_argument("--frames", type=positive_int, default=None, help="fuse only the first N frames (after --stride)")
+    p.add_argument("--stride", type=positive_int, default=1, help="fuse every N-th frame")
+    p.add_argument("--formats", type=formats_arg, default=(), help="also write the scene's poses as colmap and/or "
+                                                                   "transforms (comma-separated) into OUT/scenes/S/")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier map in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return one_line_errors(lambda: run_map(args))
+
+
+def _check_out(out: Path, overwrite: bool) -> None:
+    """Refuse an --out that holds anything but an earlier map (that one only with --overwrite)."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise OutputError(f"{out}: exists and is not a folder; choose another --out")
+    if out.is_dir() and any(out.iterdir()):
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in MAP_FILES or not p.is_file())
+        if foreign or not (out / "metrics.json").is_file():
+            raise OutputError(f"{out}: holds files that are not a map's ({', '.join(foreign[:3]) or 'no metrics.json'})"
+                              "; choose an empty or new --out")
+        if not overwrite:
+            raise OutputError(f"{out}: holds an earlier map; pass --overwrite to replace it")
+
+
+def run_map(args: argparse.Namespace) -> int:
+    """Load the scene, write the formats asked for, map and write the map (bad input raises a MineO3DError)."""
+    from .mapping.dataset import load_scene, scene_names
+
+    root = Path(args.dataset)
+    if not (root / "dataset.json").is_file():
+        raise OutputError(f"{root}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
+    if args.out is None and not args.formats:
+        raise OutputError("nothing to do: pass --out DIR to map, or --formats to write poses")
+    names = scene_names(root)
+    data = load_scene(root, args.scene or (names[0] if names else "scene_000"))
+    if args.out is not None:
+        _check_out(Path(args.out), args.overwrite)
+    for fmt in args.formats:
+        write_format(data, fmt)
+        print(f"wrote {fmt} poses of {data.name} into {data.root}")
+    if args.out is None:
+        return 0
+    return _map(args, data)
+
+
+def write_format(data, fmt: str) -> None:
+    """The scene's poses (world frame) as COLMAP's text model or transforms.json, beside groundtruth.txt."""
+    from .mapping.formats import write_colmap, write_transforms
+
+    world = data.poses.copy()
+    world[:, :3, 3] += data.origin
+    n = len(world)
+    images = "rgb" if data.has_rgb else "depth"
+    names = [f"{images}/{f:06d}.png" for f in range(n)]
+    w, h = data.image_size if data.has_rgb else (data.width, data.height)
+    k = data.image_K if data.has_rgb else data.K
+    tmp = Path(tempfile.mkdtemp(dir=data.root, prefix=".formats."))
+    try:
+        if fmt == "colmap":
+            write_colmap(tmp / "colmap", k, w, h, names, world)
+            shutil.rmtree(data.root / "colmap", ignore_errors=True)
+            (tmp / "colmap").rename(data.root / "colmap")
+        else:
+            same = (w, h) == (data.width, data.height)
+            write_transforms(tmp / "transforms.json", k, w, h, names, world,
+                             [f"depth/{f:06d}.png" for f in range(n)] if same else None,
+                             data.depth_scale if same else None)
+            (tmp / "transforms.json").replace(data.root / "transforms.json")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _map(args: argparse.Namespace, data) -> int:
+    from .mapping.poses import Drift, write_tum
+    from .mapping.report import write_picture, write_report
+    from .mapping.run import MapOptions, map_scene
+
+    opts = MapOptions(args.voxel, args.tau, args.max_range, args.poses,
+                      Drift(args.drift_position, args.drift_heading, args.seed), args.sensor, args.seed,
+                      args.frames, args.stride)
+    res = map_scene(data, opts, progress=not args.no_progress)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.map."))
+    try:
+        m = dict(res.metrics, dataset=str(Path(args.dataset).resolve().name))
+        mesh = o3d_world(res.mesh, data.origin)
+        _write_ply(tmp / "fused.ply", mesh)
+        (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n")
+        est = res.poses.copy()
+        est[:, :3, 3] += data.origin
+        if args.poses != "gt":
+            write_tum(tmp / f"poses_{args.poses}.txt", data.times[res.frames], est, f"{args.poses} poses")
+        gt_xy = data.poses[res.frames][:, :3, 3]
+        write_picture(tmp / "map.png", np.asarray(res.mesh.vertices), res.errors, m["tau_m"], gt_xy[:, :2],
+                      None if args.poses == "gt" else res.poses[:, :2, 3], m["coverage_per_class"])
+        write_report(tmp / "report.md", m)
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"mapped {m['frames']} frames of {data.name} into {out} at {res.frames_per_s:.1f} frames/s: "
+          f"accuracy median {m['accuracy_m']['median']:.4f} m, completeness median {m['completeness_m']['median']:.4f}"
+          f" m, F-score {m['fscore']:.3f} at {m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m"
+                                                                    if "ate_rmse_m" in m else ""))
+    return 0
+
+
+def o3d_world(mesh, origin: np.ndarray):
+    """A copy of the local-frame fused mesh in world coordinates."""
+    import copy
+
+    return copy.deepcopy(mesh).translate(origin)
+
+
+def _write_ply(path: Path, mesh) -> None:
+    import open3d as o3d
+
+    if not o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False, compressed=False, print_progress=False):
+        raise OutputError(f"{path}: Open3D could not write the fused mesh")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

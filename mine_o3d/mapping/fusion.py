@@ -1,0 +1,140 @@
+"""TSDF fusion with Open3D's tensor VoxelBlockGrid, class votes per voxel,
+and Open3D's frame-to-frame RGB-D odometry.
+
+The grid takes camera.json's grid ``K`` (+0.5 pixel centres, the convention
+``VoxelBlockGrid.integrate`` uses) and ``camera_from_world`` extrinsics; depth
+goes in as float32 metres with 0 for none (never inf), colour as float32 0–1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import open3d as o3d
+
+from ..geometry import se3_inverse_batch
+
+o3c = o3d.core
+VOTE_STRIDE = 2  # class votes from every 2nd pixel of every 2nd row: a quarter of the rays, the same voxels
+
+
+@dataclass
+class Fusion:
+    """A TSDF volume of ``voxel`` metres (truncation 4 voxels), fused up to
+    ``max_range`` metres of z-depth, with class votes (category ids) per voxel."""
+
+    voxel: float
+    max_range: float
+    color: bool
+    grid: o3d.t.geometry.VoxelBlockGrid = field(init=False)
+    _votes: list = field(default_factory=list, init=False)
+
+    def __post_init__(self) -> None:
+        names, dtypes, channels = ("tsdf", "weight"), (o3c.float32, o3c.float32), ((1), (1))
+        if self.color:
+            names, dtypes, channels = names + ("color",), dtypes + (o3c.float32,), channels + ((3),)
+        self.grid = o3d.t.geometry.VoxelBlockGrid(names, dtypes, channels, voxel_size=self.voxel, block_resolution=8,
+                                                  block_count=20000, device=o3c.Device("CPU:0"))
+
+    def integrate(self, K: np.ndarray, world_from_camera: np.ndarray, depth: np.ndarray,
+                  rgb: np.ndarray | None = None, classes: np.ndarray | None = None) -> None:
+        """Fuse one frame: ``depth`` (rows, cols) float32 metres, 0 = none;
+        ``rgb`` (rows, cols, 3) uint8; ``classes`` (rows, cols) category ids."""
+        k = o3c.Tensor(np.asarray(K, dtype=np.float64))
+        ext = o3c.Tensor(se3_inverse_batch(world_from_camera[None])[0])
+        d = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth, dtype=np.float32)))
+        blocks = self.grid.compute_unique_block_coordinates(d, k, ext, 1.0, self.max_range, 4.0)
+        if self.color and rgb is not None:
+            c = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(rgb, dtype=np.float32) / np.float32(255.0)))
+            self.grid.integrate(blocks, d, c, k, k, ext, 1.0, self.max_range, 4.0)
+        else:
+            self.grid.integrate(blocks, d, k, ext, 1.0, self.max_range, 4.0)
+        if classes is not None:
+            self._votes.append(_vote_keys(K, world_from_camera, depth, classes, self.voxel, self.max_range))
+
+    def surface(self) -> o3d.geometry.TriangleMesh:
+        """The fused surface (marching cubes at the zero crossing, voxels seen at least once)."""
+        mesh = self.grid.extract_triangle_mesh(weight_threshold=1.0).to_legacy()
+        return canonical(mesh)
+
+
+    def classes_at(self, points: np.ndarray) -> np.ndarray:
+        """(n,) category id voted most often in each point's voxel; 0 where no vote fell."""
+        if not self._votes:
+            return np.zeros(len(points), np.int64)
+        keys = np.concatenate(self._votes)
+        uniq, counts = np.unique(keys, return_counts=True)
+        vox, cls = uniq >> 8, uniq & 255
+        order = np.lexsort((-counts, vox))  # per voxel, the most-voted class first (ties: the smaller id)
+        first = np.ones(len(order), bool)
+        first[1:] = vox[order][1:] != vox[order][:-1]
+        win_vox, win_cls = vox[order][first], cls[order][first]
+        q = voxel_key(np.asarray(points, np.float64), self.voxel)
+        pos = np.clip(np.searchsorted(win_vox, q), 0, len(win_vox) - 1)
+        return np.where(win_vox[pos] == q, win_cls[pos], 0)
+
+
+def canonical(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
+    """The same mesh with vertices in lexicographic order and triangles sorted:
+    the grid's hash map is filled by several threads, so its extraction order
+    varies from run to run, and order-dependent sums (means) would too."""
+    v = np.asarray(mesh.vertices)
+    order = np.lexsort(v.T[::-1])
+    rank = np.empty(len(v), np.int64)
+    rank[order] = np.arange(len(v))
+    tri = rank[np.asarray(mesh.triangles)]
+    tri = tri[np.lexsort(tri.T[::-1])]
+    out = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v[order]), o3d.utility.Vector3iVector(tri))
+    if mesh.has_vertex_colors():  # trilinear interpolation can overshoot [0, 1] by a rounding error
+        out.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors)[order], 0.0, 1.0))
+    return out
+
+
+def voxel_key(points: np.ndarray, voxel: float) -> np.ndarray:
+    """(n, 3) metres → (n,) int64 keys of ``voxel``-sized cells (18 bits per axis, offset to stay positive:
+    ±2¹⁷ cells of the scene's local frame)."""
+    ijk = np.floor(points / voxel).astype(np.int64) + (1 << 17)
+    return (ijk[:, 0] << 36) | (ijk[:, 1] << 18) | ijk[:, 2]
+
+
+def _vote_keys(K, world_from_camera, depth, classes, voxel, max_range) -> np.ndarray:
+    """Voxel key << 8 | category id of every VOTE_STRIDE-th labelled pixel within range."""
+    s = VOTE_STRIDE
+    d, c = depth[::s, ::s], classes[::s, ::s]
+    rows, cols = np.nonzero((d > 0) & (d <= max_range) & (c > 0))
+    z = d[rows, cols].astype(np.float64)
+    x = ((cols * s + 0.5) - K[0, 2]) / K[0, 0] * z
+    y = ((rows * s + 0.5) - K[1, 2]) / K[1, 1] * z
+    pts = np.stack([x, y, z], 1) @ world_from_camera[:3, :3].T + world_from_camera[:3, 3]
+    return (voxel_key(pts, voxel) << 8) | c[rows, cols].astype(np.int64)
+
+
+def rgbd_odometry(K: np.ndarray, frames, max_range: float, on_frame=None) -> tuple[np.ndarray, int]:
+    """Camera poses from Open3D's RGB-D odometry (hybrid photometric and
+    geometric term) frame to frame, starting at the identity; a failed step
+    repeats the previous motion. ``frames`` yields (depth float32 metres, rgb
+    uint8 or None). Returns ((n, 4, 4) first_from_camera, failed steps)."""
+    w, h = None, None
+    poses, failed, prev, step = [np.eye(4)], 0, None, np.eye(4)
+    option = o3d.pipelines.odometry.OdometryOption(depth_max=max_range)
+    jac = o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
+    for depth, rgb in frames:
+        h, w = depth.shape
+        # the legacy odometry puts pixel centres at the integer: the opencv K
+        intr = o3d.camera.PinholeCameraIntrinsic(w, h, K[0, 0], K[1, 1], K[0, 2] - 0.5, K[1, 2] - 0.5)
+        grey = np.full((h, w, 3), 128, np.uint8) if rgb is None else rgb
+        cur = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.ascontiguousarray(grey)), o3d.geometry.Image(np.ascontiguousarray(depth)),
+            depth_scale=1.0, depth_trunc=max_range, convert_rgb_to_intensity=True)
+        if prev is not None:
+            ok, prev_from_cur, _ = o3d.pipelines.odometry.compute_rgbd_odometry(cur, prev, intr, step, jac, option)
+            if ok and np.all(np.isfinite(prev_from_cur)):
+                step = np.asarray(prev_from_cur)
+            else:
+                failed += 1
+            poses.append(poses[-1] @ step)
+        prev = cur
+        if on_frame is not None:
+            on_frame()
+    return np.array(poses), failed

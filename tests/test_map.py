@@ -1,0 +1,154 @@
+"""Mapping experiments (python -m mine_o3d.map): TSDF fusion of the mapping
+walk scored against the exported meshes, drifting poses, ATE/RPE against evo,
+and the CLI's files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mine_o3d.config import parse_config
+from mine_o3d.mapping.dataset import load_scene
+from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, write_tum
+from mine_o3d.mapping.run import MapOptions, map_scene
+from mine_o3d.pipeline import run
+
+ROOT = Path(__file__).resolve().parents[1]
+MAPPING_FRAMES = 40  # 2 s of the bundled mapping walk at 20 fps
+
+
+@pytest.fixture(scope="module")
+def mapping_dataset(tmp_path_factory):
+    """The first 40 frames of trajectories/mapping.yaml, labels and depth only (no RGB: fast)."""
+    data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
+    data["trajectory"]["frames"] = MAPPING_FRAMES
+    data["outputs"]["rgb"] = False
+    out = tmp_path_factory.mktemp("mapping") / "out"
+    run(parse_config(data), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def scene(mapping_dataset):
+    return load_scene(mapping_dataset, "scene_000")
+
+
+@pytest.fixture(scope="module")
+def gt_map(scene):
+    return map_scene(scene, MapOptions(voxel=0.05))
+
+
+def test_ideal_depth_with_gt_poses_lands_on_the_meshes(gt_map):
+    m, voxel = gt_map.metrics, 0.05
+    assert m["tau_m"] == pytest.approx(2 * voxel)
+    assert m["accuracy_m"]["median"] < voxel / 2
+    assert m["completeness_m"]["median"] < voxel / 2
+    assert m["recall"] >= 0.9 and m["precision"] >= 0.9
+    assert m["fscore"] == pytest.approx(2 * m["precision"] * m["recall"] / (m["precision"] + m["recall"]))
+    assert m["semantic_accuracy"] > 0.9
+    assert "ate_rmse_m" not in m
+    assert len(gt_map.errors) == m["fused_points"] and np.all(np.isfinite(gt_map.errors))
+
+
+def test_coverage_is_a_share_of_each_instance_surface(gt_map, scene):
+    rows = gt_map.metrics["instances"]
+    assert [r["id"] for r in rows] == [rec["id"] for rec, _ in scene.meshes()]
+    assert all(0.0 <= r["coverage"] <= 1.0 for r in rows)
+    # 2.4 m of walk see part of the floor of a 40 m drive, and not all of it
+    floor = next(r for r in rows if r["class"] == "floor")
+    assert 0.01 < floor["coverage"] < 0.5
+    assert set(gt_map.metrics["coverage_per_class"]) == {r["class"] for r in rows}
+
+
+@pytest.mark.slow
+def test_drift_lowers_the_fscore_monotonically(scene, gt_map):
+    scores = [gt_map.metrics["fscore"]]
+    for k in (3, 6, 12):
+        drift = Drift(position_m_per_sqrt_s=0.01 * k, heading_deg_per_sqrt_s=0.3 * k, seed=5)
+        m = map_scene(scene, MapOptions(voxel=0.05, poses="noisy", drift=drift)).metrics
+        assert m["ate_rmse_m"] > 0 and m["rpe"]["trans_rmse_m"] > 0
+        scores.append(m["fscore"])
+    assert all(a > b + 0.005 for a, b in zip(scores, scores[1:])), scores
+
+
+def test_drift_is_seeded_and_scales_with_its_rates(scene):
+    a = drifted(scene.times, scene.poses, Drift(0.02, 0.5, seed=1))
+    b = drifted(scene.times, scene.poses, Drift(0.02, 0.5, seed=1))
+    c = drifted(scene.times, scene.poses, Drift(0.02, 0.5, seed=2))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    np.testing.assert_allclose(a[0], scene.poses[0])
+    zero = drifted(scene.times, scene.poses, Drift(0.0, 0.0))
+    np.testing.assert_allclose(zero, scene.poses, atol=1e-9)
+    for m in a:  # still rigid transforms
+        np.testing.assert_allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-12)
+
+
+def test_ate_of_gt_against_itself_is_zero(scene):
+    assert ate_rmse(scene.poses, scene.poses) == 0.0
+    assert ate_rmse(scene.poses, scene.poses, align=True) < 1e-9
+    r = rpe(scene.poses, scene.poses)
+    assert r["trans_rmse_m"] < 1e-12 and r["rot_rmse_deg"] < 1e-5
+
+
+def test_ate_and_rpe_equal_evo(scene, tmp_path):
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    from evo.tools import file_interface
+
+    world = scene.poses.copy()
+    world[:, :3, 3] += scene.origin
+    est = drifted(scene.times, world, Drift(0.05, 1.0, seed=3))
+    write_tum(tmp_path / "gt.txt", scene.times, world, "ground truth")
+    write_tum(tmp_path / "est.txt", scene.times, est, "noisy")
+    ref = file_interface.read_tum_trajectory_file(str(tmp_path / "gt.txt"))
+    got = file_interface.read_tum_trajectory_file(str(tmp_path / "est.txt"))
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((ref, got))
+    ours_gt, ours_est = ref.poses_se3, got.poses_se3  # the same 9-decimal poses evo read
+    assert ate_rmse(np.array(ours_gt), np.array(ours_est)) == pytest.approx(
+        ape.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+    rel = evo_metrics.RPE(evo_metrics.PoseRelation.translation_part, delta=1, delta_unit=evo_metrics.Unit.frames)
+    rel.process_data((ref, got))
+    assert rpe(np.array(ours_gt), np.array(ours_est))["trans_rmse_m"] == pytest.approx(
+        rel.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+    got.align(ref, correct_scale=False)  # evo's Umeyama alignment, in place
+    ape.process_data((ref, got))
+    assert ate_rmse(np.array(ours_gt), np.array(ours_est), align=True) == pytest.approx(
+        ape.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+
+
+def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, capsys):
+    from mine_o3d.map import main
+
+    out = tmp_path / "map"
+    argv = [str(mapping_dataset), "--out", str(out), "--poses", "noisy", "--frames", "12", "--no-progress"]
+    assert main(argv) == 0
+    assert "frames/s" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["fused.ply", "map.png", "metrics.json", "poses_noisy.txt",
+                                                    "report.md"]
+    m = json.loads((out / "metrics.json").read_text())
+    for key in ("accuracy_m", "completeness_m", "precision", "recall", "fscore", "tau_m", "instances",
+                "coverage_per_class", "ate_rmse_m", "rpe"):
+        assert key in m
+    assert m["frames"] == 12 and m["poses"] == "noisy"
+    import open3d as o3d
+
+    fused = o3d.io.read_triangle_mesh(str(out / "fused.ply"))
+    assert len(fused.triangles) > 1000
+    origin = load_scene(mapping_dataset, "scene_000").origin
+    assert np.linalg.norm(np.asarray(fused.vertices).mean(0) - origin) < 60  # world coordinates, as the meshes
+    from mine_o3d.mapping.poses import read_tum
+
+    times, _ = read_tum(out / "poses_noisy.txt")
+    assert len(times) == 12
+    assert "F-score" in (out / "report.md").read_text()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(argv) == 2  # an earlier map is kept without --overwrite
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main(argv + ["--overwrite"]) == 0
+    for name in before:  # same input and seed: the same bytes
+        assert (out / name).read_bytes() == before[name], name
