@@ -95,8 +95,8 @@ def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.G
         return z.astype(np.float32)
     hit = (z > 0) & np.isfinite(z)
     out = _noisy(model, np.where(hit, z, 1.0), K[0, 0], rng)
-    keep = hit & (z >= model.min_range_m) & (z <= model.max_range_m) & (out > 0)
-    keep &= _facing(z, K) >= np.cos(np.radians(model.grazing_deg))
+    seen = hit & (z >= model.min_range_m) & (z <= model.max_range_m) & (out > 0)
+    keep = seen & (_facing(z, K) >= np.cos(np.radians(model.grazing_deg)))
     if rgb is not None and model.dark_dropout > 0:
         dark = rgb.mean(axis=2) < 255.0 * model.dark_level
         keep &= ~(dark & (rng.random(z.shape) < model.dark_dropout))
@@ -104,12 +104,15 @@ def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.G
     edge = _edges(z, hit, model.edge_jump, model.edge_px)
     u = rng.random(z.shape)
     keep &= ~(edge & (u < model.edge_dropout))
-    fly = edge & (u >= model.edge_dropout) & (u < model.edge_dropout + model.flying) & keep
+    # a flying pixel mixes the two sides of an edge, whatever the normal there (a depth map's is meaningless)
+    fly = edge & (u >= model.edge_dropout) & (u < model.edge_dropout + model.flying) & seen
     if fly.any():
         lo = cv2.erode(np.where(hit, z, np.inf).astype(np.float32), np.ones((3, 3), np.uint8))
         hi = cv2.dilate(np.where(hit, z, 0.0).astype(np.float32), np.ones((3, 3), np.uint8))
         t = rng.random(z.shape)
-        out = np.where(fly, lo + t * (hi - lo), out)
+        out = out.copy()
+        out[fly] = lo[fly] + t[fly] * (hi[fly] - lo[fly])  # fly pixels are hits: both bounds are finite there
+        keep |= fly
     out = np.where(keep & np.isfinite(out), out, 0.0)
     return out.astype(np.float32)
 

@@ -1,7 +1,7 @@
 """The bad inputs and faults the suite tries, one ``Case`` each.
 
 A case's ``setup`` writes what it needs into an empty directory and returns the
-argv of one CLI (walk, stats or view). Every case must end with ``code`` (2 for
+argv of one CLI (walk, stats, view or map). Every case must end with ``code`` (2 for
 bad input), exactly one stderr line containing ``message``, no traceback, and
 the directory exactly as ``setup`` left it (nothing under --out, no
 ``.<name>.partial*`` beside it, inputs byte-identical). tests/test_bad_inputs.py
@@ -30,7 +30,7 @@ import yaml
 from tests.conftest import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view"}
+CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view", "map": "mine_o3d.map"}
 
 
 @dataclass(frozen=True)
@@ -497,4 +497,46 @@ CASES += [
     C("partial-not-a-run", "output directory", out_case(partial_run(None)), "holds files that are not a mine_o3d run in progress", "a `.out.partial` folder that no run marked as its own"),
     C("workers-too-many", "output directory", out_case(lambda tmp: str(tmp / "out"), "--workers", "999"), "--workers 999: at most", "`--workers 999`"),
     C("backend-unknown", "walk arguments", out_case(lambda tmp: str(tmp / "out"), "--backend", "spark"), "argument --backend: invalid choice", "`--backend spark`"),
+]
+
+
+def map_case(change: Callable[[Path], None] | None, *extra: str, out: str | None = "map") -> Callable[[Path], list[str]]:
+    """Setup: a copy of the template dataset in tmp/data (changed by ``change``), mapped into tmp/<out>."""
+
+    def setup(tmp: Path) -> list[str]:
+        argv = dataset_with(change or (lambda d: None))(tmp)
+        return argv + (["--out", str(tmp / out)] if out else []) + ["--no-progress", *extra]
+
+    return setup
+
+
+def earlier_map(tmp: Path) -> list[str]:
+    argv = map_case(None)(tmp)
+    (tmp / "map").mkdir()
+    (tmp / "map" / "metrics.json").write_text("{}")
+    return argv
+
+
+def user_folder(tmp: Path) -> list[str]:
+    argv = map_case(None)(tmp)
+    (tmp / "map").mkdir()
+    (tmp / "map" / "thesis.tex").write_text("mine")
+    return argv
+
+
+CASES += [
+    C("map-not-dataset", "map", lambda tmp: [str(tmp), "--out", str(tmp / "map")], "not a mine_o3d dataset (no dataset.json)", "a folder that is not a dataset", cli="map"),
+    C("map-nothing-to-do", "map", map_case(None, out=None), "nothing to do: pass --out DIR", "neither `--out` nor `--formats`", cli="map"),
+    C("map-unknown-scene", "map", map_case(None, "--scene", "scene_009"), "no such scene in a mine_o3d dataset (scenes: scene_000)", "`--scene scene_009` of a one-scene dataset", cli="map"),
+    C("map-no-depth", "map", map_case(lambda d: shutil.rmtree(first(d, "scenes/*/depth"))), "mapping needs outputs.depth: true", "a dataset without depth maps", cli="map"),
+    C("map-no-meshes", "map", map_case(lambda d: shutil.rmtree(first(d, "scenes/*/meshes"))), "mapping needs outputs.meshes: true", "a dataset without meshes", cli="map"),
+    C("map-corrupt-groundtruth", "map", map_case(lambda d: first(d, "scenes/*/groundtruth.txt").write_text("1 2 x\n")), "expected 'timestamp tx ty tz qx qy qz qw'", "a corrupt groundtruth.txt", cli="map"),
+    C("map-out-user-folder", "map", user_folder, "holds files that are not a map's (thesis.tex)", "`--out` a folder of the user's", cli="map"),
+    C("map-out-earlier-map", "map", earlier_map, "holds an earlier map; pass --overwrite", "`--out` an earlier map without `--overwrite`", cli="map"),
+    C("map-voxel-negative", "map", map_case(None, "--voxel", "-0.05"), "argument --voxel: expected a finite number > 0", "`--voxel -0.05`", cli="map"),
+    C("map-voxel-nan", "map", map_case(None, "--voxel", "nan"), "argument --voxel: expected a finite number > 0", "`--voxel nan`", cli="map"),
+    C("map-poses-unknown", "map", map_case(None, "--poses", "slam"), "argument --poses: invalid choice", "`--poses slam`", cli="map"),
+    C("map-sensor-unknown", "map", map_case(None, "--sensor", "kinect"), "argument --sensor: invalid choice", "`--sensor kinect`", cli="map"),
+    C("map-format-unknown", "map", map_case(None, "--formats", "colmap,ply"), "expected a comma-separated list of colmap, transforms", "`--formats colmap,ply`", cli="map"),
+    C("map-out-of-range", "map", map_case(None, "--max-range", "0.01"), "the fused map is empty", "`--max-range 0.01`: no depth close enough to fuse", cli="map"),
 ]

@@ -29,6 +29,7 @@ class Fusion:
     color: bool
     grid: o3d.t.geometry.VoxelBlockGrid = field(init=False)
     _votes: list = field(default_factory=list, init=False)
+    fused: int = field(default=0, init=False)  # frames that touched the volume
 
     def __post_init__(self) -> None:
         names, dtypes, channels = ("tsdf", "weight"), (o3c.float32, o3c.float32), ((1), (1))
@@ -41,6 +42,9 @@ class Fusion:
                   rgb: np.ndarray | None = None, classes: np.ndarray | None = None) -> None:
         """Fuse one frame: ``depth`` (rows, cols) float32 metres, 0 = none;
         ``rgb`` (rows, cols, 3) uint8; ``classes`` (rows, cols) category ids."""
+        if not np.any((depth > 0) & (depth <= self.max_range)):
+            return  # nothing in range (Open3D aborts on a frame that touches no block)
+        self.fused += 1
         k = o3c.Tensor(np.asarray(K, dtype=np.float64))
         ext = o3c.Tensor(se3_inverse_batch(world_from_camera[None])[0])
         d = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth, dtype=np.float32)))
@@ -55,6 +59,8 @@ class Fusion:
 
     def surface(self) -> o3d.geometry.TriangleMesh:
         """The fused surface (marching cubes at the zero crossing, voxels seen at least once)."""
+        if self.fused == 0:
+            return o3d.geometry.TriangleMesh()  # Open3D refuses to extract from an empty grid
         mesh = self.grid.extract_triangle_mesh(weight_threshold=1.0).to_legacy()
         return canonical(mesh)
 

@@ -1,0 +1,91 @@
+"""Depth-sensor models (mine_o3d/sensors.py) on raycast walls: the noise they
+add matches their stated formula, and the returns they drop are the ones a
+real sensor misses."""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from mine_o3d.sensors import PRESETS, sense, sensor
+from mine_o3d.types import Intrinsics
+
+INTR = Intrinsics.from_hfov(320, 240, 70.0)
+
+
+def wall_depth(z: float, tilt_deg: float = 0.0) -> np.ndarray:
+    """Raycast z-depth of a large wall ``z`` metres ahead, turned ``tilt_deg`` about the camera's y axis."""
+    wall = o3d.geometry.TriangleMesh.create_box(200.0, 200.0, 0.01).translate((-100.0, -100.0, 0.0))
+    a = np.radians(tilt_deg)
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    wall.rotate(rot, center=(0, 0, 0)).translate((0, 0, z))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(wall))
+    rays = scene.create_rays_pinhole(INTR.matrix, np.eye(4), INTR.width, INTR.height)
+    t = scene.cast_rays(rays)["t_hit"].numpy()
+    return np.where(np.isfinite(t), t, 0.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("name", [n for n in PRESETS if n != "ideal"])
+def test_noise_at_a_fronto_parallel_wall_matches_the_formula(name):
+    model = PRESETS[name]
+    lo, hi = model.min_range_m, model.max_range_m
+    for z in np.linspace(lo + 0.3 * (hi - lo) / 3, hi * 0.8, 3):
+        depth = wall_depth(float(z))
+        got = sense(model, depth, INTR.matrix, np.random.default_rng(1))
+        kept = got[got > 0]
+        assert kept.size > 0.8 * depth.size  # a wall square to the camera returns almost everywhere
+        want = float(model.std_m(z, INTR.fx))
+        assert np.std(kept - depth[got > 0]) == pytest.approx(want, rel=0.1), (name, z)
+
+
+def test_disparity_noise_grows_with_z_squared():
+    m = PRESETS["structured_light"]
+    assert m.std_m(4.0, 500.0) == pytest.approx(4 * m.std_m(2.0, 500.0))
+
+
+def test_ideal_is_the_raycast_depth():
+    d = wall_depth(3.0)
+    np.testing.assert_array_equal(sense(PRESETS["ideal"], d, INTR.matrix, np.random.default_rng(0)), d)
+
+
+def test_range_limits_and_grazing_angles_drop_returns():
+    m = sensor("active_stereo", dropout=0.0)
+    near = sense(m, wall_depth(0.2), INTR.matrix, np.random.default_rng(0))
+    far = sense(m, wall_depth(12.0), INTR.matrix, np.random.default_rng(0))
+    assert not near.any() and not far.any()
+    steep = sense(m, wall_depth(3.0, tilt_deg=80.0), INTR.matrix, np.random.default_rng(0))
+    square = sense(m, wall_depth(3.0, tilt_deg=10.0), INTR.matrix, np.random.default_rng(0))
+    assert np.mean(steep > 0) < 0.5 * np.mean(square > 0)
+
+
+def test_depth_edges_get_flying_pixels_and_dropouts():
+    d = wall_depth(4.0)
+    d[:, : INTR.width // 2] = 2.0  # a step: near on the left, far on the right
+    m = sensor("time_of_flight", range_std_m=0.0, range_std_per_m=0.0, dropout=0.0)
+    got = sense(m, d, INTR.matrix, np.random.default_rng(0))
+    band = got[:, INTR.width // 2 - 1 : INTR.width // 2 + 1]
+    assert np.mean(band == 0) > 0.05  # dropped at the edge
+    between = (band > 2.01) & (band < 3.99)
+    assert between.any()  # flying pixels between the two surfaces
+    away = got[:, 10 : INTR.width // 2 - 10]
+    assert np.all((away == 0) | (np.abs(away - 2.0) < 1e-6))  # no flying pixels away from the edge
+
+
+def test_dark_surfaces_lose_returns_only_with_rgb():
+    d = wall_depth(2.0)
+    dark = np.zeros((*d.shape, 3), np.uint8)
+    m = sensor("time_of_flight", dropout=0.0)
+    lit = sense(m, d, INTR.matrix, np.random.default_rng(0), np.full_like(dark, 200))
+    black = sense(m, d, INTR.matrix, np.random.default_rng(0), dark)
+    assert np.mean(black > 0) < np.mean(lit > 0) - 0.5
+
+
+def test_the_same_seed_gives_the_same_depth():
+    d = wall_depth(3.0)
+    for name in PRESETS:
+        a = sense(PRESETS[name], d, INTR.matrix, np.random.default_rng(7))
+        b = sense(PRESETS[name], d, INTR.matrix, np.random.default_rng(7))
+        np.testing.assert_array_equal(a, b)
+        assert np.all(np.isfinite(a)) and a.dtype == np.float32
