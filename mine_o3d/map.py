@@ -61,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--poses", choices=("gt", "noisy", "odometry"), default="gt", help="poses to fuse with")
     p.add_argument("--drift-position", type=rate, default=0.02, help="noisy: position random walk, m/√s")
     p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
+    p.add_argument("--odometry", choices=("point_to_plane", "hybrid", "intensity"), default="point_to_plane",
+                   help="odometry: Open3D's geometric, hybrid or photometric term (the last two need RGB)")
     p.add_argument("--sensor", choices=tuple(PRESETS), default="ideal", help="depth-sensor model (mine_o3d/sensors.py)")
     p.add_argument("--seed", type=seed_int, default=0, help="seed of the drift and sensor noise")
     p.add_argument("--frames", type=positive_int, default=None, help="fuse only the first N frames (after --stride)")
@@ -145,7 +147,7 @@ def _map(args: argparse.Namespace, data) -> int:
 
     opts = MapOptions(args.voxel, args.tau, args.max_range, args.poses,
                       Drift(args.drift_position, args.drift_heading, args.seed), args.sensor, args.seed,
-                      args.frames, args.stride)
+                      args.frames, args.stride, args.odometry)
     res = map_scene(data, opts, progress=not args.no_progress)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -152,3 +152,35 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
     assert main(argv + ["--overwrite"]) == 0
     for name in before:  # same input and seed: the same bytes
         assert (out / name).read_bytes() == before[name], name
+
+
+@pytest.mark.slow
+def test_rgbd_odometry_tracks_the_20fps_walk(scene):
+    m = map_scene(scene, MapOptions(poses="odometry", frames=12)).metrics
+    assert m["odometry_failures"] == 0
+    assert m["rpe"]["trans_rmse_m"] < 0.03  # the walk moves 6 cm per frame
+    assert m["ate_rmse_m"] < 0.1
+    assert m["fscore"] > 0.5
+
+
+def test_depth_at_5000_units_per_metre_reads_in_tum_tools(tmp_path):
+    """TUM's scale: camera.depth_scale 5000 with the 13 m it allows, read by Open3D's TUM reader."""
+    import open3d as o3d
+
+    from tests.conftest import tiny_config
+
+    cfg = tiny_config(2)
+    cfg["camera"].update(depth_scale=5000, max_depth_m=13)
+    run(parse_config(cfg), tmp_path / "out")
+    png = tmp_path / "out" / "scenes" / "scene_000" / "depth" / "000000.png"
+    depth = o3d.io.read_image(str(png))
+    h, w = np.asarray(depth).shape
+    grey = o3d.geometry.Image(np.full((h, w, 3), 128, np.uint8))
+    rgbd = o3d.geometry.RGBDImage.create_from_tum_format(grey, depth, convert_rgb_to_intensity=True)
+    got = np.asarray(rgbd.depth)
+    want = np.asarray(depth).astype(np.float64) / 5000.0
+    near = (want > 0) & (want < 4.0)  # Open3D's TUM reader cuts at 4 m
+    assert near.mean() > 0.1
+    np.testing.assert_allclose(got[near], want[near], atol=1e-6)
+    scene = load_scene(tmp_path / "out", "scene_000")
+    assert scene.depth_scale == 5000 and scene.depth(0).max() <= 13.0

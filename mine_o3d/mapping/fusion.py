@@ -116,27 +116,34 @@ def _vote_keys(K, world_from_camera, depth, classes, voxel, max_range) -> np.nda
     return (voxel_key(pts, voxel) << 8) | c[rows, cols].astype(np.int64)
 
 
-def rgbd_odometry(K: np.ndarray, frames, max_range: float, on_frame=None) -> tuple[np.ndarray, int]:
-    """Camera poses from Open3D's RGB-D odometry (hybrid photometric and
-    geometric term) frame to frame, starting at the identity; a failed step
-    repeats the previous motion. ``frames`` yields (depth float32 metres, rgb
-    uint8 or None). Returns ((n, 4, 4) first_from_camera, failed steps)."""
-    w, h = None, None
+ODOMETRY_METHODS = ("point_to_plane", "hybrid", "intensity")
+
+
+def rgbd_odometry(K: np.ndarray, frames, max_range: float, method: str = "point_to_plane",
+                  on_frame=None) -> tuple[np.ndarray, int]:
+    """Camera poses from Open3D's multi-scale RGB-D odometry (tensor API) frame
+    to frame, starting at the identity and from the previous motion; a failed
+    step repeats the previous motion. ``frames`` yields (depth float32 metres,
+    rgb uint8 or None); ``method``: a name of ODOMETRY_METHODS ("hybrid" and
+    "intensity" need RGB). Returns ((n, 4, 4) first_from_camera, failed steps)."""
+    odo = o3d.t.pipelines.odometry
+    kind = {"point_to_plane": odo.Method.PointToPlane, "hybrid": odo.Method.Hybrid,
+            "intensity": odo.Method.Intensity}[method]
+    k = o3c.Tensor(np.asarray(K, dtype=np.float64))
     poses, failed, prev, step = [np.eye(4)], 0, None, np.eye(4)
-    option = o3d.pipelines.odometry.OdometryOption(depth_max=max_range)
-    jac = o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
     for depth, rgb in frames:
-        h, w = depth.shape
-        # the legacy odometry puts pixel centres at the integer: the opencv K
-        intr = o3d.camera.PinholeCameraIntrinsic(w, h, K[0, 0], K[1, 1], K[0, 2] - 0.5, K[1, 2] - 0.5)
-        grey = np.full((h, w, 3), 128, np.uint8) if rgb is None else rgb
-        cur = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.ascontiguousarray(grey)), o3d.geometry.Image(np.ascontiguousarray(depth)),
-            depth_scale=1.0, depth_trunc=max_range, convert_rgb_to_intensity=True)
+        colour = np.zeros((*depth.shape, 3), np.float32) if rgb is None else rgb.astype(np.float32) / 255.0
+        cur = o3d.t.geometry.RGBDImage(o3d.t.geometry.Image(o3c.Tensor(colour)),
+                                       o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(depth, np.float32))))
         if prev is not None:
-            ok, prev_from_cur, _ = o3d.pipelines.odometry.compute_rgbd_odometry(cur, prev, intr, step, jac, option)
-            if ok and np.all(np.isfinite(prev_from_cur)):
-                step = np.asarray(prev_from_cur)
+            try:
+                res = odo.rgbd_odometry_multi_scale(cur, prev, k, o3c.Tensor(step), 1.0, max_range, method=kind)
+                found = res.transformation.numpy()
+                ok = res.fitness > 0 and np.all(np.isfinite(found))
+            except RuntimeError:  # Open3D gives up on frames with too few correspondences
+                ok = False
+            if ok:
+                step = found
             else:
                 failed += 1
             poses.append(poses[-1] @ step)

@@ -62,7 +62,8 @@ def write_report(path: Path, m: dict) -> None:
                   f"| RPE over {r['delta_frames']} frame: translation / rotation RMSE | "
                   f"{r['trans_rmse_m']:.4f} m / {r['rot_rmse_deg']:.3f}° |"]
     if "odometry_failures" in m:
-        lines.append(f"| odometry steps that failed (previous motion repeated) | {m['odometry_failures']} |")
+        lines.append(f"| odometry ({m['odometry_method']}) steps that failed (previous motion repeated) | "
+                     f"{m['odometry_failures']} |")
     lines += ["", "![map](map.png)", "", "## Coverage per class", "", "| class | coverage |", "|---|---|"]
     lines += [f"| {k} | {v:.3f} |" for k, v in m["coverage_per_class"].items()]
     lines += ["", "## Coverage per instance", "", "| id | name | class | area, m² | coverage |",

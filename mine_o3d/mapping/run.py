@@ -14,7 +14,7 @@ from ..errors import OutputError
 from ..sensors import PRESETS, sense
 from .dataset import SceneData
 from .evaluate import observed_points, score
-from .fusion import Fusion, rgbd_odometry
+from .fusion import ODOMETRY_METHODS, Fusion, rgbd_odometry
 from .poses import Drift, ate_rmse, drifted, rpe
 
 POSE_SOURCES = ("gt", "noisy", "odometry")
@@ -33,6 +33,7 @@ class MapOptions:
     seed: int = 0
     frames: int | None = None
     stride: int = 1
+    odometry: str = "point_to_plane"
 
 
 @dataclass
@@ -62,16 +63,20 @@ def fusion_poses(data: SceneData, opts: MapOptions, frames: list, bar) -> tuple[
     if opts.poses == "noisy":
         return drifted(data.times[frames], gt, opts.drift), {"drift": asdict(opts.drift)}
     seq = ((sensor_depth(data, opts, f), data.rgb(f)) for f in frames)
-    rel, failed = rgbd_odometry(data.K, seq, opts.max_range, on_frame=bar.update)
-    return gt[0] @ rel, {"odometry_failures": failed}
+    rel, failed = rgbd_odometry(data.K, seq, opts.max_range, opts.odometry, on_frame=bar.update)
+    return gt[0] @ rel, {"odometry_failures": failed, "odometry_method": opts.odometry}
 
 
 def map_scene(data: SceneData, opts: MapOptions, progress: bool = False) -> MapResult:
     """Fuse ``data``'s frames under ``opts`` and score the map against the GT meshes."""
     from tqdm import tqdm
 
-    if opts.poses not in POSE_SOURCES or opts.sensor not in PRESETS:
-        raise OutputError(f"poses must be one of {POSE_SOURCES} and sensor one of {tuple(PRESETS)}")
+    if opts.poses not in POSE_SOURCES or opts.sensor not in PRESETS or opts.odometry not in ODOMETRY_METHODS:
+        raise OutputError(f"poses must be one of {POSE_SOURCES}, sensor one of {tuple(PRESETS)} and odometry one "
+                          f"of {ODOMETRY_METHODS}")
+    if opts.poses == "odometry" and opts.odometry != "point_to_plane" and not data.has_rgb:
+        raise OutputError(f"{data.root}: --odometry {opts.odometry} needs RGB (outputs.rgb: true in the walk's YAML); "
+                          "use --odometry point_to_plane")
     frames = list(range(0, len(data.times), opts.stride))[: opts.frames]
     tau = 2 * opts.voxel if opts.tau is None else opts.tau
     passes = 2 if opts.poses == "odometry" else 1

@@ -1,0 +1,111 @@
+"""Mapping experiments on the bundled mapping walk → docs/mapping.md (+ the
+README's picture) and the ``mapping`` block of docs/performance.md.
+
+    python bench/mapping.py [--frames 200] [--quick]
+
+Makes the first ``--frames`` frames of trajectories/mapping.yaml (labels and
+depth, no RGB), then:
+
+* fusion speed: frames/s of ``VoxelBlockGrid`` integration alone (depth already
+  in memory, 640×480, 5 cm voxels), without and with colour and class votes;
+* the same map under ground-truth poses, three drift rates, Open3D's RGB-D
+  odometry (first 40 frames) and each depth-sensor preset, scored by
+  ``mine_o3d.mapping.evaluate`` (Tanks-and-Temples style, τ = 2 voxels).
+
+``--quick`` (30 frames) checks that the bench runs end to end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from report import ROOT, provenance, publish, table, update_section
+
+from mine_o3d.config import parse_config
+from mine_o3d.mapping.dataset import load_scene
+from mine_o3d.mapping.fusion import Fusion
+from mine_o3d.mapping.poses import Drift
+from mine_o3d.mapping.report import write_picture
+from mine_o3d.mapping.run import MapOptions, map_scene
+from mine_o3d.pipeline import run
+from mine_o3d.sensors import PRESETS
+
+
+def fusion_speed(data, frames: list[int]) -> list[list[str]]:
+    """Integration frames/s (median of 3 rounds) without and with colour and votes."""
+    depth = [data.depth(f) for f in frames]
+    grey = np.full((data.height, data.width, 3), 128, np.uint8)
+    cls = [data.classes(f) for f in frames]
+    rows = []
+    for label, colour, votes in (("depth only", False, False), ("depth + colour", True, False),
+                                 ("depth + colour + class votes", True, True)):
+        rates = []
+        for _ in range(3):
+            fu = Fusion(0.05, 10.0, colour)
+            t0 = time.perf_counter()
+            for i, f in enumerate(frames):
+                fu.integrate(data.K, data.poses[f], depth[i], grey if colour else None, cls[i] if votes else None)
+            rates.append(len(frames) / (time.perf_counter() - t0))
+        rows.append([label, f"{data.width}×{data.height}", "0.05", f"{np.median(rates):.1f}"])
+    return rows
+
+
+def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
+    runs = [("gt", "ideal", MapOptions())]
+    for k in (1, 3, 10):
+        d = Drift(0.01 * k, 0.3 * k, seed=0)
+        runs.append((f"noisy ({d.position_m_per_sqrt_s:g} m/√s, {d.heading_deg_per_sqrt_s:g}°/√s)", "ideal",
+                     MapOptions(poses="noisy", drift=d)))
+    runs.append(("odometry (first 40 frames)", "ideal", MapOptions(poses="odometry", frames=12 if quick else 40)))
+    runs += [("gt", name, MapOptions(sensor=name)) for name in PRESETS if name != "ideal"]
+    rows, first = [], None
+    for label, sensor, opts in runs:
+        res = map_scene(data, opts)
+        m = res.metrics
+        first = first or res
+        ate = f"{m['ate_rmse_m']:.3f}" if "ate_rmse_m" in m else "–"
+        rows.append([label, sensor, str(m["frames"]), f"{1000 * m['accuracy_m']['median']:.1f}",
+                     f"{1000 * m['completeness_m']['median']:.1f}", f"{m['precision']:.3f}", f"{m['recall']:.3f}",
+                     f"{m['fscore']:.3f}", ate, f"{res.frames_per_s:.1f}"])
+        print(rows[-1], flush=True)
+    return rows, first
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    n = 30 if args.quick else args.frames
+    cfg = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
+    cfg["trajectory"]["frames"] = n
+    cfg["outputs"]["rgb"] = False
+    tmp = Path(tempfile.mkdtemp(prefix="mine_o3d_bench_mapping_"))
+    try:
+        run(parse_config(cfg), tmp / "out")
+        data = load_scene(tmp / "out", "scene_000")
+        speed = fusion_speed(data, list(range(n)))
+        publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {n} frames of trajectories/mapping.yaml)",
+                table(["input", "image", "voxel, m", "frames/s"], speed))
+        rows, gt = experiments(data, args.quick)
+        pic = ROOT / "docs" / "images" / "map.png"
+        write_picture(pic, np.asarray(gt.mesh.vertices), gt.errors, gt.metrics["tau_m"],
+                      data.poses[gt.frames][:, :2, 3], None, gt.metrics["coverage_per_class"])
+        header = ["poses", "depth sensor", "frames", "accuracy median, mm", "completeness median, mm", "precision",
+                  "recall", "F-score", "ATE, m", "fusion frames/s"]
+        body = (f"{provenance()}\n\n{n} frames of trajectories/mapping.yaml (20 fps, 640×480), 5 cm voxels, "
+                f"τ = 10 cm, fused up to 10 m.\n\n" + table(header, rows) + "\n\n![map](images/map.png)")
+        update_section("mapping-experiments", body, ROOT / "docs" / "mapping.md")
+        print(body)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
