@@ -9,7 +9,8 @@ depth, no RGB), then:
 * fusion speed: frames/s of ``VoxelBlockGrid`` integration alone (depth already
   in memory, 640×480, 5 cm voxels), without and with colour and class votes;
 * the same map under ground-truth poses, three drift rates, Open3D's RGB-D
-  odometry (first 40 frames) and each depth-sensor preset, scored by
+  odometry (first 40 frames), and with ground-truth poses through each
+  depth-sensor preset (made from the raycast depth, ``depth_gt/``), scored by
   ``mine_o3d.mapping.evaluate`` (Tanks-and-Temples style, τ = 2 voxels).
 
 ``--quick`` (30 frames) checks that the bench runs end to end.
@@ -57,12 +58,13 @@ def fusion_speed(data, frames: list[int]) -> list[list[str]]:
 
 
 def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
-    runs = [("gt", "ideal", MapOptions())]
+    runs = [("gt", "ideal", MapOptions(sensor="ideal"))]
     for k in (1, 3, 10):
         d = Drift(0.01 * k, 0.3 * k, seed=0)
         runs.append((f"noisy ({d.position_m_per_sqrt_s:g} m/√s, {d.heading_deg_per_sqrt_s:g}°/√s)", "ideal",
-                     MapOptions(poses="noisy", drift=d)))
-    runs.append(("odometry (first 40 frames)", "ideal", MapOptions(poses="odometry", frames=12 if quick else 40)))
+                     MapOptions(poses="noisy", drift=d, sensor="ideal")))
+    runs.append(("odometry (first 40 frames)", "ideal", MapOptions(poses="odometry", frames=12 if quick else 40,
+                                                                   sensor="ideal")))
     runs += [("gt", name, MapOptions(sensor=name)) for name in PRESETS if name != "ideal"]
     rows, first = [], None
     for label, sensor, opts in runs:
@@ -90,8 +92,8 @@ def main() -> None:
     try:
         run(parse_config(cfg), tmp / "out")
         data = load_scene(tmp / "out", "scene_000")
-        speed = fusion_speed(data, list(range(n)))
-        publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {n} frames of trajectories/mapping.yaml)",
+        speed = fusion_speed(data, list(range(min(n, 120))))
+        publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {min(n, 120)} frames of trajectories/mapping.yaml)",
                 table(["input", "image", "voxel, m", "frames/s"], speed))
         rows, gt = experiments(data, args.quick)
         pic = ROOT / "docs" / "images" / "map.png"

@@ -48,6 +48,9 @@ class FrameContext:
     max_depth_m: float
     category_of: dict = field(default_factory=dict)
     thing_ids: tuple = ()
+    sensor: object = None  # a sensors.DepthSensor: depth/ is what it reports, depth_gt/ the raycast depth
+    seed: int = 0
+    grid_k: tuple = ()  # the ray grid's K, row by row (the sensor's focal length and rays)
 
 
 def write_npy(path: Path, array: np.ndarray) -> str:
@@ -75,6 +78,20 @@ def image_file(ctx: FrameContext, stem: str) -> str:
                      "outputs.panoptic, outputs.labels or outputs.depth")
 
 
+def sensed_depth(ctx: FrameContext, f: int, maps: dict) -> np.ndarray:
+    """The depth ``ctx.sensor`` reports for frame ``f`` (the raycast depth without one), seeded per frame."""
+    if ctx.sensor is None:
+        return maps["depth"]
+    from .sensors import frame_rng, sense
+
+    d = maps["depth"]
+    ideal = np.where(np.isfinite(d) & (d <= ctx.max_depth_m), d, 0.0)
+    rgb = maps.get("rgb")
+    if rgb is not None and rgb.shape[:2] != ideal.shape:
+        rgb = None  # the dark-surface rule needs RGB at the grid's size
+    return sense(ctx.sensor, ideal, np.array(ctx.grid_k), frame_rng(ctx.seed, ctx.variation, f), rgb)
+
+
 def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer) -> None:
     """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
     and, as configured, normals, coverage, rgb) and then its record, which
@@ -93,7 +110,10 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         put(f"scenes/{name}/labels/{stem}.png", instance)
         put(f"scenes/{name}/classes/{stem}.png", maps["class_id"])
     if ctx.depth:
-        put(f"scenes/{name}/depth/{stem}.png", encode_depth(maps["depth"], ctx.depth_scale, ctx.max_depth_m))
+        put(f"scenes/{name}/depth/{stem}.png", encode_depth(sensed_depth(ctx, f, maps), ctx.depth_scale,
+                                                            ctx.max_depth_m))
+        if ctx.sensor is not None:
+            put(f"scenes/{name}/depth_gt/{stem}.png", encode_depth(maps["depth"], ctx.depth_scale, ctx.max_depth_m))
     if ctx.normals:
         rel = f"scenes/{name}/normals/{stem}.npy"
         digests[rel] = write_npy(tmp / rel, maps["normals"])

@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
     p.add_argument("--odometry", choices=("point_to_plane", "hybrid", "intensity"), default="point_to_plane",
                    help="odometry: Open3D's geometric, hybrid or photometric term (the last two need RGB)")
-    p.add_argument("--sensor", choices=tuple(PRESETS), default="ideal", help="depth-sensor model (mine_o3d/sensors.py)")
+    p.add_argument("--sensor", choices=("dataset", *PRESETS), default="dataset",
+                   help="depth to fuse: the dataset's depth/, the raycast depth (ideal), or a preset sensor's "
+                        "(mine_o3d/sensors.py) made from it")
     p.add_argument("--seed", type=seed_int, default=0, help="seed of the drift and sensor noise")
     p.add_argument("--frames", type=positive_int, default=None, help="fuse only the first N frames (after --stride)")
     p.add_argument("--stride", type=positive_int, default=1, help="fuse every N-th frame")

@@ -31,7 +31,7 @@ LAYOUT = re.compile("|".join([
     r"annotations(/(instances|panoptic)\.json)?",
     rf"panoptic(/{_NAME}_\d{{6}}\.png)?",
     rf"scenes(/{_NAME}(/(camera\.json|groundtruth\.txt|trajectory\.json|depth\.txt|rgb\.txt))?)?",
-    rf"scenes/{_NAME}/(labels|classes|depth|rgb|coverage)(/\d{{6}}\.png)?",
+    rf"scenes/{_NAME}/(labels|classes|depth|depth_gt|rgb|coverage)(/\d{{6}}\.png)?",
     rf"scenes/{_NAME}/normals(/\d{{6}}\.npy)?",
     rf"scenes/{_NAME}/meshes(/(instances\.json|\d{{4}}_{_NAME}\.ply))?",
     rf"scenes/{_NAME}/transforms\.json",  # python -m mine_o3d.map --formats transforms

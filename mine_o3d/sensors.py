@@ -85,6 +85,18 @@ def sensor(name: str, **overrides) -> DepthSensor:
     return replace(PRESETS[name], **overrides)
 
 
+def from_config(cfg) -> DepthSensor | None:
+    """The sensor of a ``camera.depth_sensor`` config (None for ``ideal``): its preset with the keys it sets."""
+    if cfg.model == "ideal":
+        return None
+    return sensor(cfg.model, **{k: v for k, v in cfg.model_dump().items() if k != "model" and v is not None})
+
+
+def frame_rng(seed: int, variation: int, frame: int) -> np.random.Generator:
+    """The sensor's random stream for one frame: changing the walk's length never changes a frame's noise."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(variation, 3, frame)))
+
+
 def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.Generator,
           rgb: np.ndarray | None = None) -> np.ndarray:
     """The depth ``model`` reports for ideal z-depth ``depth`` (rows, cols)

@@ -17,6 +17,7 @@ from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
 from .records import record_path
+from .sensors import from_config
 from .variation import Variation, build_variation
 
 
@@ -111,7 +112,9 @@ class SceneWork:
             key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,
             panoptic=o.panoptic, polygons=o.polygons, min_area_px=o.min_area_px, png_level=o.png_compression,
             depth_scale=cfg.camera.depth_scale, max_depth_m=cfg.camera.max_depth_m,
-            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids))
+            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids),
+            sensor=from_config(cfg.camera.depth_sensor), seed=cfg.seed,
+            grid_k=tuple(map(tuple, self.intr.scaled(*cfg.grid).matrix.tolist())))
 
     def maps(self, f: int) -> dict:
         """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""

@@ -39,7 +39,7 @@ def scene(mapping_dataset):
 
 @pytest.fixture(scope="module")
 def gt_map(scene):
-    return map_scene(scene, MapOptions(voxel=0.05))
+    return map_scene(scene, MapOptions(voxel=0.05, sensor="ideal"))
 
 
 def test_ideal_depth_with_gt_poses_lands_on_the_meshes(gt_map):
@@ -52,6 +52,16 @@ def test_ideal_depth_with_gt_poses_lands_on_the_meshes(gt_map):
     assert m["semantic_accuracy"] > 0.9
     assert "ate_rmse_m" not in m
     assert len(gt_map.errors) == m["fused_points"] and np.all(np.isfinite(gt_map.errors))
+
+
+def test_the_walks_depth_sensor_is_fused_from_depth_and_scored_against_depth_gt(scene, gt_map):
+    assert (scene.root / "depth_gt").is_dir()
+    assert not np.array_equal(scene.depth(0), scene.depth(0, ideal=True))
+    m = map_scene(scene, MapOptions(voxel=0.05)).metrics  # depth/: the structured-light sensor's
+    assert m["sensor"] == "dataset"
+    assert m["accuracy_m"]["median"] > 2 * gt_map.metrics["accuracy_m"]["median"]
+    assert m["observed_points"] == gt_map.metrics["observed_points"]  # the truth is the raycast depth either way
+    assert m["fscore"] < gt_map.metrics["fscore"]
 
 
 def test_coverage_is_a_share_of_each_instance_surface(gt_map, scene):
@@ -69,7 +79,7 @@ def test_drift_lowers_the_fscore_monotonically(scene, gt_map):
     scores = [gt_map.metrics["fscore"]]
     for k in (3, 6, 12):
         drift = Drift(position_m_per_sqrt_s=0.01 * k, heading_deg_per_sqrt_s=0.3 * k, seed=5)
-        m = map_scene(scene, MapOptions(voxel=0.05, poses="noisy", drift=drift)).metrics
+        m = map_scene(scene, MapOptions(voxel=0.05, poses="noisy", drift=drift, sensor="ideal")).metrics
         assert m["ate_rmse_m"] > 0 and m["rpe"]["trans_rmse_m"] > 0
         scores.append(m["fscore"])
     assert all(a > b + 0.005 for a, b in zip(scores, scores[1:])), scores
@@ -125,7 +135,8 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
     from mine_o3d.map import main
 
     out = tmp_path / "map"
-    argv = [str(mapping_dataset), "--out", str(out), "--poses", "noisy", "--frames", "12", "--no-progress"]
+    argv = [str(mapping_dataset), "--out", str(out), "--poses", "noisy", "--frames", "12", "--no-progress",
+            "--sensor", "time_of_flight"]
     assert main(argv) == 0
     assert "frames/s" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["fused.ply", "map.png", "metrics.json", "poses_noisy.txt",
@@ -156,7 +167,7 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
 
 @pytest.mark.slow
 def test_rgbd_odometry_tracks_the_20fps_walk(scene):
-    m = map_scene(scene, MapOptions(poses="odometry", frames=12)).metrics
+    m = map_scene(scene, MapOptions(poses="odometry", frames=12, sensor="ideal")).metrics
     assert m["odometry_failures"] == 0
     assert m["rpe"]["trans_rmse_m"] < 0.03  # the walk moves 6 cm per frame
     assert m["ate_rmse_m"] < 0.1

@@ -89,3 +89,35 @@ def test_the_same_seed_gives_the_same_depth():
         b = sense(PRESETS[name], d, INTR.matrix, np.random.default_rng(7))
         np.testing.assert_array_equal(a, b)
         assert np.all(np.isfinite(a)) and a.dtype == np.float32
+
+
+def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
+    import copy
+
+    from mine_o3d.config import parse_config
+    from mine_o3d.outdir import foreign_entries
+    from mine_o3d.pipeline import run
+    from tests.conftest import TINY
+
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"]["frames"] = 2
+    run(parse_config(copy.deepcopy(cfg)), tmp_path / "ideal")
+    cfg["camera"]["depth_sensor"] = {"model": "active_stereo", "dropout": 0.1}
+    for name in ("a", "b"):
+        run(parse_config(copy.deepcopy(cfg)), tmp_path / name)
+    ideal, a, b = (tmp_path / p / "scenes" / "scene_000" for p in ("ideal", "a", "b"))
+    for f in ("000000.png", "000001.png"):
+        assert (a / "depth_gt" / f).read_bytes() == (ideal / "depth" / f).read_bytes()
+        assert (a / "labels" / f).read_bytes() == (ideal / "labels" / f).read_bytes()
+        assert (a / "depth" / f).read_bytes() != (ideal / "depth" / f).read_bytes()
+        assert (a / "depth" / f).read_bytes() == (b / "depth" / f).read_bytes()  # seeded
+    import cv2
+
+    sensed = cv2.imread(str(a / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    truth = cv2.imread(str(a / "depth_gt" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    assert 0.1 < np.mean((sensed == 0) & (truth > 0)) < 0.6  # dropout 0.1 plus range, grazing and edge losses
+    assert foreign_entries(tmp_path / "a") == []
+    import json
+
+    cam = json.loads((a / "camera.json").read_text())
+    assert cam["depth_sensor"]["model"] == "active_stereo" and cam["depth_sensor"]["dropout"] == 0.1

@@ -12,6 +12,9 @@ camera:
   hfov_deg: 90
   max_depth_m: 20
   depth_scale: 1000     # depth PNG units per metre (1000 = mm)
+  depth_sensor:         # depth/ holds what this sensor reports; depth_gt/ the raycast depth
+    model: structured_light   # disparity noise and 1/8-px steps (error ∝ z²), grazing, edge and dark losses
+    max_range_m: 10
 
 tunnel:
   centreline:

@@ -43,6 +43,42 @@ class _Ranged(_Strict):
 
 
 # ---------------------------------------------------------------- camera
+_PRESET = "; null = the preset's (mine_o3d/sensors.py)"
+
+
+class DepthSensorConfig(_Strict):
+    """The depth sensor whose output ``depth/`` holds (mine_o3d/sensors.py); with any
+    model but ``ideal`` the raycast depth is kept beside it in ``depth_gt/``."""
+
+    model: Literal["ideal", "structured_light", "time_of_flight", "active_stereo"] = Field(
+        "ideal", description="ideal (the raycast z-depth) or a preset: structured_light, time_of_flight, active_stereo")
+    min_range_m: float | None = Field(None, ge=0, le=1e4, description="nearest return, metres" + _PRESET)
+    max_range_m: float | None = Field(None, gt=0, le=1e4, description="farthest return, metres" + _PRESET)
+    baseline_m: float | None = Field(None, gt=0, le=10, description="disparity sensors: baseline, metres" + _PRESET)
+    disparity_std_px: float | None = Field(None, ge=0, le=10, description="disparity sensors: disparity noise std, "
+                                                                          "pixels of the depth grid" + _PRESET)
+    disparity_step_px: float | None = Field(None, ge=0, le=10, description="disparity sensors: disparity "
+                                                                           "quantisation step, pixels" + _PRESET)
+    range_std_m: float | None = Field(None, ge=0, le=10, description="time of flight: noise std at zero range, "
+                                                                     "metres" + _PRESET)
+    range_std_per_m: float | None = Field(None, ge=0, le=1, description="time of flight: noise std growth, metres "
+                                                                        "per metre of z-depth" + _PRESET)
+    grazing_deg: float | None = Field(None, gt=0, le=90, description="no return beyond this angle between ray and "
+                                                                     "surface normal, degrees" + _PRESET)
+    dark_level: float | None = Field(None, ge=0, le=1, description="grey level (0–1) of the RGB below which "
+                                                                   "returns may drop, unitless" + _PRESET)
+    dark_dropout: float | None = Field(None, ge=0, le=1, description="probability (0–1) of losing a dark pixel's "
+                                                                     "return (needs outputs.rgb)" + _PRESET)
+    edge_jump: float | None = Field(None, gt=0, le=10, description="a depth edge is a jump over this share of z, "
+                                                                   "unitless" + _PRESET)
+    edge_px: int | None = Field(None, ge=1, le=16, description="width of the band at a depth edge, pixels" + _PRESET)
+    edge_dropout: float | None = Field(None, ge=0, le=1, description="probability (0–1) of losing an edge pixel"
+                                                                     + _PRESET)
+    flying: float | None = Field(None, ge=0, le=1, description="probability (0–1) that an edge pixel flies between "
+                                                               "the two surfaces" + _PRESET)
+    dropout: float | None = Field(None, ge=0, le=1, description="probability (0–1) of losing any return" + _PRESET)
+
+
 class CameraConfig(_Strict):
     """The pinhole camera: image size, field of view, ray grid and depth encoding."""
 
@@ -56,6 +92,8 @@ class CameraConfig(_Strict):
     max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range, metres: hits beyond this z-depth are "
                                                                "misses in every map")
     depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre (1000 = millimetres)")
+    depth_sensor: DepthSensorConfig = Field(DepthSensorConfig(), description="the depth sensor's model and "
+                                                                             "parameters (see camera.depth_sensor)")
 
 
 # ---------------------------------------------------------------- tunnel

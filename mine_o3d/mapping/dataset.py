@@ -35,9 +35,11 @@ class SceneData:
     image_K: np.ndarray  # (3, 3) of the RGB image size, +0.5 pixel centres
     image_size: tuple[int, int]  # (width, height) of the RGB image
 
-    def depth(self, f: int) -> np.ndarray:
-        """(rows, cols) float32 z-depth in metres, 0 = none."""
-        return read_png(self.root / "depth" / f"{f:06d}.png").astype(np.float32) / np.float32(self.depth_scale)
+    def depth(self, f: int, ideal: bool = False) -> np.ndarray:
+        """(rows, cols) float32 z-depth in metres, 0 = none: the dataset's depth sensor's (``depth/``) or, with
+        ``ideal``, the raycast depth (``depth_gt/`` where the walk modelled a sensor, else ``depth/``)."""
+        folder = "depth_gt" if ideal and (self.root / "depth_gt").is_dir() else "depth"
+        return read_png(self.root / folder / f"{f:06d}.png").astype(np.float32) / np.float32(self.depth_scale)
 
     def rgb(self, f: int) -> np.ndarray | None:
         """(rows, cols, 3) uint8 RGB at the depth grid's size, or None without RGB."""

@@ -42,7 +42,7 @@ def observed_points(data: SceneData, frames, max_range: float, voxel: float) -> 
     """(n, 3) local-frame points of the GT surface seen by the ideal depth with GT poses, one per half voxel."""
     k, chunks = data.K, []
     for f in frames:
-        d = data.depth(f)
+        d = data.depth(f, ideal=True)
         rows, cols = np.nonzero((d > 0) & (d <= max_range))
         z = d[rows, cols].astype(np.float64)
         cam = np.stack([((cols + 0.5) - k[0, 2]) / k[0, 0] * z, ((rows + 0.5) - k[1, 2]) / k[1, 1] * z, z], 1)

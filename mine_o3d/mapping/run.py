@@ -18,6 +18,7 @@ from .fusion import ODOMETRY_METHODS, Fusion, rgbd_odometry
 from .poses import Drift, ate_rmse, drifted, rpe
 
 POSE_SOURCES = ("gt", "noisy", "odometry")
+SENSORS = ("dataset", *PRESETS)  # dataset: depth/ as the walk wrote it
 
 
 @dataclass(frozen=True)
@@ -29,7 +30,7 @@ class MapOptions:
     max_range: float = 10.0
     poses: str = "gt"
     drift: Drift = field(default_factory=Drift)
-    sensor: str = "ideal"
+    sensor: str = "dataset"
     seed: int = 0
     frames: int | None = None
     stride: int = 1
@@ -47,8 +48,11 @@ class MapResult:
 
 
 def sensor_depth(data: SceneData, opts: MapOptions, f: int) -> np.ndarray:
-    """Frame ``f``'s depth as the chosen sensor reports it (seeded per frame)."""
-    d = data.depth(f)
+    """Frame ``f``'s depth: the dataset's (``dataset``), the raycast depth (``ideal``) or what a preset
+    sensor reports for the raycast depth (seeded per frame)."""
+    if opts.sensor == "dataset":
+        return data.depth(f)
+    d = data.depth(f, ideal=True)
     if opts.sensor == "ideal":
         return d
     rng = np.random.default_rng(np.random.SeedSequence(opts.seed, spawn_key=(19, f)))
@@ -71,8 +75,8 @@ def map_scene(data: SceneData, opts: MapOptions, progress: bool = False) -> MapR
     """Fuse ``data``'s frames under ``opts`` and score the map against the GT meshes."""
     from tqdm import tqdm
 
-    if opts.poses not in POSE_SOURCES or opts.sensor not in PRESETS or opts.odometry not in ODOMETRY_METHODS:
-        raise OutputError(f"poses must be one of {POSE_SOURCES}, sensor one of {tuple(PRESETS)} and odometry one "
+    if opts.poses not in POSE_SOURCES or opts.sensor not in SENSORS or opts.odometry not in ODOMETRY_METHODS:
+        raise OutputError(f"poses must be one of {POSE_SOURCES}, sensor one of {SENSORS} and odometry one "
                           f"of {ODOMETRY_METHODS}")
     if opts.poses == "odometry" and opts.odometry != "point_to_plane" and not data.has_rgb:
         raise OutputError(f"{data.root}: --odometry {opts.odometry} needs RGB (outputs.rgb: true in the walk's YAML); "

@@ -37,6 +37,9 @@ def camera_record(cfg: Config, intr: Intrinsics, scene: Scene) -> dict:
         "grid": {"cols": cols, "rows": rows, "fx": g.fx, "fy": g.fy, "cx": g.cx, "cy": g.cy, "K": g.matrix.tolist(),
                  "supersample": cfg.camera.supersample},
         "depth_scale": cfg.camera.depth_scale,
+        **({"depth_sensor": cfg.camera.depth_sensor.model_dump(mode="json"),
+            "depth_gt": "depth_gt/<frame>.png: the raycast depth; depth/ holds the sensor's"}
+           if cfg.camera.depth_sensor.model != "ideal" else {}),
         "depth_unit": "uint16 PNG value / depth_scale = z-depth in metres along the optical axis; "
         "0 = no hit or beyond max_depth_m",
         "max_depth_m": cfg.camera.max_depth_m,
@@ -54,6 +57,8 @@ def write_scene_files(tmp: Path, cfg: Config, var: Variation) -> list[str]:
     for sub, output in FRAME_FOLDERS:
         if getattr(o, output):
             (sdir / sub).mkdir(exist_ok=True)
+    if o.depth and cfg.camera.depth_sensor.model != "ideal":
+        (sdir / "depth_gt").mkdir(exist_ok=True)  # the raycast depth beside the sensor's
     if o.panoptic:
         (Path(tmp) / "panoptic").mkdir(exist_ok=True)
     stems = [f"{f:06d}.png" for f in range(len(traj.times))]
