@@ -22,7 +22,7 @@ import open3d as o3d
 
 from ..classes import BY_NAME
 from .dataset import SceneData
-from .fusion import voxel_key
+from .fusion import to_world, voxel_key
 
 o3c = o3d.core
 SAMPLES_PER_M2 = 400  # coverage samples per square metre of GT surface (one per 5 cm × 5 cm)
@@ -45,8 +45,8 @@ def observed_points(data: SceneData, frames, max_range: float, voxel: float) -> 
         d = data.depth(f, ideal=True)
         rows, cols = np.nonzero((d > 0) & (d <= max_range))
         z = d[rows, cols].astype(np.float64)
-        cam = np.stack([((cols + 0.5) - k[0, 2]) / k[0, 0] * z, ((rows + 0.5) - k[1, 2]) / k[1, 1] * z, z], 1)
-        pts = cam @ data.poses[f][:3, :3].T + data.poses[f][:3, 3]
+        pts = to_world(data.poses[f], ((cols + 0.5) - k[0, 2]) / k[0, 0] * z, ((rows + 0.5) - k[1, 2]) / k[1, 1] * z,
+                       z)
         chunks.append(_thin(pts, voxel / 2))
         if len(chunks) > 32:  # keep memory flat on long walks
             chunks = [_thin(np.concatenate(chunks), voxel / 2)]

@@ -104,6 +104,14 @@ def voxel_key(points: np.ndarray, voxel: float) -> np.ndarray:
     return (ijk[:, 0] << 36) | (ijk[:, 1] << 18) | ijk[:, 2]
 
 
+def to_world(world_from_camera: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Camera-frame coordinates (n,) each → (n, 3) world points, one multiply-add per
+    matrix entry: a BLAS (n, 3) @ (3, 3) product spins threads that cost 10-40× more on a
+    busy machine (python bench/mapping.py)."""
+    m = world_from_camera
+    return np.stack([m[i, 0] * x + m[i, 1] * y + m[i, 2] * z + m[i, 3] for i in range(3)], 1)
+
+
 def _vote_keys(K, world_from_camera, depth, classes, voxel, max_range) -> np.ndarray:
     """Voxel key << 8 | category id of every VOTE_STRIDE-th labelled pixel within range."""
     s = VOTE_STRIDE
@@ -112,7 +120,7 @@ def _vote_keys(K, world_from_camera, depth, classes, voxel, max_range) -> np.nda
     z = d[rows, cols].astype(np.float64)
     x = ((cols * s + 0.5) - K[0, 2]) / K[0, 0] * z
     y = ((rows * s + 0.5) - K[1, 2]) / K[1, 1] * z
-    pts = np.stack([x, y, z], 1) @ world_from_camera[:3, :3].T + world_from_camera[:3, 3]
+    pts = to_world(world_from_camera, x, y, z)
     return (voxel_key(pts, voxel) << 8) | c[rows, cols].astype(np.int64)
 
 
