@@ -195,3 +195,10 @@ def test_depth_at_5000_units_per_metre_reads_in_tum_tools(tmp_path):
     np.testing.assert_allclose(got[near], want[near], atol=1e-6)
     scene = load_scene(tmp_path / "out", "scene_000")
     assert scene.depth_scale == 5000 and scene.depth(0).max() <= 13.0
+
+
+def test_mine_o3d_never_imports_evo():
+    """evo is GPL: a test-only dependency."""
+    for path in (ROOT / "mine_o3d").rglob("*.py"):
+        text = path.read_text()
+        assert "import evo" not in text and "from evo" not in text, path
