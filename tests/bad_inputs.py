@@ -540,3 +540,9 @@ CASES += [
     C("map-format-unknown", "map", map_case(None, "--formats", "colmap,ply"), "expected a comma-separated list of colmap, transforms", "`--formats colmap,ply`", cli="map"),
     C("map-out-of-range", "map", map_case(None, "--max-range", "0.01"), "the fused map is empty", "`--max-range 0.01`: no depth close enough to fuse", cli="map"),
 ]
+
+CASES += [
+    C("depth-sensor-unknown", "config keys", tiny_with(camera__depth_sensor={"model": "kinect"}), "camera.depth_sensor.model: input should be", "`camera.depth_sensor.model: kinect`"),
+    C("depth-sensor-dropout", "config keys", tiny_with(camera__depth_sensor={"model": "time_of_flight", "dropout": 1.5}), "camera.depth_sensor.dropout", "`camera.depth_sensor.dropout: 1.5` (a probability)"),
+    C("depth-sensor-nan", "non-finite", tiny_with(camera__depth_sensor={"model": "active_stereo", "baseline_m": NAN}), "camera.depth_sensor.baseline_m", "`camera.depth_sensor.baseline_m: .nan`"),
+]
