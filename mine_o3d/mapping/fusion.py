@@ -14,6 +14,8 @@ import numpy as np
 import open3d as o3d
 
 from ..geometry import se3_inverse_batch
+from ..o3d_convert import legacy_mesh
+from ..types import Mesh
 
 o3c = o3d.core
 VOTE_STRIDE = 2  # class votes from every 2nd pixel of every 2nd row: a quarter of the rays, the same voxels
@@ -60,7 +62,7 @@ class Fusion:
     def surface(self) -> o3d.geometry.TriangleMesh:
         """The fused surface (marching cubes at the zero crossing, voxels seen at least once)."""
         if self.fused == 0:
-            return o3d.geometry.TriangleMesh()  # Open3D refuses to extract from an empty grid
+            return legacy_mesh(Mesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)))  # Open3D refuses an empty grid
         mesh = self.grid.extract_triangle_mesh(weight_threshold=1.0).to_legacy()
         return canonical(mesh)
 
@@ -91,7 +93,7 @@ def canonical(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
     rank[order] = np.arange(len(v))
     tri = rank[np.asarray(mesh.triangles)]
     tri = tri[np.lexsort(tri.T[::-1])]
-    out = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v[order]), o3d.utility.Vector3iVector(tri))
+    out = legacy_mesh(Mesh(v[order], tri))
     if mesh.has_vertex_colors():  # trilinear interpolation can overshoot [0, 1] by a rounding error
         out.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors)[order], 0.0, 1.0))
     return out
