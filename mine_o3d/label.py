@@ -167,6 +167,11 @@ class Labeller:
         ``threads`` threads (default: the Labeller's; 0: every core)."""
         return self._rs.cast_rays(rays, nthreads=self.threads if threads is None else threads)
 
+    def ids_of(self, geometry_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(instance ids uint16, category ids uint8) of :meth:`cast_raw`'s geometry ids (0 for a miss)."""
+        g = np.asarray(geometry_ids)
+        return (np.take(self._lut_instance, g, mode="clip"), np.take(self._lut_class, g, mode="clip"))
+
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
         """Labels for one pose. ``station`` (metres along the centreline, if the
         caller knows it) spares the culling window a nearest-sample search."""

@@ -1,0 +1,65 @@
+"""LiDAR scan throughput against raw ``cast_rays`` on the same rays → the
+``lidar`` block of docs/performance.md.
+
+    python bench/lidar.py [--scans 20] [--quick]
+
+For each preset of mine_o3d/lidar.py: scans of the bundled mapping walk's
+scene (whole scene, no culling) from the helmet mount at ``--scans`` poses of
+the walk; raw is ``RaycastingScene.cast_rays`` alone on pre-built rays for the
+same poses; a scan adds building its rays and the labelled returns. Medians of
+3 rounds, alternating; target ratio >= 0.8.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import open3d as o3d
+from report import ROOT, publish, table
+
+from mine_o3d import build_variation
+from mine_o3d.config import load_config
+from mine_o3d.label import Labeller
+from mine_o3d.lidar import HELMET, PRESETS, directions, scan
+
+
+def raw_rays(lab: Labeller, world_from_lidar: np.ndarray, lidar) -> o3d.core.Tensor:
+    d, _ = directions(lidar)
+    wd = d @ world_from_lidar[:3, :3].T
+    o = np.broadcast_to(world_from_lidar[:3, 3] - lab.origin, wd.shape)
+    return o3d.core.Tensor(np.concatenate([o, wd], 1).astype(np.float32))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scans", type=int, default=20)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    n = 3 if args.quick else args.scans
+    var = build_variation(load_config(ROOT / "trajectories" / "mapping.yaml"), 0)
+    lab = Labeller(var.scene, var.intrinsics, (8, 8), cull_segment=None)
+    poses = [var.walk.world_from_camera[i] @ HELMET for i in np.linspace(0, len(var.walk.times) - 1, n).astype(int)]
+    rows = []
+    for name, lidar in PRESETS.items():
+        rays = [raw_rays(lab, p, lidar) for p in poses]
+        raw, ours = [], []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            for r in rays:
+                lab.cast_raw(r)
+            raw.append(len(rays) / (time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            for p in poses:
+                scan(lab, p, lidar)
+            ours.append(len(poses) / (time.perf_counter() - t0))
+        r_raw, r_ours = float(np.median(raw)), float(np.median(ours))
+        rows.append([name, str(lidar.channels * lidar.azimuths), f"{r_raw:.1f}", f"{r_ours:.1f}",
+                     f"{r_ours / r_raw:.2f}"])
+    publish("lidar", f"### LiDAR scans against raw `cast_rays` ({n} poses of trajectories/mapping.yaml, whole scene)",
+            table(["preset", "rays per scan", "raw scans/s", "mine_o3d.lidar scans/s", "ratio"], rows))
+
+
+if __name__ == "__main__":
+    main()
