@@ -27,6 +27,14 @@ RUN_FILE = "run.json"  # in the staging directory only: which run it belongs to
 # what `python -m mine_o3d.stats` (and the walk, unless --no-stats) adds to a dataset
 DERIVED_FILES = frozenset({"stats/stats.json", "stats/summary.md", "stats/per_class.png", "stats/distributions.png",
                            "previews/contact_sheet.png"})
+# what `python -m mine_o3d.map --formats ...` adds to each scene of a dataset
+DERIVED_SCENE_FILES = ("transforms.json", "colmap/cameras.txt", "colmap/images.txt", "colmap/points3D.txt")
+
+
+def derived_files(files) -> set[str]:
+    """What the tools that read a dataset add to it, for the dataset whose manifest lists ``files``."""
+    scenes = {f.split("/")[1] for f in files if f.startswith("scenes/") and f.endswith("/camera.json")}
+    return set(DERIVED_FILES) | {f"scenes/{s}/{name}" for s in scenes for name in DERIVED_SCENE_FILES}
 
 
 def staging_path(out: Path) -> Path:
@@ -58,7 +66,7 @@ def is_dataset(out: Path) -> bool:
 def foreign_entries(out: Path, files, limit: int = 3) -> list[str]:
     """Up to ``limit`` entries under ``out`` that are neither in ``files``
     (relative POSIX paths) nor folders on their way; a link is always foreign."""
-    allowed = set(files) | DERIVED_FILES
+    allowed = set(files) | derived_files(files)
     folders = {str(Path(f).parent.as_posix()) for f in allowed}
     folders |= {p.as_posix() for f in allowed for p in Path(f).parents}
     found: list[str] = []
