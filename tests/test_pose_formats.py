@@ -11,7 +11,7 @@ import numpy as np
 from mine_o3d.map import main
 from mine_o3d.mapping.formats import CV_TO_GL, read_colmap, read_transforms
 from mine_o3d.mapping.poses import read_tum
-from mine_o3d.outdir import foreign_entries
+from mine_o3d.outdir import check_target
 
 
 def test_colmap_and_transforms_round_trip_the_tum_poses(tiny_dataset_copy, capsys):
@@ -29,7 +29,7 @@ def test_colmap_and_transforms_round_trip_the_tum_poses(tiny_dataset_copy, capsy
     np.testing.assert_allclose(k2, cam["K"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(poses2, tum, rtol=0, atol=1e-9)
     assert all((scene / f).is_file() for f in files)
-    assert foreign_entries(tiny_dataset_copy) == []  # the dataset layout names them: --overwrite still replaces it
+    check_target(tiny_dataset_copy, overwrite=True)  # files mine_o3d.map adds: --overwrite still replaces the dataset
 
 
 def test_colmap_poses_are_world_to_camera_and_project_as_ours(tiny_dataset_copy):

@@ -95,7 +95,7 @@ def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
     import copy
 
     from mine_o3d.config import parse_config
-    from mine_o3d.outdir import foreign_entries
+    from mine_o3d.outdir import check_target
     from mine_o3d.pipeline import run
     from tests.conftest import TINY
 
@@ -116,7 +116,7 @@ def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
     sensed = cv2.imread(str(a / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
     truth = cv2.imread(str(a / "depth_gt" / "000000.png"), cv2.IMREAD_UNCHANGED)
     assert 0.1 < np.mean((sensed == 0) & (truth > 0)) < 0.6  # dropout 0.1 plus range, grazing and edge losses
-    assert foreign_entries(tmp_path / "a") == []
+    check_target(tmp_path / "a", overwrite=True)  # depth_gt/ is in the manifest: --overwrite may replace it
     import json
 
     cam = json.loads((a / "camera.json").read_text())
