@@ -28,3 +28,7 @@ class OutputError(MineO3DError):
 class RunStopped(OutputError):
     """A run stopped part-way for a reason outside its input (a helper process
     died): the frames made so far are kept for ``--resume``."""
+
+
+class PredictionError(MineO3DError):
+    """A predictions file (COCO results) is malformed or does not fit the dataset it is scored on."""

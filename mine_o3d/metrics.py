@@ -1,8 +1,14 @@
-"""Segmentation metrics on boolean masks and instance maps: IoU, Dice,
+"""Segmentation metrics on boolean masks and segment maps: IoU, Dice,
 boundary F-score and Panoptic Quality.
 
-PQ = Σ IoU(matched) / (TP + ½ FP + ½ FN), a match being a pair with IoU > 0.5
-(unique by construction, Kirillov et al. 2019).
+Panoptic Quality is panopticapi's ``pq_compute`` (Kirillov et al. 2019), rule
+for rule: a predicted and a ground-truth segment match only when they have the
+same category and IoU > 0.5 (which makes matches unique), the union leaves out
+the prediction's pixels on ground-truth void, crowd segments are never matched
+nor missed, an unmatched prediction lying more than half on void (or on its
+class's crowd region) is no false positive, and PQ = Σ IoU / (TP + ½ FP + ½ FN)
+per category, averaged over the categories with any TP, FP or FN.
+tests/test_evaluate.py checks it against panopticapi-lite to 1e-9.
 """
 
 from __future__ import annotations
@@ -50,30 +56,113 @@ def max_inscribed_width(mask: np.ndarray) -> float:
     return 0.0 if not m.any() else 2.0 * float(ndimage.distance_transform_edt(m).max())
 
 
-def panoptic_quality(pred: np.ndarray, ref: np.ndarray, ignore: int = 0) -> dict:
-    """PQ of two segment-id maps (same shape); segments with id ``ignore`` are void.
+PQ_MATCH_IOU = 0.5  # panopticapi: a match needs IoU > 0.5
+VOID_SHARE = 0.5  # panopticapi: an unmatched prediction more than half on void (or crowd) is ignored
+ID_SPAN = 2**32  # segment ids are below 2^24 in panoptic PNGs; pairs are keyed as gt · 2^32 + pred
 
-    Returns pq, sq (mean IoU of matches), rq, tp, fp, fn.
+
+def segment_overlaps(gt_ids: np.ndarray, pred_ids: np.ndarray, void: int = 0) -> tuple[dict, dict]:
+    """Pixel counts of two segment-id maps (same shape, ids >= 0 and < 2^32).
+
+    Returns ``(pairs, pred_area)``: ``pairs[(g, p)]`` the pixels with ground-truth
+    id ``g`` and predicted id ``p`` for every predicted id ``p != void`` (``g`` may
+    be void), ``pred_area[p]`` the pixels of each predicted segment.
     """
-    pred, ref = np.asarray(pred).ravel(), np.asarray(ref).ravel()
-    pairs, counts = np.unique(np.stack([pred, ref]), axis=1, return_counts=True)
-    area_p = dict(zip(*np.unique(pred, return_counts=True)))
-    area_r = dict(zip(*np.unique(ref, return_counts=True)))
-    matched_p, matched_r, ious = set(), set(), []
-    for (p, r), inter in zip(pairs.T, counts):
-        if p == ignore or r == ignore:
+    gt_ids, pred_ids = np.asarray(gt_ids), np.asarray(pred_ids)
+    if gt_ids.shape != pred_ids.shape:
+        raise ValueError(f"segment maps differ in shape: {gt_ids.shape} vs {pred_ids.shape}")
+    sel = pred_ids != void
+    p = pred_ids[sel].astype(np.int64)
+    keys, counts = np.unique(gt_ids[sel].astype(np.int64) * ID_SPAN + p, return_counts=True)
+    pairs = {(int(k // ID_SPAN), int(k % ID_SPAN)): int(c) for k, c in zip(keys, counts)}
+    ids, areas = np.unique(p, return_counts=True)
+    return pairs, {int(i): int(a) for i, a in zip(ids, areas)}
+
+
+def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: dict, void: int = 0) -> dict:
+    """One image's PQ counts per category, as panopticapi's ``pq_compute_single_core``.
+
+    ``pairs``, ``pred_area``: from ``segment_overlaps``; ``gt_segments``: id →
+    ``{category_id, area, iscrowd}`` (the ground truth's segments_info: areas as
+    recorded there); ``pred_categories``: predicted id → category id (segments
+    without a pixel are not segments). Returns category → [tp, fp, fn, Σ IoU].
+    """
+    stats: dict[int, list] = {}
+
+    def add(cat: int, k: int, v: float = 1.0) -> None:
+        stats.setdefault(cat, [0, 0, 0, 0.0])[k] += v
+
+    gt_matched, pred_matched = set(), set()
+    for (g, p), inter in pairs.items():
+        seg = gt_segments.get(g)
+        if seg is None or seg.get("iscrowd", 0) == 1 or seg["category_id"] != pred_categories.get(p):
             continue
-        u = area_p[p] + area_r[r] - inter
-        v = inter / u
-        if v > 0.5:
-            matched_p.add(p)
-            matched_r.add(r)
-            ious.append(v)
-    tp = len(ious)
-    fp = sum(1 for p in area_p if p != ignore and p not in matched_p)
-    fn = sum(1 for r in area_r if r != ignore and r not in matched_r)
-    denom = tp + 0.5 * fp + 0.5 * fn
-    pq = 0.0 if denom == 0 else float(sum(ious)) / denom
-    sq = 0.0 if tp == 0 else float(np.mean(ious))
-    rq = 0.0 if denom == 0 else tp / denom
-    return {"pq": pq, "sq": sq, "rq": rq, "tp": tp, "fp": fp, "fn": fn}
+        union = pred_area[p] + seg["area"] - inter - pairs.get((void, p), 0)
+        if inter / union > PQ_MATCH_IOU:
+            add(seg["category_id"], 0)
+            add(seg["category_id"], 3, inter / union)
+            gt_matched.add(g)
+            pred_matched.add(p)
+    crowd = {}
+    for g, seg in gt_segments.items():
+        if g in gt_matched:
+            continue
+        if seg.get("iscrowd", 0) == 1:
+            crowd[seg["category_id"]] = g  # as panopticapi: the last crowd segment of a class
+            continue
+        add(seg["category_id"], 2)
+    for p, area in pred_area.items():
+        if p in pred_matched:
+            continue
+        cat = pred_categories[p]
+        ignored = pairs.get((void, p), 0) + (pairs.get((crowd[cat], p), 0) if cat in crowd else 0)
+        if ignored / area <= VOID_SHARE:
+            add(cat, 1)
+    return stats
+
+
+def pq_accumulate(total: dict, stats: dict) -> dict:
+    """Add one image's ``pq_image`` counts into ``total`` (changed in place and returned)."""
+    for cat, s in stats.items():
+        t = total.setdefault(cat, [0, 0, 0, 0.0])
+        for k in range(4):
+            t[k] += s[k]
+    return total
+
+
+def pq_average(total: dict, categories) -> tuple[dict, dict]:
+    """(pq, sq, rq, n) averaged over the ``categories`` with any TP, FP or FN, and
+    the figures per category (None where a category has none): panopticapi's
+    ``pq_average``, except that no category present gives None instead of a
+    ZeroDivisionError."""
+    per, n, sums = {}, 0, np.zeros(3)
+    for cat in categories:
+        tp, fp, fn, iou_sum = total.get(cat, [0, 0, 0, 0.0])
+        if tp + fp + fn == 0:
+            per[cat] = {"pq": None, "sq": None, "rq": None, "tp": 0, "fp": 0, "fn": 0}
+            continue
+        denom = tp + 0.5 * fp + 0.5 * fn
+        q = (iou_sum / denom, iou_sum / tp if tp else 0.0, tp / denom)
+        per[cat] = {"pq": q[0], "sq": q[1], "rq": q[2], "tp": int(tp), "fp": int(fp), "fn": int(fn)}
+        sums += q
+        n += 1
+    mean = (sums / n).tolist() if n else [None] * 3
+    return {"pq": mean[0], "sq": mean[1], "rq": mean[2], "n": n}, per
+
+
+def panoptic_quality(pred: np.ndarray, ref: np.ndarray, pred_category: dict, ref_category: dict,
+                     void: int = 0) -> dict:
+    """PQ of one pair of segment-id maps (same shape); id ``void`` is void in both.
+
+    ``pred_category``, ``ref_category``: segment id → category id. The reference's
+    areas are counted from ``ref``. Returns pq, sq, rq (averaged over the
+    categories present), n, and tp, fp, fn summed over categories.
+    """
+    ids, areas = np.unique(np.asarray(ref), return_counts=True)
+    gt_segments = {int(i): {"category_id": ref_category[int(i)], "area": int(a), "iscrowd": 0}
+                   for i, a in zip(ids, areas) if i != void}
+    pairs, pred_area = segment_overlaps(ref, pred, void)
+    stats = pq_image(pairs, pred_area, gt_segments, pred_category, void)
+    summary, _ = pq_average(stats, sorted(stats))
+    tp, fp, fn = (sum(int(s[k]) for s in stats.values()) for k in range(3))
+    return {**summary, "tp": tp, "fp": fp, "fn": fn}

@@ -97,9 +97,26 @@ def test_panoptic_quality_by_hand():
     pred[:, :3] = 1  # IoU 12/16 with ref 1 → match
     pred[:, 3:5] = 3  # overlaps both by 4 → no match: FP
     pred[:, 5:] = 2  # IoU 12/16 with ref 2 → match
-    q = panoptic_quality(pred, ref)
+    one_class = {1: 1, 2: 1, 3: 1}
+    q = panoptic_quality(pred, ref, one_class, one_class)
     assert (q["tp"], q["fp"], q["fn"]) == (2, 1, 0)
     assert q["pq"] == pytest.approx((0.75 + 0.75) / (2 + 0.5))
+    # the same maps with segment 2 predicted as another class: no match across classes,
+    # so class 1 has TP 1, FP 1 (segment 3) and class 2 one FN, class 3 one FP
+    q = panoptic_quality(pred, ref, {1: 1, 2: 3, 3: 1}, {1: 1, 2: 2})
+    assert (q["tp"], q["fp"], q["fn"], q["n"]) == (1, 2, 1, 3)
+    assert q["pq"] == pytest.approx((0.75 / (1 + 0.5) + 0 + 0) / 3)
+
+
+def test_panoptic_quality_leaves_void_out():
+    ref = np.zeros((4, 8), int)
+    ref[:, :4] = 1  # 16 px of class 1; columns 4-7 are void
+    pred = np.zeros((4, 8), int)
+    pred[:, 1:6] = 1  # 12 px on the segment, 8 px on void: IoU 12 / (20 + 16 − 12 − 8) = 0.75
+    pred[:, 6:] = 2  # wholly on void: no false positive
+    q = panoptic_quality(pred, ref, {1: 1, 2: 1}, {1: 1})
+    assert (q["tp"], q["fp"], q["fn"]) == (1, 0, 0)
+    assert q["pq"] == pytest.approx(0.75) and q["sq"] == pytest.approx(0.75) and q["rq"] == 1.0
 
 
 def test_supersampled_labeller_gives_majority_depth_and_coverage():
