@@ -51,8 +51,11 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e .
 	touch $@
 
+# panopticapi-lite is the reference the PQ tests compare with. It pins numpy<2 but runs on
+# numpy 2; pip cannot say --no-deps inside an extra, so it is installed here, without its pins.
 $(VENV)/.installed-test: $(VENV)/.installed pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test]"
+	$(PY) -m pip install --quiet --no-deps panopticapi-lite==0.2.0
 	touch $@
 
 clean:

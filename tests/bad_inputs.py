@@ -1,7 +1,7 @@
 """The bad inputs and faults the suite tries, one ``Case`` each.
 
 A case's ``setup`` writes what it needs into an empty directory and returns the
-argv of one CLI (walk, stats or view). Every case must end with ``code`` (2 for
+argv of one CLI (walk, stats, view or evaluate). Every case must end with ``code`` (2 for
 bad input), exactly one stderr line containing ``message``, no traceback, and
 the directory exactly as ``setup`` left it (nothing under --out, no
 ``.<name>.partial*`` beside it, inputs byte-identical). tests/test_bad_inputs.py
@@ -30,7 +30,8 @@ import yaml
 from tests.conftest import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
-CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view"}
+CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view",
+               "evaluate": "mine_o3d.evaluate"}
 
 
 @dataclass(frozen=True)
@@ -497,4 +498,72 @@ CASES += [
     C("partial-not-a-run", "output directory", out_case(partial_run(None)), "holds files that are not a mine_o3d run in progress", "a `.out.partial` folder that no run marked as its own"),
     C("workers-too-many", "output directory", out_case(lambda tmp: str(tmp / "out"), "--workers", "999"), "--workers 999: at most", "`--workers 999`"),
     C("backend-unknown", "walk arguments", out_case(lambda tmp: str(tmp / "out"), "--backend", "spark"), "argument --backend: invalid choice", "`--backend spark`"),
+]
+
+
+# ---------------------------------------------------------------- evaluate: predictions that do not fit
+def first_result() -> dict:
+    """The template dataset's first annotation as a result entry (valid as it is)."""
+    import json
+
+    a = json.loads((dataset_template() / "annotations" / "instances.json").read_text())["annotations"][0]
+    return {"image_id": a["image_id"], "category_id": a["category_id"], "segmentation": a["segmentation"],
+            "score": 0.9}
+
+
+def evaluate_with(results=None, *extra: str, text: str | None = None,
+                  change: Callable[[Path], None] | None = None) -> Callable[[Path], list[str]]:
+    """Setup: the template dataset in tmp/data (changed by ``change``), ``results`` (a function of a valid
+    entry, returning the list to write) or ``text`` in tmp/pred.json, and evaluate's argv (+ ``extra``)."""
+    import json
+
+    def setup(tmp: Path) -> list[str]:
+        data = tmp / "data"
+        shutil.copytree(dataset_template(), data)
+        if change is not None:
+            change(data)
+        body = text if text is not None else json.dumps(results(first_result()))
+        (tmp / "pred.json").write_text(body)
+        argv = ["--dataset", str(data), "--predictions", str(tmp / "pred.json"), "--out", str(tmp / "ev"), *extra]
+        return [a.replace("{tmp}", str(tmp)) for a in argv]
+
+    return setup
+
+
+def with_key(**changes) -> Callable[[dict], list]:
+    """A results list of one valid entry with ``changes`` applied (None removes a key)."""
+    def make(e: dict) -> list:
+        e = dict(e, **changes)
+        return [{k: v for k, v in e.items() if v is not None}]
+    return make
+
+
+def with_seg(**seg) -> Callable[[dict], list]:
+    return lambda e: [dict(e, segmentation=dict(e["segmentation"], **seg))]
+
+
+def _write_file(tmp: Path) -> None:
+    (tmp / "ev").write_text("x")
+
+
+CASES += [
+    C("eval-not-json", "evaluate", evaluate_with(text="[{"), "pred.json: cannot be read as JSON", "a predictions file that is not JSON", cli="evaluate"),
+    C("eval-not-a-list", "evaluate", evaluate_with(text='{"annotations": []}'), "expected a JSON list of COCO results, got a dict", "a JSON object instead of a results list", cli="evaluate"),
+    C("eval-missing-file", "evaluate", lambda tmp: ["--dataset", str(dataset_template()), "--predictions", str(tmp / "nope.json"), "--out", str(tmp / "ev")], "nope.json: cannot be read as JSON (No such file or directory)", "a predictions file that does not exist", cli="evaluate"),
+    C("eval-unknown-image", "evaluate", evaluate_with(with_key(image_id=999)), "entry 0 (image_id 999): image_id 999 is not an image of the dataset", "`image_id` 999 in a 2-image dataset", cli="evaluate"),
+    C("eval-unknown-category", "evaluate", evaluate_with(with_key(category_id=42)), "category_id 42 is not a category of the dataset", "`category_id` 42", cli="evaluate"),
+    C("eval-stuff-category", "evaluate", evaluate_with(with_key(category_id=8)), "category_id 8 is not a category of the dataset", "`category_id` 8 (wall: stuff, not an instance class)", cli="evaluate"),
+    C("eval-wrong-mask-size", "evaluate", evaluate_with(with_seg(size=[48, 64])), "mask size [48, 64] is not the image's [96, 128]", "an RLE mask of 64×48 on a 128×96 image", cli="evaluate"),
+    C("eval-malformed-rle", "evaluate", evaluate_with(with_seg(counts="~~~ not rle")), "segmentation.counts is not a valid compressed RLE string", "RLE counts with characters outside the format", cli="evaluate"),
+    C("eval-rle-short", "evaluate", evaluate_with(with_seg(counts="PQ1")), "runs add up to", "RLE counts that cover fewer pixels than the image", cli="evaluate"),
+    C("eval-nan-score", "evaluate", evaluate_with(text='[{"image_id": 1, "category_id": 1, "score": NaN, "bbox": [0, 0, 2, 2]}]'), "score nan must be a finite number >= 0", "a NaN score", cli="evaluate"),
+    C("eval-negative-score", "evaluate", evaluate_with(with_key(score=-0.5)), "score -0.5 must be a finite number >= 0", "a negative score", cli="evaluate"),
+    C("eval-no-mask-no-box", "evaluate", evaluate_with(with_key(segmentation=None)), "has neither segmentation nor bbox", "an entry without segmentation or bbox", cli="evaluate"),
+    C("eval-mixed-masks", "evaluate", evaluate_with(lambda e: [e, {k: v for k, v in e.items() if k != "segmentation"} | {"bbox": [0, 0, 4, 4]}]), "entry 1 (image_id 1): has no segmentation while other entries do", "masks on some entries only", cli="evaluate"),
+    C("eval-bad-polygon", "evaluate", evaluate_with(with_key(segmentation=[[1, 2, 3, 4]])), "each polygon must be a list of at least 3 (x, y) pairs", "a polygon of two points", cli="evaluate"),
+    C("eval-bad-images", "evaluate", evaluate_with(lambda e: [e], "--images", "scene_009"), "--images: 'scene_009' is neither an image id nor a scene", "`--images scene_009`, a scene the dataset lacks", cli="evaluate"),
+    C("eval-no-panoptic", "evaluate", evaluate_with(lambda e: [e], change=lambda d: (d / "annotations" / "panoptic.json").unlink()), "panoptic.json: not found; evaluation needs a dataset written with outputs.panoptic: true", "a dataset without panoptic.json", cli="evaluate"),
+    C("eval-not-a-dataset", "evaluate", lambda tmp: ["--dataset", str(tmp), "--predictions", str(tmp / "p.json"), "--out", str(tmp / "ev")], "instances.json: not found", "`--dataset` a folder that is not a dataset", cli="evaluate"),
+    C("eval-out-is-a-file", "evaluate", evaluate_with(lambda e: [e], change=lambda d: _write_file(d.parent)), "--out exists and is not a directory", "`--out` a regular file", cli="evaluate"),
+    C("eval-missing-argument", "evaluate", lambda tmp: ["--dataset", str(tmp)], "the following arguments are required: --predictions, --out", "no `--predictions` nor `--out`", cli="evaluate"),
 ]
