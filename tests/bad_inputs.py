@@ -31,7 +31,7 @@ from tests.conftest import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view",
-               "evaluate": "mine_o3d.evaluate"}
+               "evaluate": "mine_o3d.evaluate", "train": "mine_o3d.train.__main__"}
 
 
 @dataclass(frozen=True)
@@ -566,4 +566,25 @@ CASES += [
     C("eval-not-a-dataset", "evaluate", lambda tmp: ["--dataset", str(tmp), "--predictions", str(tmp / "p.json"), "--out", str(tmp / "ev")], "instances.json: not found", "`--dataset` a folder that is not a dataset", cli="evaluate"),
     C("eval-out-is-a-file", "evaluate", evaluate_with(lambda e: [e], change=lambda d: _write_file(d.parent)), "--out exists and is not a directory", "`--out` a regular file", cli="evaluate"),
     C("eval-missing-argument", "evaluate", lambda tmp: ["--dataset", str(tmp)], "the following arguments are required: --predictions, --out", "no `--predictions` nor `--out`", cli="evaluate"),
+]
+
+
+# ---------------------------------------------------------------- train: datasets and weights that do not fit
+def train_on_template(*extra: str) -> Callable[[Path], list[str]]:
+    """Setup: a copy of the template dataset (labels only, no RGB) and train's argv (+ ``extra``)."""
+
+    def setup(tmp: Path) -> list[str]:
+        shutil.copytree(dataset_template(), tmp / "data")
+        return [a.replace("{tmp}", str(tmp)) for a in ["--dataset", str(tmp / "data"), "--out", str(tmp / "run"),
+                                                       *extra]]
+
+    return setup
+
+
+CASES += [
+    C("train-no-rgb", "train", train_on_template(), "has no RGB frame (panoptic/scene_000_000000.png); training needs a dataset written with outputs.rgb: true", "a dataset without RGB frames", cli="train"),
+    C("train-predict-no-weights", "train", train_on_template("--predict", "{tmp}/data/panoptic"), "--predict needs --weights: a checkpoint written by mine_o3d.train", "`--predict` without `--weights`", cli="train"),
+    C("train-predict-not-ours", "train", lambda tmp: ((tmp / "w.pth").write_bytes(b"not a checkpoint"), ["--predict", str(tmp), "--weights", str(tmp / "w.pth"), "--out", str(tmp / "p")])[1], "w.pth: cannot be read by torch.load", "`--predict` with a weights file that torch cannot read", cli="train"),
+    C("train-resume-nothing", "train", train_on_template("--resume"), "--resume: no checkpoints/epoch_*.pt there", "`--resume` into a folder with no run", cli="train"),
+    C("train-bad-lr", "train", train_on_template("--lr", "-1"), "argument --lr: expected a positive number", "`--lr -1`", cli="train"),
 ]

@@ -1,0 +1,140 @@
+"""CLI: ``python -m mine_o3d.train --dataset OUT --out DIR [--weights PATH] ...`` trains
+torchvision's Mask R-CNN R50-FPN on a mine_o3d dataset (by default the source's
+recipe: COCO weights from --weights, backbone frozen, SGD lr 0.004 lowered each
+epoch, weight decay 0.0002, 5 epochs, about 300/29 images held out by scene),
+scoring the held-out images after every epoch into DIR/epochs.md and
+DIR/epochs.csv; ``--predict IMAGES --weights CKPT --out DIR2`` runs a trained
+model on any folder of images. Bad input: one line, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..cli import OneLineParser, one_line_errors, positive_int, seed_int
+from ..errors import OutputError
+
+
+def fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = -1.0
+    if not v > 0 or v != v or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog="python -m mine_o3d.train", description=__doc__.split("\n\n")[0],
+                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    a = p.add_argument
+    a("--dataset", help="dataset written by mine_o3d.walk with outputs.rgb: true (required unless --predict)")
+    a("--out", required=True, help="output directory: checkpoints/, epoch_NNN/ (predictions and their evaluation), "
+                                   "epochs.md, epochs.csv, predictions.json; with --predict, predictions and overlays")
+    a("--weights", type=Path, default=None,
+      help="local weights file: torchvision's maskrcnn_resnet50_fpn[_v2]_coco-*.pth (heads replaced for our classes) "
+           "or a checkpoint of ours; never downloaded. Without it the model trains from scratch")
+    a("--arch", choices=("v1", "v2"), default="v1", help="Mask R-CNN R50-FPN v1, or v2 (torchvision's 'improved')")
+    a("--backbone", choices=("auto", "frozen", "trainable"), default="auto",
+      help="the ResNet body: frozen (no gradients, frozen BatchNorm) or trainable; auto: frozen with --weights, "
+           "trainable from scratch")
+    a("--epochs", type=positive_int, default=5, help="epochs")
+    a("--batch-size", type=positive_int, default=2, help="images per iteration")
+    a("--lr", type=positive_float, default=0.004, help="SGD learning rate of the first epoch")
+    a("--lr-gamma", type=fraction, default=0.5, help="factor applied to the learning rate after every epoch")
+    a("--momentum", type=float, default=0.9, help="SGD momentum")
+    a("--weight-decay", type=float, default=0.0002, help="SGD weight decay")
+    a("--split", choices=("auto", "scene", "frame"), default="auto",
+      help="how images are held out: by scene (no scene on both sides), by frame, or auto (by scene when there "
+           "are several scenes)")
+    a("--val-fraction", type=fraction, default=29 / 329, help="share of the images held out (the source: 29 of 329)")
+    a("--seed", type=seed_int, default=0, help="seed of the split, the initialisation and the shuffling")
+    a("--device", default="auto", help="torch device: auto (CUDA when present), cpu, cuda, cuda:N")
+    a("--max-iters", type=positive_int, default=None, help="stop each epoch after this many iterations (quick runs)")
+    a("--light", action="store_true", help="fewer proposals (200 per image, 64 boxes sampled) for quick runs on a CPU")
+    a("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    a("--no-progress", action="store_true", help="no progress bar")
+    a("--predict", type=Path, default=None,
+      help="run the model of --weights on every PNG/JPEG of this folder instead of training: --out gets "
+           "predictions.json, images.json and overlays/")
+    a("--score-thr", type=fraction, default=0.5, help="--predict: the lowest score drawn on the overlays")
+    return p
+
+
+def run_predict(args) -> int:
+    """--predict: results, the image list and overlay PNGs for a folder of images."""
+    import cv2
+
+    from .data import read_rgb
+    from .infer import image_files, overlay, predict
+    from .loop import resolve_device
+    from .model import FORMAT, model_from, read_state
+
+    if args.weights is None or read_state(args.weights).get("format") != FORMAT:
+        raise OutputError(f"--predict needs --weights: a checkpoint written by mine_o3d.train (got {args.weights})")
+    files = image_files(args.predict)
+    device = resolve_device(args.device)
+    first = read_rgb(files[0])
+    model, _ = model_from(args.arch, args.weights, 7, tuple(first.shape[1:]), args.light, False)
+    model.to(device)
+    out = Path(args.out)
+    (out / "overlays").mkdir(parents=True, exist_ok=True)
+    results = []
+    for k, f in enumerate(files, start=1):
+        img = read_rgb(f)
+        r = predict(model, [(k, img)], device)
+        cv2.imwrite(str(out / "overlays" / f"{f.stem}.png"), overlay(img, r, args.score_thr))
+        results += r
+    images = [{"id": k, "file_name": str(f)} for k, f in enumerate(files, start=1)]
+    (out / "images.json").write_text(json.dumps(images, indent=2) + "\n", encoding="utf-8")
+    (out / "predictions.json").write_text(json.dumps(results, sort_keys=True), encoding="utf-8")
+    print(f"wrote {len(results)} predictions for {len(files)} images and their overlays to {out}")
+    return 0
+
+
+def run_train(args) -> int:
+    from .loop import Settings, train
+
+    if args.dataset is None:
+        raise OutputError("--dataset is required to train (or pass --predict IMAGES)")
+    frozen = args.backbone == "frozen" or (args.backbone == "auto" and args.weights is not None)
+    s = Settings(dataset=Path(args.dataset), out=Path(args.out), weights=args.weights, arch=args.arch, frozen=frozen,
+                 epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, lr_gamma=args.lr_gamma,
+                 momentum=args.momentum, weight_decay=args.weight_decay, split=args.split,
+                 val_fraction=args.val_fraction, seed=args.seed, device=args.device, max_iters=args.max_iters,
+                 light=args.light, resume=args.resume, progress=not args.no_progress)
+    m = train(s)
+    print(f"wrote {s.out / 'epochs.md'}; last epoch: mask AP {m.get('segm_ap')}, PQ {m.get('pq')}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def body() -> int:
+        try:
+            import torch  # noqa: F401
+            import torchvision  # noqa: F401
+        except ImportError as err:
+            raise OutputError(f"training needs torch and torchvision ({err}); pip install 'mine_o3d[train]'") from None
+        return run_predict(args) if args.predict is not None else run_train(args)
+
+    return one_line_errors(body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

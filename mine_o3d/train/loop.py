@@ -1,0 +1,211 @@
+"""The training run: SGD over the training frames for a number of epochs, a
+checkpoint after each, then the model on the held-out frames scored by
+``mine_o3d.evaluate`` and one row added to DIR/epochs.csv and DIR/epochs.md
+(the source's Table 2: epoch, loss, AP, PQ and the IoUs)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from ..errors import OutputError
+from .data import VAL_FRACTION, Frames, read_instances, read_rgb, split_images, write_ids
+
+COLUMNS = ("epoch", "iterations", "loss", "lr", "segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq",
+           "instance_iou", "dice", "semantic_miou", "seconds")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """A training run's choices (the CLI's flags; the defaults are the source's recipe)."""
+
+    dataset: Path
+    out: Path
+    weights: Path | None = None
+    arch: str = "v1"
+    frozen: bool = True
+    epochs: int = 5
+    batch_size: int = 2
+    lr: float = 0.004
+    lr_gamma: float = 0.5
+    momentum: float = 0.9
+    weight_decay: float = 0.0002
+    split: str = "auto"
+    val_fraction: float = VAL_FRACTION
+    seed: int = 0
+    device: str = "auto"
+    max_iters: int | None = None
+    light: bool = False
+    resume: bool = False
+    progress: bool = True
+
+    def key(self) -> dict:
+        """What a resumed run must share with the run it continues."""
+        d = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(self).items()}
+        for k in ("out", "resume", "progress", "device", "epochs", "max_iters"):
+            d.pop(k)
+        return d
+
+
+def resolve_device(name: str):
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(name)
+    except RuntimeError:
+        raise OutputError(f"--device {name}: not a torch device; use auto, cpu or cuda[:N]") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise OutputError(f"--device {name}: CUDA is not available here; use --device cpu")
+    return dev
+
+
+def last_checkpoint(out: Path) -> Path | None:
+    found = sorted((out / "checkpoints").glob("epoch_*.pt"))
+    return found[-1] if found else None
+
+
+def check_out(s: Settings) -> None:
+    """A fresh run needs an empty or absent --out; --resume needs a checkpoint of the same run there."""
+    if s.out.exists() and not s.out.is_dir():
+        raise OutputError(f"{s.out}: --out exists and is not a directory")
+    if not s.resume and s.out.is_dir() and any(s.out.iterdir()):
+        raise OutputError(f"{s.out}: --out is not empty; pass --resume to continue a run there, or another --out")
+    if s.resume and last_checkpoint(s.out) is None:
+        raise OutputError(f"{s.out}: --resume: no checkpoints/epoch_*.pt there; start without --resume")
+
+
+def collate(batch):
+    return tuple(zip(*batch))
+
+
+def train_epoch(model, opt, loader, device, epoch: int, s: Settings) -> tuple[float, int]:
+    """One epoch of SGD; returns (mean loss, iterations). A non-finite loss stops the run."""
+    from tqdm import tqdm
+
+    model.train()
+    total, n = 0.0, 0
+    bar = tqdm(loader, desc=f"epoch {epoch}", disable=not s.progress, total=min(len(loader), s.max_iters or 10**9))
+    for images, targets in bar:
+        images = [i.to(device) for i in images]
+        targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
+        loss = sum(model(images, targets).values())
+        value = float(loss.detach())
+        if not math.isfinite(value):
+            raise OutputError(f"epoch {epoch}, iteration {n + 1}: the loss is {value}; lower --lr or train from "
+                              "COCO weights (--weights)")
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        total, n = total + value, n + 1
+        bar.set_postfix(loss=f"{total / n:.3f}")
+        if s.max_iters is not None and n >= s.max_iters:
+            break
+    return (total / n if n else float("nan")), n
+
+
+def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) -> dict:
+    """The model on the held-out frames: DIR/epoch_NNN/predictions.json and its evaluation there."""
+    from .. import evaluate
+    from .infer import predict
+
+    edir = s.out / f"epoch_{epoch:03d}"
+    edir.mkdir(parents=True, exist_ok=True)
+    images = {img["id"]: img for img in data["images"]}
+    results = predict(model, ((i, read_rgb(s.dataset / images[i]["file_name"])) for i in split.val), device)
+    (edir / "predictions.json").write_text(json.dumps(results, sort_keys=True), encoding="utf-8")
+    ids = write_ids(s.out / "heldout.txt", split.val)
+    return evaluate.run(s.dataset, edir / "predictions.json", edir, images=str(ids))
+
+
+def write_tables(out: Path, rows: list[dict]) -> None:
+    """epochs.csv and epochs.md from all rows so far."""
+    with open(out / "epochs.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        w.writerows(rows)
+    pct = ("segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq", "instance_iou", "dice", "semantic_miou")
+
+    def cell(k, v):
+        if v in (None, ""):
+            return "–"
+        return f"{100 * float(v):.2f}" if k in pct else f"{float(v):.4g}" if k in ("loss", "lr", "seconds") else v
+
+    lines = ["# Training: one row per epoch", "",
+             "Figures on the held-out images, in %: mask AP is COCO AP@[.5:.95] (the source's \"IoU\" column, "
+             "docs/evaluation.md), instance IoU the per-instance reading.", "",
+             "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    lines += ["| " + " | ".join(str(cell(k, r.get(k))) for k in COLUMNS) + " |" for r in rows]
+    (out / "epochs.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def read_rows(out: Path) -> list[dict]:
+    if not (out / "epochs.csv").is_file():
+        return []
+    with open(out / "epochs.csv", newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def set_up(s: Settings):
+    """(model, meta, optimizer, scheduler, first epoch) for a fresh or resumed run."""
+    import torch
+
+    from .model import model_from
+
+    data = read_instances(s.dataset)
+    size = (data["images"][0]["height"], data["images"][0]["width"])
+    num_classes = max(c["id"] for c in data["categories"]) + 1
+    torch.manual_seed(s.seed)
+    ckpt = last_checkpoint(s.out) if s.resume else None
+    model, meta = model_from(s.arch, ckpt or s.weights, num_classes, size, s.light, s.frozen)
+    opt = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=s.lr, momentum=s.momentum,
+                          weight_decay=s.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=1, gamma=s.lr_gamma)  # lowered after every epoch
+    first = 1
+    if ckpt is not None:
+        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        if state.get("settings") != s.key():
+            raise OutputError(f"{ckpt}: --resume: that run had other settings; use the same flags or another --out")
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        first = state["epoch"] + 1
+    return data, model, meta, opt, sched, first
+
+
+def train(s: Settings) -> dict:
+    """The whole run; returns the last epoch's metrics (empty when no epoch was left to run)."""
+    import torch
+    from torch.utils.data import DataLoader
+
+    from .model import save_checkpoint
+
+    check_out(s)
+    device = resolve_device(s.device)
+    data, model, meta, opt, sched, first = set_up(s)
+    split = split_images(data["images"], s.split, s.val_fraction, s.seed)
+    model.to(device)
+    (s.out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    rows, metrics = read_rows(s.out)[: first - 1], {}
+    for epoch in range(first, s.epochs + 1):
+        t0 = time.perf_counter()
+        torch.manual_seed(s.seed * 1000 + epoch)  # every epoch seeded alone: a resumed run draws the same
+        loader = DataLoader(Frames(s.dataset, data, split.train), batch_size=s.batch_size, shuffle=True,
+                            collate_fn=collate, generator=torch.Generator().manual_seed(s.seed * 1000 + epoch))
+        lr = opt.param_groups[0]["lr"]
+        loss, iters = train_epoch(model, opt, loader, device, epoch, s)
+        sched.step()
+        save_checkpoint(s.out / "checkpoints" / f"epoch_{epoch:03d}.pt", model, meta,
+                        {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch,
+                         "settings": s.key()})
+        metrics = evaluate_epoch(model, device, data, split, epoch, s)
+        rows.append({"epoch": epoch, "iterations": iters, "loss": loss, "lr": lr,
+                     **{k: metrics[k] for k in COLUMNS if k in metrics}, "seconds": time.perf_counter() - t0})
+        write_tables(s.out, rows)
+        shutil.copyfile(s.out / f"epoch_{epoch:03d}" / "predictions.json", s.out / "predictions.json")
+    return metrics

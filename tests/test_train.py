@@ -1,0 +1,129 @@
+"""mine_o3d.train smoke test: a few 256×192 RGB frames, 3 iterations from scratch
+with fewer proposals, finite losses, a checkpoint written, the held-out frames
+scored by mine_o3d.evaluate, the run resumed, and the checkpoint read back
+through --weights to predict on a folder of images."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mine_o3d.evaluation import load_ground_truth
+from mine_o3d.predictions import load_predictions
+
+from .conftest import tiny_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def rgb_dataset(tmp_path_factory) -> Path:
+    """Five 256×192 frames of TINY with RGB, made by the walk in its own process (one renderer size per process)."""
+    tmp = tmp_path_factory.mktemp("train")
+    cfg = tiny_config(5)
+    cfg["camera"].update(width=256, height=192)
+    cfg["outputs"] = {"rgb": True, "meshes": False}
+    (tmp / "t.yaml").write_text(yaml.safe_dump(cfg), encoding="utf-8")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    subprocess.run([sys.executable, "-m", "mine_o3d.walk", "--trajectory", str(tmp / "t.yaml"), "--out",
+                    str(tmp / "data"), "--no-progress", "--no-stats"], check=True, env=env, cwd=ROOT,
+                   capture_output=True)
+    return tmp / "data"
+
+
+def train_main(*argv: str) -> int:
+    from mine_o3d.train.__main__ import main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return main(list(argv))
+
+
+@pytest.mark.slow
+def test_train_resume_and_predict(rgb_dataset, tmp_path):
+    out = tmp_path / "run"
+    common = ["--dataset", str(rgb_dataset), "--out", str(out), "--batch-size", "1", "--light", "--split", "frame",
+              "--val-fraction", "0.2", "--no-progress", "--seed", "1"]
+    assert train_main(*common, "--epochs", "1", "--max-iters", "3") == 0
+    rows = list(csv.DictReader(open(out / "epochs.csv", encoding="utf-8")))
+    assert len(rows) == 1 and rows[0]["iterations"] == "3" and math.isfinite(float(rows[0]["loss"]))
+    assert (out / "checkpoints" / "epoch_001.pt").stat().st_size > 1_000_000
+    metrics = json.loads((out / "epoch_001" / "metrics.json").read_text())
+    assert metrics["images"] == 1 and "pq" in metrics and "segm_ap" in metrics
+    gt = load_ground_truth(rgb_dataset)
+    preds = load_predictions(out / "predictions.json", gt.sizes(), set(gt.things))  # valid results (may be empty)
+    assert all(e["image_id"] == int((out / "heldout.txt").read_text()) for e in preds.entries)
+    assert "| epoch |" in (out / "epochs.md").read_text()
+
+    assert train_main(*common, "--epochs", "2", "--resume", "--max-iters", "1") == 0  # continues with epoch 2
+    rows2 = list(csv.DictReader(open(out / "epochs.csv", encoding="utf-8")))
+    assert [r["epoch"] for r in rows2] == ["1", "2"] and rows2[0] == rows[0]
+    assert float(rows2[1]["lr"]) == pytest.approx(0.004 * 0.5)
+
+    pred, frames = tmp_path / "pred", tmp_path / "photos"
+    frames.mkdir()
+    for f in sorted((rgb_dataset / "scenes" / "scene_000" / "rgb").glob("*.png"))[:2]:
+        shutil.copy(f, frames / f.name)
+    assert train_main("--predict", str(frames), "--weights", str(out / "checkpoints" / "epoch_002.pt"),
+                      "--out", str(pred), "--light") == 0
+    assert len(list((pred / "overlays").glob("*.png"))) == 2
+    images = json.loads((pred / "images.json").read_text())
+    sizes = {i["id"]: (192, 256) for i in images}
+    load_predictions(pred / "predictions.json", sizes, set(range(1, 7)))
+
+
+@pytest.mark.slow
+def test_weights_errors_are_one_line(rgb_dataset, tmp_path):
+    import torch
+
+    bad = tmp_path / "bad.pth"
+    torch.save({"backbone.body.conv1.weight": torch.zeros(3)}, bad)
+    err = io.StringIO()
+    from mine_o3d.train.__main__ import main
+
+    for weights, message in ((tmp_path / "none.pth", "no such file"),
+                             (bad, "not a Mask R-CNN R50-FPN v1 checkpoint")):
+        with contextlib.redirect_stderr(err):
+            assert main(["--dataset", str(rgb_dataset), "--out", str(tmp_path / "o"), "--weights",
+                         str(weights)]) == 2
+        assert message in err.getvalue().splitlines()[-1]
+    assert not (tmp_path / "o").exists()
+
+
+def test_help_documents_every_flag():
+    from mine_o3d.train.__main__ import build_parser
+
+    p = build_parser()
+    text = p.format_help()
+    for action in p._actions:
+        assert action.help and all(opt in text for opt in action.option_strings)
+
+
+def test_split_by_scene_keeps_scenes_apart_and_is_seeded():
+    from mine_o3d.train.data import split_images
+
+    images = [{"id": 10 * s + f + 1, "scene": f"scene_{s:03d}"} for s in range(8) for f in range(5)]
+    a = split_images(images, "auto", 0.25, seed=4)
+    assert a.by == "scene" and a == split_images(images, "scene", 0.25, seed=4)
+    scene = {i["id"]: i["scene"] for i in images}
+    assert not {scene[i] for i in a.train} & {scene[i] for i in a.val}
+    assert len(a.val) == 10 and sorted(a.train + a.val) == sorted(scene)  # 2 of 8 scenes: a quarter
+    assert split_images(images, "scene", 0.25, seed=5) != a
+
+
+def test_split_by_frame_holds_out_the_fraction():
+    from mine_o3d.train.data import VAL_FRACTION, split_images
+
+    images = [{"id": i, "scene": "scene_000"} for i in range(1, 330)]
+    s = split_images(images, "auto", VAL_FRACTION, seed=0)
+    assert s.by == "frame" and (len(s.train), len(s.val)) == (300, 29) and not set(s.train) & set(s.val)
