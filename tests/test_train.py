@@ -127,3 +127,26 @@ def test_split_by_frame_holds_out_the_fraction():
     images = [{"id": i, "scene": "scene_000"} for i in range(1, 330)]
     s = split_images(images, "auto", VAL_FRACTION, seed=0)
     assert s.by == "frame" and (len(s.train), len(s.val)) == (300, 29) and not set(s.train) & set(s.val)
+
+
+@pytest.mark.slow
+def test_coco_layout_weights_load_with_new_heads_and_a_frozen_body(tmp_path):
+    import torch
+    from torchvision.ops import FrozenBatchNorm2d
+
+    from mine_o3d.train.model import build, model_from
+
+    torch.manual_seed(0)
+    coco = build("v1", 91, (192, 256)).state_dict()  # torchvision's COCO layout: 91 classes, no BN counters
+    coco = {k: v for k, v in coco.items() if not k.endswith("num_batches_tracked")}
+    torch.save(coco, tmp_path / "coco.pth")
+    model, meta = model_from("v1", tmp_path / "coco.pth", 7, (192, 256), light=False, frozen=True)
+    assert meta == {"arch": "v1", "num_classes": 7, "frozen": True, "frozen_bn": True}
+    assert model.roi_heads.box_predictor.cls_score.out_features == 7
+    assert model.roi_heads.mask_predictor.mask_fcn_logits.out_channels == 7
+    assert torch.equal(model.backbone.body.conv1.weight, coco["backbone.body.conv1.weight"])
+    assert torch.equal(model.rpn.head.conv[0][0].weight, coco["rpn.head.conv.0.0.weight"])
+    assert not any(p.requires_grad for p in model.backbone.body.parameters())
+    assert all(p.requires_grad for p in model.backbone.fpn.parameters())
+    assert isinstance(model.backbone.body.bn1, FrozenBatchNorm2d)
+    assert torch.equal(model.backbone.body.bn1.running_var, coco["backbone.body.bn1.running_var"])
