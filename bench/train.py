@@ -13,6 +13,7 @@ docs/performance.md. ``--quick``: v1 at 256×256 only, 2 iterations.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -77,22 +78,24 @@ def main(argv: list[str] | None = None) -> int:
     runs = [(a, f, s) for a in ("v1", "v2") for f in (True, False) for s in ((256, 256), (480, 640))]
     if args.quick:
         runs, args.iters = [("v1", True, (256, 256))], 2
-    rows = []
+    rows, load = [], [os.getloadavg()[0]]
     for arch, frozen, (h, w) in runs:
         t = seconds_per_iteration(arch, frozen, h, w, args.iters)
         rows.append([arch, "frozen" if frozen else "trainable", f"{w}×{h}", f"{t:.1f}",
                      f"{t * SOURCE_ITERATIONS / 60:.0f}"])
         print(rows[-1], flush=True)
+        load.append(os.getloadavg()[0])
     body = (f"Batch 2, random initialisation, median of {args.iters} iterations after a warm-up, "
             f"{torch.get_num_threads()} torch threads on the CPU (torch {torch.__version__}). The source's full "
             f"run is {SOURCE_ITERATIONS} iterations (300 images, 5 epochs, batch 2); evaluation after each "
-            "epoch is not included.\n\n"
+            f"epoch is not included. The machine was shared: its 1-minute load average ranged from "
+            f"{min(load):.1f} to {max(load):.1f} during the run, so idle figures are lower.\n\n"
             + table(["model", "backbone", "image", "s / iteration", "source's run, min"], rows))
     publish("train", "## Training speed (`bench/train.py`)", body)
     if not args.quick:
         short = "; ".join(f"{r[0]} {r[1]} {r[2]}: {r[3]} s" for r in rows if r[1] == "frozen")
-        update_section("train-readme", f"{short} on {torch.get_num_threads()} CPU threads (the full table: "
-                       "docs/performance.md).", README)
+        update_section("train-readme", f"{short} on {torch.get_num_threads()} CPU threads, load average up to "
+                       f"{max(load):.1f} (the full table: docs/performance.md).", README)
     return 0
 
 

@@ -40,8 +40,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def check_out(out: Path) -> None:
     """Refuse an --out that cannot become a directory before anything is computed."""
-    if str(out) == "":
-        raise OutputError("--out is empty; name a directory for the evaluation")
     if out.exists() and not out.is_dir():
         raise OutputError(f"{out}: --out exists and is not a directory; name a directory")
     for parent in out.parents:
@@ -94,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         from .eval_report import pct
 
+        if not args.out.strip():
+            raise OutputError("--out is empty; name a directory for the evaluation")
         m = run(Path(args.dataset), Path(args.predictions), Path(args.out), args.images)
         if not args.quiet:
             print(f"mask AP {pct(m['segm_ap'])}  box AP {pct(m['bbox_ap'])}  PQ {pct(m['pq'])}  "

@@ -565,6 +565,7 @@ CASES += [
     C("eval-no-panoptic", "evaluate", evaluate_with(lambda e: [e], change=lambda d: (d / "annotations" / "panoptic.json").unlink()), "panoptic.json: not found; evaluation needs a dataset written with outputs.panoptic: true", "a dataset without panoptic.json", cli="evaluate"),
     C("eval-not-a-dataset", "evaluate", lambda tmp: ["--dataset", str(tmp), "--predictions", str(tmp / "p.json"), "--out", str(tmp / "ev")], "instances.json: not found", "`--dataset` a folder that is not a dataset", cli="evaluate"),
     C("eval-out-is-a-file", "evaluate", evaluate_with(lambda e: [e], change=lambda d: _write_file(d.parent)), "--out exists and is not a directory", "`--out` a regular file", cli="evaluate"),
+    C("eval-out-empty", "evaluate", evaluate_with(lambda e: [e], "--out", ""), "--out is empty", '`--out ""`', cli="evaluate"),
     C("eval-missing-argument", "evaluate", lambda tmp: ["--dataset", str(tmp)], "the following arguments are required: --predictions, --out", "no `--predictions` nor `--out`", cli="evaluate"),
 ]
 
