@@ -5,9 +5,7 @@ through --weights to predict on a folder of images."""
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import json
 import math
 import os
@@ -42,11 +40,17 @@ def rgb_dataset(tmp_path_factory) -> Path:
     return tmp / "data"
 
 
-def train_main(*argv: str) -> int:
-    from mine_o3d.train.__main__ import main
+def in_subprocess(*argv: str) -> subprocess.CompletedProcess:
+    """``python ARGV`` from the checkout. torch runs in a process of its own: in a process that has
+    used Open3D's offscreen renderer it can crash (a segfault in libc), as the suite showed."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, *argv], env=env, cwd=ROOT, capture_output=True, text=True, timeout=600)
 
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        return main(list(argv))
+
+def train_main(*argv: str) -> int:
+    r = in_subprocess("-m", "mine_o3d.train", *argv)
+    assert r.returncode in (0, 2), r.stderr[-3000:]
+    return r.returncode
 
 
 @pytest.mark.slow
@@ -84,19 +88,14 @@ def test_train_resume_and_predict(rgb_dataset, tmp_path):
 
 @pytest.mark.slow
 def test_weights_errors_are_one_line(rgb_dataset, tmp_path):
-    import torch
-
     bad = tmp_path / "bad.pth"
-    torch.save({"backbone.body.conv1.weight": torch.zeros(3)}, bad)
-    err = io.StringIO()
-    from mine_o3d.train.__main__ import main
-
+    r = in_subprocess("-c", f"import torch; torch.save({{'backbone.body.conv1.weight': torch.zeros(3)}}, {str(bad)!r})")
+    assert r.returncode == 0, r.stderr
     for weights, message in ((tmp_path / "none.pth", "no such file"),
                              (bad, "not a Mask R-CNN R50-FPN v1 checkpoint")):
-        with contextlib.redirect_stderr(err):
-            assert main(["--dataset", str(rgb_dataset), "--out", str(tmp_path / "o"), "--weights",
-                         str(weights)]) == 2
-        assert message in err.getvalue().splitlines()[-1]
+        r = in_subprocess("-m", "mine_o3d.train", "--dataset", str(rgb_dataset), "--out", str(tmp_path / "o"),
+                          "--weights", str(weights))
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and message in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
 
 
@@ -131,16 +130,24 @@ def test_split_by_frame_holds_out_the_fraction():
 
 @pytest.mark.slow
 def test_coco_layout_weights_load_with_new_heads_and_a_frozen_body(tmp_path):
+    r = in_subprocess("-c", f"from tests.test_train import check_coco_layout; check_coco_layout({str(tmp_path)!r})")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.strip() == "checked"
+
+
+def check_coco_layout(tmp: str) -> None:
+    """A weights file in torchvision's COCO layout (91 classes, no BatchNorm counters) loads, the heads
+    are replaced for our 7 classes, the body is frozen with the file's statistics (run in a subprocess)."""
     import torch
     from torchvision.ops import FrozenBatchNorm2d
 
     from mine_o3d.train.model import build, model_from
 
     torch.manual_seed(0)
-    coco = build("v1", 91, (192, 256)).state_dict()  # torchvision's COCO layout: 91 classes, no BN counters
+    coco = build("v1", 91, (192, 256)).state_dict()
     coco = {k: v for k, v in coco.items() if not k.endswith("num_batches_tracked")}
-    torch.save(coco, tmp_path / "coco.pth")
-    model, meta = model_from("v1", tmp_path / "coco.pth", 7, (192, 256), light=False, frozen=True)
+    torch.save(coco, Path(tmp) / "coco.pth")
+    model, meta = model_from("v1", Path(tmp) / "coco.pth", 7, (192, 256), light=False, frozen=True)
     assert meta == {"arch": "v1", "num_classes": 7, "frozen": True, "frozen_bn": True}
     assert model.roi_heads.box_predictor.cls_score.out_features == 7
     assert model.roi_heads.mask_predictor.mask_fcn_logits.out_channels == 7
@@ -150,3 +157,4 @@ def test_coco_layout_weights_load_with_new_heads_and_a_frozen_body(tmp_path):
     assert all(p.requires_grad for p in model.backbone.fpn.parameters())
     assert isinstance(model.backbone.body.bn1, FrozenBatchNorm2d)
     assert torch.equal(model.backbone.body.bn1.running_var, coco["backbone.body.bn1.running_var"])
+    print("checked")
