@@ -102,22 +102,16 @@ def sensed_depth(ctx: FrameContext, f: int, maps: dict) -> np.ndarray:
     return sense(ctx.sensor, ideal, np.array(ctx.grid_k), frame_rng(ctx.seed, ctx.variation, f), rgb)
 
 
-def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer) -> None:
-    """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
-    and, as configured, normals, coverage, rgb) and then its record, which
-    commits the frame: COCO entries without ids (given in frame order at the
-    merge) and the sha256 of every file. Stage times go to ``timer.add(stage, t0)``."""
+def _write_maps(ctx: FrameContext, f: int, maps: dict) -> dict[str, str]:
+    """The frame's map files, as configured; returns file → sha256 in the order written."""
     tmp, name, stem = Path(ctx.tmp), ctx.scene, f"{f:06d}"
-    W, H = ctx.width, ctx.height
-    digests: dict[str, str] = {}  # file → sha256, in the order written
+    digests: dict[str, str] = {}
 
     def put(rel: str, image) -> None:
         digests[rel] = write_png(tmp / rel, image, ctx.png_level)
 
-    t0 = time.perf_counter()
-    instance = maps["instance"]
     if ctx.labels:
-        put(f"scenes/{name}/labels/{stem}.png", instance)
+        put(f"scenes/{name}/labels/{stem}.png", maps["instance"])
         put(f"scenes/{name}/classes/{stem}.png", maps["class_id"])
     if ctx.depth:
         put(f"scenes/{name}/depth/{stem}.png", encode_depth(sensed_depth(ctx, f, maps), ctx.depth_scale,
@@ -131,6 +125,19 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         put(f"scenes/{name}/coverage/{stem}.png", np.rint(maps["coverage"] * 255).astype(np.uint8))
     if ctx.rgb:
         put(f"scenes/{name}/rgb/{stem}.png", maps["rgb"])
+    return digests
+
+
+def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer) -> None:
+    """Write frame ``f``'s files from its ``maps`` (instance, class_id, depth
+    and, as configured, normals, coverage, rgb) and then its record, which
+    commits the frame: COCO entries without ids (given in frame order at the
+    merge) and the sha256 of every file. Stage times go to ``timer.add(stage, t0)``."""
+    tmp, name, stem = Path(ctx.tmp), ctx.scene, f"{f:06d}"
+    W, H = ctx.width, ctx.height
+    t0 = time.perf_counter()
+    instance = maps["instance"]
+    digests = _write_maps(ctx, f, maps)  # file → sha256, in the order written
     t0 = timer.add("write_maps", t0)
     record = {"version": RECORD_VERSION, "scene": name, "variation": ctx.variation, "frame": f}
     if ctx.coco or ctx.panoptic:
@@ -153,7 +160,7 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
     if ctx.panoptic:
         seg, info = _panoptic(ctx, image_map, runs)
         pname = f"{name}_{stem}.png"
-        put(f"panoptic/{pname}", panoptic_rgb(seg))
+        digests[f"panoptic/{pname}"] = write_png(tmp / "panoptic" / pname, panoptic_rgb(seg), ctx.png_level)
         record["panoptic"] = {"file_name": pname, "segments_info": info}
         t0 = timer.add("panoptic", t0)
     record["sha256"] = digests

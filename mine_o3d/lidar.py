@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import open3d as o3d
@@ -46,12 +47,12 @@ def _linear(lo: float, hi: float, n: int) -> tuple:
     return tuple(float(x) for x in np.linspace(lo, hi, n))
 
 
-PRESETS = {  # vertical fields of view in the spirit of common 16/32/64/128-channel sensors
+PRESETS = MappingProxyType({  # vertical fields of view in the spirit of common 16/32/64/128-channel sensors
     "16": Lidar("16", _linear(-15.0, 15.0, 16), 0.2, 0.5, 100.0),
     "32": Lidar("32", _linear(-30.67, 10.67, 32), 0.2, 0.5, 100.0),
     "64": Lidar("64", _linear(-24.9, 2.0, 64), 0.18, 0.5, 120.0),
     "128": Lidar("128", _linear(-22.5, 22.5, 128), 0.35, 0.3, 120.0),
-}
+})
 
 # camera_from_lidar on a helmet: 12 cm above the camera (camera −y), lidar x = camera z, y = −camera x, z = −camera y
 HELMET = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.12], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])

@@ -22,7 +22,7 @@ from .cli import OneLineParser, one_line_errors, positive_int, seed_int
 from .errors import OutputError
 from .sensors import PRESETS
 
-MAP_FILES = {"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt"}
+MAP_FILES = frozenset({"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt"})
 FORMATS = ("colmap", "transforms")
 
 

@@ -25,6 +25,7 @@ generator passed in (seeded per frame by the caller).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -63,7 +64,7 @@ class DepthSensor:
         return np.zeros_like(z)
 
 
-PRESETS = {
+PRESETS = MappingProxyType({
     "ideal": DepthSensor(),
     # in the spirit of a Kinect v1 / PrimeSense: 7.5 cm baseline, 1/8-pixel disparity steps
     "structured_light": DepthSensor("structured_light", "disparity", 0.5, 8.0, baseline_m=0.075,
@@ -77,7 +78,7 @@ PRESETS = {
     "active_stereo": DepthSensor("active_stereo", "disparity", 0.3, 10.0, baseline_m=0.05, disparity_std_px=0.08,
                                  disparity_step_px=1 / 32, grazing_deg=70.0, dark_level=0.02, dark_dropout=0.3,
                                  edge_px=2, edge_dropout=0.6, flying=0.2, dropout=0.02),
-}
+})
 
 
 def sensor(name: str, **overrides) -> DepthSensor:
