@@ -103,8 +103,15 @@ def replaceable(out: Path, what: str = "") -> None:
     """Refuse unless ``out`` is a mine_o3d dataset holding only its own files."""
     manifest = read_manifest(out)
     if manifest is None:
+        older = ""
+        try:
+            m = json.loads((out / "dataset.json").read_text(encoding="utf-8"))
+            if isinstance(m, dict) and isinstance(m.get("mine_o3d"), str):
+                older = " (made by an older mine_o3d that did not list its files: remove it yourself)"
+        except (OSError, ValueError, UnicodeDecodeError):
+            pass
         raise OutputError(f"{out}: not replaced: {what}it is not a mine_o3d dataset (no dataset.json written by "
-                          "mine_o3d with its list of files); choose another --out")
+                          f"mine_o3d with its list of files){older}; choose another --out")
     foreign = foreign_entries(out, manifest["files"])
     if foreign:
         raise OutputError(f"{out}: not replaced: {what}it holds {', '.join(foreign)}, which mine_o3d did not write; "
