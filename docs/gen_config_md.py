@@ -14,8 +14,10 @@ from pydantic_core import PydanticUndefined
 
 from mine_o3d.config import (
     CLASS_MODELS,
+    MAX_OBJECT_PARTS,
     MAX_RAYS_PER_FRAME,
     MAX_RUN_PIXELS,
+    MAX_RUN_TRIANGLES,
     MAX_SWEEP_RINGS,
     MAX_TUNNEL_TRIANGLES,
     MAX_YAML_BYTES,
@@ -97,7 +99,12 @@ def document() -> str:
         f"- a tunnel has at most {MAX_SWEEP_RINGS} sweep rings (centreline length / `tunnel.sample_spacing`)",
         f"  and about {MAX_TUNNEL_TRIANGLES} triangles;",
         f"- a frame casts at most {MAX_RAYS_PER_FRAME} rays (grid × supersample²);",
-        f"- a run writes at most {MAX_RUN_PIXELS:.0e} pixels (frames × variations × grid);",
+        f"- a run writes at most {MAX_RUN_PIXELS:.0e} pixels (frames × variations × the larger of grid and image);",
+        f"- a scene variation has at most {MAX_OBJECT_PARTS} object parts (pipe rings, flanges and brackets, ladder",
+        f"  rungs, one per other object), and a run builds at most {MAX_RUN_TRIANGLES:.0e} triangles",
+        "  (variations × (tunnel triangles + 40 per object part));",
+        "- `outputs.coco` needs an image file for `images[*].file_name` (rgb, panoptic, labels or depth on), and",
+        "  with rgb and panoptic off the grid must be the image size (the label or depth map is named);",
         "- `lighting.lamp_spacing_m` has a maximum of at least 2 m.",
         "",
     ]

@@ -9,8 +9,10 @@ rules across keys and the size budget, ``load`` the file → Config path.
 
 from ..errors import ConfigError
 from .checks import (
+    MAX_OBJECT_PARTS,
     MAX_RAYS_PER_FRAME,
     MAX_RUN_PIXELS,
+    MAX_RUN_TRIANGLES,
     MAX_SWEEP_RINGS,
     MAX_TUNNEL_TRIANGLES,
     MIN_LAMP_SPACING_MAX_M,
@@ -62,9 +64,11 @@ __all__ = [
     "LadderPlacement",
     "LadderSize",
     "LightingConfig",
+    "MAX_OBJECT_PARTS",
     "MAX_QUOTE_CHARS",
     "MAX_RAYS_PER_FRAME",
     "MAX_RUN_PIXELS",
+    "MAX_RUN_TRIANGLES",
     "MAX_SWEEP_RINGS",
     "MAX_TUNNEL_TRIANGLES",
     "MAX_YAML_BYTES",

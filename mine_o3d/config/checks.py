@@ -15,8 +15,17 @@ MAX_SWEEP_RINGS = 400_000
 MAX_TUNNEL_TRIANGLES = 20_000_000
 # Rays cast per frame: a 4096×4096 grid, i.e. ~1.3 GB of float32 ray buffers.
 MAX_RAYS_PER_FRAME = 4096 * 4096
-# Pixels a whole run writes (frames × variations × grid): 10^11 is ~200 GB of uint16 depth alone.
+# Pixels a whole run writes (frames × variations × the larger of grid and image): 10^11 is ~200 GB of
+# uint16 depth alone.
 MAX_RUN_PIXELS = 10**11
+# Object parts per scene variation (pipe sweep rings, flanges and brackets, ladder rungs, one per
+# other object), each tens of triangles: 10^6 parts is about the tunnel's triangle budget again.
+MAX_OBJECT_PARTS = 1_000_000
+# Triangles built over a whole run (variations × (tunnel + objects)), one scene build each: 10^9 is
+# hours of building and, with outputs.meshes, ~50 GB of mesh files.
+MAX_RUN_TRIANGLES = 10**9
+# Triangles counted per object part in MAX_RUN_TRIANGLES (a 20-sided pipe ring is 40).
+TRIANGLES_PER_PART = 40
 # render.plan_lighting places the first lamp between 2 m and the maximum spacing.
 MIN_LAMP_SPACING_MAX_M = 2.0
 
@@ -31,6 +40,7 @@ def cross_checks(cfg: Config, path: str) -> None:
     _profile_checks(cfg, path)
     _object_checks(cfg, path)
     _lighting_checks(cfg, path)
+    _output_checks(cfg, path)
     _budget_checks(cfg, path)
 
 
@@ -94,6 +104,38 @@ def _lighting_checks(cfg: Config, path: str) -> None:
                            f"from [2, max]); raise it to ≥ {MIN_LAMP_SPACING_MAX_M:g}, e.g. [14, 26]")
 
 
+def _output_checks(cfg: Config, path: str) -> None:
+    out, cam = cfg.outputs, cfg.camera
+    if not out.coco:
+        return
+    if not (out.rgb or out.panoptic or out.labels or out.depth):
+        raise config_error(path, "outputs.coco", "COCO images[*].file_name must name a file the run writes, but rgb, "
+                                                 "panoptic, labels and depth are all off; turn one of them on")
+    if not (out.rgb or out.panoptic) and cfg.grid != (cam.width, cam.height):
+        gx, gy = cfg.grid
+        raise config_error(path, "outputs.coco",
+                           f"with rgb and panoptic off, images[*].file_name names the label or depth map, which is at "
+                           f"camera.grid resolution ({gx}×{gy}) while the annotations are at {cam.width}×{cam.height}; "
+                           "set camera.grid to null (image size) or turn on outputs.rgb or outputs.panoptic")
+
+
+def object_parts(cfg: Config, length: float) -> float:
+    """Upper bound of the parts (pipe rings, flanges, brackets, rungs, whole objects) one scene
+    variation builds in a tunnel ``length`` metres long."""
+    parts = 0.0
+    ring = min(cfg.tunnel.sample_spacing, 0.5)  # placement.build_pipe sweeps at this spacing
+    for o in cfg.objects:
+        if o.cls == "pipe":
+            run = min(o.size.length[1], length)
+            per = run / ring + 2 * run / o.size.flange_spacing[0] + run / 3.0 + 4
+        elif o.cls == "ladder":
+            per = o.size.height[1] / o.size.rung_spacing[0] + 6
+        else:
+            per = 1.0
+        parts += o.count * per
+    return parts
+
+
 def centreline_length(cfg: Config) -> float:
     """Length of the polyline through the control points, metres: a lower
     bound of the spline's length (the spline passes through every point)."""
@@ -116,10 +158,27 @@ def _budget_checks(cfg: Config, path: str) -> None:
                            f"the tunnel would have {triangles:.3g} triangles, over the budget of "
                            f"{MAX_TUNNEL_TRIANGLES}; "
                            "lower segments, shorten the tunnel or raise tunnel.sample_spacing")
+    parts = object_parts(cfg, length)
+    if parts > MAX_OBJECT_PARTS:
+        raise config_error(path, "objects", f"the objects would have up to {parts:.3g} parts (pipe rings, flanges, "
+                                            f"rungs) per variation, over the budget of {MAX_OBJECT_PARTS}; lower the "
+                                            "counts, shorten size.length or raise the spacings")
+    per_scene = triangles + TRIANGLES_PER_PART * parts
+    if cfg.variations * per_scene > MAX_RUN_TRIANGLES:
+        raise config_error(path, "variations", f"{cfg.variations} variations × {per_scene:.3g} triangles = "
+                                               f"{cfg.variations * per_scene:.3g} triangles to build, over the budget "
+                                               f"of {MAX_RUN_TRIANGLES:.0e}; lower variations or shorten the tunnel")
+    _pixel_budget(cfg, path)
+
+
+def _pixel_budget(cfg: Config, path: str) -> None:
     gx, gy = cfg.grid
-    pixels = cfg.trajectory.frames * cfg.variations * gx * gy
+    cam = cfg.camera
+    per_frame = max(gx * gy, cam.width * cam.height)
+    pixels = cfg.trajectory.frames * cfg.variations * per_frame
     if pixels > MAX_RUN_PIXELS:
+        w, h = (gx, gy) if gx * gy >= cam.width * cam.height else (cam.width, cam.height)
         raise config_error(path, "trajectory.frames",
-                           f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {gx}×{gy} pixels = "
+                           f"{cfg.trajectory.frames} frames × {cfg.variations} variations × {w}×{h} pixels = "
                            f"{pixels:.3g} pixels, "
                            f"over the budget of {MAX_RUN_PIXELS:.0e}; lower frames, variations or the image size")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model, field_validator
 
 SUPPORTED_VERSION = 1
 
@@ -20,7 +20,36 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, populate_by_name=True, allow_inf_nan=False)
 
 
-FloatRange = Annotated[list[float], Field(min_length=2, max_length=2)]
+# Bounds of the [min, max] ranges: every size or distance is at least 1 mm (a zero or negative one
+# builds nothing, or divides by zero) and at most the largest profile; spacings have a floor that
+# keeps the part count of one object small (rungs per ladder, flanges per metre of pipe).
+MIN_SIZE_M = 0.001
+MAX_SIZE_M = 40.0
+MIN_RUNG_SPACING_M = 0.1
+MIN_FLANGE_SPACING_M = 0.5
+MIN_LAMP_SPACING_M = 1.0
+MAX_LENGTH_M = 1e6
+
+
+def bounded_range(lo: float, hi: float) -> Any:
+    """A [min, max] range whose two bounds must lie in [lo, hi]."""
+
+    def within(v: list[float]) -> list[float]:
+        if not all(lo <= x <= hi for x in v):
+            raise ValueError(f"each bound must lie in [{lo:g}, {hi:g}], got {v}")
+        return v
+
+    return Annotated[list[float], Field(min_length=2, max_length=2), AfterValidator(within)]
+
+
+SizeRange = bounded_range(MIN_SIZE_M, MAX_SIZE_M)
+LengthRange = bounded_range(MIN_SIZE_M, MAX_LENGTH_M)
+StationRange = bounded_range(0.0, MAX_LENGTH_M)
+IntensityRange = bounded_range(0.0, 1e12)  # light intensities ≥ 0 (0 = that light off)
+_RUNG_RANGE = bounded_range(MIN_RUNG_SPACING_M, MAX_SIZE_M)
+_FLANGE_RANGE = bounded_range(MIN_FLANGE_SPACING_M, MAX_LENGTH_M)
+_LAMP_RANGE = bounded_range(MIN_LAMP_SPACING_M, MAX_LENGTH_M)
+_KELVIN_RANGE = bounded_range(1000.0, 40000.0)
 
 
 def _ordered(v: list[float]) -> list[float]:
@@ -55,7 +84,8 @@ class CameraConfig(_Strict):
     supersample: int = Field(1, ge=1, le=8, description="s×s rays per grid cell (count), majority label (and coverage)")
     max_depth_m: float = Field(60.0, gt=0, le=1e4, description="view range, metres: hits beyond this z-depth are "
                                                                "misses in every map")
-    depth_scale: float = Field(1000.0, gt=0, description="depth PNG units per metre (1000 = millimetres)")
+    depth_scale: float = Field(1000.0, ge=1, le=1e6, description="depth PNG units per metre (1000 = "
+                                                                        "millimetres), 1 to 10⁶")
 
 
 # ---------------------------------------------------------------- tunnel
@@ -81,8 +111,8 @@ class TunnelConfig(_Strict):
     sample_spacing: float = Field(0.25, ge=0.01, le=5.0, description="metres between sweep rings")
     texture_scale_m: float = Field(2.0, gt=0, description="metres per texture repeat (UVs)")
     cull_segment_m: float | None = Field(
-        25.0, gt=0, description="metres: raycast only the stretches of this length the camera can see within "
-                                "max_depth_m; null = all"
+        25.0, ge=1, le=MAX_LENGTH_M, description="metres (≥ 1): raycast only the stretches of this length the "
+                                                 "camera can see within max_depth_m; null = all"
     )
 
 
@@ -91,9 +121,12 @@ Side = Literal["left", "right", "either"]
 
 
 class _Placement(_Ranged):
+    """Placement distances: heights and wall gaps lie in [0.001, 40] m, stations are ≥ 0."""
+
     side: Side = Field("either", description="which wall, seen walking along the centreline: left, right or either "
                                              "(random)")
-    station: FloatRange | None = Field(None, description="[from, to] metres along the centreline; null = whole tunnel")
+    station: StationRange | None = Field(None, description="[from, to] metres along the centreline (≥ 0); null = "
+                                                              "whole tunnel")
     clearance: float = Field(0.05, ge=0, le=5, description="minimum gap to other solids, metres")
     max_tries: int = Field(200, ge=1, le=100000, description="candidate positions drawn before the placement fails "
                                                              "(count)")
@@ -102,8 +135,8 @@ class _Placement(_Ranged):
 class PipePlacement(_Placement):
     """Where a pipe run goes: along a wall at a height."""
 
-    height: FloatRange = Field([1.6, 2.6], description="[min, max] height of the pipe axis above the floor, metres")
-    wall_gap: FloatRange = Field([0.15, 0.3], description="[min, max] gap between the wall and the pipe surface, "
+    height: SizeRange = Field([1.6, 2.6], description="[min, max] height of the pipe axis above the floor, metres")
+    wall_gap: SizeRange = Field([0.15, 0.3], description="[min, max] gap between the wall and the pipe surface, "
                                                           "metres")
     pass_through: float = Field(0.5, ge=0, le=1, description="probability (0–1) that a run ends by turning into the "
                                                              "wall")
@@ -116,55 +149,63 @@ class ValvePlacement(_Placement):
 class LadderPlacement(_Placement):
     """Where a ladder stands: on the floor against a wall."""
 
-    wall_gap: FloatRange = Field([0.1, 0.2], description="[min, max] gap between the wall and the ladder, metres")
+    wall_gap: SizeRange = Field([0.1, 0.2], description="[min, max] gap between the wall and the ladder, metres")
 
 
 class FloorPlacement(_Placement):
     """Where floor equipment stands: on the floor beside a wall."""
 
-    wall_gap: FloatRange = Field([0.15, 0.6], description="[min, max] gap between the wall and the equipment, metres")
+    wall_gap: SizeRange = Field([0.15, 0.6], description="[min, max] gap between the wall and the equipment, metres")
 
 
 class PipeSize(_Ranged):
-    """Pipe dimensions, each drawn uniformly from its [min, max]."""
+    """Pipe dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    diameter: FloatRange = Field([0.1, 0.3], description="[min, max] outer diameter, metres")
-    length: FloatRange = Field([15.0, 40.0], description="[min, max] run length along the tunnel, metres")
-    flange_spacing: FloatRange = Field([4.0, 6.0], description="[min, max] distance between flanges, metres")
+    diameter: SizeRange = Field([0.1, 0.3], description="[min, max] outer diameter, metres")
+    length: LengthRange = Field([15.0, 40.0], description="[min, max] run length along the tunnel, metres")
+    flange_spacing: _FLANGE_RANGE = Field([4.0, 6.0], description="[min, max] distance between flanges, metres "
+                                                                    f"(≥ {MIN_FLANGE_SPACING_M:g})")
 
 
 class ValveSize(_Ranged):
-    """Valve dimensions, drawn uniformly from [min, max]."""
+    """Valve dimensions, drawn uniformly from [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    handwheel_diameter: FloatRange = Field([0.25, 0.45], description="[min, max] handwheel diameter, metres")
+    handwheel_diameter: SizeRange = Field([0.25, 0.45], description="[min, max] handwheel diameter, metres")
 
 
 class LadderSize(_Ranged):
-    """Ladder dimensions, each drawn uniformly from its [min, max]."""
+    """Ladder dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    height: FloatRange = Field([2.2, 3.0], description="[min, max] ladder height, metres")
-    width: FloatRange = Field([0.4, 0.55], description="[min, max] width between the stiles, metres")
-    rung_spacing: FloatRange = Field([0.25, 0.32], description="[min, max] distance between rungs, metres")
+    height: SizeRange = Field([2.2, 3.0], description="[min, max] ladder height, metres")
+    width: SizeRange = Field([0.4, 0.55], description="[min, max] width between the stiles, metres")
+    rung_spacing: _RUNG_RANGE = Field([0.25, 0.32], description="[min, max] distance between rungs, metres "
+                                                                   f"(≥ {MIN_RUNG_SPACING_M:g})")
 
 
 class MotorSize(_Ranged):
-    """Induction motor dimensions, each drawn uniformly from its [min, max]."""
+    """Induction motor dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    length: FloatRange = Field([0.6, 1.2], description="[min, max] body length, metres")
-    diameter: FloatRange = Field([0.35, 0.6], description="[min, max] body diameter, metres")
+    length: SizeRange = Field([0.6, 1.2], description="[min, max] body length, metres")
+    diameter: SizeRange = Field([0.35, 0.6], description="[min, max] body diameter, metres")
 
 
 class ExchangerSize(_Ranged):
-    """Heat exchanger dimensions, each drawn uniformly from its [min, max]."""
+    """Heat exchanger dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    length: FloatRange = Field([2.0, 3.5], description="[min, max] shell length, metres")
-    diameter: FloatRange = Field([0.5, 0.8], description="[min, max] shell diameter, metres")
+    length: SizeRange = Field([2.0, 3.5], description="[min, max] shell length, metres")
+    diameter: SizeRange = Field([0.5, 0.8], description="[min, max] shell diameter, metres")
 
 
 class PumpSize(_Ranged):
-    """Centrifugal pump dimensions, drawn uniformly from [min, max]."""
+    """Centrifugal pump dimensions, drawn uniformly from [min, max] Every bound lies in [0.001, 40] m
+    unless its key says otherwise: a zero size builds nothing."""
 
-    casing_diameter: FloatRange = Field([0.4, 0.7], description="[min, max] volute casing diameter, metres")
+    casing_diameter: SizeRange = Field([0.4, 0.7], description="[min, max] volute casing diameter, metres")
 
 
 _CLASS_DOC = "equipment class of this entry (selects its placement and size keys)"
@@ -246,13 +287,15 @@ class TrajectoryConfig(_Strict):
 class LightingConfig(_Ranged):
     """Underground lighting, drawn per scene variation (Filament's physical units)."""
 
-    cap_lamp_intensity: FloatRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), candela-like "
-                                                                       "units")
-    lamp_spacing_m: FloatRange = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls (max "
-                                                                 "≥ 2)")
-    lamp_intensity: FloatRange = Field([0.5e7, 4.0e7], description="tunnel lamp intensity per lamp, candela-like units")
-    lamp_kelvin: FloatRange = Field([2700.0, 6000.0], description="colour temperature per lamp, kelvin")
-    ambient: FloatRange = Field([1.0e4, 4.0e4], description="indirect (ambient) light intensity, Filament units")
+    cap_lamp_intensity: IntensityRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), "
+                                                                           "candela-like units")
+    lamp_spacing_m: _LAMP_RANGE = Field([14.0, 26.0], description="metres between tunnel lamps, alternating walls "
+                                                                  f"(min ≥ {MIN_LAMP_SPACING_M:g}, max ≥ 2)")
+    lamp_intensity: IntensityRange = Field([0.5e7, 4.0e7], description="tunnel lamp intensity per lamp, "
+                                                                           "candela-like units")
+    lamp_kelvin: _KELVIN_RANGE = Field([2700.0, 6000.0], description="colour temperature per lamp, kelvin (1000 to "
+                                                                    "40000)")
+    ambient: IntensityRange = Field([1.0e4, 4.0e4], description="indirect (ambient) light intensity, Filament units")
     dim_probability: float = Field(0.3, ge=0, le=1, description="chance (0–1) that a variation is dim (all lights × "
                                                                 "dim_factor)")
     dim_factor: float = Field(0.35, gt=0, le=1, description="multiplier (0–1] of every light in a dim variation")

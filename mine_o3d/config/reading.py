@@ -25,13 +25,16 @@ MAX_YAML_NODES = 200_000
 # Longest quotation of user input in any error message, characters.
 MAX_QUOTE_CHARS = 60
 
-_QUOTE = reprlib.Repr()
-_QUOTE.maxlevel, _QUOTE.maxlist, _QUOTE.maxdict, _QUOTE.maxstring, _QUOTE.maxother = 2, 4, 4, 40, 40
+def _quoter() -> reprlib.Repr:
+    """A Repr that abbreviates containers and long strings (built per call: no shared state)."""
+    q = reprlib.Repr()
+    q.maxlevel, q.maxlist, q.maxdict, q.maxstring, q.maxother = 2, 4, 4, 40, 40
+    return q
 
 
 def quote(value: Any) -> str:
     """A short, bounded repr of user input for error messages (never the whole input)."""
-    r = _QUOTE.repr(value)
+    r = _quoter().repr(value)
     return r if len(r) <= MAX_QUOTE_CHARS else r[: MAX_QUOTE_CHARS - 3] + "..."
 
 
@@ -92,15 +95,19 @@ def read_yaml(path: Path) -> Any:
     if p.is_dir():
         raise ConfigError(f"{p}: is a directory; pass --trajectory pointing at a YAML file (e.g. "
                           "trajectories/tunnel.yaml)")
-    if not p.is_file():
+    if not p.exists():
         raise ConfigError(f"{p}: no such file; pass --trajectory pointing at a YAML file (e.g. "
                           "trajectories/tunnel.yaml)")
+    if not p.is_file():  # a FIFO, socket or device would block or never end
+        raise ConfigError(f"{p}: not a regular file; pass --trajectory pointing at a YAML file (e.g. "
+                          "trajectories/tunnel.yaml)")
     try:
-        size = p.stat().st_size
-        if size > MAX_YAML_BYTES:
-            raise ConfigError(f"{p}: {size} bytes is larger than a trajectory file may be ({MAX_YAML_BYTES} bytes); "
+        with open(p, "rb") as fh:  # at most one byte past the limit, whatever stat said or the file became
+            data = fh.read(MAX_YAML_BYTES + 1)
+        if len(data) > MAX_YAML_BYTES:
+            raise ConfigError(f"{p}: larger than a trajectory file may be ({MAX_YAML_BYTES} bytes); "
                               "describe the scene in a smaller file")
-        text = p.read_bytes().decode("utf-8")
+        text = data.decode("utf-8")
     except PermissionError:
         raise ConfigError(f"{p}: permission denied; make the file readable (chmod a+r) or copy it") from None
     except UnicodeDecodeError as err:
