@@ -274,7 +274,7 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
                 outer = lines.outer
             if not lines.holes:
                 poly = [[round(float(v), 4) for v in p.ravel()] for p in outer]
-                if _decodes_to(poly, seg, height, width):
+                if polygons_decode_exactly(poly, seg, height, width):
                     seg = poly
             pieces = len(lines.outer)
         else:
@@ -286,7 +286,7 @@ def annotate(grid_map: np.ndarray, ids: list[int], width: int, height: int, *, p
     return out
 
 
-def _decodes_to(poly: list[list[float]], rle: dict, height: int, width: int) -> bool:
+def polygons_decode_exactly(poly: list[list[float]], rle: dict, height: int, width: int) -> bool:
     """Whether pycocotools rasterises ``poly`` to exactly the mask of ``rle``:
     the same calls a COCO loader makes (frPyObjects, merge), and equal
     compressed RLE strings mean equal masks."""

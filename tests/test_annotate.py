@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from mine_o3d.annotate import annotate, signed_area, trace, upsample_nearest
+from mine_o3d.annotate import annotate, polygons_decode_exactly, signed_area, trace, upsample_nearest
 
 
 def decode(seg, h, w):
@@ -207,13 +207,11 @@ def test_polygons_decode_exactly_for_any_grid_and_agree_with_area_and_bbox(grid,
 
 
 def test_polygons_that_would_not_decode_exactly_stay_rle():
-    from mine_o3d.annotate import _decodes_to
-
     m = np.zeros((20, 24), np.uint8)
     m[3:9, 4:12] = 1
     rle = mask_utils.encode(np.asfortranarray(m))
     rle["counts"] = rle["counts"].decode("ascii")
     exact = [[4.0, 3.0, 12.0, 3.0, 12.0, 9.0, 4.0, 9.0]]
     shifted = [[4.6, 3.0, 12.6, 3.0, 12.6, 9.0, 4.6, 9.0]]  # fractional corners rasterise a column off
-    assert _decodes_to(exact, rle, 20, 24)
-    assert not _decodes_to(shifted, rle, 20, 24)
+    assert polygons_decode_exactly(exact, rle, 20, 24)
+    assert not polygons_decode_exactly(shifted, rle, 20, 24)
