@@ -20,6 +20,7 @@ import numpy as np
 from .classes import BY_ID, THING_NAMES
 from .cli import OneLineParser, one_line_errors
 from .errors import OutputError
+from .outdir import is_dataset
 from .writers.files import write_json
 
 SIZE_BUCKETS = (("small", 0, 32**2), ("medium", 32**2, 96**2), ("large", 96**2, float("inf")))  # COCO's
@@ -39,6 +40,51 @@ def read_png(path: Path) -> np.ndarray:
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise OutputError(f"{path}: cannot be decoded as a PNG; re-run the walk into a fresh --out")
+    return img
+
+
+def _fail(path: Path, what: str) -> OutputError:
+    return OutputError(f"{path}: {what}; re-run the walk into a fresh --out")
+
+
+def check_coco(ann_file: Path, data) -> None:
+    """Refuse an instances.json that is not the COCO structure stats reads (pycocotools asserts
+    or raises KeyError on one), naming the file and the first entry that is wrong."""
+    if not isinstance(data, dict) or not all(isinstance(data.get(k), list) for k in ("images", "annotations")):
+        raise _fail(ann_file, "not COCO instances (a mapping with 'images' and 'annotations' lists)")
+    ids = set()
+    for i, im in enumerate(data["images"]):
+        if not (isinstance(im, dict) and isinstance(im.get("id"), int) and all(
+                isinstance(im.get(k), str) or im.get(k) is None for k in ("label_file", "depth_file", "scene"))):
+            raise _fail(ann_file, f"images[{i}] is not a COCO image (an integer id, file names as strings)")
+        ids.add(im["id"])
+    for i, a in enumerate(data["annotations"]):
+        if not (isinstance(a, dict) and all(isinstance(a.get(k), int) for k in ("id", "image_id", "category_id",
+                                                                                 "instance_id"))
+                and a["image_id"] in ids and a["category_id"] in BY_ID and isinstance(a.get("area"), (int, float))):
+            raise _fail(ann_file, f"annotations[{i}] is not an annotation of this dataset (id, instance_id, area, "
+                                  "a known category_id and an image_id of images)")
+
+
+def grid_of(camera_file: Path) -> tuple[int, int, float]:
+    """(cols, rows, depth_scale) of a scene's camera.json, which every label and depth map must match."""
+    cam = read_json(camera_file)
+    grid = cam.get("grid") if isinstance(cam, dict) else None
+    try:
+        cols, rows, scale = int(grid["cols"]), int(grid["rows"]), float(cam["depth_scale"])
+    except (TypeError, KeyError, ValueError):
+        raise _fail(camera_file, "not a camera.json (grid cols/rows and depth_scale)") from None
+    if not (cols >= 1 and rows >= 1 and scale > 0):
+        raise _fail(camera_file, "not a camera.json (grid cols/rows and depth_scale)")
+    return cols, rows, scale
+
+
+def read_map(path: Path, cols: int, rows: int) -> np.ndarray:
+    """A label or depth map, which must be one channel at the ray grid's size."""
+    img = read_png(path)
+    if img.shape != (rows, cols):
+        got = "×".join(str(n) for n in (img.shape[1], img.shape[0], *img.shape[2:]))
+        raise _fail(path, f"{got} pixels, but camera.json's grid is {cols}×{rows} (one channel)")
     return img
 
 
@@ -74,35 +120,43 @@ def class_summary(areas: list, pieces: list, distances: list) -> dict:
     }
 
 
+def frame_maps(out: Path, img: dict, cameras: dict) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The label map and depth (metres) of COCO image ``img``, or (None, None) where it has not both."""
+    dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
+    if not (dpath and lpath and scene and (out / dpath).is_file() and (out / lpath).is_file()):
+        return None, None
+    if scene not in cameras:
+        cameras[scene] = grid_of(out / "scenes" / scene / "camera.json")
+    cols, rows, scale = cameras[scene]
+    return read_map(out / lpath, cols, rows), read_map(out / dpath, cols, rows).astype(np.float64) / scale
+
+
 def compute(out: Path) -> dict:
     """Statistics of the dataset in ``out`` as a JSON-ready dict."""
+    import contextlib
+    import io
+
     from pycocotools.coco import COCO
 
     ann_file = out / "annotations" / "instances.json"
     if not ann_file.is_file():
         raise OutputError(f"{ann_file}: not found; stats need a dataset written with outputs.coco: true")
-    import contextlib
-    import io
-
-    read_json(ann_file)  # a truncated or corrupt file fails here, with its name
+    data = read_json(ann_file)  # a truncated or corrupt file fails here, with its name
+    check_coco(ann_file, data)
+    coco = COCO()
+    coco.dataset = data
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
-        coco = COCO(str(ann_file))
+        coco.createIndex()
     dist: dict[str, list] = defaultdict(list)
     pieces: dict[str, list] = defaultdict(list)
     areas: dict[str, list] = defaultdict(list)
     per_frame = []
-    cameras: dict[str, dict] = {}
+    cameras: dict[str, tuple[int, int, float]] = {}
     for img in coco.loadImgs(sorted(coco.getImgIds())):
         anns = coco.loadAnns(coco.getAnnIds(imgIds=img["id"]))
         per_frame.append({"image_id": img["id"], "scene": img.get("scene"), "frame": img.get("frame"),
                           "instances": len(anns)})
-        lab = dep = None
-        dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
-        if dpath and lpath and (out / dpath).is_file() and (out / lpath).is_file():
-            if scene not in cameras:
-                cameras[scene] = read_json(out / "scenes" / scene / "camera.json")
-            dep = read_png(out / dpath).astype(np.float64) / cameras[scene]["depth_scale"]
-            lab = read_png(out / lpath)
+        lab, dep = frame_maps(out, img, cameras)
         for a in anns:
             name = BY_ID[a["category_id"]].name
             areas[name].append(a["area"])
@@ -219,8 +273,13 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(p.parse_args(argv).out)
 
     def body() -> int:
-        if not (out / "dataset.json").is_file():
-            raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
+        if not is_dataset(out):
+            raise OutputError(f"{out}: not a mine_o3d dataset (no dataset.json written by mine_o3d); pass the --out "
+                              "of a walk")
+        for sub in ("stats", "previews"):
+            if (out / sub).exists() and not (out / sub).is_dir():
+                raise OutputError(f"{out / sub}: exists and is not a directory; move it away so that stats can "
+                                  f"write {sub}/ there")
         print(f"wrote {write_derived(out)}")
         return 0
 
