@@ -213,25 +213,68 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+VIEW_FILES = ("overview.png", "scene.html")
+
+
+def check_view_out(out: Path) -> None:
+    """Refuse an ``--out`` that view could not write, or that holds anything but its own two
+    files (which it replaces): a wrong path must never cost anyone a file."""
+    for above in (out, *out.parents):
+        if not above.exists():
+            continue
+        if above == out and not out.is_dir():
+            raise OutputError(f"{out}: --out is an existing file, not a directory; "
+                              "pass a directory for overview.png and scene.html")
+        if not above.is_dir():
+            raise OutputError(f"{out}: a part of the path ({above}) is a file, not a directory; pass a new or empty "
+                              "directory as --out")
+        break
+    if out.is_dir():
+        others = sorted(p.name + ("/" if p.is_dir() else "") for p in out.iterdir()
+                        if not (p.name in VIEW_FILES and p.is_file() and not p.is_symlink()))
+        if others:
+            more = f" and {len(others) - 3} more" if len(others) > 3 else ""
+            raise OutputError(f"{out}: --out holds {', '.join(others[:3])}{more}, which view did not write; pass a "
+                              "new or empty directory (view writes only overview.png and scene.html)")
+
+
+def write_headless(out: Path, scene, traj, intr) -> int:
+    """overview.png and scene.html in ``out``, each written under a temporary name and then
+    renamed, so a failure leaves the previous files whole; returns the number of frustums."""
+    out.mkdir(parents=True, exist_ok=True)
+    tmp_html, tmp_png = out / f".scene.{os.getpid()}.tmp.html", out / f".overview.{os.getpid()}.tmp.png"
+    try:
+        n = write_html(tmp_html, scene, traj, intr)
+        write_overview_png(tmp_png, scene, traj, intr)
+        if not tmp_png.is_file():  # cv2.imwrite reports some failures only by writing nothing
+            raise OutputError(f"{out / 'overview.png'}: could not be written; check the free space of {out}")
+        os.replace(tmp_html, out / "scene.html")
+        os.replace(tmp_png, out / "overview.png")
+    finally:
+        tmp_html.unlink(missing_ok=True)
+        tmp_png.unlink(missing_ok=True)
+    return n
+
+
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m mine_o3d.view", description="View the sampled poses of a trajectory.")
     p.add_argument("--trajectory", required=True)
     p.add_argument("--frames", type=positive_int, default=None, help="override trajectory.frames")
-    p.add_argument("--out", default=None, help="where the headless PNG and HTML go (default out/view/<name>)")
+    p.add_argument("--out", default=None, help="where the headless PNG and HTML go (default out/view/<name>); a new "
+                                               "or empty directory, or one holding only those two files")
     p.add_argument("--headless", action="store_true", help="write the PNG and HTML even when a display exists")
     args = p.parse_args(argv)
     out = Path(args.out) if args.out else Path("out") / "view" / Path(args.trajectory).stem
 
     def body() -> int:
-        if out.exists() and not out.is_dir():
-            raise OutputError(f"{out}: --out is an existing file, not a directory; "
-                              "pass a directory for overview.png and scene.html")
+        headless = args.headless or not has_display()
+        if headless:
+            check_view_out(out)
         cfg, scene, traj, intr = load(args.trajectory, args.frames)
-        if has_display() and not args.headless:
+        if not headless:
             interactive(scene, traj, intr, cfg)
             return 0
-        n = write_html(out / "scene.html", scene, traj, intr)
-        write_overview_png(out / "overview.png", scene, traj, intr)
+        n = write_headless(out, scene, traj, intr)
         print(f"no display: wrote {out / 'overview.png'} and {out / 'scene.html'} ({n} frustums)")
         return 0
 

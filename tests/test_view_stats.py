@@ -18,7 +18,7 @@ from mine_o3d import stats
 from mine_o3d.classes import BY_NAME
 from mine_o3d.preview import contact_sheet
 
-from .conftest import tiny_config
+from .helpers import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,6 +31,8 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
     cfg = tiny_config(7)
     p = write_cfg(cfg)
     out = tmp_path / "view"
+    out.mkdir()
+    (out / "scene.html").write_text("<html>an older view</html>")  # view's own file: replaced
     env = dict(os.environ)
     env.pop("DISPLAY", None)
     env.pop("WAYLAND_DISPLAY", None)
@@ -41,6 +43,7 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
     )
     assert r.returncode == 0, r.stderr
     assert "no display" in r.stdout
+    assert sorted(os.listdir(out)) == ["overview.png", "scene.html"]  # no temporary file left behind
     png = cv2.imread(str(out / "overview.png"))
     assert png is not None and png.shape[1] > png.shape[0] and png.std() > 5
     html = out / "scene.html"
@@ -60,6 +63,28 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
         ).stdout
     assert "<title>frustums:7 canvases:" in dom
     assert "canvases:0" not in dom  # the WebGL scene was created
+
+
+def test_view_writes_only_into_a_new_or_empty_directory_or_over_its_own_files(tmp_path):
+    from mine_o3d.errors import OutputError
+    from mine_o3d.view import check_view_out
+
+    (tmp_path / "empty").mkdir()
+    own = tmp_path / "own"
+    own.mkdir()
+    (own / "overview.png").write_bytes(b"png")
+    (own / "scene.html").write_text("html")
+    for ok in (tmp_path / "new" / "deeper", tmp_path / "empty", own):
+        check_view_out(ok)
+    (own / "scene.html").unlink()
+    (own / "scene.html").symlink_to(tmp_path / "elsewhere.html")  # renaming over it would not be our file
+    with pytest.raises(OutputError, match="holds scene.html, which view did not write"):
+        check_view_out(own)
+    (tmp_path / "home").mkdir()
+    for k in range(5):
+        (tmp_path / "home" / f"f{k}.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"holds f0.txt, f1.txt, f2.txt and 2 more"):
+        check_view_out(tmp_path / "home")
 
 
 def test_stats_agree_with_pycocotools(tiny_dataset_copy):
