@@ -1,5 +1,10 @@
-"""Analytic scenes and poses with answers you can work out by hand, shared by
-the tests and bench/stability.py so that both measure the same cases.
+"""What the tests share besides fixtures: TINY, the tiny but complete config
+(all six classes, short tunnel) with ``tiny_config``, the pipeline's ``run``,
+and analytic scenes and poses with answers you can work out by hand (shared
+with bench/stability.py so that both measure the same cases).
+
+Every test that renders uses TINY's image size: Open3D allows one offscreen
+renderer per process, and its size is fixed when it starts.
 
 Every scene is a few axis-aligned boxes in front of a camera at the origin
 looking along +x with +z up (``looking_along_x``). In the OpenCV camera frame
@@ -10,10 +15,42 @@ and its z-depth is X.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
+from mine_o3d.pipeline import run  # noqa: F401 - the library entry point; tests that make a dataset import it here
 from mine_o3d.scene.primitives import box
 from mine_o3d.types import Scene, SceneObject
+
+TINY = {
+    "version": 1,
+    "seed": 3,
+    "variations": 1,
+    "camera": {"width": 128, "height": 96, "hfov_deg": 90, "max_depth_m": 60, "depth_scale": 1000},
+    "tunnel": {
+        "centreline": [[0, 0, 0], [12, 0, 0], [24, 3, 0.5], [34, 8, 1.0]],
+        "profile": {"shape": "arched", "width": 5.0, "height": 4.5, "wall_height": 3.0},
+        "sample_spacing": 0.25,
+    },
+    "objects": [
+        {"class": "pipe", "count": 2, "size": {"length": [10, 20]}},
+        {"class": "valve", "count": 2},
+        {"class": "ladder", "count": 1},
+        {"class": "induction_motor", "count": 1},
+        {"class": "heat_exchanger", "count": 1},
+        {"class": "centrifugal_pump", "count": 1},
+    ],
+    "trajectory": {"frames": 6, "fps": 1.0, "speed_mps": 1.2, "start_station": 1.0},
+}
+
+
+def tiny_config(frames: int, **trajectory) -> dict:
+    """A fresh copy of TINY walking ``frames`` frames (other trajectory keys as given)."""
+    cfg = copy.deepcopy(TINY)
+    cfg["trajectory"].update(frames=frames, **trajectory)
+    return cfg
+
 
 # columns of the camera-to-world rotation: camera x right = world −y,
 # camera y down = world −z, camera z forward = world +x

@@ -118,7 +118,7 @@ def test_pipeline_coverage_output(tmp_path, tiny_dict):
 
     from mine_o3d.config import parse_config
 
-    from .conftest import run
+    from .helpers import run
 
     tiny_dict["trajectory"]["frames"] = 1
     tiny_dict["camera"]["supersample"] = 2

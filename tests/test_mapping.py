@@ -7,7 +7,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from .conftest import TINY
+from .helpers import TINY
 
 
 @pytest.fixture

@@ -19,7 +19,7 @@ from mine_o3d.scene.materials import scene_looks
 from mine_o3d.scene.segments import SegmentPlan
 from mine_o3d.types import Intrinsics, Mesh
 
-from .conftest import tiny_config
+from .helpers import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

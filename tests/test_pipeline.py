@@ -16,7 +16,7 @@ from mine_o3d.annotate import upsample_nearest
 from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
 
-from .conftest import TINY, run, tiny_config
+from .helpers import TINY, run, tiny_config
 
 
 @pytest.fixture

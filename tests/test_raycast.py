@@ -94,7 +94,7 @@ def test_supersampled_depth_back_projects_onto_the_mesh(s):
     from mine_o3d import build_variation
     from mine_o3d.config import parse_config
 
-    from .conftest import tiny_config
+    from .helpers import tiny_config
 
     var = build_variation(parse_config(tiny_config(6)), 0, None)
     scene, intr = var.scene, var.intrinsics

@@ -17,7 +17,7 @@ from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, rend
 from mine_o3d.scene.build import STREAM_LOOKS, rng_for
 from mine_o3d.scene.materials import scene_looks
 
-from .conftest import TINY, run, tiny_config
+from .helpers import TINY, run, tiny_config
 
 
 @pytest.fixture(scope="module")

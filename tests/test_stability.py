@@ -16,8 +16,16 @@ from mine_o3d.trajectory import head_angles, oscillator_transition, walk
 from mine_o3d.types import Intrinsics
 from mine_o3d.writers.images import encode_depth
 
-from .conftest import TINY, run, tiny_config
-from .helpers import CENTRELINES, HAIRPIN, frame_orthonormality_error, looking_along_x, wall_scene
+from .helpers import (
+    CENTRELINES,
+    HAIRPIN,
+    TINY,
+    frame_orthonormality_error,
+    looking_along_x,
+    run,
+    tiny_config,
+    wall_scene,
+)
 
 
 # ---------------------------------------------------------------- head motion
