@@ -8,6 +8,7 @@ the stack.
 
 from __future__ import annotations
 
+import os
 import reprlib
 from pathlib import Path
 from typing import Any
@@ -104,8 +105,9 @@ def read_yaml(path: Path) -> Any:
     try:
         with open(p, "rb") as fh:  # at most one byte past the limit, whatever stat said or the file became
             data = fh.read(MAX_YAML_BYTES + 1)
+            size = max(os.fstat(fh.fileno()).st_size, len(data))
         if len(data) > MAX_YAML_BYTES:
-            raise ConfigError(f"{p}: larger than a trajectory file may be ({MAX_YAML_BYTES} bytes); "
+            raise ConfigError(f"{p}: {size} bytes is larger than a trajectory file may be ({MAX_YAML_BYTES} bytes); "
                               "describe the scene in a smaller file")
         text = data.decode("utf-8")
     except PermissionError:
