@@ -6,6 +6,8 @@ bad input), exactly one stderr line containing ``message``, no traceback, and
 the directory exactly as ``setup`` left it (nothing under --out, no
 ``.<name>.partial*`` beside it, inputs byte-identical). tests/test_bad_inputs.py
 asserts that; bench/reliability.py tabulates it into docs/reliability.md.
+A ``sandboxed`` case runs with its current directory and HOME inside that
+directory, so that a case about ``.``, ``..`` or ``~`` could only ever touch it.
 To add a case, append to CASES (or extend it from another module).
 """
 
@@ -18,6 +20,7 @@ import hashlib
 import io
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -27,7 +30,7 @@ from typing import Callable
 
 import yaml
 
-from tests.conftest import TINY
+from tests.helpers import TINY
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view"}
@@ -44,6 +47,7 @@ class Case:
     code: int = 2
     subprocess: bool = False  # run as `python -m` (needed where the case changes the process, e.g. its privileges)
     drop_file_privileges: bool = False  # root without CAP_DAC_OVERRIDE, so that mode 000 means unreadable
+    sandboxed: bool = False  # cwd = tmp/here and HOME = tmp/home (see sandbox), not the checkout and the real home
 
 
 @dataclass(frozen=True)
@@ -56,13 +60,17 @@ class Outcome:
 
 # ---------------------------------------------------------------- running
 def snapshot(root: Path) -> dict[str, str]:
-    """Every path under ``root`` → a digest of its bytes ('dir' for directories)."""
+    """Every path under ``root`` → a digest of its bytes ('dir' for directories, 'special' for a FIFO
+    or device, which is never opened: a FIFO would block)."""
     out = {}
     for dirpath, dirnames, filenames in os.walk(root):
         for d in dirnames:
             out[os.path.relpath(os.path.join(dirpath, d), root)] = "dir"
         for f in filenames:
             p = os.path.join(dirpath, f)
+            if not stat.S_ISREG(os.lstat(p).st_mode):
+                out[os.path.relpath(p, root)] = "link" if os.path.islink(p) else "special"
+                continue
             try:
                 with open(p, "rb") as fh:
                     out[os.path.relpath(p, root)] = hashlib.sha256(fh.read()).hexdigest()
@@ -71,24 +79,51 @@ def snapshot(root: Path) -> dict[str, str]:
     return out
 
 
+def sandbox(tmp: Path) -> tuple[Path, Path]:
+    """(cwd, home) of a sandboxed case: tmp/here and tmp/home, each holding a file of the user's."""
+    here, home = tmp / "here", tmp / "home"
+    for d in (here, home):
+        d.mkdir(exist_ok=True)
+        (d / "keep.txt").write_text("the user's\n")
+    return here, home
+
+
 def run_case(case: Case, tmp: Path) -> Outcome:
+    cwd, home = sandbox(tmp) if case.sandboxed else (ROOT, None)
     argv = case.setup(tmp)
     before = snapshot(tmp)
     if case.subprocess:
-        code, err, out = _in_subprocess(case, argv)
+        code, err, out = _in_subprocess(case, argv, cwd, home)
     else:
-        code, err, out = _in_process(case, argv)
+        code, err, out = _in_process(case, argv, cwd, home)
     after = snapshot(tmp)
     changed = tuple(sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k)))
     return Outcome(code, err, out, changed)
 
 
-def _in_process(case: Case, argv: list[str]) -> tuple[int, str, str]:
+@contextlib.contextmanager
+def _inside(cwd: Path, home: Path | None):
+    """This process with ``cwd`` as its current directory and, if given, HOME = ``home``; restored after."""
+    old_cwd, old_home = os.getcwd(), os.environ.get("HOME")
+    os.chdir(cwd)
+    if home is not None:
+        os.environ["HOME"] = str(home)
+    try:
+        yield
+    finally:
+        os.chdir(old_cwd)
+        if old_home is None:
+            os.environ.pop("HOME", None)
+        else:
+            os.environ["HOME"] = old_home
+
+
+def _in_process(case: Case, argv: list[str], cwd: Path, home: Path | None) -> tuple[int, str, str]:
     import importlib
 
     main = importlib.import_module(CLI_MODULES[case.cli]).main
     err, out = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out), _inside(cwd, home):
         try:
             code = main(argv)
         except SystemExit as exc:  # argparse
@@ -96,13 +131,15 @@ def _in_process(case: Case, argv: list[str]) -> tuple[int, str, str]:
     return code, err.getvalue(), out.getvalue()
 
 
-def _in_subprocess(case: Case, argv: list[str]) -> tuple[int, str, str]:
+def _in_subprocess(case: Case, argv: list[str], cwd: Path, home: Path | None) -> tuple[int, str, str]:
     cmd = [sys.executable, "-m", CLI_MODULES[case.cli], *argv]
     if case.drop_file_privileges and os.geteuid() == 0:
         caps = "-dac_override,-dac_read_search"
         cmd = ["setpriv", f"--bounding-set={caps}", f"--inh-caps={caps}", "--", *cmd]
     env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE="1")
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=120)
+    if home is not None:
+        env["HOME"] = str(home)
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
     return r.returncode, r.stderr, r.stdout
 
 
@@ -112,12 +149,17 @@ def walk_argv(tmp: Path, trajectory: Path | str, *extra: str) -> list[str]:
 
 
 def set_key(data: dict, dotted: str, value) -> None:
-    """Set ``a.b.0.c`` in nested dicts/lists (integers index lists); value None with delete=... not needed."""
+    """Set ``a.b.0.c`` in nested dicts/lists (integers index lists, missing mappings are made);
+    the value DELETE removes the key instead."""
     *parents, leaf = dotted.split(".")
     node = data
     for k in parents:
         node = node[int(k)] if isinstance(node, list) else node.setdefault(k, {})
-    node[int(leaf) if isinstance(node, list) else leaf] = value
+    key = int(leaf) if isinstance(node, list) else leaf
+    if value is DELETE:
+        del node[key]
+    else:
+        node[key] = value
 
 
 def tiny_with(**changes) -> Callable[[Path], list[str]]:
@@ -126,15 +168,7 @@ def tiny_with(**changes) -> Callable[[Path], list[str]]:
     def setup(tmp: Path) -> list[str]:
         data = copy.deepcopy(TINY)
         for k, v in changes.items():
-            dotted = k.replace("__", ".")
-            if v is DELETE:
-                *parents, leaf = dotted.split(".")
-                node = data
-                for p in parents:
-                    node = node[int(p)] if isinstance(node, list) else node[p]
-                del node[leaf]
-            else:
-                set_key(data, dotted, v)
+            set_key(data, k.replace("__", "."), v)
         p = tmp / "t.yaml"
         p.write_text(yaml.safe_dump(data), encoding="utf-8")
         return walk_argv(tmp, p)
@@ -257,6 +291,47 @@ def view_frames(n: str) -> Callable[[Path], list[str]]:
         return view_argv(tmp, p, "--frames", n)
 
     return setup
+
+
+def fifo(tmp: Path) -> list[str]:
+    p = tmp / "t.yaml"
+    os.mkfifo(p)
+    return walk_argv(tmp, p)
+
+
+def png_of_shape(path: Path, shape: tuple[int, ...]) -> None:
+    """Replace the PNG at ``path`` by a valid 16-bit PNG of zeros of another ``shape``."""
+    import cv2
+    import numpy as np
+
+    assert cv2.imwrite(str(path), np.zeros(shape, np.uint16))
+
+
+def view_into(prepare: Callable[[Path], str]) -> Callable[[Path], list[str]]:
+    """Setup: view of TINY with ``--out`` as ``prepare(tmp)`` returns it."""
+
+    def setup(tmp: Path) -> list[str]:
+        p = tmp / "t.yaml"
+        p.write_text(tiny_text(), encoding="utf-8")
+        return ["--trajectory", str(p), "--out", prepare(tmp), "--headless"]
+
+    return setup
+
+
+def folder_with_notes(tmp: Path) -> str:
+    d = tmp / "v"
+    d.mkdir()
+    (d / "scene.html").write_text("<html>an older view</html>")
+    (d / "notes.txt").write_text("mine")
+    return str(d)
+
+
+def stats_is_a_file(data: Path) -> None:
+    (data / "stats").write_text("a file of the user's")
+
+
+def foreign_manifest(data: Path) -> None:
+    (data / "dataset.json").write_text('{"name": "another tool"}')
 
 
 # ---------------------------------------------------------------- the cases
@@ -409,7 +484,7 @@ CASES: list[Case] = [
     C("view-missing-file", "view", lambda tmp: view_argv(tmp, tmp / "nope.yaml"), "no such file", "a trajectory that does not exist", cli="view"),
     C("view-bad-config", "view", text_file("version: 1\ntunnel: {}\n", cli="view"), "tunnel.centreline: required key is missing", "a tunnel without a centreline", cli="view"),
     # stats on a damaged or foreign dataset
-    C("stats-not-dataset", "stats", lambda tmp: [str(tmp)], "not a mine_o3d dataset (no dataset.json)", "a directory that is not a dataset", cli="stats"),
+    C("stats-not-dataset", "stats", lambda tmp: [str(tmp)], "not a mine_o3d dataset (no dataset.json written by mine_o3d)", "a directory that is not a dataset", cli="stats"),
     C("stats-missing", "stats", lambda tmp: [str(tmp / "nope")], "not a mine_o3d dataset", "a path that does not "
                                                                                            "exist", cli="stats"),
     C("stats-truncated-json", "stats", dataset_with(lambda d: truncate(d / "annotations" / "instances.json")), "instances.json: cannot be read as JSON", "a truncated instances.json", cli="stats"),
@@ -485,9 +560,9 @@ CASES += [
     C("out-dataset-with-user-folder", "output directory", out_case(dataset_holding("mine/keep.txt"), "--overwrite"), "it holds mine/", "`--overwrite` on a dataset with a folder of the user's"),
     C("out-foreign-manifest", "output directory", out_case(dataset_holding("", '{"name": "other tool"}'), "--overwrite"), "not a mine_o3d dataset", "`--overwrite` on a folder whose dataset.json another tool wrote"),
     C("out-root", "output directory", out_case(lambda tmp: "/", "--overwrite"), "is the root directory", "`--out / --overwrite`"),
-    C("out-home", "output directory", out_case(lambda tmp: "~", "--overwrite"), "is the home directory", "`--out ~ --overwrite`"),
-    C("out-cwd", "output directory", out_case(lambda tmp: ".", "--overwrite"), "is the current directory or one of its parents", "`--out . --overwrite`"),
-    C("out-parent-of-cwd", "output directory", out_case(lambda tmp: "..", "--overwrite"), "is the current directory or one of its parents", "`--out .. --overwrite`"),
+    C("out-home", "output directory", out_case(lambda tmp: "~", "--overwrite"), "is the home directory", "`--out ~ --overwrite` (HOME = TMP/home)", sandboxed=True),
+    C("out-cwd", "output directory", out_case(lambda tmp: ".", "--overwrite"), "is the current directory or one of its parents", "`--out . --overwrite` (run in TMP/here)", sandboxed=True),
+    C("out-parent-of-cwd", "output directory", out_case(lambda tmp: "..", "--overwrite"), "is the current directory or one of its parents", "`--out .. --overwrite` (run in TMP/here)", sandboxed=True),
     C("out-holds-trajectory", "output directory", out_case(lambda tmp: str(tmp), "--overwrite"), "t.yaml; mine_o3d never writes over it", "`--out` the folder that holds the trajectory file"),
     C("out-is-a-file", "output directory", out_case(a_file), "exists and is not a directory", "`--out` a regular file"),
     C("out-under-a-file", "output directory", out_case(lambda tmp: a_file(tmp) + "/out"), "a part of the path is a file", "`--out` inside a regular file"),
@@ -497,4 +572,44 @@ CASES += [
     C("partial-not-a-run", "output directory", out_case(partial_run(None)), "holds files that are not a mine_o3d run in progress", "a `.out.partial` folder that no run marked as its own"),
     C("workers-too-many", "output directory", out_case(lambda tmp: str(tmp / "out"), "--workers", "999"), "--workers 999: at most", "`--workers 999`"),
     C("backend-unknown", "walk arguments", out_case(lambda tmp: str(tmp / "out"), "--backend", "spark"), "argument --backend: invalid choice", "`--backend spark`"),
+]
+
+EACH_BOUND = "value error, each bound must lie in"
+CASES += [
+    # sizes, spacings and distances that build nothing, divide by zero or never end
+    C("rung-spacing-zero", "sizes", tiny_with(objects__2__size__rung_spacing=[0.0, 0.0]), "objects[2].size.rung_spacing: " + EACH_BOUND + " [0.1, 40]", "ladder `rung_spacing: [0, 0]`"),
+    C("flange-spacing-zero", "sizes", tiny_with(objects__0__size__flange_spacing=[0.0, 0.0]), "objects[0].size.flange_spacing: " + EACH_BOUND + " [0.5,", "pipe `flange_spacing: [0, 0]`"),
+    C("flange-spacing-tiny", "sizes", tiny_with(objects__0__size__flange_spacing=[1e-5, 1e-5]), "objects[0].size.flange_spacing", "pipe `flange_spacing: [1e-5, 1e-5]`"),
+    C("rung-spacing-tiny", "sizes", tiny_with(objects__2__size__rung_spacing=[1e-5, 1e-5]), "objects[2].size.rung_spacing", "ladder `rung_spacing: [1e-5, 1e-5]`"),
+    C("pipe-diameter-negative", "sizes", tiny_with(objects__0__size__diameter=[-0.3, -0.1]), "objects[0].size.diameter: " + EACH_BOUND + " [0.001, 40]", "pipe `diameter: [-0.3, -0.1]`"),
+    C("motor-length-zero", "sizes", tiny_with(objects__3__size__length=[0.0, 0.0]), "objects[3].size.length: " + EACH_BOUND, "motor `length: [0, 0]`"),
+    C("wall-gap-negative", "sizes", tiny_with(**{"objects__4__placement": {"wall_gap": [-1.0, 0.2]}}), "objects[4].placement.wall_gap: " + EACH_BOUND, "exchanger `wall_gap: [-1, 0.2]`"),
+    C("pipe-height-zero", "sizes", tiny_with(**{"objects__0__placement": {"height": [0.0, 0.0]}}), "objects[0].placement.height: " + EACH_BOUND, "pipe `placement.height: [0, 0]`"),
+    C("cull-segment-tiny", "sizes", tiny_with(tunnel__cull_segment_m=1e-7), "tunnel.cull_segment_m: input should be greater than or equal to 1", "`tunnel.cull_segment_m: 1e-7`"),
+    C("depth-scale-tiny", "sizes", tiny_with(camera__depth_scale=1e-300), "camera.depth_scale: input should be greater than or equal to 1", "`camera.depth_scale: 1e-300`"),
+    C("kelvin-negative", "sizes", tiny_with(lighting__lamp_kelvin=[-6000.0, 2700.0]), "lighting.lamp_kelvin: " + EACH_BOUND + " [1000, 40000]", "`lamp_kelvin: [-6000, 2700]`"),
+    C("intensity-negative", "sizes", tiny_with(lighting__lamp_intensity=[-1e7, 1e7]), "lighting.lamp_intensity: " + EACH_BOUND, "`lamp_intensity: [-1e7, 1e7]`"),
+    C("ambient-negative", "sizes", tiny_with(lighting__ambient=[-4e4, -1e4]), "lighting.ambient: " + EACH_BOUND, "`ambient: [-4e4, -1e4]`"),
+    C("lamp-spacing-zero", "sizes", tiny_with(lighting__lamp_spacing_m=[0.0, 26.0]), "lighting.lamp_spacing_m: " + EACH_BOUND, "`lamp_spacing_m: [0, 26]`"),
+    # the size budget counts what the run writes and builds
+    C("huge-image-tiny-grid", "size budget", tiny_with(camera__width=8192, camera__height=8192, camera__grid=[1, 1], trajectory__frames=10_000_000), "trajectory.frames: 10000000 frames × 1 variations × 8192×8192 pixels", "an 8192² image on a 1×1 grid, 10^7 frames"),
+    C("many-variations", "size budget", tiny_with(variations=100_000, trajectory__frames=1), "variations: 100000 variations", "`variations: 100000` (one scene build each)"),
+    C("long-pipes", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [90_000, 0, 0]], trajectory__frames=1, objects__0__count=1000, objects__0__size__length=[10.0, 1e5]), "objects: the objects would have up to", "1000 pipes up to 100 km long in a 90 km tunnel"),
+    # outputs that COCO cannot name a file for
+    C("coco-without-images", "outputs", tiny_with(outputs={"rgb": False, "panoptic": False, "labels": False, "depth": False, "coco": True}), "outputs.coco: COCO images[*].file_name must name a file", "`coco: true` with rgb, panoptic, labels and depth off"),
+    C("coco-at-grid-size", "outputs", tiny_with(camera__grid=[64, 48], outputs={"panoptic": False}), "outputs.coco: with rgb and panoptic off, images[*].file_name names the label or depth map", "`coco: true`, rgb and panoptic off, a 64×48 grid on a 128×96 image"),
+    # the YAML file itself
+    C("fifo", "yaml file", fifo, "not a regular file", "a FIFO as --trajectory"),
+    C("dev-null", "yaml file", lambda tmp: walk_argv(tmp, "/dev/null"), "not a regular file", "`--trajectory /dev/null`"),
+    # stats on a damaged or foreign dataset
+    C("stats-coco-list", "stats", dataset_with(lambda d: (d / "annotations" / "instances.json").write_text("[]")), "instances.json: not COCO instances", "`instances.json` = `[]`", cli="stats"),
+    C("stats-coco-bad-annotation", "stats", dataset_with(lambda d: (d / "annotations" / "instances.json").write_text('{"images": [{"id": 1}], "annotations": [{"id": 1}]}')), "instances.json: annotations[0] is not an annotation", "an annotation without image_id or category_id", cli="stats"),
+    C("stats-labels-2x2", "stats", dataset_with(lambda d: png_of_shape(first(d, "scenes/*/labels/*.png"), (2, 2))), "2×2 pixels, but camera.json's grid is 128×96", "a 2×2 label PNG", cli="stats"),
+    C("stats-depth-shape", "stats", dataset_with(lambda d: png_of_shape(first(d, "scenes/*/depth/*.png"), (96, 127))), "127×96 pixels, but camera.json's grid is 128×96", "a depth PNG one column short", cli="stats"),
+    C("stats-dir-is-a-file", "stats", dataset_with(stats_is_a_file), "stats: exists and is not a directory", "`OUT/stats` a regular file", cli="stats"),
+    C("stats-foreign-manifest", "stats", dataset_with(foreign_manifest), "not a mine_o3d dataset", "a `dataset.json` another tool wrote", cli="stats"),
+    # view's output directory
+    C("view-out-not-empty", "view", view_into(folder_with_notes), "--out holds notes.txt, which view did not write", "`--out` a folder with notes.txt and an older scene.html", cli="view"),
+    C("view-out-under-file", "view", view_into(lambda tmp: a_file(tmp) + "/v"), "is a file, not a directory", "`--out afile/v`", cli="view"),
+    C("view-out-home", "view", view_into(lambda tmp: str(tmp / "home")), "--out holds keep.txt", "`--out` the home directory (HOME = TMP/home)", cli="view", sandboxed=True),
 ]
