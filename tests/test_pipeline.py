@@ -145,10 +145,11 @@ def test_refuses_non_empty_out_unless_overwrite(tmp_path):
 def test_coarse_grid_and_polygons(tmp_path):
     cfg = copy.deepcopy(TINY)
     cfg["camera"]["grid"] = [96, 64]  # 1.33 and 1.5 image pixels per cell: polygons traced at image size
-    cfg["outputs"] = {"polygons": True, "panoptic": False, "meshes": False, "depth": False}
+    # panoptic on: with rgb off it is the image-size file images[*].file_name names (a label map is at grid size)
+    cfg["outputs"] = {"polygons": True, "panoptic": True, "meshes": False, "depth": False}
     out = tmp_path / "grid"
     run(parse_config(cfg), out)
-    assert not (out / "panoptic").exists() and not (out / "scenes/scene_000/depth").exists()
+    assert not (out / "scenes/scene_000/depth").exists()
     coco = COCO(str(out / "annotations" / "instances.json"))
     n_poly = 0
     for ann in coco.loadAnns(coco.getAnnIds()):
