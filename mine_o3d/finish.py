@@ -2,10 +2,10 @@
 
 This runs in the thread that raycasts, between casts: Open3D's ``cast_rays``
 holds the GIL for the whole cast while it uses every core, so a writer thread
-or a finishing process beside it was no faster; what does overlap writing with
-casting is whole frames made by several processes with fewer raycast threads
-each (``python bench/labels.py`` measures both; docs/performance.md). It needs
-no Open3D, only the maps.
+cannot run beside it; what can overlap writing with casting is whole frames
+made by several processes with fewer raycast threads each (mine_o3d.backends.local;
+``python bench/labels.py`` compares one process with several). It needs no
+Open3D, only the maps.
 """
 
 from __future__ import annotations
@@ -48,6 +48,15 @@ class FrameContext:
     max_depth_m: float
     category_of: dict = field(default_factory=dict)
     thing_ids: tuple = ()
+    void_ids: tuple = ()  # instance ids that are void in panoptic (clutter)
+
+
+def _panoptic(ctx: FrameContext, image_map: np.ndarray, runs: Runs):
+    """Panoptic segments of a frame; clutter (``ctx.void_ids``) is void, so its pixels are cleared first."""
+    if not ctx.void_ids:
+        return panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+    pan_map = np.where(np.isin(image_map, ctx.void_ids), 0, image_map).astype(image_map.dtype)
+    return panoptic_segments(pan_map, ctx.category_of, ctx.min_area_px)
 
 
 def write_npy(path: Path, array: np.ndarray) -> str:
@@ -121,7 +130,7 @@ def finish_frame(ctx: FrameContext, f: int, timestamp: float, maps: dict, timer)
         ]
         t0 = timer.add("annotate", t0)
     if ctx.panoptic:
-        seg, info = panoptic_segments(image_map, ctx.category_of, ctx.min_area_px, runs)
+        seg, info = _panoptic(ctx, image_map, runs)
         pname = f"{name}_{stem}.png"
         put(f"panoptic/{pname}", panoptic_rgb(seg))
         record["panoptic"] = {"file_name": pname, "segments_info": info}

@@ -19,9 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__, backends
-from .classes import BY_NAME
 from .config import Config, resolved_dict
-from .manifest import merge_annotations, write_manifest
+from .manifest import merge_annotations, versions, write_manifest
 from .outdir import StagedDir, resolve_out
 from .records import frame_done
 from .work import SceneWork, Timer
@@ -39,8 +38,12 @@ class RunSummary:
 
 
 def config_key(cfg: Config) -> str:
-    """The run's identity: a hash of the resolved config (seed, frames and outputs included)."""
-    return hashlib.sha256(json.dumps(resolved_dict(cfg), sort_keys=True).encode()).hexdigest()[:16]
+    """The run's identity: a hash of the resolved config (seed, frames and outputs included) and of the
+    asset files it reads (a changed file is another run)."""
+    data = resolved_dict(cfg)
+    if cfg.library is not None and cfg.library.key:
+        data = {"config": data, "assets": [list(k) for k in cfg.library.key]}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
 @dataclass
@@ -64,7 +67,7 @@ def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str,
         st.files.update(write_scene_files(tmp, cfg, w.variation))
         timer.add("scene_files", t0)
         st.names.append(w.scene.name)
-        st.instances.update(obj.class_name for obj in w.scene.objects if BY_NAME[obj.class_name].isthing)
+        st.instances.update(o.class_name for o in w.scene.objects if w.scene.classes.by_name[o.class_name].isthing)
         frames = [f for f in range(len(w.traj.times)) if not (resume and frame_done(tmp, w.scene.name, f, key))]
         bar.update(len(w.traj.times) - len(frames))
         st.todo.append((v, frames))
@@ -92,7 +95,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
 
     maker = backends.create(backend, workers, rgb=cfg.outputs.rgb) if isinstance(backend, str) else backend
     out, key, timer = resolve_out(out), config_key(cfg), Timer()
-    marker = {"mine_o3d": __version__, "config_key": key, "config": resolved_dict(cfg)}
+    marker = {"mine_o3d": __version__, "versions": versions(), "config_key": key, "config": resolved_dict(cfg)}
     maker.check(cfg)
     keep = (Path(config_path).resolve(),) if config_path else ()  # the trajectory file's folders are never replaced
     stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=keep)
@@ -116,7 +119,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
                   "instances_per_class": dict(sorted(st.instances.items())),
                   "annotations_per_class": dict(sorted(ann_counts.items()))}
-        write_manifest(tmp, cfg, config_path, counts, seconds)
-        written = {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")} | {"dataset.json"}
-        stage.keep_only(st.files | frame_files | written)  # exactly the files of this run
+        files = st.files | frame_files | {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")}
+        write_manifest(tmp, cfg, config_path, counts, seconds, files)
+        stage.keep_only(files | {"dataset.json"})  # exactly the files of this run
     return RunSummary(out, counts["frames"], dict(ann_counts), dict(st.instances), seconds, max(1, len(makers)))

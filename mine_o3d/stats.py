@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .classes import BY_ID, THING_NAMES
+from .classes import BUILTIN, table_from_manifest
 from .cli import OneLineParser, one_line_errors
 from .errors import OutputError
 from .outdir import is_dataset
@@ -47,7 +47,19 @@ def _fail(path: Path, what: str) -> OutputError:
     return OutputError(f"{path}: {what}; re-run the walk into a fresh --out")
 
 
-def check_coco(ann_file: Path, data) -> None:
+def class_table(out: Path):
+    """The classes the dataset was written with (its dataset.json's), or the built-in ones."""
+    manifest = out / "dataset.json"
+    if not manifest.is_file():
+        return BUILTIN
+    data = read_json(manifest)
+    try:
+        return table_from_manifest(data["classes"])
+    except (TypeError, KeyError, ValueError, AttributeError):
+        raise _fail(manifest, "its classes are not a list of {id, name, isthing, color}") from None
+
+
+def check_coco(ann_file: Path, data, by_id) -> None:
     """Refuse an instances.json that is not the COCO structure stats reads (pycocotools asserts
     or raises KeyError on one), naming the file and the first entry that is wrong."""
     if not isinstance(data, dict) or not all(isinstance(data.get(k), list) for k in ("images", "annotations")):
@@ -61,7 +73,7 @@ def check_coco(ann_file: Path, data) -> None:
     for i, a in enumerate(data["annotations"]):
         if not (isinstance(a, dict) and all(isinstance(a.get(k), int) for k in ("id", "image_id", "category_id",
                                                                                  "instance_id"))
-                and a["image_id"] in ids and a["category_id"] in BY_ID and isinstance(a.get("area"), (int, float))):
+                and a["image_id"] in ids and a["category_id"] in by_id and isinstance(a.get("area"), (int, float))):
             raise _fail(ann_file, f"annotations[{i}] is not an annotation of this dataset (id, instance_id, area, "
                                   "a known category_id and an image_id of images)")
 
@@ -142,7 +154,8 @@ def compute(out: Path) -> dict:
     if not ann_file.is_file():
         raise OutputError(f"{ann_file}: not found; stats need a dataset written with outputs.coco: true")
     data = read_json(ann_file)  # a truncated or corrupt file fails here, with its name
-    check_coco(ann_file, data)
+    table = class_table(out)
+    check_coco(ann_file, data, table.by_id)
     coco = COCO()
     coco.dataset = data
     with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
@@ -158,7 +171,7 @@ def compute(out: Path) -> dict:
                           "instances": len(anns)})
         lab, dep = frame_maps(out, img, cameras)
         for a in anns:
-            name = BY_ID[a["category_id"]].name
+            name = table.by_id[a["category_id"]].name
             areas[name].append(a["area"])
             pieces[name].append(a.get("num_pieces", 1))
             if lab is not None:  # label and depth maps are at grid resolution, like each other
@@ -166,13 +179,14 @@ def compute(out: Path) -> dict:
                 if m.any():
                     dist[name].append(float(np.median(dep[m])))
     per_class = {name: class_summary(areas.get(name, []), pieces.get(name, []), dist.get(name, []))
-                 for name in THING_NAMES}
+                 for name in table.thing_names}
     coverage = trajectory_coverage(out)
     vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
     return {
         "images": len(per_frame),
         "annotations": int(sum(c["count"] for c in per_class.values())),
         "per_class": per_class,
+        "colors": {c.name: list(c.color) for c in table.classes if c.isthing},
         "per_frame": {"mean_instances": float(vis.mean()), "max_instances": int(vis.max()),
                       "frames_without_instances": int((vis == 0).sum()),
                       "instances": [f["instances"] for f in per_frame]},
@@ -187,12 +201,10 @@ def _charts(sdir: Path, stats: dict) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .classes import BY_NAME
-
     per = stats["per_class"]
     names = list(per)
     ticks = (range(len(names)), [n.replace("_", "\n") for n in names])
-    colors = [np.array(BY_NAME[n].color) / 255 for n in names]
+    colors = [np.array(stats["colors"][n]) / 255 for n in names]
     charts = (("count", "annotations"), ("total_area", "total area (px)"), ("mean_area", "mean area (px)"))
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
     for ax, (key, title) in zip(axes, charts):

@@ -12,7 +12,6 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .classes import BY_NAME
 from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
@@ -54,8 +53,9 @@ class SceneWork:
         self.variation = variation
         self.cfg, self.v = cfg, variation.index
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
-        self.category_of = {obj.id: BY_NAME[obj.class_name].id for obj in self.scene.objects}
-        self.thing_ids = [obj.id for obj in self.scene.objects if BY_NAME[obj.class_name].isthing]
+        by_name = self.scene.classes.by_name
+        self.category_of = {obj.id: by_name[obj.class_name].id for obj in self.scene.objects}
+        self.thing_ids = [obj.id for obj in self.scene.objects if by_name[obj.class_name].isthing]
         self._render = render
         self._threads = threads
         self.labeller: Labeller | None = None
@@ -111,7 +111,8 @@ class SceneWork:
             key=key, labels=o.labels, depth=o.depth, normals=o.normals, coverage=o.coverage, rgb=o.rgb, coco=o.coco,
             panoptic=o.panoptic, polygons=o.polygons, min_area_px=o.min_area_px, png_level=o.png_compression,
             depth_scale=cfg.camera.depth_scale, max_depth_m=cfg.camera.max_depth_m,
-            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids))
+            category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids),
+            void_ids=tuple(o.id for o in self.scene.objects if not self.scene.classes.by_name[o.class_name].labelled))
 
     def maps(self, f: int) -> dict:
         """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""
@@ -169,6 +170,3 @@ class WorkCache:
         self._threads = n
         if self._work is not None:
             self._work.threads = n
-
-    def clear(self) -> None:
-        self._work = None

@@ -414,8 +414,8 @@ CASES: list[Case] = [
     C("wall-above-roof", "config keys", tiny_with(tunnel__profile__wall_height=5.0), "tunnel.profile.wall_height: must be below height", "`wall_height: 5` under a 4.5 m roof"),
     C("wall-height-rectangular", "config keys", tiny_with(tunnel__profile__shape="rectangular"), "tunnel.profile.wall_height: only applies to shape: arched", "`wall_height` on a rectangular profile"),
     C("spacing-zero", "config keys", tiny_with(tunnel__sample_spacing=0), "tunnel.sample_spacing: input should be greater than or equal to 0.01", "`sample_spacing: 0`"),
-    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0]: input tag "
-                                                                              "'conveyor'", "`class: conveyor`"),
+    C("object-class", "config keys", tiny_with(objects__0__class="conveyor"), "objects[0].class: "
+                                                                              "unknown class 'conveyor'", "`class: conveyor`"),
     C("object-no-class", "config keys", tiny_with(objects__1__class=DELETE), "objects[1]", "an object without `class`"),
     C("objects-mapping", "config keys", tiny_with(objects={"class": "pipe"}), "objects: input should be a valid "
                                                                               "list", "`objects:` a mapping"),
@@ -516,7 +516,11 @@ def user_files(tmp: Path) -> str:
     return str(d)
 
 
-def dataset_holding(extra: str, manifest: str = '{"mine_o3d": "0.1.0"}') -> Callable[[Path], str]:
+OUR_MANIFEST = ('{"mine_o3d": "0.1.0", "config": {}, "counts": {}, '
+                '"files": ["dataset.json", "scenes/scene_000/labels/000000.png"]}')
+
+
+def dataset_holding(extra: str, manifest: str = OUR_MANIFEST) -> Callable[[Path], str]:
     """A directory that looks like a dataset (``manifest`` as its dataset.json) and also holds ``extra``."""
 
     def prepare(tmp: Path) -> str:
@@ -612,4 +616,40 @@ CASES += [
     C("view-out-not-empty", "view", view_into(folder_with_notes), "--out holds notes.txt, which view did not write", "`--out` a folder with notes.txt and an older scene.html", cli="view"),
     C("view-out-under-file", "view", view_into(lambda tmp: a_file(tmp) + "/v"), "is a file, not a directory", "`--out afile/v`", cli="view"),
     C("view-out-home", "view", view_into(lambda tmp: str(tmp / "home")), "--out holds keep.txt", "`--out` the home directory (HOME = TMP/home)", cli="view", sandboxed=True),
+]
+
+# ---------------------------------------------------------------- asset files
+def asset_case(file_text: str | None, file: str = "thing.obj", **entry) -> Callable[[Path], list[str]]:
+    """Setup: a catalogue with one asset (``file``, holding ``file_text`` unless None) of an added class, and a
+    trajectory that places one."""
+
+    def setup(tmp: Path) -> list[str]:
+        if file_text is not None:
+            (tmp / "thing.obj").write_text(file_text, encoding="utf-8")
+        e = dict({"name": "thing", "file": file, "class": "thing"}, **entry)
+        (tmp / "cat.yaml").write_text(yaml.safe_dump({"version": 1, "assets": [e]}), encoding="utf-8")
+        data = copy.deepcopy(TINY)
+        data.update(catalogues=["cat.yaml"], classes=[{"name": "thing", "color": [1, 2, 3]}])
+        data["objects"].append({"class": "thing", "count": 1})
+        p = tmp / "t.yaml"
+        p.write_text(yaml.safe_dump(data), encoding="utf-8")
+        return walk_argv(tmp, p)
+
+    return setup
+
+
+CUBE_MM = "".join(f"v {x} {y} {z}\n" for x in (0, 500) for y in (0, 500) for z in (0, 500)) + \
+    "f 1 2 4\nf 1 4 3\nf 5 7 8\nf 5 8 6\nf 1 5 6\nf 1 6 2\nf 3 4 8\nf 3 8 7\nf 1 3 7\nf 1 7 5\nf 2 6 8\nf 2 8 4\n"
+
+CASES += [
+    C("asset-dotdot", "asset files", asset_case(CUBE_MM, "../thing.obj", units="mm"), "outside the folders assets may come from", "an asset `file: ../thing.obj`"),
+    C("asset-absolute", "asset files", asset_case(CUBE_MM, "/etc/thing.obj", units="mm"), "is an absolute path", "an asset `file: /etc/thing.obj`"),
+    C("asset-missing", "asset files", asset_case(None, units="mm"), "no such file", "an asset file that does not exist"),
+    C("asset-not-a-mesh", "asset files", asset_case("hello\n"), "no triangles could be read", "an asset file that is not a mesh"),
+    C("asset-nan", "asset files", asset_case(CUBE_MM.replace("v 0 0 0", "v nan 0 0"), units="mm"), "vertices are NaN or Inf", "an OBJ with a NaN vertex"),
+    C("asset-units", "asset files", asset_case(CUBE_MM), "likely in mm", "a millimetre OBJ read as metres (500 m)"),
+    C("asset-budget", "asset files", asset_case(CUBE_MM, units="mm", max_triangles=4, over_budget="refuse"), "12 triangles exceed max_triangles = 4", "a mesh over its triangle budget with `over_budget: refuse`"),
+    C("asset-unknown-name", "asset files", tiny_with(objects__5__assets={"no_such_pump": 1}), "objects[5].assets.no_such_pump: no asset 'no_such_pump'", "`assets: {no_such_pump: 1}`"),
+    C("asset-catalogue-escape", "asset files", tiny_with(catalogues=["../../cat.yaml"]), "catalogues[0]: '../../cat.yaml' resolves to", "`catalogues: [../../cat.yaml]`"),
+    C("class-builtin-name", "asset files", tiny_with(classes=[{"name": "pipe", "color": [1, 2, 3]}]), "classes[0].name: 'pipe' is a built-in class", "an added class named `pipe`"),
 ]

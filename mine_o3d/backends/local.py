@@ -5,8 +5,8 @@ Why more than one process: Open3D's ``cast_rays`` holds the GIL for the whole
 cast and uses every core it is given, while the rest of a frame (map files,
 RLE, panoptic, record) is single-threaded, so one process leaves all but one
 core idle between casts. ``n`` processes with ``cores // n`` raycast threads
-each keep every core busy: one writes its frame while another casts
-(``python bench/labels.py`` measures it).
+each can keep every core busy, one writing its frame while another casts
+(``python bench/labels.py`` measures whether it pays).
 
 This process makes frames itself, so a helper that is still starting costs
 only its start-up: units of a few frames are taken in order from one shared
@@ -18,53 +18,34 @@ staging directory's lock while they live.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import os
-import pickle
 import queue
-import signal
-import sys
 import time
-import traceback
 from multiprocessing import reduction
-from pathlib import Path
 
 from ..errors import OutputError, RunStopped
 from ..work import WorkCache
-from .base import Job, Unit, positive_workers, split_units, usable_cores
+from ._helper import claim
+from ._start import helper
+from .base import (
+    MEMORY_PER_PROCESS,
+    PROCESSES_PER_CORE,
+    Job,
+    Unit,
+    max_processes,
+    positive_workers,
+    split_units,
+    usable_cores,
+)
 
 UNIT_FRAMES = 4  # frames per unit: small, so that the last units finish together
-HELPER_FRAMES = 5000  # a helper retires after this many frames and a fresh one takes over (renderer long-run limits)
 POLL_S = 0.05
 # "auto" starts helpers once this process alone would need more than this many
 # seconds for the frames left: a helper's start-up (Python, Open3D, its scene
 # and BVH) must pay for itself
 HELPER_PAYOFF_S = 10.0
 AUTO_MAX_PROCESSES = 8  # "auto": at most this many processes (each holds its scene and BVH)
-PROCESSES_PER_CORE = 4  # the bound on explicit --workers: more processes than this per core only compete
-MEMORY_PER_PROCESS = 512 << 20  # bytes a process making frames needs at least (Python, Open3D, a scene)
-
-
-def available_memory() -> int | None:
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def max_processes() -> int:
-    """The most processes that may make frames here: PROCESSES_PER_CORE per
-    core, and MEMORY_PER_PROCESS of available memory each."""
-    limit = PROCESSES_PER_CORE * usable_cores()
-    mem = available_memory()
-    if mem is not None:
-        limit = min(limit, max(1, mem // MEMORY_PER_PROCESS))
-    return max(1, limit)
 
 
 def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBackend:
@@ -126,66 +107,6 @@ def _detach(dup) -> int:
     return dup.detach()
 
 
-def _die_with_parent(parent: int) -> None:
-    """Ask the kernel to kill this process when its parent dies (Linux), and
-    stop at once if the parent is already gone."""
-    if sys.platform.startswith("linux"):
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-def _portable(err: BaseException) -> BaseException:
-    """The error itself if it survives pickling (ours do), else an OutputError
-    carrying its text and the helper's traceback."""
-    try:
-        pickle.loads(pickle.dumps(err))
-        return err
-    except Exception:
-        return OutputError(f"a helper process failed: {err!r}\n{traceback.format_exc()}")
-
-
-def _helper(data, tmp, config_path, key, units, threads, counter, ready, results, parent, lock_fd) -> None:
-    """A helper process: set up the scene of the next unit, say so, then take
-    units until none are left (or it has made HELPER_FRAMES frames).
-    ``lock_fd`` (the staging directory's lock) is held until it exits."""
-    _die_with_parent(parent)
-    try:
-        from ..config import parse_config
-
-        cache = WorkCache(parse_config(data, config_path or "<config>"), config_path, threads=threads)
-        nxt = counter.value
-        if nxt < len(units):  # set up the scene the next unit needs before taking any
-            v, frames = units[nxt]
-            cache.get(v).prepare(frames[0])
-        with ready.get_lock():  # helpers that ever got ready (the parent counts those that left)
-            ready.value += 1
-        made = 0
-        while made < HELPER_FRAMES and os.getppid() == parent:
-            i = _claim(counter)
-            if i >= len(units):
-                break
-            v, frames = units[i]
-            res = cache.get(v).make_frames(Path(tmp), frames, key)
-            made += res["frames"]
-            results.put(("unit", i, res))
-        results.put(("exit", os.getpid(), None))
-    except KeyboardInterrupt:
-        pass  # the parent got it too and stops the run
-    except BaseException as err:  # noqa: BLE001 - reported to the parent, which raises it
-        results.put(("error", os.getpid(), _portable(err)))
-
-
-def _claim(counter) -> int:
-    with counter.get_lock():
-        i = counter.value
-        counter.value = i + 1
-    return i
-
-
 class Team:
     """This process and ``processes - 1`` spawned helpers making ``units``.
     :meth:`run` yields each unit's result as it is known and raises the first
@@ -228,9 +149,9 @@ class Team:
         j = self.job
         lock = _Inherited(j.lock_fd) if j.lock_fd is not None else None
         for _ in range(n):
-            p = self.ctx.Process(target=_helper, daemon=True, args=(
-                j.data, str(j.tmp), j.config_path, j.key, self.units, self.threads, self.counter, self.ready,
-                self.results, os.getpid(), lock))
+            p = self.ctx.Process(target=helper, daemon=True, args=(
+                os.getpid(), j.data, str(j.tmp), j.config_path, j.key, self.units, self.threads, self.counter,
+                self.ready, self.results, lock))
             p.start()
             self.helpers[p.pid] = p
 
@@ -288,7 +209,7 @@ class Team:
             while (res := self.drain(block=False)) is not None:
                 yield res
             self.reap()
-            i = _claim(self.counter)
+            i = claim(self.counter)
             if i >= len(self.units):
                 return
             v, frames = self.units[i]

@@ -26,70 +26,10 @@ from ..errors import PlacementError
 from ..geometry import FrameSamples, rotation_minimising_normals
 from ..types import OBB, Mesh
 from . import assets
+from .colliders import WALKWAY, ColliderSet, obb_overlap  # noqa: F401 - WALKWAY and obb_overlap re-exported
+from .placed_assets import asset_candidate
 from .primitives import box, box_obb, circle, cylinder, ellipsoid, place, sweep
 from .tunnel import Profile
-
-WALKWAY = -1  # owner id of the walkway colliders
-
-
-class ColliderSet:
-    """All placed oriented boxes, stacked for vectorised separating-axis tests."""
-
-    def __init__(self) -> None:
-        self.centers = np.zeros((0, 3))
-        self.axes = np.zeros((0, 3, 3))
-        self.halves = np.zeros((0, 3))
-        self.owners = np.zeros((0,), dtype=np.int64)
-        self.labels: dict[int, str] = {WALKWAY: "walkway"}
-
-    def add(self, obbs, owner: int, label: str) -> None:
-        if not obbs:
-            return
-        self.centers = np.vstack([self.centers, [o.center for o in obbs]])
-        self.axes = np.concatenate([self.axes, np.stack([o.axes for o in obbs])])
-        self.halves = np.vstack([self.halves, [o.half for o in obbs]])
-        self.owners = np.concatenate([self.owners, np.full(len(obbs), owner)])
-        self.labels[owner] = label
-
-    def first_hit(self, obbs, clearance: float, ignore: tuple[int, ...] = ()) -> int | None:
-        """Owner id of a placed solid that one of ``obbs`` comes within
-        ``clearance`` of, or None."""
-        if len(self.centers) == 0:
-            return None
-        keep = ~np.isin(self.owners, ignore)
-        if not keep.any():
-            return None
-        cb, bx, hb, ow = self.centers[keep], self.axes[keep], self.halves[keep], self.owners[keep]
-        rb = np.linalg.norm(hb, axis=1)
-        for o in obbs:
-            near = np.linalg.norm(cb - o.center, axis=1) <= rb + np.linalg.norm(o.half) + clearance
-            if not near.any():
-                continue
-            hit = obb_overlap(o, cb[near], bx[near], hb[near], clearance)
-            if hit.any():
-                return int(ow[near][np.argmax(hit)])
-        return None
-
-
-def obb_overlap(a: OBB, cb: np.ndarray, bx: np.ndarray, hb: np.ndarray, clearance: float = 0.0) -> np.ndarray:
-    """Separating-axis test of one box against m boxes; (m,) bool, True = the
-    boxes come closer than ``clearance``.
-
-    cb : (m, 3) centres; bx : (m, 3, 3) unit axes as columns; hb : (m, 3) half extents.
-    """
-    m = len(cb)
-    a_rows = a.axes.T  # (3, 3): row i is box A's i-th axis
-    b_rows = bx.transpose(0, 2, 1)  # (m, 3, 3)
-    cross = np.cross(a_rows[None, :, None, :], b_rows[:, None, :, :]).reshape(m, 9, 3)
-    axes = np.concatenate([np.broadcast_to(a_rows, (m, 3, 3)), b_rows, cross], axis=1)  # (m, 15, 3)
-    norm = np.linalg.norm(axes, axis=2)
-    valid = norm > 1e-9
-    axes = axes / np.where(valid, norm, 1.0)[:, :, None]
-    dist = np.abs(np.einsum("mkj,mj->mk", axes, cb - a.center))
-    ra = np.abs(axes @ a.axes) @ a.half  # (m, 15)
-    rb = np.einsum("mki,mi->mk", np.abs(np.einsum("mkj,mji->mki", axes, bx)), hb)
-    separated = valid & (dist > ra + rb + clearance)
-    return ~separated.any(axis=1)
 
 
 # ---------------------------------------------------------------- pipes
@@ -226,6 +166,7 @@ class Placed:
     mesh: Mesh
     colliders: tuple[OBB, ...]
     params: dict
+    texture: np.ndarray | None = None
 
 
 def _frame_on_wall(samples, s, side):
@@ -304,8 +245,30 @@ def _wall_candidate(rng, entry, samples, profile) -> _Candidate:
                       dict(asset.params, station=s, side="left" if side > 0 else "right"))
 
 
-def _candidate(rng, entry, key, samples, profile, pipes, spacing) -> _Candidate | str:
-    """One drawn candidate of ``entry``'s class, or the rule it failed already."""
+def _from_asset(rng, entry, key, samples, profile, pipes, asset) -> _Candidate | str:
+    """A candidate made from a loaded asset file (mine_o3d.scene.placed_assets)."""
+    pl = entry.placement
+    want = {"left": 1, "right": -1}.get(pl.side)
+
+    def host_pipe(r):
+        hosts = [p for p in pipes if want is None or p.side == want]
+        if not hosts:
+            raise PlacementError(f"{key}: {asset.name} sits on a pipe on the {pl.side} wall, and none was placed; "
+                                 "add one or change side")
+        return hosts[int(r.integers(len(hosts)))]
+
+    got = asset_candidate(rng, entry, asset, samples, profile, _station_range(pl.station, samples.length),
+                          lambda r: _side_sign(r, pl.side), host_pipe)
+    if isinstance(got, str):
+        return got
+    mesh, obbs, params, ignore = got
+    return _Candidate(mesh, obbs, params, ignore=ignore)
+
+
+def _candidate(rng, entry, key, samples, profile, pipes, spacing, asset=None) -> _Candidate | str:
+    """One drawn candidate of ``entry``'s class (from ``asset`` when one is given), or the rule it failed."""
+    if asset is not None:
+        return _from_asset(rng, entry, key, samples, profile, pipes, asset)
     if entry.cls == "pipe":
         built = build_pipe(rng, samples, profile, entry.placement, entry.size, spacing)
         if built is None:
@@ -318,27 +281,30 @@ def _candidate(rng, entry, key, samples, profile, pipes, spacing) -> _Candidate 
 
 
 def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, colliders: ColliderSet,
-                 pipes: list[PipeRun], owner: int, spacing: float) -> Placed:
-    """Draw candidates for one object until one satisfies every rule."""
+                 pipes: list[PipeRun], owner: int, spacing: float, asset=None) -> Placed:
+    """Draw candidates for one object (of ``asset``, a loaded asset file, when given) until one satisfies
+    every rule."""
     cls, pl = entry.cls, entry.placement
+    clearance = pl.clearance if asset is None else max(pl.clearance, asset.entry.clearance)
     failures: Counter = Counter()
     for _ in range(pl.max_tries):
-        c = _candidate(rng, entry, key, samples, profile, pipes, spacing)
+        c = _candidate(rng, entry, key, samples, profile, pipes, spacing, asset)
         if isinstance(c, str):
             failures[c] += 1
             continue
         if not inside_tunnel(c.obbs, samples, profile):
             failures["stays inside the tunnel"] += 1
             continue
-        hit = colliders.first_hit(c.obbs, pl.clearance, c.ignore)
+        hit = colliders.first_hit(c.obbs, clearance, c.ignore)
         if hit is not None:
             failures[f"no overlap with the {colliders.labels[hit].split('#')[0]}"] += 1
             continue
         if c.run is not None:
             pipes.append(PipeRun(owner=owner, **c.run))
-        return Placed(cls, c.mesh, c.obbs, c.params)
+        return Placed(cls, c.mesh, c.obbs, c.params, None if asset is None else asset.texture)
     rule, n = failures.most_common(1)[0] if failures else ("unknown", 0)
     raise PlacementError(
-        f"{key}: could not place a {cls} in {pl.max_tries} tries; {n} failed the rule '{rule}'; "
+        f"{key}: could not place a {cls}{'' if asset is None else f' ({asset.name})'} in {pl.max_tries} tries;"
+        f" {n} failed the rule '{rule}'; "
         "lower count, widen placement.station or shrink size"
     )
