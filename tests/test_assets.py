@@ -18,7 +18,7 @@ from mine_o3d.config import ConfigError, load_config, parse_config
 from mine_o3d.library.catalogue import ASSETS_DIR, BUNDLED_CATALOGUE, read_catalogue
 from mine_o3d.scene.primitives import box
 
-from .conftest import TINY, run
+from .helpers import TINY, run
 
 STRAIGHT = [[0, 0, 0], [10, 0, 0], [20, 0, 0]]
 ROOT_TRAJ = ASSETS_DIR.parent / "trajectories"

@@ -18,7 +18,7 @@ from mine_o3d.classes import class_table
 from mine_o3d.config import load_config, parse_config
 from mine_o3d.scene import clutter
 
-from .conftest import TINY, run
+from .helpers import TINY, run
 
 ROOT = Path(__file__).resolve().parents[1]
 KINDS = ("rails", "cables", "duct", "rock_bolts", "grate")

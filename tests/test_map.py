@@ -179,7 +179,7 @@ def test_depth_at_5000_units_per_metre_reads_in_tum_tools(tmp_path):
     """TUM's scale: camera.depth_scale 5000 with the 13 m it allows, read by Open3D's TUM reader."""
     import open3d as o3d
 
-    from tests.conftest import tiny_config
+    from tests.helpers import tiny_config
 
     cfg = tiny_config(2)
     cfg["camera"].update(depth_scale=5000, max_depth_m=13)

@@ -97,7 +97,7 @@ def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
     from mine_o3d.config import parse_config
     from mine_o3d.outdir import check_target
     from mine_o3d.pipeline import run
-    from tests.conftest import TINY
+    from tests.helpers import TINY
 
     cfg = copy.deepcopy(TINY)
     cfg["trajectory"]["frames"] = 2

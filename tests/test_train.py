@@ -20,7 +20,7 @@ import yaml
 from mine_o3d.evaluation import load_ground_truth
 from mine_o3d.predictions import load_predictions
 
-from .conftest import tiny_config
+from .helpers import tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
