@@ -31,7 +31,7 @@ def frustum_corners(intr, world_from_camera: np.ndarray, scale: float = FRUSTUM_
     return pts @ world_from_camera[:3, :3].T + world_from_camera[:3, 3]
 
 
-FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
+FRUSTUM_EDGES = ((0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1))
 
 
 def load(trajectory: str, frames: int | None):

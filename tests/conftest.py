@@ -12,7 +12,7 @@ import yaml
 
 from mine_o3d.config import parse_config
 
-from .helpers import TINY, run, tiny_config  # noqa: F401 - tiny_config: still imported from here by two modules
+from .helpers import TINY, run
 
 
 @pytest.fixture

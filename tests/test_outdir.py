@@ -18,7 +18,7 @@ from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
 from mine_o3d.outdir import StagedDir, resolve_out
 
-from .conftest import run, tiny_config
+from .helpers import run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,7 +16,7 @@ from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import parse_config
 from mine_o3d.errors import ConfigError, OutputError
 
-from .conftest import run, tiny_config
+from .helpers import run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

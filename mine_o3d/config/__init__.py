@@ -8,6 +8,9 @@ rules across keys and the size budget, ``load`` the file → Config path.
 """
 
 from ..errors import ConfigError
+from .base import (
+    SUPPORTED_VERSION,
+)
 from .checks import (
     MAX_OBJECT_PARTS,
     MAX_RAYS_PER_FRAME,
@@ -18,40 +21,42 @@ from .checks import (
     MIN_LAMP_SPACING_MAX_M,
     config_error,
 )
-from .load import allowed_keys, dotted_key, format_validation_error, load_config, parse_config, resolved_dict
+from .load import allowed_keys, format_validation_error, load_config, parse_config, resolved_dict
 from .models import (
-    CLASS_MODELS,
-    SUPPORTED_VERSION,
-    AssetObject,
-    AssetPlacement,
     CameraConfig,
-    ClassEntry,
-    ClutterEntry,
     Config,
-    ExchangerObject,
-    ExchangerSize,
-    FloorPlacement,
     HeadConfig,
-    LadderObject,
-    LadderPlacement,
-    LadderSize,
     LightingConfig,
-    MotorObject,
-    MotorSize,
-    ObjectConfig,
     OutputsConfig,
-    PipeObject,
-    PipePlacement,
-    PipeSize,
     ProfileConfig,
-    PumpObject,
-    PumpSize,
     StepConfig,
     TrajectoryConfig,
     TunnelConfig,
+)
+from .objects import (
+    CLASS_MODELS,
+    AssetObject,
+    AssetPlacement,
+    ClassEntry,
+    ClutterEntry,
+    ExchangerObject,
+    ExchangerSize,
+    FloorPlacement,
+    LadderObject,
+    LadderPlacement,
+    LadderSize,
+    MotorObject,
+    MotorSize,
+    ObjectConfig,
+    PipeObject,
+    PipePlacement,
+    PipeSize,
+    PumpObject,
+    PumpSize,
     ValveObject,
     ValvePlacement,
     ValveSize,
+    dotted_key,
 )
 from .reading import MAX_QUOTE_CHARS, MAX_YAML_BYTES, MAX_YAML_DEPTH, MAX_YAML_NODES, read_yaml
 

@@ -7,7 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
-from .models import Config
+from .models import (
+    Config,
+)
 
 # Sweep rings per tunnel: 400k rings is 100 km at the default 0.25 m spacing.
 MAX_SWEEP_RINGS = 400_000

@@ -4,33 +4,24 @@ the file and the dotted key, e.g. ``objects[2].placement.side``."""
 from __future__ import annotations
 
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ConfigError
+from .base import (
+    SUPPORTED_VERSION,
+)
 from .checks import cross_checks
-from .models import CLASS_MODELS, SUPPORTED_VERSION, AssetObject, Config
+from .models import (
+    Config,
+)
+from .objects import (
+    CLASS_MODELS,
+    OBJECT_TAGS,
+    dotted_key,
+)
 from .reading import quote, read_yaml
-
-_TAGS = MappingProxyType({**CLASS_MODELS, "added": AssetObject})  # the model of each objects[i] tag pydantic reports
-
-
-def dotted_key(loc: tuple) -> str:
-    """pydantic's error location as the YAML's dotted key (``objects[2].size.length``);
-    the class tag pydantic inserts after an object's index is dropped."""
-    out = ""
-    after_index = False
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-            after_index = True
-            continue
-        if not (after_index and part in _TAGS):
-            out += ("." if out else "") + str(part)
-        after_index = False
-    return out or "(top level)"
 
 
 def _model_in(annotation: Any) -> type[BaseModel] | None:
@@ -50,8 +41,8 @@ def allowed_keys(loc: tuple) -> list[str] | None:
     for part in loc[:-1]:
         if isinstance(part, int):
             continue
-        if part in _TAGS:  # the class tag of an objects[i] entry
-            model = _TAGS[part]
+        if part in OBJECT_TAGS:  # the class tag of an objects[i] entry
+            model = OBJECT_TAGS[part]
             continue
         field = model.model_fields.get(part) if model is not None else None
         model = _model_in(field.annotation) if field is not None else None

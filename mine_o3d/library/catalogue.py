@@ -16,6 +16,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ..config.objects import dotted_key
+from ..config.reading import read_yaml
 from ..errors import ConfigError
 
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"  # the project's own assets/ folder
@@ -86,9 +88,6 @@ def confined(path_text: str, roots: tuple[Path, ...], what: str) -> Path:
 
 def read_catalogue(path: Path, key: str) -> Catalogue:
     """Read and validate one catalogue file; errors name the file and the dotted key."""
-    from ..config.load import dotted_key
-    from ..config.reading import read_yaml
-
     data = read_yaml(path)
     try:
         return Catalogue.model_validate(data)
