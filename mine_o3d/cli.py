@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from .errors import MineO3DError
 
@@ -22,26 +22,25 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def positive_int(text: str) -> int:
-    """An integer >= 1 (frame counts)."""
-    try:
-        n = int(text)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return n
+def checked(convert: Callable, ok: Callable, expected: str) -> Callable[[str], Any]:
+    """An argparse type: ``convert(text)`` where ``ok`` accepts it, else an error that says ``expected``."""
+
+    def parse(text: str):
+        try:
+            value = convert(text)
+        except ValueError:
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return value
+
+    return parse
 
 
-def seed_int(text: str) -> int:
-    """A seed: an integer in [0, 2^63 - 1]."""
-    try:
-        n = int(text)
-    except ValueError:
-        n = -1
-    if not 0 <= n <= SEED_MAX:
-        raise argparse.ArgumentTypeError(f"expected an integer from 0 to 2^63-1, got {text!r}")
-    return n
+positive_int = checked(int, lambda n: n >= 1, "an integer >= 1")  # frame counts
+seed_int = checked(int, lambda n: 0 <= n <= SEED_MAX, "an integer from 0 to 2^63-1")  # config.seed's range
+fraction = checked(float, lambda v: 0 < v < 1, "a number between 0 and 1")
+positive_float = checked(float, lambda v: 0 < v < float("inf"), "a positive number")  # NaN fails both
 
 
 def workers_arg(text: str) -> int | str:

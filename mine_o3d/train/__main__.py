@@ -14,28 +14,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..cli import OneLineParser, one_line_errors, positive_int, seed_int
+from ..cli import OneLineParser, fraction, one_line_errors, positive_float, positive_int, seed_int
 from ..errors import OutputError
-
-
-def fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = -1.0
-    if not 0 < v < 1:
-        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}")
-    return v
-
-
-def positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = -1.0
-    if not v > 0 or v != v or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:
