@@ -38,6 +38,7 @@ from mine_o3d.fidelity import (  # noqa: E402
     MIN_PX,
     POOLED_IOU_MIN,
     REFERENCE_S,
+    annotated_ids,
     criterion,
     majority,
     variant_mask,
@@ -108,12 +109,14 @@ def main() -> None:
             grid, s = grid_of(v["grid"], W, H)
             labellers[v["grid"]] = (Labeller(scene, intr, grid), s)
     ref_lab = Labeller(scene, intr, (W * REF_S, H * REF_S))
+    scored = annotated_ids(scene)  # the instances COCO annotates (clutter is in the maps but never scored)
 
     stats = [defaultdict(list) for _ in vs]
     for n, pose in enumerate(poses):
         ref_map, _ = majority(ref_lab.cast(pose).instance, REF_S)
         ids, areas = np.unique(ref_map, return_counts=True)
-        ref_ids = [(int(i), int(a)) for i, a in zip(ids, areas) if i >= FIRST_THING_ID and a >= MIN_AREA]
+        ref_ids = [(int(i), int(a)) for i, a in zip(ids, areas)
+                   if i >= FIRST_THING_ID and a >= MIN_AREA and int(i) in scored]
         cache = {}
         for g, (lab, s) in labellers.items():
             t0 = time.perf_counter()
@@ -262,7 +265,8 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
         "",
         (
             f"**Criterion.** Against the {REF_S}×{REF_S} reference, over the poses above, the default must reach "
-            f"a pooled IoU ≥ {POOLED_IOU_MIN} (Σ intersection / Σ union over every thing instance of ≥ {MIN_AREA} "
+            f"a pooled IoU ≥ {POOLED_IOU_MIN} (Σ intersection / Σ union over every annotated thing instance (clutter "
+            f"is not scored) of ≥ {MIN_AREA} "
             f"reference pixels) and a mean per-instance IoU ≥ {MEAN_IOU_MIN} over instances of ≥ {MEAN_MIN_PX} "
             f"reference pixels. Here: pooled **{crit['pooled_iou']:.4f}**, mean ≥ {MEAN_MIN_PX} px "
             f"**{crit['mean_iou_100']:.4f}** ({crit['instances_100']} of {crit['instances']} instances) — "

@@ -97,14 +97,21 @@ def variant_mask(grid_map: np.ndarray, i: int, width: int, height: int, *, mappi
     return m, {"segmentation": [[round(float(v), 2) for v in p.ravel()] for p in polys]}
 
 
-def overlaps(pred_map: np.ndarray, ref_map: np.ndarray, first_id: int) -> np.ndarray:
+def annotated_ids(scene) -> frozenset[int]:
+    """The instance ids of a scene that COCO annotates: things of a labelled class (not clutter, not stuff)."""
+    by_name = scene.classes.by_name
+    return frozenset(o.id for o in scene.objects if by_name[o.class_name].isthing and by_name[o.class_name].labelled)
+
+
+def overlaps(pred_map: np.ndarray, ref_map: np.ndarray, first_id: int, ids: frozenset[int] | None = None) -> np.ndarray:
     """(n, 3) int64 rows (reference area, intersection, union) of every
-    instance id ≥ ``first_id`` with at least MIN_PX pixels in ``ref_map``;
+    instance id ≥ ``first_id`` (and in ``ids``, when given: the annotated
+    ones, :func:`annotated_ids`) with at least MIN_PX pixels in ``ref_map``;
     both maps (H, W) at image resolution."""
-    ids, areas = np.unique(ref_map, return_counts=True)
+    found, areas = np.unique(ref_map, return_counts=True)
     rows = []
-    for i, a in zip(ids, areas):
-        if i < first_id or a < MIN_PX:
+    for i, a in zip(found, areas):
+        if i < first_id or a < MIN_PX or (ids is not None and int(i) not in ids):
             continue
         p, r = pred_map == i, ref_map == i
         rows.append((int(a), int(np.count_nonzero(p & r)), int(np.count_nonzero(p | r))))

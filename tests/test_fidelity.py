@@ -7,6 +7,7 @@ from mine_o3d.fidelity import (
     MEAN_IOU_MIN,
     POOLED_IOU_MIN,
     REFERENCE_S,
+    annotated_ids,
     criterion,
     majority,
     overlaps,
@@ -192,7 +193,7 @@ def test_default_labels_meet_the_fidelity_criterion_on_real_casts():
     for f in bench_poses[[10, 13, 16, 19]]:
         pose, station = var.walk.world_from_camera[f], float(var.walk.stations[f])
         ref_map, _ = majority(ref.cast(pose, station).instance, REFERENCE_S)
-        rows.append(overlaps(lab.cast(pose, station).instance, ref_map, FIRST_THING_ID))
+        rows.append(overlaps(lab.cast(pose, station).instance, ref_map, FIRST_THING_ID, annotated_ids(var.scene)))
     c = criterion(np.concatenate(rows))
     assert c["instances_100"] >= 20
     assert c["pooled_iou"] >= POOLED_IOU_MIN and c["mean_iou_100"] >= MEAN_IOU_MIN, c
