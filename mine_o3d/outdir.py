@@ -67,8 +67,7 @@ def foreign_entries(out: Path, files, limit: int = 3) -> list[str]:
     """Up to ``limit`` entries under ``out`` that are neither in ``files``
     (relative POSIX paths) nor folders on their way; a link is always foreign."""
     allowed = set(files) | derived_files(files)
-    folders = {str(Path(f).parent.as_posix()) for f in allowed}
-    folders |= {p.as_posix() for f in allowed for p in Path(f).parents}
+    folders = {p.as_posix() for f in allowed for p in Path(f).parents}
     found: list[str] = []
     for root, dirs, names in os.walk(out, followlinks=False):
         for name in sorted(dirs) + sorted(names):
