@@ -23,7 +23,7 @@ from mine_o3d.errors import GeometryError  # noqa: E402
 from mine_o3d.geometry import Centreline  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
 from mine_o3d.scene.tunnel import Profile, check_bends  # noqa: E402
-from mine_o3d.trajectory import head_angles, oscillator_transition  # noqa: E402
+from mine_o3d.trajectory import HeadNoise, head_angles, oscillator_transition  # noqa: E402
 from mine_o3d.types import Intrinsics  # noqa: E402
 from mine_o3d.writers.images import encode_depth  # noqa: E402
 from tests.helpers import (  # noqa: E402
@@ -54,7 +54,7 @@ def head_cases() -> None:
                     dt = 1 / fps
                     phi, _ = oscillator_transition(omega_dt / dt, zeta, dt, 0.05)
                     worst_rho = max(worst_rho, float(np.max(np.abs(np.linalg.eigvals(phi)))))
-                    x = head_angles(np.random.default_rng(1), 20000, dt, np.array([0.05]), omega_dt / dt, zeta)[:, 0]
+                    x = head_angles(HeadNoise(1), 20000, dt, np.array([0.05]), omega_dt / dt, zeta)[:, 0]
                     worst_amp = max(worst_amp, float(np.abs(x).max() / 0.05))
                     if omega_dt >= 0.5:
                         worst_var = max(worst_var, abs(float(np.var(x)) / 0.05**2 - 1))

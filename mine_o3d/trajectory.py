@@ -12,6 +12,13 @@ stepped with its exact discretisation (x ← Φ x + w, Φ = exp(A Δt),
 Cov w = P∞ − Φ P∞ Φᵀ), which is unconditionally stable: any ω Δt and ζ give
 a bounded process whose stationary standard deviation is the configured angle.
 
+The noise is a pure function of the seed and the time step: step i of
+oscillator j draws from block i // NOISE_BLOCK of its own generator
+(:class:`HeadNoise`), and the walk is integrated forward from t = 0, so the
+pose at time t depends on the config, the seed and t only. A longer walk
+extends a shorter one frame for frame; only the check that the walk stays
+inside the tunnel looks at the number of frames.
+
 Angles act in the camera frame (OpenCV: x right, y down, z forward):
 positive yaw turns left, positive pitch looks up, positive roll turns the
 image clockwise. Poses are world_from_camera.
@@ -51,25 +58,54 @@ def oscillator_transition(omega: float, zeta: float, dt: float, std: float) -> t
     return phi, noise_factor
 
 
-def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+NOISE_BLOCK = 256  # time steps of head noise per generator
+
+
+class HeadNoise:
+    """Standard normal draws of the head's oscillators, keyed by oscillator and
+    time step only. Oscillator ``j`` starts from the 2 draws of generator
+    ``(*key, j, 0)``; its steps ``b·NOISE_BLOCK … (b + 1)·NOISE_BLOCK − 1`` take
+    theirs from generator ``(*key, j, 1 + b)`` (``SeedSequence(seed,
+    spawn_key=…)``). So no draw depends on how many steps are asked for, nor on
+    the other oscillators (an angle set to 0 draws nothing)."""
+
+    def __init__(self, seed: int, *key: int):
+        self.seed, self.key = int(seed), tuple(int(k) for k in key)
+
+    def _rng(self, *key: int) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(*self.key, *key)))
+
+    def initial(self, j: int) -> np.ndarray:
+        """(2,) draws for oscillator ``j``'s state at t = 0."""
+        return self._rng(j, 0).standard_normal(2)
+
+    def steps(self, j: int, n: int) -> np.ndarray:
+        """(n, 2) draws for oscillator ``j``'s first ``n`` steps."""
+        blocks = [self._rng(j, 1 + b).standard_normal((NOISE_BLOCK, 2)) for b in range(-(-n // NOISE_BLOCK))]
+        return np.concatenate(blocks)[:n] if blocks else np.zeros((0, 2))
+
+
+def head_angles(noise: HeadNoise, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
     """(n, k) angles for k independent processes with standard deviations ``std`` (k,),
-    started from the stationary distribution."""
+    started from the stationary distribution; process j draws ``noise``'s oscillator j.
+    Row i depends on the draws of steps 0 … i − 1 only: a prefix of a longer run."""
     std = np.asarray(std, dtype=np.float64)
     out = np.zeros((n, len(std)))
     for j, sd in enumerate(std):
         if sd == 0:
             continue
         phi, noise_factor = oscillator_transition(omega, zeta, dt, sd)
-        x = np.array([sd, omega * sd]) * rng.standard_normal(2)
-        noise = rng.standard_normal((n, 2))
+        x = np.array([sd, omega * sd]) * noise.initial(j)
+        w = noise.steps(j, n)
         for i in range(n):
             out[i, j] = x[0]
-            x = phi @ x + noise_factor @ noise[i]
+            x = phi @ x + noise_factor @ w[i]
     return out
 
 
-def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, frames: int | None = None) -> Trajectory:
-    """Poses for ``frames`` (default: the config's) frames of the walk."""
+def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int | None = None) -> Trajectory:
+    """Poses for ``frames`` (default: the config's) frames of the walk; frame i is the
+    same for any number of frames above i."""
     tr = cfg_traj
     n = tr.frames if frames is None else frames
     dt = 1.0 / tr.fps
@@ -95,7 +131,7 @@ def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, fra
         )
     h = tr.head
     std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
-    ang = head_angles(rng, n, dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
+    ang = head_angles(noise, n, dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
     poses = np.empty((n, 4, 4))
     for i in range(n):
         base = camera_rotation(tan[i], bin_[i])

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 from .config import Config
 from .errors import MineO3DError
-from .scene.build import STREAM_TRAJECTORY, build_scene, rng_for
-from .trajectory import Trajectory, walk
+from .scene.build import STREAM_TRAJECTORY, build_scene
+from .trajectory import HeadNoise, Trajectory, walk
 from .types import Intrinsics, Scene
 
 
@@ -34,7 +34,7 @@ def build_variation(cfg: Config, index: int = 0, config_path: str | None = None)
     ``config_path`` (the YAML file) when it is given, as load-time errors do."""
     try:
         scene = build_scene(cfg, index)
-        traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, index, STREAM_TRAJECTORY))
+        traj = walk(cfg.trajectory, scene.samples, scene.profile, HeadNoise(cfg.seed, index, STREAM_TRAJECTORY))
     except MineO3DError as err:
         if config_path and not str(err).startswith(f"{config_path}:"):
             raise type(err)(f"{config_path}: {err}") from None

@@ -12,7 +12,7 @@ from mine_o3d.errors import GeometryError, OutputError
 from mine_o3d.geometry import Centreline
 from mine_o3d.label import Labeller
 from mine_o3d.scene.build import build_scene
-from mine_o3d.trajectory import head_angles, oscillator_transition, walk
+from mine_o3d.trajectory import HeadNoise, head_angles, oscillator_transition, walk
 from mine_o3d.types import Intrinsics
 from mine_o3d.writers.images import encode_depth
 
@@ -42,7 +42,7 @@ def test_property_head_process_is_finite_and_bounded(omega_dt, zeta, fps, std):
     phi, noise_factor = oscillator_transition(omega, zeta, dt, std)
     assert np.all(np.isfinite(phi)) and np.all(np.isfinite(noise_factor))
     assert np.max(np.abs(np.linalg.eigvals(phi))) <= 1.0 + 1e-12  # stable, never growing
-    x = head_angles(np.random.default_rng(0), 2000, dt, np.array([std]), omega, zeta)
+    x = head_angles(HeadNoise(0), 2000, dt, np.array([std]), omega, zeta)
     assert np.all(np.isfinite(x)) and np.abs(x).max() < 8 * std
 
 
@@ -52,7 +52,7 @@ def test_extreme_head_angles_compose_as_rotations(tiny_dict):
     }
     cfg = parse_config(tiny_dict)
     scene = build_scene(cfg)
-    traj = walk(cfg.trajectory, scene.samples, scene.profile, np.random.default_rng(0))
+    traj = walk(cfg.trajectory, scene.samples, scene.profile, HeadNoise(0))
     r = traj.world_from_camera[:, :3, :3]
     assert np.abs(r @ r.transpose(0, 2, 1) - np.eye(3)).max() < 1e-12
     assert np.allclose(np.linalg.det(r), 1.0)
