@@ -126,10 +126,10 @@ class Labeller:
             self._ensure_window(world_from_camera, station)
 
     def _ensure_window(self, world_from_camera: np.ndarray, station: float | None) -> None:
-        lo, hi = self.cull.window(world_from_camera[:3, 3], station)
-        if self.window is not None and self.window[0] <= lo and hi <= self.window[1]:
+        # the window is a function of this pose alone, never of the casts before it (SegmentPlan)
+        lo, hi = self.cull.cover(*self.cull.window(world_from_camera[:3, 3], station))
+        if self.window == (lo, hi):
             return
-        lo, hi = max(lo - 1, 0), hi + 1  # one segment of slack each way: fewer rebuilds
         objects, sel = self.cull.select(lo, hi)
         self._build(objects, sel)
         self.window = (lo, hi)

@@ -119,3 +119,24 @@ def frame_orthonormality_error(samples) -> float:
 def frame_determinants(samples) -> np.ndarray:
     """(n,) determinants of the frames of ``samples``: +1 for right-handed ones."""
     return np.linalg.det(np.stack([samples.tangent, samples.normal, samples.binormal], axis=1))
+
+
+def with_twin_floor(scene: Scene) -> Scene:
+    """``scene`` and a second floor (the next instance id) exactly on top of its floor, its triangles in the
+    opposite order: every ray that reaches the floor hits both at the same t, an exact tie that Embree gives
+    to whichever triangle its BVH visits first (as at a coplanar overlap or the line where two surfaces cross)."""
+    import dataclasses
+
+    floor = next(o for o in scene.objects if o.class_name == "floor")
+    twin_mesh = dataclasses.replace(floor.mesh, triangles=floor.mesh.triangles[::-1].copy())
+    twin = SceneObject(max(o.id for o in scene.objects) + 1, "floor", "floor_twin", twin_mesh)
+    return dataclasses.replace(scene, objects=(*scene.objects, twin))
+
+
+def twin_floor_walk(frames: int = 10) -> dict:
+    """TINY at 64×48 with a 3 m view range and 1 m culling stretches, walking 0.8 m per frame: the raycasting
+    window moves on every few frames."""
+    cfg = tiny_config(frames, fps=1.5)
+    cfg["camera"].update(width=64, height=48, max_depth_m=3.0)
+    cfg["tunnel"]["cull_segment_m"] = 1.0
+    return cfg

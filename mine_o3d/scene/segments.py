@@ -12,6 +12,8 @@ import numpy as np
 
 from .tunnel import sweep_rate
 
+STEP = 2  # stretches between the starts of consecutive raycasting windows
+
 
 class SegmentPlan:
     """The scene cut into stretches of ``length`` metres of station, per
@@ -22,8 +24,16 @@ class SegmentPlan:
     within reach / min(sweep rate) of the camera's: the sweep rate
     1 − (y κ·N + z κ·B) bounds how fast station changes with distance.
 
+    The raycasting scene of a frame holds the stretches of :meth:`cover`, a
+    pure function of the frame's pose: where two surfaces coincide (a
+    coplanar overlap, the line where two surfaces cross) Embree gives an
+    exact tie to whichever its BVH visits first, so a window that depended
+    on the frames made before (in this process, in this order) would let the
+    same frame come out differently under resume, workers or Ray.
+
     pieces : per object (in scene order) {stretch: (k,) int64 triangle indices}
     n : number of stretches
+    span : stretches in a window of :meth:`cover` (fewer at the tunnel's end)
     """
 
     def __init__(self, scene, length: float, reach: float):
@@ -32,6 +42,7 @@ class SegmentPlan:
         rate = sweep_rate(samples, profile)[0]
         self.half = reach / max(float(rate.min()), 0.05) + length  # + one stretch for station estimates
         self.n = int(np.ceil(samples.length / length)) + 1
+        self.span = STEP + int(np.ceil(2 * self.half / self.length))  # covers any lo … hi of window()
         self.pieces = []  # per object: {segment: triangle indices}
         for obj in scene.objects:
             centroid = obj.mesh.vertices[obj.mesh.triangles].mean(axis=1)
@@ -46,6 +57,14 @@ class SegmentPlan:
         ``station`` (metres along the centreline, when known) can see."""
         s = float(self.samples.to_local(position[None, :])[0, 0]) if station is None else float(station)
         return int(max((s - self.half) // self.length, 0)), int(min((s + self.half) // self.length, self.n - 1))
+
+    def cover(self, lo: int, hi: int) -> tuple[int, int]:
+        """The raycasting window holding stretches lo … hi: stretches
+        a·STEP … a·STEP + span − 1 with a = lo // STEP, so consecutive frames
+        share it until the camera has moved on STEP stretches, and a frame's
+        window depends on that frame alone."""
+        start = (lo // STEP) * STEP
+        return start, min(max(start + self.span - 1, hi), self.n - 1)
 
     def select(self, lo: int, hi: int) -> tuple[list[int], dict]:
         """Objects (scene indices) with triangles in stretches lo … hi, and
