@@ -30,7 +30,8 @@ import open3d as o3d
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.report import publish, table  # noqa: E402
+from report import publish, table  # noqa: E402
+
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config, parse_config  # noqa: E402
 from mine_o3d.label import Labeller  # noqa: E402
