@@ -7,6 +7,7 @@ import pytest
 from mine_o3d import build_variation
 from mine_o3d.config import parse_config
 from mine_o3d.label import Labeller
+from mine_o3d.scene.segments import STEP, SegmentPlan
 
 from .helpers import twin_floor_walk, with_twin_floor
 
@@ -25,8 +26,8 @@ def _labeller(cfg, var, scene, threads: int) -> Labeller:
 
 
 def _frame(lab: Labeller, var, f: int) -> tuple[bytes, bytes, bytes]:
-    lab_f = lab.cast(var.walk.world_from_camera[f], station=float(var.walk.stations[f]))
-    return lab_f.instance.tobytes(), lab_f.depth.tobytes(), lab_f.normals.tobytes()
+    out = lab.cast(var.walk.world_from_camera[f], station=float(var.walk.stations[f]))
+    return out.instance.tobytes(), out.depth.tobytes(), out.normals.tobytes()
 
 
 def test_tied_surfaces_label_the_same_in_any_order_and_on_any_threads(twin):
@@ -54,8 +55,6 @@ def test_tied_surfaces_label_the_same_in_any_order_and_on_any_threads(twin):
 def test_the_window_holds_what_the_camera_sees_and_moves_in_steps(twin, length):
     """cover() holds every stretch window() asks for, at every station, and changes only every STEP stretches:
     a walk rebuilds its raycasting scene about once per STEP · length metres."""
-    from mine_o3d.scene.segments import STEP, SegmentPlan
-
     _, var, _ = twin
     plan = SegmentPlan(var.scene, length, 4.8)
     stations = np.linspace(0.0, var.scene.samples.length, 2000)
