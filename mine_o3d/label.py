@@ -8,7 +8,9 @@ precision far from the origin.
 Rays go through grid-cell centres ``(c + 0.5, r + 0.5)`` of an M×N grid that
 spans the camera's field of view; the camera-frame directions are cached with
 z = 1, so ``t_hit`` is z-depth (metres along the optical axis), exactly as
-``RaycastingScene.create_rays_pinhole`` would give.
+``RaycastingScene.create_rays_pinhole`` would give. With lens distortion
+(:class:`mine_o3d.lens.Lens`) each cell centre is undistorted to its ray once,
+when the Labeller is made; a frame then costs what a pinhole frame costs.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 import open3d as o3d
 
 from ._cv import LUT16
+from .lens import Lens
 from .scene.segments import SegmentPlan
 from .types import Intrinsics, Labels, Scene
 
@@ -27,9 +30,12 @@ INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
 MAX_RAYS_PER_CAST = 1 << 20
 
 
-def grid_directions(intr: Intrinsics, cols: int, rows: int) -> np.ndarray:
+def grid_directions(intr: Intrinsics, cols: int, rows: int, lens: Lens | None = None) -> np.ndarray:
     """(rows, cols, 3) float64 camera-frame ray directions with z = 1 through the
-    centres of a cols × rows grid covering the image."""
+    centres of a cols × rows grid covering the image (through ``lens``'s
+    undistortion of those image points, when given)."""
+    if lens is not None:
+        return lens.directions(cols, rows)
     k = intr.scaled(cols, rows)
     x = (np.arange(cols) + 0.5 - k.cx) / k.fx
     y = (np.arange(rows) + 0.5 - k.cy) / k.fy
@@ -49,11 +55,13 @@ class Labeller:
         among N making frames uses cores // N so that they share the cores
     fast_lookup : map geometry ids through OpenCV's 16-bit LUT where it can
         (OpenCV ≥ 5, < 65535 geometries); False: always np.take (the same maps)
+    lens : the camera's lens distortion (None: a pinhole); every sample point
+        of every cell (supersampling, grid) goes through its undistortion
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
                  supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None,
-                 threads: int = 0, fast_lookup: bool = True):
+                 threads: int = 0, fast_lookup: bool = True, lens: Lens | None = None):
         self.threads = threads
         self.fast_lookup = fast_lookup and LUT16
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)
@@ -71,7 +79,7 @@ class Labeller:
         order = np.argsort(all_inst, kind="stable")  # instance id → class, for reduced maps
         self._lut_instance_sorted = all_inst[order]
         self._lut_class_by_sorted = np.append(self._obj_class, np.uint8(0))[order]
-        dirs = grid_directions(intr, self.cols, self.rows)
+        dirs = grid_directions(intr, self.cols, self.rows, lens)
         self.cull = None
         if cull_segment is not None:
             if max_range is None or scene.samples is None:
@@ -84,8 +92,9 @@ class Labeller:
             self._build(list(range(len(scene.objects))), None)
         dirs = dirs.astype(np.float32)
         self._x, self._y = dirs[0, :, 0].copy(), dirs[:, 0, 1].copy()
+        self._xy = None if lens is None else dirs[..., :2].copy()  # distorted: x and y are not separable
         # an even s puts no sample on a cell centre: the centre rays, cast apart for depth and normals
-        self._centre_dirs = None if supersample % 2 else grid_directions(intr, *grid).astype(np.float32)
+        self._centre_dirs = None if supersample % 2 else grid_directions(intr, *grid, lens).astype(np.float32)
         # Large grids are cast in bands of rows so that rays and results stay
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
@@ -139,8 +148,11 @@ class Labeller:
         """(rows·cols, 4) float32 [x, y, 1, 1]: camera-frame directions (z = 1)
         of grid rows ``row0 … row0 + rows``, and a 1 that picks up the origin."""
         h = np.ones((rows, self.cols, 4), np.float32)
-        h[..., 0] = self._x[None, :]
-        h[..., 1] = self._y[row0 : row0 + rows, None]
+        if self._xy is not None:
+            h[..., :2] = self._xy[row0 : row0 + rows]
+        else:
+            h[..., 0] = self._x[None, :]
+            h[..., 1] = self._y[row0 : row0 + rows, None]
         return o3d.core.Tensor(h.reshape(-1, 4))
 
     def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> o3d.core.Tensor:

@@ -355,10 +355,12 @@ def _shutdown() -> None:
         _RENDERER = None
 
 
-def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None) -> Renderer:
+def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None, lens=None) -> Renderer:
     """The process's renderer with scene variation ``variation`` loaded: its
     seeded looks and lighting (cfg: a validated Config; plan: a
-    scene.segments.SegmentPlan to cull by, or None)."""
-    r = get_renderer(cfg.camera.width, cfg.camera.height)
+    scene.segments.SegmentPlan to cull by, or None; lens: a mine_o3d.lens.Lens,
+    whose wide source camera sets the renderer's size, or None)."""
+    size = (cfg.camera.width, cfg.camera.height) if lens is None else (lens.source.width, lens.source.height)
+    r = get_renderer(*size)
     r.load(scene, *scene_appearance(cfg, scene, variation), plan=plan)
     return r

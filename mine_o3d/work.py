@@ -15,6 +15,7 @@ from pathlib import Path
 from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
+from .lens import Lens
 from .records import record_path
 from .sensors import from_config
 from .variation import Variation, build_variation
@@ -54,6 +55,8 @@ class SceneWork:
         self.variation = variation
         self.cfg, self.v = cfg, variation.index
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
+        dist = cfg.camera.distortion
+        self.lens = None if dist is None else Lens(self.intr, dist)  # its tables are made once, on first use
         by_name = self.scene.classes.by_name
         self.category_of = {obj.id: by_name[obj.class_name].id for obj in self.scene.objects}
         self.thing_ids = [obj.id for obj in self.scene.objects if by_name[obj.class_name].isthing]
@@ -88,12 +91,14 @@ class SceneWork:
         t0 = time.perf_counter()
         self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample,
                                  max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m,
-                                 threads=self._threads)
+                                 threads=self._threads, lens=self.lens)
         t0 = self.timer.add("raycast_setup", t0)
         if self._render:
             from .render import renderer_for
 
-            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
+            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull, lens=self.lens)
+            if self.lens is not None:
+                self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
             self.timer.add("render_setup", t0)
 
     def prepare(self, f: int) -> None:
@@ -129,7 +134,11 @@ class SceneWork:
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
-            maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+            far = 2.0 * cfg.camera.max_depth_m + 100.0
+            if self.lens is None:
+                maps["rgb"] = self.renderer.render(self.intr, pose, far=far)
+            else:  # a wide pinhole render, remapped through the lens
+                maps["rgb"] = self.lens.remap(self.renderer.render(self.lens.source, pose, far=far))
             timer.add("render", t0)
         return maps
 

@@ -63,6 +63,20 @@ def _camera_checks(cfg: Config, path: str) -> None:
     gx, gy = cfg.grid
     if gx * gy * cam.supersample**2 > MAX_RAYS_PER_FRAME:
         raise config_error(path, "camera.grid", f"{gx}×{gy} rays per frame exceeds the 4096×4096 limit")
+    if cam.distortion is not None:
+        _lens_checks(cfg, path)
+
+
+def _lens_checks(cfg: Config, path: str) -> None:
+    """camera.distortion can be inverted over the image (and, with RGB, rendered)."""
+    from ..lens import lens_problem, source_problem
+    from ..types import Intrinsics
+
+    cam = cfg.camera
+    intr = Intrinsics.from_hfov(cam.width, cam.height, cam.hfov_deg)
+    problem = lens_problem(intr, cam.distortion) or (source_problem(intr, cam.distortion) if cfg.outputs.rgb else None)
+    if problem:
+        raise config_error(path, "camera.distortion", f"{cam.distortion}: {problem}")
 
 
 def _profile_checks(cfg: Config, path: str) -> None:

@@ -12,6 +12,8 @@ from typing import Annotated, Any, Literal
 from pydantic import (
     Field,
     PrivateAttr,
+    field_validator,
+    model_serializer,
 )
 
 from .base import (
@@ -83,6 +85,22 @@ class CameraConfig(_Strict):
                                                                         "millimetres), 1 to 10⁶")
     depth_sensor: DepthSensorConfig = Field(DepthSensorConfig(), description="the depth sensor's model and "
                                                                              "parameters (see camera.depth_sensor)")
+    distortion: Annotated[list[Annotated[float, Field(ge=-100, le=100)]], Field(min_length=5, max_length=5)] | None = (
+        Field(None, description="lens distortion [k1, k2, p1, p2, k3], OpenCV's model and order (unitless, on "
+                                "normalised coordinates); labels, depth and RGB are made through it; null or all "
+                                "zeros = a pinhole"))
+
+    @field_validator("distortion", mode="after")
+    @classmethod
+    def _zero_is_pinhole(cls, v: list[float] | None) -> list[float] | None:
+        return None if v is not None and not any(v) else v  # all zeros: the pinhole, exactly
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        data = handler(self)
+        if data.get("distortion", 0) is None:  # a pinhole's config (and its run's identity) are unchanged
+            del data["distortion"]
+        return data
 
 
 # ---------------------------------------------------------------- tunnel

@@ -36,6 +36,11 @@ def camera_record(cfg: Config, intr: Intrinsics, scene: Scene) -> dict:
         "hfov_deg": cfg.camera.hfov_deg,
         "grid": {"cols": cols, "rows": rows, "fx": g.fx, "fy": g.fy, "cx": g.cx, "cy": g.cy, "K": g.matrix.tolist(),
                  "supersample": cfg.camera.supersample},
+        **({"distortion": list(cfg.camera.distortion),
+            "distortion_model": "OpenCV's [k1, k2, p1, p2, k3] on normalised coordinates: cv2.projectPoints and "
+            "cv2.undistortPoints take it with opencv.K (or grid K, less 0.5 in cx and cy, for the grid); "
+            "depth is z-depth along each pixel centre's undistorted ray"}
+           if cfg.camera.distortion is not None else {}),
         "depth_scale": cfg.camera.depth_scale,
         **({"depth_sensor": cfg.camera.depth_sensor.model_dump(mode="json"),
             "depth_gt": "depth_gt/<frame>.png: the raycast depth; depth/ holds the sensor's"}
