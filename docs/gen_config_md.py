@@ -65,6 +65,8 @@ def type_name(annotation) -> str:
         return "[r, g, b]"
     if "min_length=3" in text:
         return "list of [x, y, z]"
+    if "min_length=5" in text:
+        return "[k1, k2, p1, p2, k3] or null"
     if "list[float]" in text or "list[typing.Annotated[float" in text:
         return "[min, max] or null" if "None" in text else "[min, max]"
     if "list[" in text:

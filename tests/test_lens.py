@@ -307,14 +307,13 @@ def test_the_remap_reads_each_pixel_centre_s_undistorted_point():
     assert np.abs(got_y - (s.fy * d[..., 1] + s.cy)).max() <= 1 / 32 + 1e-3
 
 
-def test_distortion_is_written_to_camera_json_and_poses_keep_their_meaning(distorted, tiny_dataset):
-    cam = json.loads((distorted / "camera.json").read_text())
-    plain = json.loads((tiny_dataset / "scenes/scene_000/camera.json").read_text())
-    assert cam["distortion"] == LENS and "distortion" not in plain
-    assert cam["K"] == plain["K"] and cam["opencv"] == plain["opencv"]
-    a = (distorted / "groundtruth.txt").read_text().splitlines()[:4]
-    b = (tiny_dataset / "scenes/scene_000/groundtruth.txt").read_text().splitlines()[:4]
-    assert a == b  # the same walk, the same poses: the lens changes the pixels, not the camera's pose
+def test_distortion_is_written_to_camera_json_and_poses_keep_their_meaning(distorted, tmp_path):
+    plain = _walk(tmp_path / "pinhole", None, frames=3) / "scenes" / "scene_000"
+    cam, pin = (json.loads((s / "camera.json").read_text()) for s in (distorted, plain))
+    assert cam["distortion"] == LENS and "distortion" not in pin
+    assert cam["K"] == pin["K"] and cam["opencv"] == pin["opencv"] and cam["grid"] == pin["grid"]
+    for name in ("groundtruth.txt", "trajectory.json"):  # the same poses (and pinhole part): the lens moves pixels
+        assert (distorted / name).read_bytes() == (plain / name).read_bytes()
 
 
 def test_zero_distortion_config_equals_absent(tmp_path):
@@ -322,3 +321,11 @@ def test_zero_distortion_config_equals_absent(tmp_path):
     a = parse_config(copy.deepcopy(c))
     c["camera"]["distortion"] = [0, 0, 0, 0, 0]
     assert parse_config(c) == a
+
+
+def test_mapping_refuses_a_distorted_dataset(distorted):
+    from mine_o3d.errors import OutputError
+    from mine_o3d.mapping.dataset import load_scene
+
+    with pytest.raises(OutputError, match=r"camera\.json: distortion .*camera\.distortion: null"):
+        load_scene(distorted.parents[1], "scene_000")

@@ -70,7 +70,7 @@ class DepthSensorConfig(_Strict):
 
 
 class CameraConfig(_Strict):
-    """The pinhole camera: image size, field of view, ray grid and depth encoding."""
+    """The camera: image size, field of view, lens distortion, ray grid and depth encoding."""
 
     width: int = Field(640, ge=1, le=8192, description="image width, pixels")
     height: int = Field(480, ge=1, le=8192, description="image height, pixels")

@@ -87,6 +87,9 @@ def load_scene(out: Path, name: str) -> SceneData:
         if not (root / need).exists():
             raise OutputError(f"{root / need}: missing; mapping needs {key}: true in the walk's YAML")
     cam = read_json(root / "camera.json")
+    if cam.get("distortion"):
+        raise OutputError(f"{root / 'camera.json'}: distortion {cam['distortion']}: mapping fuses and exports pinhole "
+                          "depth and poses; make the dataset with camera.distortion: null")
     origin = np.array(cam["local_origin"], dtype=np.float64)
     times, poses = read_tum(root / "groundtruth.txt")
     poses = poses.copy()
