@@ -5,9 +5,8 @@
 
 On the bundled scene and walk at the trajectory's image size, two Labellers
 (the whole scene in one BVH, no culling) that differ only in the lens (none,
-and ``--distortion``, by default a wide-angle barrel lens) label the same poses. Rounds alternate
-between them; medians are
-printed:
+and ``--distortion``, by default a wide-angle barrel lens) label the same
+poses, taking turns pose by pose; the medians of the calls are printed:
 
 * rays: milliseconds per frame of ``Labeller.rays`` (the per-camera direction
   table times the pose: the part the lens could change);
@@ -54,6 +53,20 @@ def per_frame(fn, poses: np.ndarray) -> float:
     return (time.perf_counter() - t0) / len(poses) * 1e3
 
 
+def paired(fns: dict, poses: np.ndarray, rounds: int) -> dict:
+    """Milliseconds of each ``fns[name](pose)`` call, the names taking turns pose by pose (the
+    first name alternating), so that a change in the machine's load falls on both alike."""
+    spent = {name: [] for name in fns}
+    names = list(fns)
+    for k in range(rounds):
+        for i, p in enumerate(poses):
+            for name in names if (i + k) % 2 == 0 else names[::-1]:
+                t0 = time.perf_counter()
+                fns[name](p)
+                spent[name].append((time.perf_counter() - t0) * 1e3)
+    return spent
+
+
 def once(fn) -> tuple[float, object]:
     t0 = time.perf_counter()
     out = fn()
@@ -80,12 +93,8 @@ def main() -> None:
     labellers = {}
     for name, ln in (("pinhole", None), ("distorted", lens)):
         setup[name], labellers[name] = once(lambda ln=ln: Labeller(var.scene, intr, cfg.grid, lens=ln, **kw))
-    rays = {"pinhole": [], "distorted": []}
-    label = {"pinhole": [], "distorted": []}
-    for _ in range(args.rounds):
-        for name, lab in labellers.items():
-            rays[name].append(per_frame(lab.rays, poses))
-            label[name].append(per_frame(lambda p, lab=lab: lab.cast(p), poses))
+    rays = paired({n: lab.rays for n, lab in labellers.items()}, poses, args.rounds)
+    label = paired({n: lab.cast for n, lab in labellers.items()}, poses, args.rounds)
     med = {k: {n: float(np.median(v[n])) for n in v} for k, v in (("rays", rays), ("label", label))}
     src_ms, src = once(lambda: lens.source)
     maps_ms, _ = once(lambda: lens.maps)
@@ -94,7 +103,8 @@ def main() -> None:
     rows = [[f"{intr.width}×{intr.height} {what}", f"{med[what]['pinhole']:.2f}", f"{med[what]['distorted']:.2f}",
              f"{med[what]['distorted'] / med[what]['pinhole']:.3f}"] for what in ("rays", "label")]
     body = table(["ms per frame", "pinhole", "distorted", "distorted / pinhole"], rows)
-    body += (f"\n\nDistortion {args.distortion}, {args.frames} poses × {args.rounds} interleaved rounds, medians; "
+    body += (f"\n\nDistortion {args.distortion}, {args.frames} poses × {args.rounds} rounds taking turns pose by "
+             "pose, medians of the calls; "
              f"load average {os.getloadavg()[0]:.1f} at the end. Once per camera: the undistortion table "
              f"{table_ms + setup['distorted'] - setup['pinhole']:.0f} ms more set-up than a pinhole Labeller's "
              f"({setup['pinhole']:.0f} ms); for RGB, the {src.width}×{src.height} source camera {src_ms:.0f} ms "

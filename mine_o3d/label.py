@@ -62,6 +62,8 @@ class Labeller:
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
                  supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None,
                  threads: int = 0, fast_lookup: bool = True, lens: Lens | None = None):
+        if lens is not None and lens.intr != intr:
+            raise ValueError("the lens belongs to another camera: make it with these intrinsics")
         self.threads = threads
         self.fast_lookup = fast_lookup and LUT16
         self.origin = np.asarray(scene.local_origin, dtype=np.float64)

@@ -355,12 +355,23 @@ def _shutdown() -> None:
         _RENDERER = None
 
 
-def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None, lens=None) -> Renderer:
+def render_size(cfg) -> tuple[int, int]:
+    """(width, height) a config's frames are rendered at: the image's, or with
+    camera.distortion the wide pinhole source the RGB is remapped from."""
+    cam = cfg.camera
+    if cam.distortion is None:
+        return cam.width, cam.height
+    from .lens import source_camera
+    from .variation import intrinsics_of
+
+    src = source_camera(intrinsics_of(cfg), cam.distortion)
+    return src.width, src.height
+
+
+def renderer_for(cfg, scene: Scene, variation: int = 0, plan=None) -> Renderer:
     """The process's renderer with scene variation ``variation`` loaded: its
     seeded looks and lighting (cfg: a validated Config; plan: a
-    scene.segments.SegmentPlan to cull by, or None; lens: a mine_o3d.lens.Lens,
-    whose wide source camera sets the renderer's size, or None)."""
-    size = (cfg.camera.width, cfg.camera.height) if lens is None else (lens.source.width, lens.source.height)
-    r = get_renderer(*size)
+    scene.segments.SegmentPlan to cull by, or None), at :func:`render_size`."""
+    r = get_renderer(*render_size(cfg))
     r.load(scene, *scene_appearance(cfg, scene, variation), plan=plan)
     return r

@@ -96,7 +96,7 @@ class SceneWork:
         if self._render:
             from .render import renderer_for
 
-            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull, lens=self.lens)
+            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             if self.lens is not None:
                 self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
             self.timer.add("render_setup", t0)

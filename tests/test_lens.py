@@ -276,6 +276,14 @@ for f, pose in enumerate(w.traj.world_from_camera):
     image += ious(w.labeller.cast(pose).instance, w.lens.remap_ids(ids))  # through the lens: the labels
     rgb = w.maps(f)["rgb"]
     assert rgb.shape == (96, 128, 3) and 3 < rgb.mean() < 200
+import cv2, tempfile
+from pathlib import Path
+from mine_o3d.pipeline import run
+c["trajectory"]["frames"] = 2
+with tempfile.TemporaryDirectory() as tmp:  # the whole run, in the process whose renderer has the source's size
+    run(parse_config(c), Path(tmp) / "o")
+    png = cv2.imread(str(Path(tmp) / "o/scenes/scene_000/rgb/000001.png"))
+    assert png.shape == (96, 128, 3) and 3 < png.mean() < 200
 print(json.dumps({"source": min(source), "n": len(source), "image": min(image), "image_mean": np.mean(image)}))
 """
 
@@ -329,3 +337,19 @@ def test_mapping_refuses_a_distorted_dataset(distorted):
 
     with pytest.raises(OutputError, match=r"camera\.json: distortion .*camera\.distortion: null"):
         load_scene(distorted.parents[1], "scene_000")
+
+
+@pytest.mark.slow
+def test_two_workers_write_the_same_distorted_dataset(tmp_path):
+    """The lens's tables are made in each process from the config alone: helpers write the same bytes,
+    here with a coarser grid and supersampling, which go through the lens too."""
+    from mine_o3d.backends import local
+
+    c = tiny_config(16, fps=2.0)
+    c["camera"].update(distortion=LENS, grid=[64, 48], supersample=2)
+    cfg = parse_config(c)
+    run(cfg, tmp_path / "one", workers=1)
+    s = run(cfg, tmp_path / "two", backend=local.create(2, rgb=False, wait_for_helpers=True))
+    assert s.processes == 2
+    a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
+    assert a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []

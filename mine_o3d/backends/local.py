@@ -77,9 +77,9 @@ class LocalBackend:
 
     def check(self, cfg) -> None:
         if cfg.outputs.rgb:  # the renderer starts here: fails early, with the fix in the message
-            from ..render import get_renderer
+            from ..render import get_renderer, render_size
 
-            get_renderer(cfg.camera.width, cfg.camera.height)
+            get_renderer(*render_size(cfg))
 
     def make(self, job: Job, todo: list[Unit], on_frames, first=None):
         cache = WorkCache(job.cfg, job.config_path)
