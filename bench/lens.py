@@ -109,7 +109,7 @@ def main() -> None:
              f"{table_ms + setup['distorted'] - setup['pinhole']:.0f} ms more set-up than a pinhole Labeller's "
              f"({setup['pinhole']:.0f} ms); for RGB, the {src.width}×{src.height} source camera {src_ms:.0f} ms "
              f"and the remap maps {maps_ms:.0f} ms. Per RGB frame: cv2.remap {remap_ms:.2f} ms.")
-    publish("lens", "Lens distortion: distorted against pinhole rays (bench/lens.py)", body)
+    publish("lens", "### Distorted against pinhole rays (bundled walk, whole scene, medians per frame)", body)
 
 
 if __name__ == "__main__":

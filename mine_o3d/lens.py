@@ -35,6 +35,7 @@ MAX_RESIDUAL_PX = 1e-6  # an inverse that misses its image point by more is refu
 NEWTON_STEPS = 60
 MARGIN_PX = 2  # source pixels around the remap's extreme sample points (bilinear reads one beyond)
 MAX_SOURCE_SIDE = 8192  # the wide pinhole render the RGB is remapped from, pixels per side
+BAND_POINTS = 1 << 20  # points undistorted at a time
 
 
 class LensError(MineO3DError):
@@ -182,16 +183,19 @@ class Lens:
         """(rows, cols, 3) float64 camera-frame rays with z = 1 through the image
         points ``((c + 0.5)·W/cols, (r + 0.5)·H/rows)`` of the distorted image."""
         k = self.intr
-        u = (np.arange(cols) + 0.5) * (k.width / cols)
-        v = (np.arange(rows) + 0.5) * (k.height / rows)
-        xd, yd = np.meshgrid((u - k.cx) / k.fx, (v - k.cy) / k.fy)
-        x, y, res = undistort(self.coeffs, xd, yd)
-        worst = float(np.nanmax(res, initial=0.0)) * max(k.fx, k.fy)
-        if not (np.all(np.isfinite(res)) and worst <= MAX_RESIDUAL_PX):
-            raise LensError(f"camera.distortion: {list(self.coeffs)} cannot be inverted at every ray of a "
-                            f"{cols}×{rows} grid (residual {worst:.3g} px); use smaller coefficients")
+        xd = ((np.arange(cols) + 0.5) * (k.width / cols) - k.cx) / k.fx
+        yd = ((np.arange(rows) + 0.5) * (k.height / rows) - k.cy) / k.fy
         d = np.empty((rows, cols, 3))
-        d[..., 0], d[..., 1], d[..., 2] = x, y, 1.0
+        d[..., 2] = 1.0
+        band = max(1, BAND_POINTS // cols)  # bounded temporaries for the largest grids
+        for r0 in range(0, rows, band):
+            gx, gy = np.meshgrid(xd, yd[r0 : r0 + band])
+            x, y, res = undistort(self.coeffs, gx, gy)
+            worst = float(np.max(res)) * max(k.fx, k.fy)  # NaN where Newton failed: never ≤
+            if not worst <= MAX_RESIDUAL_PX:
+                raise LensError(f"camera.distortion: {list(self.coeffs)} cannot be inverted at every ray of a "
+                                f"{cols}×{rows} grid (residual {worst:.3g} px); use smaller coefficients")
+            d[r0 : r0 + band, :, 0], d[r0 : r0 + band, :, 1] = x, y
         return d
 
     @cached_property
