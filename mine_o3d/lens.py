@@ -219,3 +219,9 @@ class Lens:
         """The distorted image of a :attr:`source` id render: the source pixel each
         image pixel centre falls in (ids are never blended)."""
         return cv2.remap(ids, *self.maps, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+
+
+def lens_of(cfg, intr: Intrinsics) -> Lens | None:
+    """The Lens of a validated config's camera.distortion for image intrinsics ``intr``, or None (a pinhole)."""
+    dist = cfg.camera.distortion
+    return None if dist is None else Lens(intr, dist)

@@ -162,6 +162,7 @@ def interactive(scene, traj, intr, cfg) -> None:  # tested under Xvfb
     import open3d as o3d
 
     from .label import Labeller
+    from .lens import lens_of
     from .preview import overlay, shaded_depth
     from .render import ensure_runtime_dir
 
@@ -170,7 +171,7 @@ def interactive(scene, traj, intr, cfg) -> None:  # tested under Xvfb
     vis.create_window("mine_o3d poses", intr.width, intr.height)
     for _, g, _ in overview_geometries(scene, traj, intr):
         vis.add_geometry(g)
-    lab = Labeller(scene, intr, cfg.grid)
+    lab = Labeller(scene, intr, cfg.grid, lens=lens_of(cfg, intr))
     side = o3d.visualization.Visualizer()
     side.create_window("labels", intr.width, intr.height, left=intr.width + 20)
     state = {"i": 0, "img": None}

@@ -15,7 +15,7 @@ from pathlib import Path
 from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
-from .lens import Lens
+from .lens import lens_of
 from .records import record_path
 from .sensors import from_config
 from .variation import Variation, build_variation
@@ -55,8 +55,7 @@ class SceneWork:
         self.variation = variation
         self.cfg, self.v = cfg, variation.index
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
-        dist = cfg.camera.distortion
-        self.lens = None if dist is None else Lens(self.intr, dist)  # its tables are made once, on first use
+        self.lens = lens_of(cfg, self.intr)  # None for a pinhole; its tables are made once, on first use
         by_name = self.scene.classes.by_name
         self.category_of = {obj.id: by_name[obj.class_name].id for obj in self.scene.objects}
         self.thing_ids = [obj.id for obj in self.scene.objects if by_name[obj.class_name].isthing]
