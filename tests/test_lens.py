@@ -269,11 +269,21 @@ src = Labeller(w.scene, w.lens.source, (w.lens.source.width, w.lens.source.heigh
 def ious(ray, ids):
     return [float(((ray == i) & (ids == i)).sum() / ((ray == i) | (ids == i)).sum())
             for i in np.unique(ray) if i and (ray == i).sum() > 200]
-source, image = [], []
+import cv2
+def off_edges(lab, ids):
+    # pixels whose remapped id differs from the label, and of those the ones more than a pixel from a label edge
+    k = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(lab, k) != cv2.erode(lab, k)
+    wrong = lab != ids
+    return int(wrong.sum()), int((wrong & ~edge).sum())
+source, image, wrong, far = [], [], 0, 0
 for f, pose in enumerate(w.traj.world_from_camera):
     ids = w.renderer.render_ids(w.lens.source, pose)
     source += ious(src.cast(pose).instance, ids)  # the wide render against the raycaster, same camera
-    image += ious(w.labeller.cast(pose).instance, w.lens.remap_ids(ids))  # through the lens: the labels
+    lab, through = w.labeller.cast(pose).instance, w.lens.remap_ids(ids)  # through the lens: the labels
+    image += ious(lab, through)
+    a, b = off_edges(lab.astype(np.uint16), through.astype(np.uint16))
+    wrong, far = wrong + a, far + b
     rgb = w.maps(f)["rgb"]
     assert rgb.shape == (96, 128, 3) and 3 < rgb.mean() < 200
 import cv2, tempfile
@@ -284,7 +294,8 @@ with tempfile.TemporaryDirectory() as tmp:  # the whole run, in the process whos
     run(parse_config(c), Path(tmp) / "o")
     png = cv2.imread(str(Path(tmp) / "o/scenes/scene_000/rgb/000001.png"))
     assert png.shape == (96, 128, 3) and 3 < png.mean() < 200
-print(json.dumps({"source": min(source), "n": len(source), "image": min(image), "image_mean": np.mean(image)}))
+print(json.dumps({"source": min(source), "n": len(source), "image_mean": float(np.mean(image)),
+                  "wrong": wrong, "far": far, "pixels": int(w.traj.world_from_camera.shape[0] * 96 * 128)}))
 """
 
 
@@ -292,12 +303,16 @@ def test_rgb_through_the_lens_lines_up_with_the_labels():
     """The RGB of a distorted camera is a wide pinhole render remapped through the lens. The ID pass
     of that render matches the raycaster on the same camera (IoU ≥ 0.99 per instance, as for a
     pinhole); remapped through the lens it matches the labels up to the nearest-pixel resampling of
-    a source with ≥ 1 pixel per image pixel (edges move by < 1 pixel: IoU ≥ 0.95)."""
+    a source with ≥ 1 pixel per image pixel: edges move by less than a pixel, so every pixel whose id
+    differs from its label lies within a pixel of a label edge (all but 0.05 % of the pixels; mean
+    IoU ≥ 0.95; thin instances at 128×96 lose more to a half-pixel edge shift, so no per-instance
+    bound is set here)."""
     out = subprocess.run([sys.executable, "-c", ID_PASS, json.dumps(LENS)], capture_output=True, text=True, cwd=ROOT,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     res = json.loads(out.stdout.strip().splitlines()[-1])
-    assert res["n"] >= 10 and res["source"] >= 0.99 and res["image"] >= 0.95, res
+    assert res["n"] >= 10 and res["source"] >= 0.99 and res["image_mean"] >= 0.95, res
+    assert res["wrong"] > 0 and res["far"] <= 5e-4 * res["pixels"], res  # resampling shows (nearly) only at edges
 
 
 def test_the_remap_reads_each_pixel_centre_s_undistorted_point():
