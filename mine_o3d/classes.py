@@ -102,8 +102,12 @@ STUFF_NAMES: tuple[str, ...] = tuple(c.name for c in CLASSES if not c.isthing)
 
 
 def class_table(cfg) -> ClassTable:
-    """The classes of a validated Config: the built-in ones, then the ``classes:`` it adds (ids from 10 in
-    config order), then ``clutter`` (a stuff class) when the config places any."""
+    """The classes of a validated Config: the built-in ones it lists (``builtin_classes``; their ids and the
+    stuff surfaces' never move), then the ``classes:`` it adds (ids from 10 in config order), then ``clutter``
+    (a stuff class) when the config places any."""
+    chosen = getattr(cfg, "builtin_classes", "all")
+    builtin = CLASSES if chosen == "all" else tuple(c for c in CLASSES if not c.isthing or
+                                                     (chosen != "none" and c.name in chosen))
     extra = []
     next_id = max(c.id for c in CLASSES) + 1
     for entry in getattr(cfg, "classes", ()):
@@ -114,7 +118,7 @@ def class_table(cfg) -> ClassTable:
     if any(c.count > 0 for c in getattr(cfg, "clutter", ())):
         extra.append(ClassInfo(next_id, CLUTTER, False, CLUTTER_COLOR, "surface", None, CLUTTER_PAINTS,
                                RULE_ORDER["surface"], "tunnel", labelled=False))
-    return BUILTIN if not extra else ClassTable(CLASSES + tuple(extra))
+    return BUILTIN if not extra and builtin == CLASSES else ClassTable(builtin + tuple(extra))
 
 
 def table_from_manifest(classes: list[dict]) -> ClassTable:

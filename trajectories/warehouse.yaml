@@ -26,6 +26,9 @@ tunnel:
     segments: 4
   sample_spacing: 0.25
 
+# the dataset lists the built-in classes it places (ids 3 and 6 as in every dataset), not all six
+builtin_classes: [centrifugal_pump, ladder]
+
 classes:
   - {name: transformer, color: [148, 103, 189], placement: floor}
   - {name: electrical_cabinet, color: [140, 86, 75], placement: wall}

@@ -198,8 +198,20 @@ def _class_checks(cfg: Config, path: str) -> None:
         if c.name in added:
             raise config_error(path, f"classes[{i}].name", f"{c.name!r} is already classes[{added[c.name]}]")
         added[c.name] = i
+    listed = builtin_listed(cfg)
     for i, entry in enumerate(cfg.objects):
+        if entry.is_builtin and entry.cls not in listed:
+            raise config_error(path, f"objects[{i}].class", f"{entry.cls!r} is not among builtin_classes "
+                                                            f"({', '.join(listed) or 'none'}); add it there")
         if not entry.is_builtin and entry.cls not in added:
             known = ", ".join(list(BY_NAME)[:6] + list(added))
             raise config_error(path, f"objects[{i}].class", f"unknown class {entry.cls!r}; use one of {known} or add "
                                                             "it under classes:")
+
+
+def builtin_listed(cfg) -> tuple[str, ...]:
+    """The built-in equipment classes a config's dataset lists (``builtin_classes``), in registry order."""
+    from ..classes import THING_NAMES
+
+    b = cfg.builtin_classes
+    return THING_NAMES if b == "all" else () if b == "none" else tuple(n for n in THING_NAMES if n in b)

@@ -7,11 +7,12 @@ non-finite numbers are refused, so a validated Config never carries NaN/Inf.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (
     Field,
     PrivateAttr,
+    field_validator,
 )
 
 from .base import (
@@ -29,6 +30,10 @@ from .objects import (
     ClutterEntry,
     ObjectConfig,
 )
+from .reading import quote
+
+# the built-in equipment classes (mine_o3d/classes.py), by name
+BuiltinThing = Literal["pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump"]
 
 # ---------------------------------------------------------------- camera
 _PRESET = "; null = the preset's (mine_o3d/sensors.py)"
@@ -188,6 +193,9 @@ class Config(_Strict):
     variations: int = Field(1, ge=1, le=100000, description="scene variations drawn from this description (count)")
     camera: CameraConfig = Field(CameraConfig(), description="image size and camera (see camera)")
     tunnel: TunnelConfig = Field(description="centreline and cross-section (see tunnel)")
+    builtin_classes: Literal["all", "none"] | list[BuiltinThing] = Field(
+        "all", description="which built-in equipment classes the dataset lists (all, none, or a list of names); "
+                           "their category ids stay 1–6 either way and floor, wall and roof are always listed")
     catalogues: list[str] = Field([], max_length=32, description="asset catalogue files relative to this file's "
                                                                  "folder, besides assets/catalogue.yaml")
     classes: list[ClassEntry] = Field([], max_length=200, description="classes this trajectory adds (see classes[i])")
@@ -198,6 +206,14 @@ class Config(_Strict):
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+
+    @field_validator("builtin_classes", mode="before")
+    @classmethod
+    def _builtin_names(cls, v: Any) -> Any:
+        names = get_args(BuiltinThing)
+        if v in ("all", "none") if isinstance(v, str) else isinstance(v, list) and all(n in names for n in v):
+            return v
+        raise ValueError(f"use all, none or a list of built-in classes ({', '.join(names)}); got {quote(v)}")
 
     _library: Any = PrivateAttr(None)  # the loaded assets (mine_o3d.library.AssetLibrary), set by parse_config
 
