@@ -620,13 +620,15 @@ CASES += [
 ]
 
 # ---------------------------------------------------------------- asset files
-def asset_case(file_text: str | None, file: str = "thing.obj", **entry) -> Callable[[Path], list[str]]:
-    """Setup: a catalogue with one asset (``file``, holding ``file_text`` unless None) of an added class, and a
-    trajectory that places one."""
+def asset_case(file_text: str | bytes | None, file: str = "thing.obj", write_as: str = "thing.obj",
+               **entry) -> Callable[[Path], list[str]]:
+    """Setup: a catalogue with one asset (``file``; ``write_as`` holds ``file_text`` unless None) of an added
+    class, and a trajectory that places one."""
 
     def setup(tmp: Path) -> list[str]:
         if file_text is not None:
-            (tmp / "thing.obj").write_text(file_text, encoding="utf-8")
+            data = file_text if isinstance(file_text, bytes) else file_text.encode("utf-8")
+            (tmp / write_as).write_bytes(data)
         e = dict({"name": "thing", "file": file, "class": "thing"}, **entry)
         (tmp / "cat.yaml").write_text(yaml.safe_dump({"version": 1, "assets": [e]}), encoding="utf-8")
         data = copy.deepcopy(TINY)
@@ -642,7 +644,41 @@ def asset_case(file_text: str | None, file: str = "thing.obj", **entry) -> Calla
 CUBE_MM = "".join(f"v {x} {y} {z}\n" for x in (0, 500) for y in (0, 500) for z in (0, 500)) + \
     "f 1 2 4\nf 1 4 3\nf 5 7 8\nf 5 8 6\nf 1 5 6\nf 1 6 2\nf 3 4 8\nf 3 8 7\nf 1 3 7\nf 1 7 5\nf 2 6 8\nf 2 8 4\n"
 
+
+
+def glb_cube(uri: str | None = None) -> bytes:
+    """CUBE_MM as a binary glTF (positions and indices in its BIN chunk, or in ``uri``'s file when given)."""
+    import json
+    import struct
+
+    v = [[x, y, z] for x in (0, 500) for y in (0, 500) for z in (0, 500)]
+    f = [[int(i) - 1 for i in line.split()[1:]] for line in CUBE_MM.splitlines() if line.startswith("f ")]
+    data = struct.pack(f"<{3 * len(v)}f", *sum(v, [])) + struct.pack(f"<{3 * len(f)}I", *sum(f, []))
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+           "buffers": [dict({"byteLength": len(data)}, **({"uri": uri} if uri else {}))],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 96}, {"buffer": 0, "byteOffset": 96,
+                                                                              "byteLength": len(data) - 96}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3", "min": [0, 0, 0],
+                          "max": [500, 500, 500]}, {"bufferView": 1, "componentType": 5125, "count": 36,
+                                                    "type": "SCALAR"}]}
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    body = struct.pack("<II", len(js), 0x4E4F534A) + js + (b"" if uri else struct.pack("<II", len(data), 0x004E4942)
+                                                         + data)
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
+
+
+# a PLY face naming vertex 500000000 of 3: Open3D's reader segfaults on it
+PLY_BAD_FACE = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n500 0 0\n0 500 0\n"
+                "3 0 1 500000000\n")
+
 CASES += [
+    C("asset-ply-crash", "asset files", asset_case(PLY_BAD_FACE, "thing.ply", "thing.ply", units="mm"), "cat.yaml assets[0] (thing): Open3D's reader crashed on this file (SIGSEGV)", "a PLY whose face names a vertex that does not exist (Open3D's reader segfaults)"),
+    C("asset-glb-truncated", "asset files", asset_case(glb_cube()[:300], "thing.glb", "thing.glb", units="mm"), "assets[0] (thing): no triangles could be read", "a binary glTF cut short"),
+    C("asset-gltf-truncated", "asset files", asset_case(glb_cube()[20:200], "thing.gltf", "thing.gltf", units="mm"), "no triangles could be read", "a glTF whose JSON is cut short"),
+    C("asset-gltf-uri-escape", "asset files", asset_case(glb_cube("../cube.bin"), "thing.glb", "thing.glb", units="mm"), "uri '../cube.bin': '../cube.bin' resolves to", "a glTF whose buffer is `../cube.bin`"),
     C("asset-dotdot", "asset files", asset_case(CUBE_MM, "../thing.obj", units="mm"), "outside the folders assets may come from", "an asset `file: ../thing.obj`"),
     C("asset-absolute", "asset files", asset_case(CUBE_MM, "/etc/thing.obj", units="mm"), "is an absolute path", "an asset `file: /etc/thing.obj`"),
     C("asset-missing", "asset files", asset_case(None, units="mm"), "no such file", "an asset file that does not exist"),
@@ -652,6 +688,8 @@ CASES += [
     C("asset-budget", "asset files", asset_case(CUBE_MM, units="mm", max_triangles=4, over_budget="refuse"), "12 triangles exceed max_triangles = 4", "a mesh over its triangle budget with `over_budget: refuse`"),
     C("asset-unknown-name", "asset files", tiny_with(objects__5__assets={"no_such_pump": 1}), "objects[5].assets.no_such_pump: no asset 'no_such_pump'", "`assets: {no_such_pump: 1}`"),
     C("asset-catalogue-escape", "asset files", tiny_with(catalogues=["../../cat.yaml"]), "catalogues[0]: '../../cat.yaml' resolves to", "`catalogues: [../../cat.yaml]`"),
+    C("builtin-classes-unknown", "asset files", tiny_with(builtin_classes=["rail"]), "builtin_classes: value error, use all, none or a list of built-in classes", "`builtin_classes: [rail]`"),
+    C("builtin-classes-left-out", "asset files", tiny_with(builtin_classes=["pipe"]), "objects[1].class: 'valve' is not among builtin_classes (pipe); add it there", "`builtin_classes: [pipe]` with valves placed"),
     C("class-builtin-name", "asset files", tiny_with(classes=[{"name": "pipe", "color": [1, 2, 3]}]), "classes[0].name: 'pipe' is a built-in class", "an added class named `pipe`"),
 ]
 

@@ -387,3 +387,62 @@ def test_asset_weights_are_a_mapping_not_a_sequence():
     sa, sb = build_variation(parse_config(a)).scene, build_variation(parse_config(b)).scene
     assert [o.name for o in sa.objects] == [o.name for o in sb.objects]
     assert all((x.mesh.vertices == y.mesh.vertices).all() for x, y in zip(sa.objects, sb.objects))
+
+
+def test_another_application_lists_only_its_own_classes(tmp_path):
+    cfg = load_config(ROOT_TRAJ / "warehouse.yaml", {"trajectory.frames": 2, "outputs.rgb": False,
+                                                     "outputs.meshes": False})
+    run(cfg, tmp_path / "wh")
+    own = [(3, "ladder"), (6, "centrifugal_pump"), (10, "transformer"), (11, "electrical_cabinet"),
+           (12, "axial_fan")]
+    inst = json.loads((tmp_path / "wh" / "annotations" / "instances.json").read_text())
+    assert [(c["id"], c["name"]) for c in inst["categories"]] == own
+    pan = json.loads((tmp_path / "wh" / "annotations" / "panoptic.json").read_text())
+    assert sorted((c["id"], c["name"]) for c in pan["categories"]) == sorted(own + [(7, "floor"), (8, "wall"),
+                                                                                    (9, "roof")])
+    manifest = json.loads((tmp_path / "wh" / "dataset.json").read_text())
+    assert [c["id"] for c in manifest["classes"]] == [3, 6, 7, 8, 9, 10, 11, 12, 13]  # 13: clutter (void)
+
+
+def test_the_tunnel_still_lists_every_builtin_class_with_its_id():
+    from mine_o3d.classes import class_table
+
+    table = class_table(load_config(ROOT_TRAJ / "tunnel.yaml"))
+    assert [(c.id, c.name) for c in table.classes] == [
+        (1, "pipe"), (2, "valve"), (3, "ladder"), (4, "induction_motor"), (5, "heat_exchanger"),
+        (6, "centrifugal_pump"), (7, "floor"), (8, "wall"), (9, "roof"), (10, "transformer"), (11, "clutter")]
+    none = dict(copy.deepcopy(TINY), builtin_classes="none", objects=[])
+    assert [c.name for c in class_table(parse_config(none)).classes] == ["floor", "wall", "roof"]
+
+
+def test_a_builtin_class_left_out_of_the_list_cannot_be_placed():
+    cfg = dict(copy.deepcopy(TINY), builtin_classes=["pipe"])
+    with pytest.raises(ConfigError, match=r"objects\[1\]\.class: 'valve' is not among builtin_classes \(pipe\); add"):
+        parse_config(cfg)
+
+
+def test_a_crashing_reader_is_one_error_and_the_next_file_reads(tmp_path):
+    from mine_o3d.library.reader import reader
+
+    from .bad_inputs import PLY_BAD_FACE
+
+    (tmp_path / "crate.ply").write_text(PLY_BAD_FACE)
+    p = setup(tmp_path, [crate_entry(file="crate.ply")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match=r"crate\.ply: .*assets\[0\] \(crate\): Open3D's reader crashed on this "
+                                          r"file \(SIGSEGV\); the file is malformed"):
+        load_config(p)
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    load_config(p)
+    pid = reader()._proc.pid
+    load_config(p)
+    load_config(ROOT_TRAJ / "tunnel.yaml")
+    assert reader()._proc.pid == pid  # one reader process serves every later file
+
+
+def test_loading_an_asset_executes_nothing(tmp_path):
+    name = "crate$(touch PWNED);`touch PWNED2`.obj"
+    write_obj(tmp_path / name, box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry(file=name)], [{"class": "crate"}], [CRATE_CLASS])
+    assert len(load_config(p).library.assets["crate"].mesh.triangles) == 12
+    assert not list(tmp_path.glob("PWNED*")) and not list(ASSETS_DIR.parent.glob("PWNED*"))

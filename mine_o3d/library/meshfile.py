@@ -19,7 +19,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..types import Mesh
-from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry
+from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry, confined
+from .reader import reader
 
 _AXES = MappingProxyType({"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1),
                           "-z": (0, 0, -1)})
@@ -40,46 +41,43 @@ class LoadedAsset:
 
 
 def _read(path: Path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged. Open3D's model reader
-    (assimp) handles every format and gives glTF materials; UVs and the texture are kept when every part
-    shares one textured material."""
-    import open3d as o3d
-
+    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged, read by Open3D's model
+    reader (assimp: every format, glTF materials) in the reader process (mine_o3d.library.reader); UVs and the
+    texture are kept when every part shares one textured material."""
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise ConfigError(f"{where}: '{path.suffix}' is not a mesh format mine_o3d reads; use one of "
                           f"{', '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise ConfigError(f"{where}: no such file; put the mesh there or fix the catalogue's file key")
-    model = o3d.io.read_triangle_model(str(path), print_progress=False)
-    parts = [m for m in model.meshes if len(m.mesh.triangles) > 0]
-    if not parts:
-        raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file); export it again "
-                          "as a triangle mesh")
-    verts, tris, off = [], [], 0
-    for m in parts:
-        verts.append(np.asarray(m.mesh.vertices, dtype=np.float64))
-        tris.append(np.asarray(m.mesh.triangles, dtype=np.int64) + off)
-        off += len(verts[-1])
-    uv, texture = None, None
-    mats = {m.material_idx for m in parts}
-    if len(mats) == 1 and all(m.mesh.has_triangle_uvs() for m in parts):
-        texture = _albedo(model.materials[mats.pop()]) if model.materials else None
-        uv = np.concatenate([np.asarray(m.mesh.triangle_uvs, dtype=np.float64) for m in parts]) if texture is not None \
-            else None
-    return np.concatenate(verts), np.concatenate(tris), uv, texture
+    if path.suffix.lower() in (".gltf", ".glb"):
+        _check_references(path, where)
+    arrays, said = reader().read(path, where)
+    if arrays is None:
+        raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file"
+                          f"{': ' + said if said else ''}); export it again as a triangle mesh")
+    return arrays["vertices"], arrays["triangles"], arrays.get("uv"), arrays.get("texture")
 
 
-def _albedo(material) -> np.ndarray | None:
-    """The material's albedo image as (h, w, 3) uint8, or None."""
-    img = material.albedo_img
-    if img is None:
-        return None
-    a = np.asarray(img)
-    if a.ndim != 3 or a.shape[2] < 3 or a.size == 0:
-        return None
-    if a.dtype != np.uint8:
-        a = np.clip(a.astype(np.float64) * (255.0 if a.max() <= 1.0 else 1.0), 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(a[:, :, :3])
+def _check_references(path: Path, where: str) -> None:
+    """A glTF's buffers and images are embedded (``data:``) or files in the glTF's own folder: no absolute
+    path, no ``..`` out of it, no symlink out of it."""
+    import json
+    import struct
+    from urllib.parse import unquote
+
+    raw = path.read_bytes()
+    try:
+        if path.suffix.lower() == ".glb":  # 12-byte header, then the JSON chunk (length, type, bytes)
+            length, kind = struct.unpack_from("<II", raw, 12)
+            raw = raw[20:20 + length] if kind == 0x4E4F534A else b"{}"
+        doc = json.loads(raw.decode("utf-8"))
+    except (struct.error, UnicodeDecodeError, ValueError):
+        return  # not readable as glTF: the reader says so
+    refs = [x.get("uri") for key in ("buffers", "images") for x in (doc.get(key) or []) if isinstance(x, dict)] \
+        if isinstance(doc, dict) else []
+    for uri in refs:
+        if isinstance(uri, str) and not uri.startswith("data:"):
+            confined(unquote(uri), (path.parent,), f"{where}: uri {uri!r}")
 
 
 def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
