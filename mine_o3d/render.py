@@ -32,6 +32,7 @@ import numpy as np
 from .errors import MineO3DError
 from .o3d_convert import legacy_mesh
 from .scene.lighting import (  # noqa: F401 - still importable from here
+    FLAT_LIGHT,
     Light,
     Lighting,
     kelvin_to_rgb,
@@ -147,6 +148,8 @@ class Renderer:
             self._add_object(obj, looks[obj.id], None if plan is None else plan.pieces[i])
         rs.scene.enable_indirect_light(True)
         rs.scene.set_indirect_light_intensity(lighting.ambient)
+        if lighting.unlit:
+            return
         if plan is None:
             if len(lighting.lamps) > MAX_LAMPS:
                 raise RenderUnavailable(
@@ -164,10 +167,11 @@ class Renderer:
         import open3d as o3d
 
         rs = self._r.scene
-        full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=pieces is None)
+        white = (1.0, 1.0, 1.0) if self._lighting.unlit else None  # unlit: the albedo × vertex colour (else 0.5)
+        full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=pieces is None, color=white)
         full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
         mat = self._rendering.MaterialRecord()
-        mat.shader = "defaultLit"
+        mat.shader = "defaultUnlit" if self._lighting.unlit else "defaultLit"
         mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(look.albedo))
         mat.base_roughness = look.roughness
         mat.base_metallic = look.metallic
@@ -178,7 +182,8 @@ class Renderer:
             return
         normals = np.asarray(full.vertex_normals)
         for k, tri_idx in pieces.items():
-            m = legacy_mesh(obj.mesh, self._scene.local_origin, triangles=tri_idx, vertex_normals=normals, uvs=True)
+            m = legacy_mesh(obj.mesh, self._scene.local_origin, triangles=tri_idx, vertex_normals=normals, uvs=True,
+                            color=white)
             name = f"obj{obj.id}_s{k}"
             rs.add_geometry(name, m, mat)
             rs.show_geometry(name, False)

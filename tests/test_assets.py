@@ -260,22 +260,32 @@ def test_added_class_is_drawn_in_the_previews(added_dataset):
     assert np.abs(tinted[inner] - expect).max() <= 1
 
 
-def test_textured_gltf_renders_its_texture(tmp_path):
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    c = np.asarray(c, float) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def test_textured_gltf_renders_its_texture_under_flat_light(tmp_path):
+    """Under FLAT_LIGHT (unlit, white vertex colour) a pixel is its texel: Open3D uploads albedo_img as an
+    sRGB texture (sampled and filtered in linear light) and the dataset's view (no post-processing) writes
+    that linear value to the 8-bit image unencoded, so texel c renders as 255 · linear(c). The mean under
+    the (eroded) mask matches the texture's mean in linear light within 2 levels of 255 (8-bit rounding and
+    texture filtering), and a plain grey render differs."""
     import importlib.util
 
+    import cv2
+
     from mine_o3d.label import Labeller
-    from mine_o3d.render import renderer_for
+    from mine_o3d.render import FLAT_LIGHT, renderer_for
     from mine_o3d.scene.lighting import scene_appearance
     from mine_o3d.scene.materials import Look
 
     spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    import cv2
-
     tex = np.zeros((64, 64, 3), np.uint8)
     tex[...] = (200, 70, 40)
-    tex[::2, :, 1] = 90  # a texture with structure, mean (200, 80, 40)
+    tex[::2, :, 1] = 90  # a texture with structure
     cv2.imwrite(str(tmp_path / "crate.png"), cv2.cvtColor(tex, cv2.COLOR_RGB2BGR))
     mod.write_gltf(tmp_path / "crate.gltf", box((0.6, 0.6, 0.6)), "crate.png")
     p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m")], [{"class": "crate", "count": 1,
@@ -287,23 +297,20 @@ def test_textured_gltf_renders_its_texture(tmp_path):
     assert obj.texture is not None and obj.mesh.uvs is not None
     pose = var.walk.world_from_camera[0]
     mask = Labeller(var.scene, var.intrinsics, cfg.grid).cast(pose).instance == obj.id
-    assert mask.sum() > 100
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
+    assert inner.sum() > 50
     r = renderer_for(cfg, var.scene)
-    looks, lighting = scene_appearance(cfg, var.scene, 0)
-    textured = r.render(var.intrinsics, pose).astype(float)
-    flat = dict(looks)
-    flat[obj.id] = Look(np.full_like(tex, tex.reshape(-1, 3).mean(0).round().astype(np.uint8)), looks[obj.id].roughness,
-                        looks[obj.id].metallic)
-    r.load(var.scene, flat, lighting)
-    mean_colour = r.render(var.intrinsics, pose).astype(float)
+    looks, _ = scene_appearance(cfg, var.scene, 0)
+    r.load(var.scene, looks, FLAT_LIGHT)
+    got = r.render(var.intrinsics, pose)[inner].astype(float).mean(0)
+    want = 255 * _srgb_to_linear(tex.reshape(-1, 3)).mean(0)  # (147.3, 20.8, 5.4)
+    assert np.abs(got - want).max() <= 2, (got, want)
     plain = dict(looks)
     plain[obj.id] = Look(np.full_like(tex, 128), looks[obj.id].roughness, looks[obj.id].metallic)
-    r.load(var.scene, plain, lighting)
-    untextured = r.render(var.intrinsics, pose).astype(float)
-    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
-    got, want, other = (img[inner].mean(0) for img in (textured, mean_colour, untextured))
-    assert np.abs(got - want).max() < 6, (got, want)
-    assert np.abs(got - other).max() > 20, (got, other)
+    r.load(var.scene, plain, FLAT_LIGHT)
+    untextured = r.render(var.intrinsics, pose)[inner].astype(float).mean(0)
+    assert np.abs(untextured - 255 * _srgb_to_linear(128)).max() <= 2  # 55: the same rule, another texel
+    assert np.abs(got - untextured).max() > 20, (got, untextured)
 
 
 def test_the_readme_example_loads_and_places_its_pump(tmp_path):

@@ -32,6 +32,7 @@ class Lighting:
     cap_lamp_color: tuple[float, float, float]
     ambient: float  # indirect light intensity
     lamps: tuple[Light, ...]
+    unlit: bool = False  # flat light: every surface shows its albedo, no lamp, no shading (FLAT_LIGHT)
 
     def lamps_between(self, lo: float, hi: float) -> list[Light]:
         """The tunnel lamps at stations lo … hi (metres, inclusive): those lit
@@ -78,6 +79,11 @@ def plan_lighting(cfg, scene, rng: np.random.Generator) -> Lighting:
         ambient=dim * float(rng.uniform(*cfg.ambient)),
         lamps=tuple(lamps),
     )
+
+
+# Flat light: no lamps, every material unlit, so that a pixel's colour is its surface's albedo texel (what
+# a texture check compares against; never a dataset's look).
+FLAT_LIGHT = Lighting(cap_lamp_intensity=0.0, cap_lamp_color=(1.0, 1.0, 1.0), ambient=0.0, lamps=(), unlit=True)
 
 
 def scene_appearance(cfg, scene, variation: int = 0) -> tuple[dict[int, Look], Lighting]:
