@@ -313,6 +313,56 @@ def test_textured_gltf_renders_its_texture_under_flat_light(tmp_path):
     assert np.abs(got - untextured).max() > 20, (got, untextured)
 
 
+def _make_assets_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_textured_mesh_over_budget_keeps_its_uvs_and_renders_textured(tmp_path):
+    import cv2
+    import open3d as o3d
+
+    from mine_o3d.label import Labeller
+    from mine_o3d.render import FLAT_LIGHT, renderer_for
+    from mine_o3d.scene.lighting import scene_appearance
+    from mine_o3d.types import Mesh
+
+    mod = _make_assets_module()
+    dense = o3d.geometry.TriangleMesh.create_box(0.6, 0.6, 0.6).subdivide_midpoint(3)  # 768 triangles
+    mesh = Mesh(np.asarray(dense.vertices, float), np.asarray(dense.triangles, np.int64))
+    yy, xx = np.mgrid[0:64, 0:64]
+    tex = np.stack([xx * 4, yy * 4, np.full_like(xx, 128)], -1).astype(np.uint8)  # UVs show in the colour
+    cv2.imwrite(str(tmp_path / "crate.png"), cv2.cvtColor(tex, cv2.COLOR_RGB2BGR))
+    mod.write_gltf(tmp_path / "crate.gltf", mesh, "crate.png")
+    objects = [{"class": "crate", "count": 1, "placement": {"station": [8, 9]}}]
+    means = []
+    for budget in (100_000, 200):
+        p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m", max_triangles=budget)], objects, [CRATE_CLASS],
+                  name=f"t{budget}.yaml")
+        cfg = load_config(p)
+        a = cfg.library.assets["crate"]
+        assert a.texture is not None and a.mesh.uvs is not None
+        # the UVs the file's projection gives each corner (file frame = object frame + the floor anchor's shift;
+        # the reader flips v: glTF's origin is the image's top left)
+        want = mod.box_uvs(Mesh(a.mesh.vertices + [0.3, 0.3, 0.0], a.mesh.triangles))[1] * [1, -1] + [0, 1]
+        assert np.abs(a.mesh.uvs - want).max() < 1e-4
+        var = build_variation(cfg)
+        obj = [o for o in var.scene.objects if o.class_name == "crate"][0]
+        pose = var.walk.world_from_camera[0]
+        mask = Labeller(var.scene, var.intrinsics, cfg.grid).cast(pose).instance == obj.id
+        inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
+        r = renderer_for(cfg, var.scene)
+        r.load(var.scene, scene_appearance(cfg, var.scene, 0)[0], FLAT_LIGHT)
+        means.append(r.render(var.intrinsics, pose)[inner].astype(float).mean(0))
+    assert a.report["decimated_from"] == 768 and a.report["decimated_to"] <= 200
+    assert np.abs(means[0] - means[1]).max() <= 2, means
+    assert np.abs(means[1] - means[1].mean()).max() > 5  # coloured by UV, not a flat grey
+
+
 def test_the_readme_example_loads_and_places_its_pump(tmp_path):
     import re
     from pathlib import Path

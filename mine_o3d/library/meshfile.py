@@ -118,6 +118,36 @@ def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.
     return dv, dt, err
 
 
+def transfer_uvs(v: np.ndarray, t: np.ndarray, uv: np.ndarray, dv: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """(3·len(dt), 2) per-corner UVs of a decimated mesh (dv, dt) from the input's (v, t; uv per corner of t).
+
+    Each corner takes its UV from the input triangle nearest to a point 1 % of the way from the corner to its
+    triangle's centroid (so that a corner on a UV seam takes its own triangle's side), by the corner's
+    barycentric coordinates in that triangle's plane: exact wherever the input's UVs are linear across the
+    surface. A corner far outside the triangle found (weights beyond ±2) takes the UV of the nearest point."""
+    import open3d as o3d
+
+    shift = (v.min(0) + v.max(0)) / 2  # float32 queries near the origin
+    rs = o3d.t.geometry.RaycastingScene()
+    rs.add_triangles(o3d.core.Tensor((v - shift).astype(np.float32)), o3d.core.Tensor(t.astype(np.uint32)))
+    corners = dv[dt]  # (k, 3, 3)
+    probe = corners + 0.01 * (corners.mean(1, keepdims=True) - corners)
+    ans = rs.compute_closest_points(o3d.core.Tensor((probe.reshape(-1, 3) - shift).astype(np.float32)))
+    tri = ans["primitive_ids"].numpy().astype(np.int64)
+    near = ans["primitive_uvs"].numpy().astype(np.float64)
+    a, b, c = (v[t[tri, k]] for k in range(3))
+    e0, e1, e2 = b - a, c - a, corners.reshape(-1, 3) - a
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d20, d21 = (e2 * e0).sum(1), (e2 * e1).sum(1)
+    den = d00 * d11 - d01 * d01
+    safe = np.where(den > 0, den, 1.0)
+    wb, wc = (d11 * d20 - d01 * d21) / safe, (d00 * d21 - d01 * d20) / safe
+    w = np.stack([1 - wb - wc, wb, wc], 1)
+    wild = (den <= 0) | (np.abs(w).max(1) > 2) | ~np.isfinite(w).all(1)
+    w[wild] = np.stack([1 - near[wild].sum(1), near[wild, 0], near[wild, 1]], 1)
+    return (w[:, :, None] * uv.reshape(-1, 3, 2)[tri]).sum(1)
+
+
 def frame_rotation(entry: AssetEntry, where: str) -> np.ndarray:
     """File axes → object frame: ``up`` → +z, ``front`` → −y (+x along the pipe for on_pipe)."""
     up, front = np.array(_AXES[entry.up], float), np.array(_AXES[entry.front], float)
@@ -166,11 +196,12 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
             raise ConfigError(f"{where}: {len(t)} triangles exceed max_triangles = {entry.max_triangles}; decimate "
                               "it, raise the budget or set over_budget: decimate")
         n0 = len(t)
-        v, t, err = decimate(v, t, entry.max_triangles)
-        if len(t) == 0 or not np.isfinite(err):
+        dv, dt, err = decimate(v, t, entry.max_triangles)
+        if len(dt) == 0 or not np.isfinite(err):
             raise ConfigError(f"{where}: quadric decimation to {entry.max_triangles} triangles left no surface; "
                               "raise max_triangles or set over_budget: refuse and simplify it yourself")
-        uv, texture = None, None  # decimation does not carry UVs
+        uv = None if uv is None else transfer_uvs(v, t, uv, dv, dt)  # Open3D's decimation drops UVs
+        v, t = dv, dt
         report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
     v = v * UNITS[entry.units]
     _plausible(float(np.ptp(v, axis=0).max()), entry, where)
