@@ -503,3 +503,44 @@ def test_loading_an_asset_executes_nothing(tmp_path):
     p = setup(tmp_path, [crate_entry(file=name)], [{"class": "crate"}], [CRATE_CLASS])
     assert len(load_config(p).library.assets["crate"].mesh.triangles) == 12
     assert not list(tmp_path.glob("PWNED*")) and not list(ASSETS_DIR.parent.glob("PWNED*"))
+
+
+@pytest.mark.slow
+def test_a_wheel_carries_the_bundled_assets_and_finds_them_installed(tmp_path):
+    """``pip wheel`` of the project holds assets/ as mine_o3d/assets/; unpacked (a pure-Python wheel's
+    install) and imported from there, the catalogue and its files are read from the package."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    root = ASSETS_DIR.parent
+    src = tmp_path / "src"  # a copy: pip builds in the source tree
+    src.mkdir()
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md"):
+        shutil.copy2(root / name, src / name)
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(root / "mine_o3d", src / "mine_o3d", ignore=skip)
+    shutil.copytree(root / "assets", src / "assets", ignore=skip)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", ".", "-w",
+                    str(tmp_path / "dist")], cwd=src, check=True, capture_output=True)
+    wheel = next((tmp_path / "dist").glob("mine_o3d-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    bundled = {e.file for e in read_catalogue(BUNDLED_CATALOGUE, "k").assets} | {"catalogue.yaml",
+                                                                                   "transformer.bin",
+                                                                                   "transformer_albedo.png"}
+    assert {f"mine_o3d/assets/{f}" for f in bundled} <= names
+    assert "mine_o3d/library/_child.py" in names and not any(n.startswith("assets/") for n in names)
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(dict(copy.deepcopy(TINY), objects=[
+        {"class": "centrifugal_pump", "count": 1, "assets": {"split_case_pump": 1}},
+        {"class": "valve", "count": 0}])))
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import mine_o3d; from mine_o3d.library.catalogue import "
+            "ASSETS_DIR; from mine_o3d.config import load_config; c = load_config(sys.argv[2]); "
+            "print(mine_o3d.__file__, ASSETS_DIR, c.library.assets['split_case_pump'].report['triangles'])")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([sys.executable, "-c", code, str(site), str(tmp_path / "t.yaml")], cwd=tmp_path, env=env,
+                         check=True, capture_output=True, text=True).stdout.split()
+    assert out[0] == str(site / "mine_o3d" / "__init__.py") and out[1] == str(site / "mine_o3d" / "assets")
+    assert int(out[2]) > 100

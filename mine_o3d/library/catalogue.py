@@ -20,7 +20,15 @@ from ..config.objects import dotted_key
 from ..config.reading import read_yaml
 from ..errors import ConfigError
 
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"  # the project's own assets/ folder
+
+def _bundled_assets() -> Path:
+    """The project's own assets: inside the installed package (a wheel carries them as mine_o3d/assets/,
+    see setup.py), else the checkout's top-level assets/ folder."""
+    package = Path(__file__).resolve().parents[1]
+    return package / "assets" if (package / "assets").is_dir() else package.parent / "assets"
+
+
+ASSETS_DIR = _bundled_assets()
 BUNDLED_CATALOGUE = ASSETS_DIR / "catalogue.yaml"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".gltf", ".glb")
 UNITS = MappingProxyType({"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254})
