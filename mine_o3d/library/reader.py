@@ -44,6 +44,7 @@ class ReaderProcess:
         if self._proc is None or self._proc.poll() is not None:
             self._proc = subprocess.Popen([sys.executable, str(CHILD)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                           stderr=subprocess.DEVNULL, text=True, encoding="utf-8", close_fds=True)
+            import open3d  # noqa: F401 - a run needs it here too: imported while the reader imports its own
         return self._proc
 
     def read(self, path: Path, where: str, timeout_s: float = READ_TIMEOUT_S) -> tuple[dict | None, str]:
