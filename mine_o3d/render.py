@@ -167,7 +167,8 @@ class Renderer:
         import open3d as o3d
 
         rs = self._r.scene
-        white = (1.0, 1.0, 1.0) if self._lighting.unlit else None  # unlit: the albedo × vertex colour (else 0.5)
+        # unlit shows albedo × vertex colour, and a mesh without vertex colours is drawn as 0.5 grey: white
+        white = (1.0, 1.0, 1.0) if self._lighting.unlit else None
         full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=pieces is None, color=white)
         full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
         mat = self._rendering.MaterialRecord()

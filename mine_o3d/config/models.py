@@ -15,6 +15,7 @@ from pydantic import (
     field_validator,
 )
 
+from ..classes import THING_NAMES
 from .base import (
     _KELVIN_RANGE,
     _LAMP_RANGE,
@@ -32,8 +33,7 @@ from .objects import (
 )
 from .reading import quote
 
-# the built-in equipment classes (mine_o3d/classes.py), by name
-BuiltinThing = Literal["pipe", "valve", "ladder", "induction_motor", "heat_exchanger", "centrifugal_pump"]
+BuiltinThing = Literal[THING_NAMES]  # the built-in equipment classes (mine_o3d/classes.py), by name
 
 # ---------------------------------------------------------------- camera
 _PRESET = "; null = the preset's (mine_o3d/sensors.py)"
