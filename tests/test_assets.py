@@ -260,22 +260,32 @@ def test_added_class_is_drawn_in_the_previews(added_dataset):
     assert np.abs(tinted[inner] - expect).max() <= 1
 
 
-def test_textured_gltf_renders_its_texture(tmp_path):
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    c = np.asarray(c, float) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def test_textured_gltf_renders_its_texture_under_flat_light(tmp_path):
+    """Under FLAT_LIGHT (unlit, white vertex colour) a pixel is its texel: Open3D uploads albedo_img as an
+    sRGB texture (sampled and filtered in linear light) and the dataset's view (no post-processing) writes
+    that linear value to the 8-bit image unencoded, so texel c renders as 255 · linear(c). The mean under
+    the (eroded) mask matches the texture's mean in linear light within 2 levels of 255 (8-bit rounding and
+    texture filtering), and a plain grey render differs."""
     import importlib.util
 
+    import cv2
+
     from mine_o3d.label import Labeller
-    from mine_o3d.render import renderer_for
+    from mine_o3d.render import FLAT_LIGHT, renderer_for
     from mine_o3d.scene.lighting import scene_appearance
     from mine_o3d.scene.materials import Look
 
     spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    import cv2
-
     tex = np.zeros((64, 64, 3), np.uint8)
     tex[...] = (200, 70, 40)
-    tex[::2, :, 1] = 90  # a texture with structure, mean (200, 80, 40)
+    tex[::2, :, 1] = 90  # a texture with structure
     cv2.imwrite(str(tmp_path / "crate.png"), cv2.cvtColor(tex, cv2.COLOR_RGB2BGR))
     mod.write_gltf(tmp_path / "crate.gltf", box((0.6, 0.6, 0.6)), "crate.png")
     p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m")], [{"class": "crate", "count": 1,
@@ -287,23 +297,70 @@ def test_textured_gltf_renders_its_texture(tmp_path):
     assert obj.texture is not None and obj.mesh.uvs is not None
     pose = var.walk.world_from_camera[0]
     mask = Labeller(var.scene, var.intrinsics, cfg.grid).cast(pose).instance == obj.id
-    assert mask.sum() > 100
+    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
+    assert inner.sum() > 50
     r = renderer_for(cfg, var.scene)
-    looks, lighting = scene_appearance(cfg, var.scene, 0)
-    textured = r.render(var.intrinsics, pose).astype(float)
-    flat = dict(looks)
-    flat[obj.id] = Look(np.full_like(tex, tex.reshape(-1, 3).mean(0).round().astype(np.uint8)), looks[obj.id].roughness,
-                        looks[obj.id].metallic)
-    r.load(var.scene, flat, lighting)
-    mean_colour = r.render(var.intrinsics, pose).astype(float)
+    looks, _ = scene_appearance(cfg, var.scene, 0)
+    r.load(var.scene, looks, FLAT_LIGHT)
+    got = r.render(var.intrinsics, pose)[inner].astype(float).mean(0)
+    want = 255 * _srgb_to_linear(tex.reshape(-1, 3)).mean(0)  # (147.3, 20.8, 5.4)
+    assert np.abs(got - want).max() <= 2, (got, want)
     plain = dict(looks)
     plain[obj.id] = Look(np.full_like(tex, 128), looks[obj.id].roughness, looks[obj.id].metallic)
-    r.load(var.scene, plain, lighting)
-    untextured = r.render(var.intrinsics, pose).astype(float)
-    inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
-    got, want, other = (img[inner].mean(0) for img in (textured, mean_colour, untextured))
-    assert np.abs(got - want).max() < 6, (got, want)
-    assert np.abs(got - other).max() > 20, (got, other)
+    r.load(var.scene, plain, FLAT_LIGHT)
+    untextured = r.render(var.intrinsics, pose)[inner].astype(float).mean(0)
+    assert np.abs(untextured - 255 * _srgb_to_linear(128)).max() <= 2  # 55: the same rule, another texel
+    assert np.abs(got - untextured).max() > 20, (got, untextured)
+
+
+def _make_assets_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_textured_mesh_over_budget_keeps_its_uvs_and_renders_textured(tmp_path):
+    import cv2
+    import open3d as o3d
+
+    from mine_o3d.label import Labeller
+    from mine_o3d.render import FLAT_LIGHT, renderer_for
+    from mine_o3d.scene.lighting import scene_appearance
+    from mine_o3d.types import Mesh
+
+    mod = _make_assets_module()
+    dense = o3d.geometry.TriangleMesh.create_box(0.6, 0.6, 0.6).subdivide_midpoint(3)  # 768 triangles
+    mesh = Mesh(np.asarray(dense.vertices, float), np.asarray(dense.triangles, np.int64))
+    yy, xx = np.mgrid[0:64, 0:64]
+    tex = np.stack([xx * 4, yy * 4, np.full_like(xx, 128)], -1).astype(np.uint8)  # UVs show in the colour
+    cv2.imwrite(str(tmp_path / "crate.png"), cv2.cvtColor(tex, cv2.COLOR_RGB2BGR))
+    mod.write_gltf(tmp_path / "crate.gltf", mesh, "crate.png")
+    objects = [{"class": "crate", "count": 1, "placement": {"station": [8, 9]}}]
+    means = []
+    for budget in (100_000, 200):
+        p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m", max_triangles=budget)], objects, [CRATE_CLASS],
+                  name=f"t{budget}.yaml")
+        cfg = load_config(p)
+        a = cfg.library.assets["crate"]
+        assert a.texture is not None and a.mesh.uvs is not None
+        # the UVs the file's projection gives each corner (file frame = object frame + the floor anchor's shift;
+        # the reader flips v: glTF's origin is the image's top left)
+        want = mod.box_uvs(Mesh(a.mesh.vertices + [0.3, 0.3, 0.0], a.mesh.triangles))[1] * [1, -1] + [0, 1]
+        assert np.abs(a.mesh.uvs - want).max() < 1e-4
+        var = build_variation(cfg)
+        obj = [o for o in var.scene.objects if o.class_name == "crate"][0]
+        pose = var.walk.world_from_camera[0]
+        mask = Labeller(var.scene, var.intrinsics, cfg.grid).cast(pose).instance == obj.id
+        inner = cv2.erode(mask.astype(np.uint8), np.ones((3, 3))) > 0
+        r = renderer_for(cfg, var.scene)
+        r.load(var.scene, scene_appearance(cfg, var.scene, 0)[0], FLAT_LIGHT)
+        means.append(r.render(var.intrinsics, pose)[inner].astype(float).mean(0))
+    assert a.report["decimated_from"] == 768 and a.report["decimated_to"] <= 200
+    assert np.abs(means[0] - means[1]).max() <= 2, means
+    assert np.abs(means[1] - means[1].mean()).max() > 5  # coloured by UV, not a flat grey
 
 
 def test_the_readme_example_loads_and_places_its_pump(tmp_path):
@@ -387,3 +444,103 @@ def test_asset_weights_are_a_mapping_not_a_sequence():
     sa, sb = build_variation(parse_config(a)).scene, build_variation(parse_config(b)).scene
     assert [o.name for o in sa.objects] == [o.name for o in sb.objects]
     assert all((x.mesh.vertices == y.mesh.vertices).all() for x, y in zip(sa.objects, sb.objects))
+
+
+def test_another_application_lists_only_its_own_classes(tmp_path):
+    cfg = load_config(ROOT_TRAJ / "warehouse.yaml", {"trajectory.frames": 2, "outputs.rgb": False,
+                                                     "outputs.meshes": False})
+    run(cfg, tmp_path / "wh")
+    own = [(3, "ladder"), (6, "centrifugal_pump"), (10, "transformer"), (11, "electrical_cabinet"),
+           (12, "axial_fan")]
+    inst = json.loads((tmp_path / "wh" / "annotations" / "instances.json").read_text())
+    assert [(c["id"], c["name"]) for c in inst["categories"]] == own
+    pan = json.loads((tmp_path / "wh" / "annotations" / "panoptic.json").read_text())
+    assert sorted((c["id"], c["name"]) for c in pan["categories"]) == sorted(own + [(7, "floor"), (8, "wall"),
+                                                                                    (9, "roof")])
+    manifest = json.loads((tmp_path / "wh" / "dataset.json").read_text())
+    assert [c["id"] for c in manifest["classes"]] == [3, 6, 7, 8, 9, 10, 11, 12, 13]  # 13: clutter (void)
+
+
+def test_the_tunnel_still_lists_every_builtin_class_with_its_id():
+    from mine_o3d.classes import class_table
+
+    table = class_table(load_config(ROOT_TRAJ / "tunnel.yaml"))
+    assert [(c.id, c.name) for c in table.classes] == [
+        (1, "pipe"), (2, "valve"), (3, "ladder"), (4, "induction_motor"), (5, "heat_exchanger"),
+        (6, "centrifugal_pump"), (7, "floor"), (8, "wall"), (9, "roof"), (10, "transformer"), (11, "clutter")]
+    none = dict(copy.deepcopy(TINY), builtin_classes="none", objects=[])
+    assert [c.name for c in class_table(parse_config(none)).classes] == ["floor", "wall", "roof"]
+
+
+def test_a_builtin_class_left_out_of_the_list_cannot_be_placed():
+    cfg = dict(copy.deepcopy(TINY), builtin_classes=["pipe"])
+    with pytest.raises(ConfigError, match=r"objects\[1\]\.class: 'valve' is not among builtin_classes \(pipe\); add"):
+        parse_config(cfg)
+
+
+def test_a_crashing_reader_is_one_error_and_the_next_file_reads(tmp_path):
+    from mine_o3d.library.reader import reader
+
+    from .bad_inputs import PLY_BAD_FACE
+
+    (tmp_path / "crate.ply").write_text(PLY_BAD_FACE)
+    p = setup(tmp_path, [crate_entry(file="crate.ply")], [{"class": "crate"}], [CRATE_CLASS])
+    with pytest.raises(ConfigError, match=r"crate\.ply: .*assets\[0\] \(crate\): Open3D's reader crashed on this "
+                                          r"file \(SIGSEGV\); the file is malformed"):
+        load_config(p)
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    load_config(p)
+    pid = reader()._proc.pid
+    load_config(p)
+    load_config(ROOT_TRAJ / "tunnel.yaml")
+    assert reader()._proc.pid == pid  # one reader process serves every later file
+
+
+def test_loading_an_asset_executes_nothing(tmp_path):
+    name = "crate$(touch PWNED);`touch PWNED2`.obj"
+    write_obj(tmp_path / name, box((400.0, 250.0, 600.0)))
+    p = setup(tmp_path, [crate_entry(file=name)], [{"class": "crate"}], [CRATE_CLASS])
+    assert len(load_config(p).library.assets["crate"].mesh.triangles) == 12
+    assert not list(tmp_path.glob("PWNED*")) and not list(ASSETS_DIR.parent.glob("PWNED*"))
+
+
+@pytest.mark.slow
+def test_a_wheel_carries_the_bundled_assets_and_finds_them_installed(tmp_path):
+    """``pip wheel`` of the project holds assets/ as mine_o3d/assets/; unpacked (a pure-Python wheel's
+    install) and imported from there, the catalogue and its files are read from the package."""
+    import shutil
+    import subprocess
+    import sys
+    import zipfile
+
+    root = ASSETS_DIR.parent
+    src = tmp_path / "src"  # a copy: pip builds in the source tree
+    src.mkdir()
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md"):
+        shutil.copy2(root / name, src / name)
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc")
+    shutil.copytree(root / "mine_o3d", src / "mine_o3d", ignore=skip)
+    shutil.copytree(root / "assets", src / "assets", ignore=skip)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", ".", "-w",
+                    str(tmp_path / "dist")], cwd=src, check=True, capture_output=True)
+    wheel = next((tmp_path / "dist").glob("mine_o3d-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    bundled = {e.file for e in read_catalogue(BUNDLED_CATALOGUE, "k").assets} | {"catalogue.yaml",
+                                                                                   "transformer.bin",
+                                                                                   "transformer_albedo.png"}
+    assert {f"mine_o3d/assets/{f}" for f in bundled} <= names
+    assert "mine_o3d/library/_child.py" in names and not any(n.startswith("assets/") for n in names)
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(dict(copy.deepcopy(TINY), objects=[
+        {"class": "centrifugal_pump", "count": 1, "assets": {"split_case_pump": 1}},
+        {"class": "valve", "count": 0}])))
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import mine_o3d; from mine_o3d.library.catalogue import "
+            "ASSETS_DIR; from mine_o3d.config import load_config; c = load_config(sys.argv[2]); "
+            "print(mine_o3d.__file__, ASSETS_DIR, c.library.assets['split_case_pump'].report['triangles'])")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([sys.executable, "-c", code, str(site), str(tmp_path / "t.yaml")], cwd=tmp_path, env=env,
+                         check=True, capture_output=True, text=True).stdout.split()
+    assert out[0] == str(site / "mine_o3d" / "__init__.py") and out[1] == str(site / "mine_o3d" / "assets")
+    assert int(out[2]) > 100
