@@ -6,6 +6,7 @@ field's description (tests/test_config_docs.py fails on a blank one).
 
 from __future__ import annotations
 
+import types
 import typing
 from pathlib import Path
 
@@ -33,9 +34,13 @@ OUT = Path(__file__).resolve().parent / "config.md"
 
 
 def submodel(annotation) -> type[BaseModel] | None:
-    """The model a field holds directly (``camera: CameraConfig``), or None."""
+    """The model a field holds directly (``camera: CameraConfig``, or ``lidar: LidarConfig | None``), or None."""
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    optional = typing.get_origin(annotation) in (typing.Union, types.UnionType) and len(args) == 1
+    if optional and isinstance(args[0], type) and issubclass(args[0], BaseModel):
+        return args[0]
     return None
 
 
@@ -43,7 +48,7 @@ def type_name(annotation) -> str:
     """A reader's name for a field's type."""
     model = submodel(annotation)
     if model is not None:
-        return "mapping"
+        return "mapping" if model is annotation else "mapping or null"
     text = str(annotation)
     if typing.get_origin(annotation) is typing.Literal:
         return " \\| ".join(repr(x) for x in typing.get_args(annotation))
@@ -59,6 +64,14 @@ def type_name(annotation) -> str:
         return "{name: weight} or null"
     if "list[str]" in text:
         return "list of paths"
+    if "MinLen(min_length=4), MaxLen(max_length=4)" in text:
+        return "4×4 rows or null"
+    if "Literal[16, 32, 64, 128]" in text:
+        return "16 \\| 32 \\| 64 \\| 128 or null"
+    if "max_length=1024" in text:
+        return "list of degrees or null"
+    if "ge=-90" in text:
+        return "[lowest, highest] or null"
     if "list[typing.Annotated[list[typing.Annotated[float" in text:
         return "list of [r, g, b]"
     if "le=255" in text:

@@ -125,6 +125,11 @@ def _write_maps(ctx: FrameContext, f: int, maps: dict) -> dict[str, str]:
         put(f"scenes/{name}/coverage/{stem}.png", np.rint(maps["coverage"] * 255).astype(np.uint8))
     if ctx.rgb:
         put(f"scenes/{name}/rgb/{stem}.png", maps["rgb"])
+    if "lidar" in maps:  # this frame's LiDAR scan (mine_o3d.lidar_scans)
+        from .writers.lidar import write_scan_ply
+
+        rel = f"scenes/{name}/lidar/{stem}.ply"
+        digests[rel] = write_scan_ply(tmp / rel, maps["lidar"])
     return digests
 
 

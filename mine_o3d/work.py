@@ -61,6 +61,13 @@ class SceneWork:
         self._threads = threads
         self.labeller: Labeller | None = None
         self.renderer = None
+        self.lidar = None  # (Lidar, camera_from_lidar, frames scanned) with a lidar: section
+        if cfg.lidar is not None:
+            from .lidar_scans import camera_from_lidar, scan_frames, sensor_of
+
+            self.lidar = (sensor_of(cfg.lidar), camera_from_lidar(cfg.lidar),
+                          frozenset(scan_frames(cfg.lidar, len(self.traj.times))))
+        self.lidar_labeller: Labeller | None = None  # the LiDAR's own culled scene (None: it shares the camera's)
 
     @classmethod
     def build(cls, cfg: Config, v: int, config_path: str | None = None, *, render: bool, threads: int = 0) -> SceneWork:
@@ -77,8 +84,9 @@ class SceneWork:
     @threads.setter
     def threads(self, n: int) -> None:
         self._threads = n
-        if self.labeller is not None:
-            self.labeller.threads = n
+        for lab in (self.labeller, self.lidar_labeller):
+            if lab is not None:
+                lab.threads = n
 
     def start(self) -> None:
         """Raycasting scene (and renderer): only where frames are made."""
@@ -89,6 +97,10 @@ class SceneWork:
         self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample,
                                  max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m,
                                  threads=self._threads)
+        if self.lidar is not None:
+            from .lidar_scans import lidar_labeller
+
+            self.lidar_labeller = lidar_labeller(cfg, self.scene, self._threads)
         t0 = self.timer.add("raycast_setup", t0)
         if self._render:
             from .render import renderer_for
@@ -102,6 +114,8 @@ class SceneWork:
         self.start()
         t0 = time.perf_counter()
         self.labeller.prepare(self.traj.world_from_camera[f], float(self.traj.stations[f]))
+        if self.lidar_labeller is not None:
+            self.lidar_labeller.prepare(self.traj.world_from_camera[f] @ self.lidar[1], float(self.traj.stations[f]))
         self.timer.add("raycast_setup", t0)
 
     def context(self, tmp: Path, key: str) -> FrameContext:
@@ -130,8 +144,22 @@ class SceneWork:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
             maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
-            timer.add("render", t0)
+            t0 = timer.add("render", t0)
+        if self.lidar is not None and f in self.lidar[2]:
+            maps["lidar"] = self._scan(f)
+            timer.add("lidar", t0)
         return maps
+
+    def _scan(self, f: int) -> dict:
+        """Frame ``f``'s LiDAR scan (mine_o3d.lidar.scan's dict) from the frame's pose through the extrinsic."""
+        from .lidar import scan
+
+        lidar, camera_from_lidar, _ = self.lidar
+        pose = self.traj.world_from_camera[f] @ camera_from_lidar
+        lab = self.lidar_labeller or self.labeller
+        if self.lidar_labeller is not None:
+            self.lidar_labeller.prepare(pose, float(self.traj.stations[f]))
+        return scan(lab, pose, lidar)
 
     def make_frames(self, tmp: Path, frames: list[int], key: str, on_frame=None) -> dict:
         """Make ``frames`` into ``tmp``, committing each with its record as

@@ -703,6 +703,23 @@ CASES += [
     C("depth-sensor-nan", "non-finite", tiny_with(camera__depth_sensor={"model": "active_stereo", "baseline_m": NAN}), "camera.depth_sensor.baseline_m", "`camera.depth_sensor.baseline_m: .nan`"),
 ]
 
+_SHEAR = [[1, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+CASES += [
+    C("lidar-preset-unknown", "lidar", tiny_with(lidar={"preset": 48}), "lidar.preset: input should be 16, 32, 64 or 128", "`lidar.preset: 48`"),
+    C("lidar-two-sources", "lidar", tiny_with(lidar={"preset": 16, "elevations_deg": [-5.0, 5.0]}), "lidar.elevations_deg: give one of preset, elevations_deg or vertical_fov_deg", "`preset` and `elevations_deg` both given"),
+    C("lidar-fov-without-channels", "lidar", tiny_with(lidar={"vertical_fov_deg": [-15.0, 15.0]}), "lidar.channels: vertical_fov_deg and channels go together", "`vertical_fov_deg` without `channels`"),
+    C("lidar-fov-reversed", "lidar", tiny_with(lidar={"vertical_fov_deg": [15.0, -15.0], "channels": 16}), "lidar.vertical_fov_deg: must be [lowest, highest]", "`vertical_fov_deg: [15, -15]`"),
+    C("lidar-elevations-unsorted", "lidar", tiny_with(lidar={"elevations_deg": [5.0, -5.0]}), "lidar.elevations_deg: must be strictly ascending", "`elevations_deg: [5, -5]`"),
+    C("lidar-elevation-out-of-range", "lidar", tiny_with(lidar={"elevations_deg": [-5.0, 95.0]}), "lidar.elevations_deg[1]: input should be less than or equal to 90", "an elevation of 95°"),
+    C("lidar-ranges-crossed", "lidar", tiny_with(lidar={"min_range_m": 50.0, "max_range_m": 20.0}), "lidar.min_range_m: the nearest return (50 m) must be below the farthest", "`min_range_m: 50`, `max_range_m: 20`"),
+    C("lidar-range-nan", "non-finite", tiny_with(lidar={"max_range_m": NAN}), "lidar.max_range_m", "`lidar.max_range_m: .nan`"),
+    C("lidar-too-many-rays", "size budget", tiny_with(lidar={"vertical_fov_deg": [-45.0, 45.0], "channels": 1024, "azimuth_step_deg": 0.01}), "lidar.azimuth_step_deg: 1024 channels × 36000 azimuths", "1024 channels at 0.01° steps (37 Mrays a scan)"),
+    C("lidar-extrinsic-not-rigid", "lidar", tiny_with(lidar={"extrinsic": _SHEAR}), "lidar.extrinsic: the upper-left 3×3 must be a rotation", "a sheared `extrinsic`"),
+    C("lidar-extrinsic-shape", "lidar", tiny_with(lidar={"extrinsic": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}), "lidar.extrinsic", "a 3×3 `extrinsic`"),
+    C("lidar-every-zero", "lidar", tiny_with(lidar={"every": 0}), "lidar.every: input should be greater than or equal to 1", "`lidar.every: 0`"),
+    C("lidar-unknown-key", "lidar", tiny_with(lidar={"beams": 16}), "lidar.beams: unknown key; expected one of", "`lidar.beams: 16`"),
+]
+
 
 # ---------------------------------------------------------------- evaluate: predictions that do not fit
 def first_result() -> dict:

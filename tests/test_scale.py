@@ -28,9 +28,12 @@ def tree_bytes(root: Path) -> dict:
 
 
 def cfg_frames(n: int) -> dict:
-    """TINY walking ``n`` frames, with objects drawn from asset files, a class added in the YAML and one piece
-    of every clutter kind: what a run is made of must not depend on how it was made, for these too."""
+    """TINY walking ``n`` frames, with objects drawn from asset files, a class added in the YAML, one piece
+    of every clutter kind and a LiDAR scan at every second frame (reaching 20 m, twice the camera's 10 m at
+    max_depth_m 8 in the culling tests): what a run is made of must not depend on how it was made, for
+    these too."""
     c = tiny_config(n, fps=2.0)
+    c["lidar"] = {"preset": 16, "azimuth_step_deg": 2.0, "max_range_m": 20.0, "every": 2}
     c["classes"] = [{"name": "transformer", "color": [148, 103, 189]}]
     c["objects"][1]["assets"] = {"parametric": 1, "butterfly_valve": 1}
     c["objects"][5]["assets"] = {"parametric": 1, "split_case_pump": 1}
@@ -158,6 +161,7 @@ def test_resume_redoes_a_damaged_frame(tmp_path):
         run(cfg, out, backend=Interrupted())
     assert staged.is_dir() and not out.exists()  # the partial run stays, for --resume
     (staged / "scenes/scene_000/labels/000001.png").write_bytes(b"broken")
+    (staged / "scenes/scene_000/lidar/000000.ply").write_bytes(b"broken")
     run(cfg, out, resume=True)
     assert tree_bytes(out) == ref
 
@@ -206,6 +210,7 @@ def test_culled_and_unculled_datasets_are_identical(tmp_path):
     run(culled, tmp_path / "culled")
     run(full, tmp_path / "full")
     a, b = tree_bytes(tmp_path / "culled"), tree_bytes(tmp_path / "full")
+    assert any(k.endswith(".ply") and "lidar" in k for k in a)
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
 

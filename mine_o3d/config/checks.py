@@ -44,7 +44,64 @@ def cross_checks(cfg: Config, path: str) -> None:
     _class_checks(cfg, path)
     _lighting_checks(cfg, path)
     _output_checks(cfg, path)
+    _lidar_checks(cfg, path)
     _budget_checks(cfg, path)
+
+
+def _lidar_channels(lc, path: str) -> None:
+    """One source of channels, each well formed."""
+    given = [k for k in ("preset", "elevations_deg", "vertical_fov_deg") if getattr(lc, k) is not None]
+    if len(given) > 1:
+        raise config_error(path, f"lidar.{given[1]}", f"give one of preset, elevations_deg or vertical_fov_deg, "
+                                                      f"not {' and '.join(given)}; remove lidar.{given[1]}")
+    if (lc.vertical_fov_deg is None) != (lc.channels is None):
+        key = "channels" if lc.channels is None else "vertical_fov_deg"
+        raise config_error(path, f"lidar.{key}", "vertical_fov_deg and channels go together: give both or neither")
+    if lc.vertical_fov_deg is not None and not lc.vertical_fov_deg[0] < lc.vertical_fov_deg[1]:
+        raise config_error(path, "lidar.vertical_fov_deg", f"must be [lowest, highest] elevation with lowest < "
+                                                           f"highest; got {lc.vertical_fov_deg}")
+    e = lc.elevations_deg
+    if e is not None and any(b <= a for a, b in zip(e, e[1:])):
+        raise config_error(path, "lidar.elevations_deg", f"must be strictly ascending (ring 0 is the lowest "
+                                                         f"channel); got {e}")
+
+
+def _lidar_extrinsic(lc, path: str) -> None:
+    """camera_from_lidar is rigid: a rotation, last row [0, 0, 0, 1], within 10 m of the camera."""
+    if lc.extrinsic is None:
+        return
+    m = np.array(lc.extrinsic, dtype=np.float64)
+    r = m[:3, :3]
+    if not np.array_equal(m[3], [0.0, 0.0, 0.0, 1.0]):
+        raise config_error(path, "lidar.extrinsic", f"the last row must be [0, 0, 0, 1]; got {lc.extrinsic[3]}")
+    if np.abs(r.T @ r - np.eye(3)).max() > 1e-6 or np.linalg.det(r) < 0:
+        raise config_error(path, "lidar.extrinsic", "the upper-left 3×3 must be a rotation (orthonormal to 1e-6, "
+                                                    "determinant +1): camera_from_lidar is a rigid transform")
+    if np.linalg.norm(m[:3, 3]) > 10.0:
+        raise config_error(path, "lidar.extrinsic", "the translation must be within 10 m of the camera (metres)")
+
+
+def _lidar_checks(cfg: Config, path: str) -> None:
+    if cfg.lidar is None:
+        return
+    from ..lidar_scans import sensor_of  # the presets live with the LiDAR
+
+    _lidar_channels(cfg.lidar, path)
+    _lidar_extrinsic(cfg.lidar, path)
+    lidar = sensor_of(cfg.lidar)
+    if lidar.min_range_m >= lidar.max_range_m:
+        raise config_error(path, "lidar.min_range_m", f"the nearest return ({lidar.min_range_m:g} m) must be below "
+                                                      f"the farthest (max_range_m {lidar.max_range_m:g} m)")
+    rays = lidar.channels * lidar.azimuths
+    if rays > MAX_RAYS_PER_FRAME:
+        raise config_error(path, "lidar.azimuth_step_deg",
+                           f"{lidar.channels} channels × {lidar.azimuths} azimuths = {rays} rays per scan exceeds "
+                           f"the limit of {MAX_RAYS_PER_FRAME}; raise azimuth_step_deg or use fewer channels")
+    scans = -(-cfg.trajectory.frames // cfg.lidar.every) * cfg.variations
+    if scans * rays > MAX_RUN_PIXELS:
+        raise config_error(path, "lidar.every", f"{scans} scans × {rays} rays = {scans * rays:.3g} returns at most, "
+                                                f"over the budget of {MAX_RUN_PIXELS:.0e}; raise lidar.every or "
+                                                "azimuth_step_deg, or lower trajectory.frames")
 
 
 def _camera_checks(cfg: Config, path: str) -> None:

@@ -143,5 +143,9 @@ def load_config(path: str | Path, overrides: dict | None = None) -> Config:
 
 
 def resolved_dict(cfg: Config) -> dict:
-    """The config with every default filled in, as written to the manifest."""
-    return cfg.model_dump(mode="json", by_alias=True)
+    """The config with every default filled in, as written to the manifest (``lidar`` only when set: a
+    config without one keeps the identity and the manifest it had before the key existed)."""
+    data = cfg.model_dump(mode="json", by_alias=True)
+    if data.get("lidar") is None:
+        data.pop("lidar", None)
+    return data

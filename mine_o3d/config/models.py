@@ -24,6 +24,7 @@ from .base import (
     _Ranged,
     _Strict,
 )
+from .lidar import LidarConfig
 from .objects import (
     ClassEntry,
     ClutterEntry,
@@ -198,6 +199,8 @@ class Config(_Strict):
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+    lidar: LidarConfig | None = Field(None, description="a spinning LiDAR on the head (see lidar); absent or null = "
+                                                        "none, nothing cast")
 
     _library: Any = PrivateAttr(None)  # the loaded assets (mine_o3d.library.AssetLibrary), set by parse_config
 
