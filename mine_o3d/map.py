@@ -2,8 +2,10 @@
 
 Fuses one scene of dataset OUT with Open3D's VoxelBlockGrid and scores the
 map against the exported meshes (DIR/fused.ply, metrics.json, report.md,
-map.png); ``--formats colmap,transforms`` writes the scene's poses for COLMAP
-and nerfstudio/instant-ngp beside its groundtruth.txt. Exit status 2 on bad
+map.png); ``--source lidar`` maps its LiDAR scans instead (a point cloud,
+``--icp`` to register them: mine_o3d/mapping/lidar_map.py); ``--formats
+colmap,transforms`` writes the scene's poses for COLMAP and
+nerfstudio/instant-ngp beside its groundtruth.txt. Exit status 2 on bad
 input, with nothing written.
 """
 
@@ -22,7 +24,9 @@ from .cli import OneLineParser, one_line_errors, positive_int, seed_int
 from .errors import OutputError
 from .sensors import PRESETS
 
-MAP_FILES = frozenset({"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt"})
+MAP_FILES = frozenset({"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt",
+                       "poses_icp.txt"})
+DEPTH_MAX_RANGE_M = 10.0
 FORMATS = ("colmap", "transforms")
 
 
@@ -57,7 +61,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default=None, help="scene to map (default: the first, scene_000)")
     p.add_argument("--voxel", type=positive_float, default=0.05, help="TSDF voxel size, metres")
     p.add_argument("--tau", type=positive_float, default=None, help="precision/recall threshold, metres (2 voxels)")
-    p.add_argument("--max-range", type=positive_float, default=10.0, help="fuse depth up to this z, metres")
+    p.add_argument("--max-range", type=positive_float, default=None,
+                   help=f"fuse depth up to this z, metres (default {DEPTH_MAX_RANGE_M:g}); LiDAR: returns up to this "
+                        "range (default all)")
+    p.add_argument("--source", choices=("depth", "lidar"), default="depth",
+                   help="map the depth maps (TSDF mesh) or the LiDAR scans (point cloud; needs lidar: in the walk)")
+    p.add_argument("--icp", action="store_true", help="lidar: register each scan to the map so far by "
+                                                      "point-to-plane ICP, from the --poses prior")
     p.add_argument("--poses", choices=("gt", "noisy", "odometry"), default="gt", help="poses to fuse with")
     p.add_argument("--drift-position", type=rate, default=0.02, help="noisy: position random walk, m/√s")
     p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
@@ -104,7 +114,12 @@ def run_map(args: argparse.Namespace) -> int:
     if args.out is None and not args.formats:
         raise OutputError("nothing to do: pass --out DIR to map, or --formats to write poses")
     names = scene_names(root)
-    data = load_scene(root, args.scene or (names[0] if names else "scene_000"))
+    name = args.scene or (names[0] if names else "scene_000")
+    if args.source == "lidar":
+        return _map_lidar(args, root, name)
+    if args.icp:
+        raise OutputError("--icp registers LiDAR scans: add --source lidar")
+    data = load_scene(root, name)
     if args.out is not None:
         _check_out(Path(args.out), args.overwrite)
     for fmt in args.formats:
@@ -147,7 +162,8 @@ def _map(args: argparse.Namespace, data) -> int:
     from .mapping.report import write_picture, write_report
     from .mapping.run import MapOptions, map_scene
 
-    opts = MapOptions(args.voxel, args.tau, args.max_range, args.poses,
+    max_range = DEPTH_MAX_RANGE_M if args.max_range is None else args.max_range
+    opts = MapOptions(args.voxel, args.tau, max_range, args.poses,
                       Drift(args.drift_position, args.drift_heading, args.seed), args.sensor, args.seed,
                       args.frames, args.stride, args.odometry)
     res = map_scene(data, opts, progress=not args.no_progress)
@@ -176,6 +192,39 @@ def _map(args: argparse.Namespace, data) -> int:
           f"accuracy median {m['accuracy_m']['median']:.4f} m, completeness median {m['completeness_m']['median']:.4f}"
           f" m, F-score {m['fscore']:.3f} at {m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m"
                                                                     if "ate_rmse_m" in m else ""))
+    return 0
+
+
+def _map_lidar(args: argparse.Namespace, root: Path, name: str) -> int:
+    """--source lidar: a point-cloud map of the scene's scans (mine_o3d.mapping.lidar_map)."""
+    from .mapping.lidar_map import LidarMapOptions, load_lidar_scene, map_lidar, write_lidar_map
+    from .mapping.poses import Drift
+
+    if args.formats or args.sensor != "dataset" or args.poses == "odometry":
+        bad = "--formats" if args.formats else "--sensor" if args.sensor != "dataset" else "--poses odometry"
+        raise OutputError(f"{bad} applies to the depth maps, not to --source lidar; drop it (lidar takes --poses gt "
+                          "or noisy, and --icp)")
+    if args.out is None:
+        raise OutputError("nothing to do: pass --out DIR to map the LiDAR scans")
+    data = load_lidar_scene(root, name)
+    out = Path(args.out)
+    _check_out(out, args.overwrite)
+    opts = LidarMapOptions(args.voxel, args.tau, args.max_range, args.poses,
+                           Drift(args.drift_position, args.drift_heading, args.seed), args.icp, args.seed,
+                           args.frames, args.stride)
+    res = map_lidar(data, opts)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.map."))
+    try:
+        m = write_lidar_map(tmp, res, data.origin, str(root.resolve().name))
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"mapped {m['frames']} LiDAR scans of {data.name} into {out}: accuracy median {m['accuracy_m']['median']:.4f}"
+          f" m, completeness median {m['completeness_m']['median']:.4f} m, F-score {m['fscore']:.3f} at "
+          f"{m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m" if "ate_rmse_m" in m else ""))
     return 0
 
 

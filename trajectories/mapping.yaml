@@ -49,6 +49,10 @@ trajectory:
   eye_height: 1.65
   head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
 
+lidar:                  # a 16-channel spinning LiDAR on the helmet; python -m mine_o3d.map --source lidar maps it
+  preset: 16
+  every: 2              # a scan every 2nd frame: 10 Hz at 20 fps
+
 outputs:
   rgb: true             # odometry's photometric term uses it
   labels: true          # class votes of the semantic map

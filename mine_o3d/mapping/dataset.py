@@ -62,14 +62,19 @@ class SceneData:
 
     def meshes(self) -> list[tuple[dict, o3d.geometry.TriangleMesh]]:
         """(index entry, mesh in the local frame) for every exported instance."""
-        index = read_json(self.root / "meshes" / "instances.json")
-        out = []
-        for rec in index["instances"]:
-            m = o3d.io.read_triangle_mesh(str(self.root / rec["file"]))
-            if len(m.triangles) == 0:
-                raise OutputError(f"{self.root / rec['file']}: holds no triangles; re-run the walk")
-            out.append((rec, m.translate(-self.origin)))
-        return out
+        return read_meshes(self.root, self.origin)
+
+
+def read_meshes(root: Path, origin: np.ndarray) -> list[tuple[dict, o3d.geometry.TriangleMesh]]:
+    """(index entry, mesh moved by −``origin`` into the local frame) for every instance scene ``root`` exports."""
+    index = read_json(root / "meshes" / "instances.json")
+    out = []
+    for rec in index["instances"]:
+        m = o3d.io.read_triangle_mesh(str(root / rec["file"]))
+        if len(m.triangles) == 0:
+            raise OutputError(f"{root / rec['file']}: holds no triangles; re-run the walk")
+        out.append((rec, m.translate(-origin)))
+    return out
 
 
 def scene_names(out: Path) -> list[str]:

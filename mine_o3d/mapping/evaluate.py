@@ -82,19 +82,30 @@ def score(fused: o3d.geometry.TriangleMesh, meshes, observed: np.ndarray, tau: f
     """The metrics of :mod:`mine_o3d.mapping.evaluate` (distances in metres),
     and under ``_accuracy`` each fused vertex's distance to GT (n,).
     ``fused`` must hold triangles; ``observed`` at least one point."""
-    gt, cats = gt_scene(meshes)
-    pts = np.asarray(fused.vertices, dtype=np.float32)
-    ans = gt.compute_closest_points(o3c.Tensor(pts))
-    acc = np.linalg.norm(ans["points"].numpy() - pts, axis=1)
     fused_scene = o3d.t.geometry.RaycastingScene()
     fused_scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(fused))
-    comp = fused_scene.compute_distance(o3c.Tensor(observed.astype(np.float32))).numpy()
+
+    def to_fused(q: np.ndarray) -> np.ndarray:
+        return fused_scene.compute_distance(o3c.Tensor(q.astype(np.float32))).numpy()
+
+    return score_points(np.asarray(fused.vertices), to_fused, meshes, observed, tau, seed, fused_classes)
+
+
+def score_points(points: np.ndarray, to_fused, meshes, observed: np.ndarray, tau: float, seed: int = 0,
+                 fused_classes: np.ndarray | None = None) -> dict:
+    """:func:`score` of any fused map: ``points`` (n, 3) its surface points (a mesh's vertices, a point
+    cloud's points), ``to_fused(q)`` the distance (m,) of query points (m, 3) to the map's surface."""
+    gt, cats = gt_scene(meshes)
+    pts = np.asarray(points, dtype=np.float32)
+    ans = gt.compute_closest_points(o3c.Tensor(pts))
+    acc = np.linalg.norm(ans["points"].numpy() - pts, axis=1)
+    comp = to_fused(observed)
     precision, recall = float(np.mean(acc < tau)), float(np.mean(comp < tau))
     f = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
     out = {"tau_m": tau, "accuracy_m": _stats(acc), "completeness_m": _stats(comp), "precision": precision,
            "recall": recall, "fscore": f, "fused_points": int(len(pts)), "observed_points": int(len(observed)),
            "_accuracy": acc}
-    out["instances"], out["coverage_per_class"] = _coverage(fused_scene, meshes, tau, seed)
+    out["instances"], out["coverage_per_class"] = _coverage(to_fused, meshes, tau, seed)
     if fused_classes is not None:
         voted = fused_classes > 0
         truth = cats[ans["geometry_ids"].numpy().astype(np.int64)]
@@ -103,13 +114,13 @@ def score(fused: o3d.geometry.TriangleMesh, meshes, observed: np.ndarray, tau: f
     return out
 
 
-def _coverage(fused_scene, meshes, tau: float, seed: int) -> tuple[list, dict]:
+def _coverage(to_fused, meshes, tau: float, seed: int) -> tuple[list, dict]:
     """Per instance: the share of its surface within ``tau`` of the fused map; per class: area-weighted."""
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(18,)))
     rows, per_class = [], defaultdict(lambda: [0, 0])
     for rec, mesh in meshes:
         s = surface_samples(mesh, rng)
-        hit = int(np.sum(fused_scene.compute_distance(o3c.Tensor(s.astype(np.float32))).numpy() < tau))
+        hit = int(np.sum(to_fused(s) < tau))
         rows.append({"id": rec["id"], "class": rec["class"], "name": rec["name"], "coverage": hit / len(s),
                      "area_m2": len(s) / SAMPLES_PER_M2})
         per_class[rec["class"]][0] += hit

@@ -1,0 +1,100 @@
+"""LiDAR mapping (python -m mine_o3d.map --source lidar): the scans of the
+mapping walk accumulated into a point-cloud map, scored against the exported
+meshes like a fused depth map; ICP from drifting poses; the CLI's files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+import yaml
+
+from mine_o3d.config import parse_config
+from mine_o3d.mapping.lidar_map import LidarMapOptions, load_lidar_scene, map_lidar, voxel_average
+from mine_o3d.mapping.poses import Drift, read_tum
+from mine_o3d.pipeline import run
+
+ROOT = Path(__file__).resolve().parents[1]
+VOXEL = 0.05
+STRONG_DRIFT = Drift(0.1, 2.0, 0)  # m/√s and deg/√s: 0.16 m ATE over these 10 scans
+
+
+@pytest.fixture(scope="module")
+def lidar_walk(tmp_path_factory):
+    """The first 20 frames of trajectories/mapping.yaml (10 scans of its 16-channel LiDAR), meshes only."""
+    data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
+    assert data["lidar"]["preset"] == 16
+    data["trajectory"]["frames"] = 20
+    data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
+    out = tmp_path_factory.mktemp("lidar_map") / "out"
+    run(parse_config(data), out)
+    return out
+
+
+@pytest.fixture(scope="module")
+def scans(lidar_walk):
+    return load_lidar_scene(lidar_walk, "scene_000")
+
+
+def test_gt_poses_map_lands_on_the_meshes(scans):
+    m = map_lidar(scans, LidarMapOptions(voxel=VOXEL)).metrics
+    assert m["frames"] == 10 and m["sensor"] == "lidar" and m["lidar"] == "16"
+    assert m["accuracy_m"]["median"] < VOXEL / 2
+    assert m["completeness_m"]["median"] < VOXEL / 2
+    assert m["recall"] >= 0.95 and m["precision"] >= 0.95
+    assert m["semantic_accuracy"] > 0.95
+    assert "ate_rmse_m" not in m
+    floor = next(r for r in m["instances"] if r["class"] == "floor")
+    assert 0.01 < floor["coverage"] < 1.0
+
+
+def test_icp_from_drifting_poses_lowers_the_ate(scans):
+    noisy = map_lidar(scans, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=STRONG_DRIFT)).metrics
+    icp = map_lidar(scans, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=STRONG_DRIFT, icp=True)).metrics
+    assert icp["prior_ate_rmse_m"] == pytest.approx(noisy["ate_rmse_m"])
+    assert noisy["ate_rmse_m"] > 0.1
+    assert icp["ate_rmse_m"] < noisy["ate_rmse_m"] / 2 and icp["fscore"] > noisy["fscore"]
+    assert icp["icp_failures"] == 0 and icp["icp_fitness_mean"] > 0.8
+
+
+def test_voxel_average_is_the_mean_and_the_majority_class():
+    pts = np.array([[0.01, 0.01, 0.01], [0.03, 0.03, 0.03], [0.04, 0.02, 0.01], [0.26, 0.0, 0.0]])
+    mean, cls = voxel_average(pts, np.array([5, 7, 7, 2]), 0.1)
+    np.testing.assert_allclose(mean, [[0.08 / 3, 0.02, 0.05 / 3], [0.26, 0.0, 0.0]])
+    assert cls.tolist() == [7, 2]
+    _, tie = voxel_average(pts[:2], np.array([9, 4]), 0.1)
+    assert tie.tolist() == [4]  # a tie goes to the smaller id
+
+
+def test_the_cli_writes_a_point_cloud_map(lidar_walk, scans, tmp_path, capsys):
+    from mine_o3d.map import main
+
+    out = tmp_path / "map"
+    argv = [str(lidar_walk), "--out", str(out), "--source", "lidar", "--poses", "noisy", "--icp", "--frames", "4",
+            "--no-progress"]
+    assert main(argv) == 0
+    assert "LiDAR scans" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["fused.ply", "metrics.json", "poses_icp.txt", "report.md"]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["frames"] == 4 and m["icp"] and "ate_rmse_m" in m and "coverage_per_class" in m
+    pc = o3d.t.io.read_point_cloud(str(out / "fused.ply"))
+    assert len(pc.point.positions) == m["fused_points"] and "class_id" in pc.point
+    assert np.linalg.norm(pc.point.positions.numpy().mean(0) - scans.origin) < 60  # world coordinates
+    times, poses = read_tum(out / "poses_icp.txt")
+    np.testing.assert_array_equal(times, scans.times[:4])
+    assert "F-score" in (out / "report.md").read_text()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(argv + ["--overwrite"]) == 0
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # same input and seed: the same bytes
+
+
+def test_the_depth_maps_are_not_needed_and_lidar_is(lidar_walk, tiny_dataset, tmp_path, capsys):
+    from mine_o3d.map import main
+
+    assert not (lidar_walk / "scenes" / "scene_000" / "depth").exists()
+    assert main([str(tiny_dataset), "--out", str(tmp_path / "m"), "--source", "lidar"]) == 2
+    assert "LiDAR mapping needs a lidar: section" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
