@@ -695,6 +695,10 @@ CASES += [
     C("map-sensor-unknown", "map", map_case(None, "--sensor", "kinect"), "argument --sensor: invalid choice", "`--sensor kinect`", cli="map"),
     C("map-format-unknown", "map", map_case(None, "--formats", "colmap,ply"), "expected a comma-separated list of colmap, transforms", "`--formats colmap,ply`", cli="map"),
     C("map-out-of-range", "map", map_case(None, "--max-range", "0.01"), "the fused map is empty", "`--max-range 0.01`: no depth close enough to fuse", cli="map"),
+    C("map-lidar-no-scans", "map", map_case(None, "--source", "lidar"), "lidar.json: missing; LiDAR mapping needs a lidar: section", "`--source lidar` on a dataset walked without a LiDAR", cli="map"),
+    C("map-icp-on-depth", "map", map_case(None, "--icp"), "--icp registers LiDAR scans: add --source lidar", "`--icp` without `--source lidar`", cli="map"),
+    C("map-lidar-odometry", "map", map_case(None, "--source", "lidar", "--poses", "odometry"), "--poses odometry applies to the depth maps, not to --source lidar", "`--source lidar --poses odometry`", cli="map"),
+    C("map-source-unknown", "map", map_case(None, "--source", "sonar"), "argument --source: invalid choice", "`--source sonar`", cli="map"),
 ]
 
 CASES += [
