@@ -98,6 +98,19 @@ def test_without_lidar_nothing_changes(tmp_path):
             assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
 
+def test_a_configured_extrinsic_moves_the_scans(tmp_path):
+    c = tiny_config(2)
+    c["lidar"] = dict(LIDAR, every=1, extrinsic=np.eye(4).tolist())  # the LiDAR frame on the camera's
+    run(parse_config(c), tmp_path / "o")
+    root = tmp_path / "o" / "scenes" / "scene_000"
+    _, poses = read_tum(root / "lidar_poses.txt")
+    _, gt = read_tum(root / "groundtruth.txt")
+    np.testing.assert_allclose(poses, gt, atol=1e-9)
+    # the LiDAR's z (its spin axis) is now the camera's forward: it sweeps the tunnel's cross-section
+    rng = o3d.t.io.read_point_cloud(str(root / "lidar" / "000001.ply")).point["range"].numpy()
+    assert len(rng) > 1000 and rng.max() < 8.0
+
+
 def test_an_empty_scan_is_a_ply_open3d_reads(tmp_path):
     empty = {"xyz": np.zeros((0, 3), np.float32), "range": np.zeros(0, np.float32), "ring": np.zeros(0, np.uint16),
              "instance": np.zeros(0, np.uint16), "class_id": np.zeros(0, np.uint8)}

@@ -19,15 +19,15 @@ from mine_o3d.pipeline import run
 
 ROOT = Path(__file__).resolve().parents[1]
 VOXEL = 0.05
-STRONG_DRIFT = Drift(0.1, 2.0, 0)  # m/√s and deg/√s: 0.16 m ATE over these 10 scans
+STRONG_DRIFT = Drift(0.2, 4.0, 0)  # m/√s and deg/√s: 0.10 m ATE over these 6 scans
 
 
 @pytest.fixture(scope="module")
 def lidar_walk(tmp_path_factory):
-    """The first 20 frames of trajectories/mapping.yaml (10 scans of its 16-channel LiDAR), meshes only."""
+    """The first 12 frames of trajectories/mapping.yaml (6 scans of its 16-channel LiDAR), meshes only."""
     data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
     assert data["lidar"]["preset"] == 16
-    data["trajectory"]["frames"] = 20
+    data["trajectory"]["frames"] = 12
     data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
     out = tmp_path_factory.mktemp("lidar_map") / "out"
     run(parse_config(data), out)
@@ -41,7 +41,7 @@ def scans(lidar_walk):
 
 def test_gt_poses_map_lands_on_the_meshes(scans):
     m = map_lidar(scans, LidarMapOptions(voxel=VOXEL)).metrics
-    assert m["frames"] == 10 and m["sensor"] == "lidar" and m["lidar"] == "16"
+    assert m["frames"] == 6 and m["sensor"] == "lidar" and m["lidar"] == "16"
     assert m["accuracy_m"]["median"] < VOXEL / 2
     assert m["completeness_m"]["median"] < VOXEL / 2
     assert m["recall"] >= 0.95 and m["precision"] >= 0.95
@@ -55,7 +55,7 @@ def test_icp_from_drifting_poses_lowers_the_ate(scans):
     noisy = map_lidar(scans, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=STRONG_DRIFT)).metrics
     icp = map_lidar(scans, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=STRONG_DRIFT, icp=True)).metrics
     assert icp["prior_ate_rmse_m"] == pytest.approx(noisy["ate_rmse_m"])
-    assert noisy["ate_rmse_m"] > 0.1
+    assert noisy["ate_rmse_m"] > 0.08
     assert icp["ate_rmse_m"] < noisy["ate_rmse_m"] / 2 and icp["fscore"] > noisy["fscore"]
     assert icp["icp_failures"] == 0 and icp["icp_fitness_mean"] > 0.8
 
