@@ -89,8 +89,7 @@ def lidar_record(cfg: Config, lidar: Lidar, scans: int) -> dict:
     }
 
 
-def write_lidar_files(tmp: Path, cfg: Config, sdir: Path, times: np.ndarray, world_from_camera: np.ndarray
-                      ) -> list[Path]:
+def write_lidar_files(cfg: Config, sdir: Path, times: np.ndarray, world_from_camera: np.ndarray) -> list[Path]:
     """lidar/ (the folder), lidar.json, lidar_poses.txt and lidar.txt of one scene; returns the files written."""
     lidar, frames = sensor_of(cfg.lidar), scan_frames(cfg.lidar, len(times))
     (sdir / "lidar").mkdir(exist_ok=True)

@@ -156,9 +156,10 @@ class SceneWork:
 
         lidar, camera_from_lidar, _ = self.lidar
         pose = self.traj.world_from_camera[f] @ camera_from_lidar
-        lab = self.lidar_labeller or self.labeller
+        lab = self.labeller
         if self.lidar_labeller is not None:
-            self.lidar_labeller.prepare(pose, float(self.traj.stations[f]))
+            lab = self.lidar_labeller
+            lab.prepare(pose, float(self.traj.stations[f]))
         return scan(lab, pose, lidar)
 
     def make_frames(self, tmp: Path, frames: list[int], key: str, on_frame=None) -> dict:

@@ -83,7 +83,9 @@ def load_lidar_scene(out: Path, name: str) -> LidarScene:
     if not (root / "camera.json").is_file():
         have = ", ".join(scene_names(out)) or "none"
         raise OutputError(f"{root}: no such scene in a mine_o3d dataset (scenes: {have}); pass --scene NAME")
-    for need, key in (("lidar.json", "a lidar: section"), ("meshes/instances.json", "outputs.meshes: true")):
+    needs = (("lidar.json", "a lidar: section"), ("lidar.txt", "a lidar: section"),
+             ("lidar_poses.txt", "a lidar: section"), ("meshes/instances.json", "outputs.meshes: true"))
+    for need, key in needs:
         if not (root / need).is_file():
             raise OutputError(f"{root / need}: missing; LiDAR mapping needs {key} in the walk's YAML")
     origin = np.array(read_json(root / "camera.json")["local_origin"], dtype=np.float64)

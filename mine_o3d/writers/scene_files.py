@@ -75,7 +75,7 @@ def write_scene_files(tmp: Path, cfg: Config, var: Variation) -> list[str]:
     if cfg.lidar is not None:
         from ..lidar_scans import write_lidar_files
 
-        written += write_lidar_files(tmp, cfg, sdir, traj.times, traj.world_from_camera)
+        written += write_lidar_files(cfg, sdir, traj.times, traj.world_from_camera)
     if o.meshes:
         index = write_meshes(sdir / "meshes", scene)
         written.append(sdir / "meshes" / "instances.json")
