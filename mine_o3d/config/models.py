@@ -27,6 +27,7 @@ from .base import (
     _Ranged,
     _Strict,
 )
+from .lidar import LidarConfig
 from .objects import (
     ClassEntry,
     ClutterEntry,
@@ -223,6 +224,8 @@ class Config(_Strict):
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+    lidar: LidarConfig | None = Field(None, description="a spinning LiDAR on the head (see lidar); absent or null = "
+                                                        "none, nothing cast")
 
     @field_validator("builtin_classes", mode="before")
     @classmethod
