@@ -20,7 +20,7 @@ import numpy as np
 
 from .annotate import Runs, annotate, panoptic_segments, upsample_nearest
 from .records import RECORD_VERSION, record_path
-from .writers.images import encode_depth, panoptic_rgb
+from .writers.images import encode_depth, panoptic_rgb, write_jpeg
 from .writers.png import write_bytes, write_png
 
 
@@ -52,6 +52,7 @@ class FrameContext:
     sensor: object = None  # a sensors.DepthSensor: depth/ is what it reports, depth_gt/ the raycast depth
     seed: int = 0
     grid_k: tuple = ()  # the ray grid's K, row by row (the sensor's focal length and rays)
+    jpeg_quality: int = 0  # 0: RGB frames as PNG; else as JPEG of this quality
 
 
 
@@ -79,13 +80,18 @@ def image_file(ctx: FrameContext, stem: str) -> str:
     a file this frame writes, because loaders open it. The RGB frame when it is
     rendered; else the panoptic PNG (8-bit RGB at image size, like a photo);
     else the label map, else the depth map (both at grid resolution)."""
-    name = ctx.scene
-    for on, rel in ((ctx.rgb, f"scenes/{name}/rgb/{stem}.png"), (ctx.panoptic, f"panoptic/{name}_{stem}.png"),
+    name, rgb = ctx.scene, f"{stem}{rgb_suffix(ctx.jpeg_quality)}"
+    for on, rel in ((ctx.rgb, f"scenes/{name}/rgb/{rgb}"), (ctx.panoptic, f"panoptic/{name}_{stem}.png"),
                     (ctx.labels, f"scenes/{name}/labels/{stem}.png"), (ctx.depth, f"scenes/{name}/depth/{stem}.png")):
         if on:
             return rel
     raise ValueError("outputs.coco needs an image file for images[*].file_name: turn on outputs.rgb, "
                      "outputs.panoptic, outputs.labels or outputs.depth")
+
+
+def rgb_suffix(jpeg_quality: int) -> str:
+    """The RGB frames' file suffix: .jpg with a JPEG quality, else .png."""
+    return ".jpg" if jpeg_quality else ".png"
 
 
 def sensed_depth(ctx: FrameContext, f: int, maps: dict) -> np.ndarray:
@@ -96,7 +102,7 @@ def sensed_depth(ctx: FrameContext, f: int, maps: dict) -> np.ndarray:
 
     d = maps["depth"]
     ideal = np.where(np.isfinite(d) & (d <= ctx.max_depth_m), d, 0.0)
-    rgb = maps.get("rgb")
+    rgb = maps.get("render", maps.get("rgb"))  # the surfaces' light, before the RGB camera's effects
     if rgb is not None and rgb.shape[:2] != ideal.shape:
         rgb = None  # the dark-surface rule needs RGB at the grid's size
     return sense(ctx.sensor, ideal, np.array(ctx.grid_k), frame_rng(ctx.seed, ctx.variation, f), rgb)
@@ -123,7 +129,10 @@ def _write_maps(ctx: FrameContext, f: int, maps: dict) -> dict[str, str]:
         digests[rel] = write_npy(tmp / rel, maps["normals"])
     if ctx.coverage:
         put(f"scenes/{name}/coverage/{stem}.png", np.rint(maps["coverage"] * 255).astype(np.uint8))
-    if ctx.rgb:
+    if ctx.rgb and ctx.jpeg_quality:
+        rel = f"scenes/{name}/rgb/{stem}.jpg"
+        digests[rel] = write_jpeg(tmp / rel, maps["rgb"], ctx.jpeg_quality)
+    elif ctx.rgb:
         put(f"scenes/{name}/rgb/{stem}.png", maps["rgb"])
     return digests
 

@@ -81,6 +81,8 @@ def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int
         inst = cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
         cls = cv2.imread(str(s / "classes" / lp.name), cv2.IMREAD_UNCHANGED)
         rgb_path, depth_path = s / "rgb" / lp.name, s / "depth" / lp.name
+        if not rgb_path.is_file():
+            rgb_path = rgb_path.with_suffix(".jpg")  # outputs.jpeg_quality
         if rgb_path.is_file():
             base = cv2.cvtColor(cv2.imread(str(rgb_path)), cv2.COLOR_BGR2RGB)
         elif depth_path.is_file():

@@ -32,6 +32,8 @@ import numpy as np
 from .errors import MineO3DError
 from .o3d_convert import legacy_mesh
 from .scene.lighting import (  # noqa: F401 - still importable from here
+    CAP_LAMP_INNER_DEG,
+    CAP_LAMP_OUTER_DEG,
     Light,
     Lighting,
     kelvin_to_rgb,
@@ -155,7 +157,8 @@ class Renderer:
                 )
             self._set_lamps(lighting.lamps)
         rs.scene.add_spot_light("caplamp", list(lighting.cap_lamp_color), [0.0, 0.0, 0.0], [0.0, 0.0, 1.0],
-                                lighting.cap_lamp_intensity, 40.0, np.radians(12), np.radians(35), False)
+                                lighting.cap_lamp_intensity, 40.0, np.radians(CAP_LAMP_INNER_DEG),
+                                np.radians(CAP_LAMP_OUTER_DEG), False)
         self._lights.append("caplamp")
 
     def _add_object(self, obj, look: Look, pieces: dict | None) -> None:

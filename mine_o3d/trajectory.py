@@ -15,6 +15,12 @@ a bounded process whose stationary standard deviation is the configured angle.
 Angles act in the camera frame (OpenCV: x right, y down, z forward):
 positive yaw turns left, positive pitch looks up, positive roll turns the
 image clockwise. Poses are world_from_camera.
+
+Velocities (``walk(..., velocities=True)``, for motion blur): the camera's
+linear velocity (world, m/s) and angular velocity (camera frame, rad/s) at
+each frame time, by central differences over ±1 ms of the walk itself: the
+stations, bob and sway are functions of time, and the head angles move at the
+rates the oscillators carry in their state (θ').
 """
 
 from __future__ import annotations
@@ -30,11 +36,15 @@ from .geometry import FrameSamples, camera_rotation, rot_x, rot_y, rot_z
 
 @dataclass(frozen=True)
 class Trajectory:
-    """times (n,) seconds; stations (n,) metres; world_from_camera (n, 4, 4)."""
+    """times (n,) seconds; stations (n,) metres; world_from_camera (n, 4, 4);
+    with velocities: velocity (n, 3) world m/s and angular_velocity (n, 3)
+    rad/s in the camera frame, else None."""
 
     times: np.ndarray
     stations: np.ndarray
     world_from_camera: np.ndarray
+    velocity: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None
 
 
 def oscillator_transition(omega: float, zeta: float, dt: float, std: float) -> tuple[np.ndarray, np.ndarray]:
@@ -51,11 +61,12 @@ def oscillator_transition(omega: float, zeta: float, dt: float, std: float) -> t
     return phi, noise_factor
 
 
-def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
-    """(n, k) angles for k independent processes with standard deviations ``std`` (k,),
-    started from the stationary distribution."""
+def head_states(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float,
+                zeta: float) -> np.ndarray:
+    """(n, k, 2) states (angle, angular rate) of k independent processes with
+    standard deviations ``std`` (k,), started from the stationary distribution."""
     std = np.asarray(std, dtype=np.float64)
-    out = np.zeros((n, len(std)))
+    out = np.zeros((n, len(std), 2))
     for j, sd in enumerate(std):
         if sd == 0:
             continue
@@ -63,13 +74,52 @@ def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, om
         x = np.array([sd, omega * sd]) * rng.standard_normal(2)
         noise = rng.standard_normal((n, 2))
         for i in range(n):
-            out[i, j] = x[0]
+            out[i, j] = x
             x = phi @ x + noise_factor @ noise[i]
     return out
 
 
-def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, frames: int | None = None) -> Trajectory:
-    """Poses for ``frames`` (default: the config's) frames of the walk."""
+def head_angles(rng: np.random.Generator, n: int, dt: float, std: np.ndarray, omega: float, zeta: float) -> np.ndarray:
+    """(n, k) angles of :func:`head_states`."""
+    return head_states(rng, n, dt, std, omega, zeta)[..., 0]
+
+
+def _head_centres(tr, samples: FrameSamples, t: np.ndarray):
+    """Eye positions (n, 3) at times ``t`` (n,), the tunnel's T and B there, and the lateral and up offsets."""
+    s = tr.start_station + tr.speed_mps * t
+    pos, tan, nrm, bin_ = samples.frame_at(s)
+    phase = 2 * np.pi * tr.step.frequency_hz * t
+    bob = tr.step.bob_vertical_m * np.cos(phase)
+    sway = tr.step.bob_lateral_m * np.sin(phase / 2)
+    lateral = tr.lateral_offset + sway
+    up = tr.eye_height + bob
+    return pos + lateral[:, None] * nrm + up[:, None] * bin_, tan, bin_, lateral, up
+
+
+def _rotations(tan: np.ndarray, bin_: np.ndarray, ang: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) world_from_camera rotations from the tunnel frame and (n, 3) yaw, pitch, roll."""
+    out = np.empty((len(ang), 3, 3))
+    for i in range(len(ang)):
+        out[i] = camera_rotation(tan[i], bin_[i]) @ rot_y(-ang[i, 0]) @ rot_x(ang[i, 1]) @ rot_z(ang[i, 2])
+    return out
+
+
+def _velocities(tr, samples: FrameSamples, t: np.ndarray, states: np.ndarray, h: float = 1e-3):
+    """(n, 3) world velocity (m/s) and (n, 3) camera-frame angular velocity (rad/s) at times ``t``."""
+    from scipy.spatial.transform import Rotation
+
+    ang, rate = states[..., 0], states[..., 1]
+    lo, hi = _head_centres(tr, samples, t - h), _head_centres(tr, samples, t + h)
+    velocity = (hi[0] - lo[0]) / (2 * h)
+    r_lo, r_hi = _rotations(lo[1], lo[2], ang - h * rate), _rotations(hi[1], hi[2], ang + h * rate)
+    step = np.einsum("nji,njk->nik", r_lo, r_hi)  # camera(t − h) from camera(t + h)
+    return velocity, Rotation.from_matrix(step).as_rotvec() / (2 * h)
+
+
+def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, frames: int | None = None,
+         velocities: bool = False) -> Trajectory:
+    """Poses for ``frames`` (default: the config's) frames of the walk (and, with
+    ``velocities``, the camera's velocities at each frame time)."""
     tr = cfg_traj
     n = tr.frames if frames is None else frames
     dt = 1.0 / tr.fps
@@ -82,27 +132,21 @@ def walk(cfg_traj, samples: FrameSamples, profile, rng: np.random.Generator, fra
             f"trajectory.frames: {n} frames at {tr.speed_mps} m/s and {tr.fps} fps walk past the end of the "
             f"{samples.length:.1f} m tunnel; use at most {max(fit, 0)} frames, a lower speed or a higher fps"
         )
-    pos, tan, nrm, bin_ = samples.frame_at(s)
-    phase = 2 * np.pi * tr.step.frequency_hz * t
-    bob = tr.step.bob_vertical_m * np.cos(phase)
-    sway = tr.step.bob_lateral_m * np.sin(phase / 2)
-    lateral = tr.lateral_offset + sway
-    up = tr.eye_height + bob
-    centre = pos + lateral[:, None] * nrm + up[:, None] * bin_
+    centre, tan, bin_, lateral, up = _head_centres(tr, samples, t)
     if not np.all(profile.contains(lateral, up, margin=0.05)):
         raise GeometryError(
             "trajectory: the head leaves the tunnel opening; lower trajectory.eye_height or trajectory.lateral_offset"
         )
     h = tr.head
     std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
-    ang = head_angles(rng, n, dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
-    poses = np.empty((n, 4, 4))
-    for i in range(n):
-        base = camera_rotation(tan[i], bin_[i])
-        r = base @ rot_y(-ang[i, 0]) @ rot_x(ang[i, 1]) @ rot_z(ang[i, 2])
-        poses[i] = np.eye(4)
-        poses[i, :3, :3] = r
-        poses[i, :3, 3] = centre[i]
+    states = head_states(rng, n, dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
+    poses = np.zeros((n, 4, 4))
+    poses[:, :3, :3] = _rotations(tan, bin_, states[..., 0])
+    poses[:, :3, 3] = centre
+    poses[:, 3, 3] = 1.0
     if not np.all(np.isfinite(poses)):
         raise GeometryError("trajectory: a pose came out non-finite; please report this config")
-    return Trajectory(times=t, stations=s, world_from_camera=poses)
+    if not velocities:
+        return Trajectory(times=t, stations=s, world_from_camera=poses)
+    v, w = _velocities(tr, samples, t, states)
+    return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)

@@ -34,7 +34,8 @@ def build_variation(cfg: Config, index: int = 0, config_path: str | None = None)
     ``config_path`` (the YAML file) when it is given, as load-time errors do."""
     try:
         scene = build_scene(cfg, index)
-        traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, index, STREAM_TRAJECTORY))
+        traj = walk(cfg.trajectory, scene.samples, scene.profile, rng_for(cfg.seed, index, STREAM_TRAJECTORY),
+                    velocities=cfg.camera.sensor.exposure_s > 0)  # motion blur needs them
     except MineO3DError as err:
         if config_path and not str(err).startswith(f"{config_path}:"):
             raise type(err)(f"{config_path}: {err}") from None

@@ -61,6 +61,7 @@ class SceneWork:
         self._threads = threads
         self.labeller: Labeller | None = None
         self.renderer = None
+        self.camera = None  # a camera_model.CameraFx when an effect of camera.sensor or camera.haze is on
 
     @classmethod
     def build(cls, cfg: Config, v: int, config_path: str | None = None, *, render: bool, threads: int = 0) -> SceneWork:
@@ -94,6 +95,10 @@ class SceneWork:
             from .render import renderer_for
 
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
+            from .camera_model import CameraFx
+
+            fx = CameraFx(cfg.camera.sensor, cfg.camera.haze, self.intr)
+            self.camera = fx if fx.on else None
             self.timer.add("render_setup", t0)
 
     def prepare(self, f: int) -> None:
@@ -115,7 +120,7 @@ class SceneWork:
             category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids),
             void_ids=tuple(o.id for o in self.scene.objects if not self.scene.classes.by_name[o.class_name].labelled),
             sensor=from_config(cfg.camera.depth_sensor), seed=cfg.seed,
-            grid_k=tuple(map(tuple, self.intr.scaled(*cfg.grid).matrix.tolist())))
+            grid_k=tuple(map(tuple, self.intr.scaled(*cfg.grid).matrix.tolist())), jpeg_quality=o.jpeg_quality)
 
     def maps(self, f: int) -> dict:
         """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""
@@ -130,7 +135,13 @@ class SceneWork:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
             maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
-            timer.add("render", t0)
+            t0 = timer.add("render", t0)
+            if self.camera is not None:  # blur, haze, exposure, noise, gamma: the RGB only, never a label
+                from .camera_model import camera_frame
+
+                maps["render"] = maps["rgb"]
+                maps["rgb"] = camera_frame(self.camera, maps["rgb"], labels.depth, self.traj, f, cfg.seed, self.v)
+                timer.add("camera", t0)
         return maps
 
     def make_frames(self, tmp: Path, frames: list[int], key: str, on_frame=None) -> dict:

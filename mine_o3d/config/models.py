@@ -67,6 +67,36 @@ class DepthSensorConfig(_Strict):
     dropout: float | None = Field(None, ge=0, le=1, description="probability (0–1) of losing any return" + _PRESET)
 
 
+class SensorConfig(_Strict):
+    """What the RGB camera makes of the rendered light (mine_o3d/camera_model.py): every effect
+    is off at its default, and all off leave the renderer's image byte for byte."""
+
+    exposure_s: float = Field(0.0, ge=0, le=1, description="exposure time, seconds: motion blur from the camera's "
+                                                           "velocity over it; 0 = no blur")
+    ev: float = Field(0.0, ge=-10, le=10, description="exposure shift, stops (light × 2^ev before the sensor); 0 = "
+                                                      "as rendered")
+    gain_db: float = Field(0.0, ge=0, le=48, description="gain after read-out, decibels of signal (× 10^(dB/20): "
+                                                         "amplifies the noise too); 0 = unity")
+    white_balance: Annotated[list[Annotated[float, Field(gt=0, le=16)]], Field(min_length=3, max_length=3)] | None = (
+        Field(None, description="[r, g, b] gains after read-out, unitless (0 < g ≤ 16); null = none"))
+    vignetting: float = Field(0.0, ge=0, le=1, description="share (0–1) of the cos⁴ fall-off of light toward the "
+                                                           "corners; 0 = none, 1 = the full cos⁴ law")
+    full_well_e: float = Field(0.0, ge=0, le=1e7, description="electrons at full scale: photon shot noise (variance "
+                                                              "= electrons); 0 = no sensor noise")
+    read_noise_e: float = Field(0.0, ge=0, le=1e4, description="read noise, electrons rms (needs full_well_e > 0)")
+    gamma: float = Field(0.0, ge=0, le=5, description="encoding exponent: pixel = light^(1/gamma), e.g. 2.2; 0 = "
+                                                      "linear, as the renderer writes")
+
+
+class HazeConfig(_Strict):
+    """Dust in the air (mine_o3d/camera_model.py): light from a surface at distance r along the ray
+    is attenuated by exp(−density·r), and the dust lit by the cap lamp adds airlight."""
+
+    density_per_m: float = Field(0.0, ge=0, le=10, description="extinction coefficient, 1/metres; 0 = no haze")
+    airlight: float = Field(0.0, ge=0, le=1, description="linear brightness (0–1 of full scale) of thick haze in the "
+                                                         "middle of the cap lamp's beam; 0 = attenuation only")
+
+
 class CameraConfig(_Strict):
     """The pinhole camera: image size, field of view, ray grid and depth encoding."""
 
@@ -83,6 +113,9 @@ class CameraConfig(_Strict):
                                                                         "millimetres), 1 to 10⁶")
     depth_sensor: DepthSensorConfig = Field(DepthSensorConfig(), description="the depth sensor's model and "
                                                                              "parameters (see camera.depth_sensor)")
+    sensor: SensorConfig = Field(SensorConfig(), description="the RGB camera: exposure, blur, noise, white balance, "
+                                                             "vignetting, gamma (see camera.sensor)")
+    haze: HazeConfig = Field(HazeConfig(), description="dust haze in front of the RGB camera (see camera.haze)")
 
 
 # ---------------------------------------------------------------- tunnel
@@ -178,6 +211,8 @@ class OutputsConfig(_Strict):
     min_area_px: int = Field(4, ge=1, description="instances with fewer visible pixels are not annotated, pixels")
     png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest "
                                                             "(pixels are lossless at every level)")
+    jpeg_quality: int = Field(0, ge=0, le=100, description="0 = RGB frames as PNG; 1–100 = as JPEG files (.jpg) "
+                                                           "of this quality")
 
 
 class Config(_Strict):

@@ -47,7 +47,8 @@ class SceneData:
             return None
         import cv2
 
-        img = read_png(self.root / "rgb" / f"{f:06d}.png")[..., ::-1]
+        path = self.root / "rgb" / f"{f:06d}.png"
+        img = read_png(path if path.is_file() else path.with_suffix(".jpg"))[..., ::-1]  # .jpg: outputs.jpeg_quality
         if img.shape[:2] != (self.height, self.width):
             img = cv2.resize(img, (self.width, self.height), interpolation=cv2.INTER_AREA)
         return np.ascontiguousarray(img)

@@ -16,6 +16,10 @@ import numpy as np
 from .build import STREAM_LOOKS, rng_for
 from .materials import Look, scene_looks
 
+CAP_LAMP_KELVIN = 5500.0  # the cap lamp: a spot along the optical axis, full inside the inner cone, none outside
+CAP_LAMP_INNER_DEG = 12.0
+CAP_LAMP_OUTER_DEG = 35.0
+
 
 @dataclass(frozen=True)
 class Light:
@@ -74,7 +78,7 @@ def plan_lighting(cfg, scene, rng: np.random.Generator) -> Lighting:
         side = -side
     return Lighting(
         cap_lamp_intensity=dim * float(rng.uniform(*cfg.cap_lamp_intensity)),
-        cap_lamp_color=kelvin_to_rgb(5500.0),
+        cap_lamp_color=kelvin_to_rgb(CAP_LAMP_KELVIN),
         ambient=dim * float(rng.uniform(*cfg.ambient)),
         lamps=tuple(lamps),
     )
@@ -87,3 +91,6 @@ def scene_appearance(cfg, scene, variation: int = 0) -> tuple[dict[int, Look], L
     rng = rng_for(cfg.seed, variation, STREAM_LOOKS)
     looks = scene_looks(rng, scene)
     return looks, plan_lighting(cfg.lighting, scene, rng)
+
+
+CAP_LAMP_COLOR = kelvin_to_rgb(CAP_LAMP_KELVIN)

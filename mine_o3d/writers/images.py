@@ -1,4 +1,4 @@
-"""Per-frame images: depth quantisation and panoptic colours (PNG encoding: writers/png.py)."""
+"""Per-frame images: depth quantisation, panoptic colours and JPEG RGB frames (PNG encoding: writers/png.py)."""
 
 from __future__ import annotations
 
@@ -49,3 +49,21 @@ def panoptic_rgb(segment_map: np.ndarray) -> np.ndarray:
         raise OutputError(f"panoptic segment id {int(s.max())} does not fit 24-bit RGB")
     rgba = s.view(np.uint8).reshape(*s.shape, 4)  # little-endian: bytes R, G, B, 0
     return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)  # drops the 4th byte in one pass, unlike a strided numpy copy
+
+
+def write_jpeg(path, rgb: np.ndarray, quality: int) -> str:
+    """(H, W, 3) uint8 RGB as a baseline JPEG of ``quality`` (1–100, OpenCV's
+    libjpeg, 4:2:0) at ``path``; returns the sha256 of the bytes written."""
+    import hashlib
+
+    from .png import write_bytes
+
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise OutputError(f"{path}: OpenCV could not encode the JPEG")
+    data = buf.tobytes()
+    try:
+        write_bytes(path, data)
+    except OSError as e:
+        raise OutputError(f"{path}: could not write the JPEG ({e.strerror})") from e
+    return hashlib.sha256(data).hexdigest()

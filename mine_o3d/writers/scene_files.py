@@ -71,7 +71,8 @@ def write_scene_files(tmp: Path, cfg: Config, var: Variation) -> list[str]:
         write_file_list(written[-1], "depth", traj.times, [f"depth/{s}" for s in stems])
     if o.rgb:
         written.append(sdir / "rgb.txt")
-        write_file_list(written[-1], "color", traj.times, [f"rgb/{s}" for s in stems])
+        suffix = ".jpg" if o.jpeg_quality else ".png"
+        write_file_list(written[-1], "color", traj.times, [f"rgb/{f:06d}{suffix}" for f in range(len(traj.times))])
     if o.meshes:
         index = write_meshes(sdir / "meshes", scene)
         written.append(sdir / "meshes" / "instances.json")

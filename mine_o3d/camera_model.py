@@ -1,0 +1,345 @@
+"""A camera, not a pinhole: what a real camera makes of the rendered light.
+
+The renderer writes linear light (Filament with post-processing off: no tone
+mapping, no transfer curve; a vertex colour of 0.5 comes out as 128), so a
+pixel / 255 is the light reaching the sensor. Per frame, in this order:
+
+1. **motion blur**: the image is the mean of the scene over the exposure
+   ``[t − T/2, t + T/2]`` while the camera moves at its linear velocity ``V``
+   and angular velocity ``Ω`` (camera frame). A static point at camera-frame
+   ``Z·(x, y, 1)`` moves in the image at the motion field
+   ``ẋ = (x·V_z − V_x)/Z − Ω_y + Ω_z·y + Ω_x·x·y − Ω_y·x²``,
+   ``ẏ = (y·V_z − V_y)/Z + Ω_x − Ω_z·x + Ω_x·y² − Ω_y·x·y``
+   (translation parallax ∝ 1/Z from the exact depth, rotation independent of
+   it), and the blurred pixel averages N samples of the sharp image along that
+   flow (``cv2.remap``; N from the longest streak, ≤ ``MAX_BLUR_SAMPLES``).
+   The sharp image is the pose at mid-exposure, which is also the pose the
+   labels are cast from: the labels are the frame's pose at its time, and a
+   blurred edge straddles them symmetrically;
+2. **haze**: ``L · e^{−σ r} + A(θ) · (1 − e^{−σ r})`` with ``r`` the distance
+   along the ray (z-depth × ray length; a miss is infinitely far), ``A`` the
+   airlight of dust lit by the cap lamp: the lamp's colour, ``haze.airlight``
+   at the beam's centre falling to 0 outside its cone as the renderer's spot
+   does (``θ`` the angle from the optical axis). Applied to the blurred image
+   with the mid-exposure depth (blur and haze commute except within a streak
+   of a depth edge);
+3. **exposure and vignetting**: × 2^ev × (1 − v·(1 − cos⁴θ));
+4. **sensor noise**, in electrons: ``e = L · full_well_e``; photon shot noise
+   of variance ``e`` (Gaussian with variance = mean: Poisson's mean and
+   variance, Poisson's shape from a few tens of electrons up) plus Gaussian
+   read noise of ``read_noise_e`` rms, clipped to [0, full well]; a dim pixel
+   has fewer electrons and so a lower signal-to-noise ratio;
+5. **gain, white balance, gamma**: × 10^(gain_db/20) × [r, g, b], clipped to
+   full scale, encoded ``light^(1/gamma)`` (16-bit linear steps) and
+   quantised to 8 bits.
+
+JPEG quality is a file format (``outputs.jpeg_quality``: the frame is written
+as a .jpg). Every random draw comes from the frame's own stream
+(:func:`frame_rng`), so a frame's pixels do not depend on which process made it
+or on what was made before. Only the RGB changes: the label maps are the
+raycast of the frame's pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .scene.lighting import CAP_LAMP_COLOR, CAP_LAMP_INNER_DEG, CAP_LAMP_OUTER_DEG
+from .types import Intrinsics
+
+STREAM_CAMERA = 7  # SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)): the sensor noise of one frame
+MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many
+_GAUSS_LEVELS = 1 << 16  # the noise draws 16 random bits per sample and maps them to a normal quantile
+
+
+def frame_rng(seed: int, variation: int, frame: int) -> np.random.Generator:
+    """The camera's random stream for one frame (changing the walk's length never changes a frame's noise)."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)))
+
+
+def _all(v: float) -> tuple[float, float, float, float]:
+    """A scalar for every channel: OpenCV reads a bare number as (v, 0, 0, 0) in min and max."""
+    return (float(v),) * 4
+
+
+class Buffers:
+    """Work arrays kept from frame to frame, by name: a fresh 640×480×3
+    float32 array costs its page faults on every frame."""
+
+    def __init__(self):
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def __call__(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        a = self._arrays.get(name)
+        if a is None or a.shape != tuple(shape) or a.dtype != dtype:
+            a = self._arrays[name] = np.empty(shape, dtype)
+        return a
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The camera's velocity at a frame's time, both in the camera frame:
+    ``velocity`` (3,) m/s and ``angular_velocity`` (3,) rad/s."""
+
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+
+    @classmethod
+    def from_world(cls, world_from_camera: np.ndarray, velocity_world, angular_velocity_cam) -> Motion:
+        rot = np.asarray(world_from_camera, dtype=np.float64)[:3, :3]
+        return cls(rot.T @ np.asarray(velocity_world, dtype=np.float64),
+                   np.asarray(angular_velocity_cam, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class PixelGrid:
+    """(H, W) float32 maps of an image's pixel centres: column and row indices
+    (what cv2.remap samples), normalised coordinates x = (u + 0.5 − cx)/fx,
+    y = (v + 0.5 − cy)/fy and the products the motion field uses."""
+
+    cols: np.ndarray
+    rows: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    xy: np.ndarray
+    one_x2: np.ndarray  # 1 + x²
+    one_y2: np.ndarray  # 1 + y²
+
+
+def normalised_coords(intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) float64 x = (u + 0.5 − cx)/fx and y = (v + 0.5 − cy)/fy of every pixel centre."""
+    u = (np.arange(intr.width) + 0.5 - intr.cx) / intr.fx
+    v = (np.arange(intr.height) + 0.5 - intr.cy) / intr.fy
+    shape = (intr.height, intr.width)
+    return np.broadcast_to(u[None, :], shape), np.broadcast_to(v[:, None], shape)
+
+
+def pixel_grid(intr: Intrinsics) -> PixelGrid:
+    """The :class:`PixelGrid` of ``intr``'s image."""
+    x, y = normalised_coords(intr)
+    cols, rows = np.meshgrid(np.arange(intr.width, dtype=np.float32), np.arange(intr.height, dtype=np.float32))
+    maps = (np.ascontiguousarray(a, dtype=np.float32) for a in (x, y, x * y, 1 + x * x, 1 + y * y))
+    return PixelGrid(cols, rows, *maps)
+
+
+def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s: float,
+                 grid: PixelGrid | None = None, buf: Buffers | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) float32 image displacements du, dv (pixels) of each pixel's scene
+    point over the whole exposure: the motion field × ``exposure_s``. ``depth``
+    (H, W) z-depth in metres, inf = nothing there (rotation only); ``grid``:
+    :func:`pixel_grid` of ``intr``, made here when None."""
+    g = pixel_grid(intr) if grid is None else grid
+    buf = Buffers() if buf is None else buf
+    shape = g.x.shape
+    vx, vy, vz = (float(a) for a in motion.velocity)
+    wx, wy, wz = (float(a) for a in motion.angular_velocity)
+    inv_z, tmp = buf("inv_z", shape, np.float32), buf("streak_tmp", shape, np.float32)
+    with np.errstate(divide="ignore"):
+        np.reciprocal(np.asarray(depth, dtype=np.float32), out=inv_z)  # a miss (inf) has no parallax
+    np.minimum(inv_z, np.float32(1e3), out=inv_z)  # nothing nearer than 1 mm (and no inf from a zero)
+    su, sv = intr.fx * exposure_s, intr.fy * exposure_s
+    du, dv = buf("du", shape, np.float32), buf("dv", shape, np.float32)
+    # translation (x·V_z − V_x)/Z, rotation −Ω_y(1 + x²) + Ω_z·y + Ω_x·xy; and their twins for y
+    for out, p, (a, b), (q, c), d, (r, e) in (
+            (du, g.x, (su * vz, -su * vx), (g.one_x2, -su * wy), (g.y, su * wz), (g.xy, su * wx)),
+            (dv, g.y, (sv * vz, -sv * vy), (g.one_y2, sv * wx), (g.x, -sv * wz), (g.xy, -sv * wy))):
+        cv2.addWeighted(p, a, p, 0.0, b, dst=out)
+        cv2.multiply(out, inv_z, dst=out)
+        cv2.addWeighted(q, c, d[0], d[1], 0.0, dst=tmp)
+        cv2.scaleAdd(r, e, tmp, dst=tmp)
+        cv2.add(out, tmp, dst=out)
+    return du, dv
+
+
+def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGrid | None = None,
+                buf: Buffers | None = None) -> np.ndarray:
+    """(H, W, 3) float32 light (0–1): the mean of ``image`` ((H, W, 3) uint8
+    linear light) sampled at the midpoints of N equal parts of each pixel's
+    streak, centred on the pixel: what the pixel saw while its scene point
+    moved by (du, dv) during the exposure."""
+    h, w = du.shape
+    buf = Buffers() if buf is None else buf
+    light = buf("light", (h, w, 3), np.float32)
+    longest = float(np.max(cv2.magnitude(du, dv))) if du.size else 0.0
+    if longest == 0.0:
+        np.multiply(image, np.float32(1.0 / 255.0), out=light)
+        return light
+    n = int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest) + 1)))
+    cols, rows = (grid.cols, grid.rows) if grid is not None else np.meshgrid(
+        np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    # OpenCV remaps four channels several times faster than three
+    rgba = cv2.cvtColor(image, cv2.COLOR_RGB2RGBA, dst=buf("rgba", (h, w, 4), np.uint8))
+    acc, sample = buf("acc", (h, w, 4), np.uint16), buf("sample", (h, w, 4), np.uint8)
+    mx, my = buf("mx", (h, w), np.float32), buf("my", (h, w), np.float32)
+    acc.fill(0)
+    for k in range(n):
+        a = (k + 0.5) / n - 0.5  # the sample's time from mid-exposure, as a share of the exposure
+        # at time a·T the pixel sees what the mid-exposure image holds a·(du, dv) behind it
+        cv2.scaleAdd(du, -a, cols, dst=mx)
+        cv2.scaleAdd(dv, -a, rows, dst=my)
+        cv2.remap(rgba, mx, my, cv2.INTER_LINEAR, dst=sample, borderMode=cv2.BORDER_REPLICATE)
+        np.add(acc, sample, out=acc)
+    np.multiply(cv2.cvtColor(acc, cv2.COLOR_RGBA2RGB, dst=buf("acc3", (h, w, 3), np.uint16)),
+                np.float32(1.0 / (255.0 * n)), out=light)
+    return light
+
+
+def beam_profile(intr: Intrinsics) -> np.ndarray:
+    """(H, W) float32 0–1: the cap lamp's beam along each pixel's ray (1 inside
+    the inner cone, 0 outside the outer one, the spot's smooth fall-off between)."""
+    x, y = normalised_coords(intr)
+    cos_t = 1.0 / np.sqrt(1.0 + x * x + y * y)
+    c_in, c_out = np.cos(np.radians(CAP_LAMP_INNER_DEG)), np.cos(np.radians(CAP_LAMP_OUTER_DEG))
+    t = np.clip((cos_t - c_out) / (c_in - c_out), 0.0, 1.0)
+    return (t * t).astype(np.float32)
+
+
+def ray_lengths(intr: Intrinsics) -> np.ndarray:
+    """(H, W) float32 length of each pixel's ray with camera z = 1: range = z-depth × this."""
+    x, y = normalised_coords(intr)
+    return np.sqrt(1.0 + x * x + y * y).astype(np.float32)
+
+
+def transmittance(depth: np.ndarray, lengths: np.ndarray, density_per_m: float,
+                  out: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) float32 e^{−σ r}, r = depth × ray length (an inf depth, a miss: 0)."""
+    r = cv2.multiply(np.asarray(depth, dtype=np.float32), lengths, dst=out, scale=-density_per_m)
+    return cv2.exp(r, dst=r)
+
+
+def vignette(intr: Intrinsics, strength: float) -> np.ndarray:
+    """(H, W) float32 1 − strength·(1 − cos⁴θ), θ each pixel ray's angle from the optical axis."""
+    x, y = normalised_coords(intr)
+    cos2 = 1.0 / (1.0 + x * x + y * y)
+    return (1.0 - strength * (1.0 - cos2 * cos2)).astype(np.float32)
+
+
+def normal_table() -> np.ndarray:
+    """(65536,) float32 normal quantiles of the midpoints of 65536 equal steps
+    of probability, rescaled to variance 1 exactly (tails cut at 4.3σ)."""
+    from scipy.special import ndtri
+
+    q = ndtri((np.arange(_GAUSS_LEVELS) + 0.5) / _GAUSS_LEVELS)
+    return (q / np.sqrt(np.mean(q * q))).astype(np.float32)
+
+
+def gaussian(rng: np.random.Generator, shape: tuple[int, ...], table: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+    """float32 standard normal draws of ``shape``: 16 random bits each (the
+    generator's raw 64-bit words, four draws a word), mapped through
+    :func:`normal_table`: several times faster than numpy's normals, mean 0, variance 1."""
+    n = int(np.prod(shape))
+    words = rng.bit_generator.random_raw(-(-n // 4)).astype("<u8", copy=False)
+    return cv2.LUT(words.view("<u2")[:n].reshape(shape), table, dst=out)
+
+
+def sensor_noise(light: np.ndarray, full_well_e: float, read_noise_e: float, rng: np.random.Generator,
+                 table: np.ndarray | None = None, buf: Buffers | None = None) -> np.ndarray:
+    """(H, W, C) float32 light (0–1 of full scale) as read out: ``e = light ·
+    full_well_e`` electrons (light clipped to the full well) with shot noise
+    (variance e) and read noise (``read_noise_e`` rms), back in units of full
+    scale (negative values are left to the quantiser). ``table``: a
+    :func:`normal_table`, made here when None. With ``buf``, ``light`` is
+    overwritten with the result."""
+    out = light if buf is not None else light.copy()
+    buf = Buffers() if buf is None else buf
+    cv2.min(out, _all(1.0), dst=out)
+    # in units of full scale: variance light/full_well + (read_noise/full_well)²
+    std = cv2.addWeighted(out, 1.0 / full_well_e, out, 0.0, (read_noise_e / full_well_e) ** 2,
+                          dst=buf("std", out.shape, np.float32))
+    cv2.sqrt(std, dst=std)
+    n = gaussian(rng, out.shape, normal_table() if table is None else table, buf("normal", out.shape, np.float32))
+    cv2.multiply(std, n, dst=std)
+    return cv2.add(out, std, dst=out)
+
+
+def encode_table(gamma: float) -> np.ndarray:
+    """(65536,) uint8: 16-bit linear steps → light^(1/gamma) (gamma 0 = linear) in 8 bits, rounded."""
+    ramp = np.arange(_GAUSS_LEVELS, dtype=np.float64) / (_GAUSS_LEVELS - 1)
+    return np.rint(255.0 * (ramp if gamma == 0 else ramp ** (1.0 / gamma))).astype(np.uint8)
+
+
+def encode(light: np.ndarray, gains, table: np.ndarray, buf: Buffers | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 of linear ``light`` (H, W, 3) × per-channel ``gains``
+    (3,), clipped to [0, 1] and quantised to 16-bit linear steps (the read-out),
+    then through ``table`` (:func:`encode_table`: the gamma, 8 bits)."""
+    buf = Buffers() if buf is None else buf
+    steps = float(_GAUSS_LEVELS - 1)
+    v = cv2.multiply(light, tuple(float(g) * steps for g in gains) + (0.0,), dst=buf("code", light.shape, np.float32))
+    cv2.add(v, _all(0.5), dst=v)
+    cv2.min(v, _all(steps), dst=v)
+    cv2.max(v, _all(0.0), dst=v)
+    idx = buf("index", light.shape, np.uint16)
+    np.copyto(idx, v, casting="unsafe")  # truncated after + 0.5: rounded
+    return cv2.LUT(idx, table)
+
+
+class CameraFx:
+    """The camera of ``camera.sensor`` and ``camera.haze`` at one image size:
+    what does not change per frame is made once; :meth:`apply` per frame."""
+
+    def __init__(self, sensor, haze, intr: Intrinsics, lamp_color=None):
+        self.sensor, self.haze, self.intr = sensor, haze, intr
+        s = sensor
+        self.on = bool(s.exposure_s > 0 or s.ev != 0 or s.gain_db != 0 or s.white_balance is not None
+                       or s.vignetting > 0 or s.full_well_e > 0 or s.gamma != 0 or haze.density_per_m > 0)
+        if not self.on:
+            return
+        self._buf = Buffers()
+        self.grid = pixel_grid(intr) if s.exposure_s > 0 else None
+        gain = vignette(intr, s.vignetting) if s.vignetting > 0 else np.ones((intr.height, intr.width), np.float32)
+        gain *= np.float32(2.0**s.ev)  # light × this before the sensor: exposure and vignetting
+        self._exposure = None if s.vignetting == 0 and s.ev == 0 else cv2.merge((gain, gain, gain))
+        if haze.density_per_m > 0:
+            colour = lamp_color if lamp_color is not None else CAP_LAMP_COLOR
+            air = haze.airlight * beam_profile(intr) * gain  # the airlight is exposed like the light behind it
+            self._lengths = ray_lengths(intr)
+            self._airlight = cv2.merge(tuple((air * c).astype(np.float32) for c in colour))
+        self._normal = normal_table() if s.full_well_e > 0 else None
+        wb = s.white_balance if s.white_balance is not None else (1.0, 1.0, 1.0)
+        self._gains = tuple(10.0 ** (s.gain_db / 20.0) * float(g) for g in wb)
+        self._encode = encode_table(s.gamma)
+
+    def apply(self, rgb: np.ndarray, depth: np.ndarray, motion: Motion | None,
+              rng: np.random.Generator) -> np.ndarray:
+        """(H, W, 3) uint8 frame this camera makes of ``rgb`` (H, W, 3) uint8
+        linear light; ``depth`` (H, W) z-depth in metres (inf = a miss),
+        ``motion`` the camera's at the frame time (None = still), ``rng`` the
+        frame's (:func:`frame_rng`). Returns ``rgb`` itself when every effect is off."""
+        if not self.on:
+            return rgb
+        s, hz, buf = self.sensor, self.haze, self._buf
+        if s.exposure_s > 0 and motion is not None:
+            du, dv = blur_streaks(depth, self.intr, motion, s.exposure_s, self.grid, buf)
+            light = motion_blur(rgb, du, dv, self.grid, buf)
+        else:
+            light = np.multiply(rgb, np.float32(1.0 / 255.0), out=buf("light", rgb.shape, np.float32))
+        if self._exposure is not None:
+            cv2.multiply(light, self._exposure, dst=light)
+        if hz.density_per_m > 0:  # exposed airlight A + (exposed light − A)·t
+            t = transmittance(depth, self._lengths, hz.density_per_m, buf("t", depth.shape, np.float32))
+            t3 = cv2.merge((t, t, t), dst=buf("t3", rgb.shape, np.float32))
+            cv2.subtract(light, self._airlight, dst=light)
+            cv2.multiply(light, t3, dst=light)
+            cv2.add(light, self._airlight, dst=light)
+        if s.full_well_e > 0:
+            light = sensor_noise(light, s.full_well_e, s.read_noise_e, rng, self._normal, buf)
+        return encode(light, self._gains, self._encode, buf)
+
+
+def camera_frame(fx: CameraFx, rgb: np.ndarray, depth: np.ndarray, walk, f: int, seed: int,
+                 variation: int) -> np.ndarray:
+    """Frame ``f`` of ``walk`` (a trajectory.Trajectory) as camera ``fx`` makes
+    it of the rendered ``rgb``, with the raycast ``depth`` (grid size, taken per
+    image pixel from the cell holding its centre), the walk's velocities at the
+    frame time (if it has them) and the frame's random stream."""
+    from .annotate import upsample_nearest
+
+    motion = None
+    if walk.velocity is not None:
+        motion = Motion.from_world(walk.world_from_camera[f], walk.velocity[f], walk.angular_velocity[f])
+    depth = upsample_nearest(depth, fx.intr.width, fx.intr.height)
+    return fx.apply(rgb, depth, motion, frame_rng(seed, variation, f))

@@ -1,0 +1,165 @@
+"""The RGB camera model on hand-made frames: blur from the motion field, noise
+in electrons, haze by distance, vignetting and gamma, each against its formula."""
+
+import numpy as np
+import pytest
+
+from mine_o3d import camera_model as cm
+from mine_o3d.config.models import HazeConfig, SensorConfig
+from mine_o3d.types import Intrinsics
+
+INTR = Intrinsics.from_hfov(64, 48, 90.0)
+SHAPE = (INTR.height, INTR.width)
+
+
+def textured(seed: int = 0) -> np.ndarray:
+    """(48, 64, 3) uint8 random blocks of 4×4 pixels: sharp edges everywhere."""
+    blocks = np.random.default_rng(seed).integers(20, 235, (12, 16, 3), dtype=np.uint8)
+    return np.repeat(np.repeat(blocks, 4, axis=0), 4, axis=1)
+
+
+def fx_of(**sensor) -> cm.CameraFx:
+    haze = sensor.pop("haze", {})
+    return cm.CameraFx(SensorConfig(**sensor), HazeConfig(**haze), INTR)
+
+
+def test_every_effect_off_returns_the_rendered_frame_itself():
+    fx = fx_of()
+    img = textured()
+    assert not fx.on and fx.apply(img, np.full(SHAPE, 3.0, np.float32), None, cm.frame_rng(0, 0, 0)) is img
+
+
+def test_motion_blur_is_zero_at_zero_velocity():
+    fx = fx_of(exposure_s=0.02)  # blur only; gamma 0: the linear light back in 8 bits
+    img = textured()
+    still = cm.Motion(np.zeros(3), np.zeros(3))
+    out = fx.apply(img, np.full(SHAPE, 2.0, np.float32), still, cm.frame_rng(0, 0, 0))
+    assert out is not img and np.array_equal(out, img)
+
+
+def test_motion_blur_grows_with_velocity():
+    fx = fx_of(exposure_s=0.02)
+    img, depth = textured(), np.full(SHAPE, 2.0, np.float32)
+    change = []
+    for speed in (0.1, 0.4, 1.6):
+        moving = cm.Motion(np.array([speed, 0.0, 0.0]), np.array([0.0, 0.5 * speed, 0.0]))
+        du, dv = cm.blur_streaks(depth, INTR, moving, 0.02)
+        out = fx.apply(img, depth, moving, cm.frame_rng(0, 0, 0))
+        change.append((float(np.abs(du).max()), float(np.abs(out.astype(int) - img).mean())))
+    (s1, c1), (s2, c2), (s3, c3) = change
+    assert s2 == pytest.approx(4 * s1, rel=1e-5) and s3 == pytest.approx(4 * s2, rel=1e-5)  # linear in velocity
+    assert 0 < c1 < c2 < c3
+
+
+def test_streaks_are_the_reprojection_of_each_point_over_the_exposure():
+    """du, dv equal the pixel's scene point projected at the exposure's end minus at its start."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(4)
+    depth = rng.uniform(0.8, 12.0, SHAPE).astype(np.float32)
+    depth[5, 7] = np.inf  # a miss moves with the rotation only
+    motion = cm.Motion(np.array([0.3, -0.2, 1.4]), np.array([0.2, -0.35, 0.1]))
+    T = 0.004
+    du, dv = cm.blur_streaks(depth, INTR, motion, T)
+    x, y = cm.normalised_coords(INTR)
+    z = np.where(np.isfinite(depth), depth, 1e9).astype(np.float64)
+    X = np.stack([x * z, y * z, z], -1)
+
+    def seen(t):  # camera(0) → camera(t): X' = exp(−[Ω]t)(X − V t)
+        rot = Rotation.from_rotvec(motion.angular_velocity * t).as_matrix()
+        p = (X - motion.velocity * t) @ rot  # rows times rot = rot.T @ column
+        return INTR.fx * p[..., 0] / p[..., 2], INTR.fy * p[..., 1] / p[..., 2]
+
+    (u1, v1), (u0, v0) = seen(T / 2), seen(-T / 2)
+    assert np.abs(du - (u1 - u0)).max() < 2e-3 * max(1.0, np.abs(du).max())
+    assert np.abs(dv - (v1 - v0)).max() < 2e-3 * max(1.0, np.abs(dv).max())
+    assert np.isfinite(du).all() and np.isfinite(dv).all()
+
+
+def test_noise_mean_and_variance_match_the_model_on_a_flat_grey_frame():
+    full_well, read = 4000.0, 12.0
+    rng = np.random.default_rng(7)
+    for level in (0.02, 0.2, 0.7):
+        light = np.full((240, 320, 3), level, np.float32)
+        out = cm.sensor_noise(light, full_well, read, rng)
+        var = (level * full_well + read**2) / full_well**2  # shot (variance = electrons) + read, in full scale
+        assert out.mean() == pytest.approx(level, rel=0.01)
+        assert out.var() == pytest.approx(var, rel=0.05)
+        assert np.array_equal(light, np.full_like(light, level))  # the input is left alone
+
+
+def test_noise_through_the_camera_in_8_bits_and_dim_frames_are_noisier():
+    full_well, read = 2000.0, 8.0
+    fx = fx_of(full_well_e=full_well, read_noise_e=read)  # gamma 0: 8-bit linear out
+    snr = []
+    for grey in (10, 100):
+        img = np.full((480, 640, 3), grey, np.uint8)
+        out = cm.CameraFx(fx.sensor, fx.haze, Intrinsics.from_hfov(640, 480, 90.0)).apply(
+            img, np.full((480, 640), 3.0, np.float32), None, cm.frame_rng(1, 0, grey)).astype(np.float64)
+        level = grey / 255.0
+        var = 255.0**2 * (level * full_well + read**2) / full_well**2 + 1.0 / 12.0  # + rounding to 8 bits
+        assert out.mean() == pytest.approx(grey, rel=0.05)
+        assert out.var() == pytest.approx(var, rel=0.05)
+        snr.append(out.mean() / out.std())
+    assert snr[0] < snr[1]  # fewer electrons, lower signal-to-noise ratio
+
+
+def test_gaussian_draws_have_unit_variance_and_depend_on_the_stream_only():
+    table = cm.normal_table()
+    assert abs(float(table.astype(np.float64).mean())) < 1e-6
+    assert float((table.astype(np.float64) ** 2).mean()) == pytest.approx(1.0, abs=1e-6)
+    a = cm.gaussian(cm.frame_rng(3, 0, 5), (300, 300), table)
+    assert abs(a.mean()) < 0.01 and a.var() == pytest.approx(1.0, rel=0.02)
+    assert np.array_equal(a, cm.gaussian(cm.frame_rng(3, 0, 5), (300, 300), table))
+    assert not np.array_equal(a, cm.gaussian(cm.frame_rng(3, 0, 6), (300, 300), table))
+
+
+def test_haze_is_zero_at_zero_density_and_attenuates_as_exp_of_distance():
+    img = np.full(SHAPE + (3,), 200, np.uint8)
+    depth = np.tile(np.linspace(0.5, 40.0, INTR.width, dtype=np.float32), (INTR.height, 1))
+    assert not fx_of(haze={"density_per_m": 0.0, "airlight": 0.5}).on
+    sigma = 0.05
+    out = fx_of(haze={"density_per_m": sigma}).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    x, y = cm.normalised_coords(INTR)
+    r = depth * np.sqrt(1 + x * x + y * y)  # the distance along each ray
+    expect = 200.0 * np.exp(-sigma * r)
+    assert np.abs(out[..., 0] - expect).max() <= 0.5 + 1e-3  # rounding to 8 bits only
+    assert np.allclose(cm.transmittance(depth, cm.ray_lengths(INTR), sigma), np.exp(-sigma * r), rtol=1e-5)
+
+
+def test_airlight_fills_a_miss_with_the_lamp_lit_dust():
+    from mine_o3d.scene.lighting import CAP_LAMP_COLOR
+
+    img = np.zeros(SHAPE + (3,), np.uint8)
+    depth = np.full(SHAPE, np.inf, np.float32)
+    out = fx_of(haze={"density_per_m": 0.1, "airlight": 0.4}).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    centre = out[INTR.height // 2, INTR.width // 2].astype(float)
+    assert np.allclose(centre, 255 * 0.4 * np.array(CAP_LAMP_COLOR), atol=0.6)  # inside the beam's inner cone
+    assert out[0, 0].max() == 0  # a corner ray (56° off axis) is outside the 35° beam
+    assert np.isfinite(out).all()
+
+
+def test_vignetting_exposure_white_balance_and_gamma():
+    img = np.full(SHAPE + (3,), 100, np.uint8)
+    depth = np.full(SHAPE, 5.0, np.float32)
+    out = fx_of(vignetting=1.0).apply(img, depth, None, cm.frame_rng(0, 0, 0)).astype(float)
+    x, y = cm.normalised_coords(INTR)
+    cos4 = (1.0 / (1.0 + x * x + y * y)) ** 2
+    assert np.abs(out[..., 1] - 100 * cos4).max() <= 0.5 + 1e-3
+    out = fx_of(ev=1.0, white_balance=[1.5, 1.0, 0.5]).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    assert out[0, 0].tolist() == [255, 200, 100]  # 100 × 2 × gains, clipped at full scale
+    out = fx_of(gamma=2.2).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    assert out[0, 0, 0] == round(255 * (100 / 255) ** (1 / 2.2))
+
+
+def test_every_effect_on_is_deterministic_finite_and_per_frame():
+    fx = fx_of(exposure_s=0.01, ev=0.3, gain_db=6, white_balance=[1.1, 1.0, 0.9], vignetting=0.4,
+               full_well_e=6000, read_noise_e=5, gamma=2.2, haze={"density_per_m": 0.05, "airlight": 0.2})
+    img, depth = textured(), np.random.default_rng(2).uniform(0.5, 30, SHAPE).astype(np.float32)
+    depth[:3] = np.inf
+    motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
+    a = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 9))
+    b = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 9))
+    c = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 10))
+    assert a.dtype == np.uint8 and a.shape == img.shape
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
