@@ -46,3 +46,34 @@ def test_head_process_stable_and_matches_stationary_variance(omega_dt, zeta):
     assert np.all(np.isfinite(x)) and np.abs(x).max() < 10 * std
     if omega_dt >= 0.5:  # slow processes need far longer runs to average
         assert np.var(x) == pytest.approx(std**2, rel=0.1)
+
+
+def _straight_walk(head: dict, velocities: bool):
+    c = {"version": 1, "seed": 5, "tunnel": {"centreline": [[0, 0, 0], [40, 0, 0]]},
+         "trajectory": {"frames": 20, "fps": 4.0, "speed_mps": 1.3, "start_station": 1.0, "head": head}}
+    cfg = parse_config(c)
+    scene = build_scene(cfg)
+    return cfg.trajectory, walk(cfg.trajectory, scene.samples, scene.profile, rng_for(5, 0, STREAM_TRAJECTORY),
+                                velocities=velocities)
+
+
+def test_walk_velocities_are_the_derivatives_of_the_walk():
+    from mine_o3d.trajectory import head_states
+
+    still = {"yaw_deg": 0, "pitch_deg": 0, "roll_deg": 0}
+    tr, a = _straight_walk(still, True)
+    t = a.times
+    f = tr.step.frequency_hz
+    bob = -tr.step.bob_vertical_m * 2 * np.pi * f * np.sin(2 * np.pi * f * t)
+    sway = tr.step.bob_lateral_m * np.pi * f * np.cos(np.pi * f * t)
+    np.testing.assert_allclose(a.velocity, np.stack([np.full_like(t, 1.3), sway, bob], 1), atol=1e-4)
+    np.testing.assert_allclose(a.angular_velocity, 0.0, atol=1e-9)
+    # yaw only: the camera turns about its y axis (down) at minus the yaw rate (positive yaw turns left)
+    tr, b = _straight_walk({"yaw_deg": 6, "pitch_deg": 0, "roll_deg": 0}, True)
+    h = tr.head
+    states = head_states(rng_for(5, 0, STREAM_TRAJECTORY), 20, 0.25, np.radians([6.0, 0, 0]),
+                         2 * np.pi * h.natural_frequency_hz, h.damping)
+    np.testing.assert_allclose(b.angular_velocity[:, 1], -states[:, 0, 1], rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(b.angular_velocity[:, [0, 2]], 0.0, atol=1e-7)
+    _, c = _straight_walk({"yaw_deg": 6, "pitch_deg": 0, "roll_deg": 0}, False)
+    assert c.velocity is None and np.array_equal(b.world_from_camera, c.world_from_camera)  # poses as before
