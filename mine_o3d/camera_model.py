@@ -52,6 +52,7 @@ from .types import Intrinsics
 
 STREAM_CAMERA = 7  # SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)): the sensor noise of one frame
 MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many
+BLUR_BAND_ROWS = 48  # the number of samples is chosen per band of this many rows
 _GAUSS_LEVELS = 1 << 16  # the noise draws 16 random bits per sample and maps them to a normal quantile
 
 
@@ -154,36 +155,47 @@ def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s
     return du, dv
 
 
+def blur_samples(longest_px: float) -> int:
+    """Samples along a streak of ``longest_px`` pixels: one per pixel of it and
+    one more (at least 2, at most ``MAX_BLUR_SAMPLES``); 1 (none) for no streak."""
+    if longest_px <= 0.0:
+        return 1
+    return int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest_px) + 1)))
+
+
 def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGrid | None = None,
                 buf: Buffers | None = None) -> np.ndarray:
     """(H, W, 3) float32 light (0–1): the mean of ``image`` ((H, W, 3) uint8
     linear light) sampled at the midpoints of N equal parts of each pixel's
     streak, centred on the pixel: what the pixel saw while its scene point
-    moved by (du, dv) during the exposure."""
+    moved by (du, dv) during the exposure. N (:func:`blur_samples`) is chosen
+    per band of ``BLUR_BAND_ROWS`` rows from its longest streak, so the near
+    floor's long streaks do not cost the far tunnel's short ones."""
     h, w = du.shape
     buf = Buffers() if buf is None else buf
     light = buf("light", (h, w, 3), np.float32)
-    longest = float(np.max(cv2.magnitude(du, dv))) if du.size else 0.0
-    if longest == 0.0:
+    length = cv2.magnitude(du, dv)
+    if not du.size or float(length.max()) == 0.0:
         np.multiply(image, np.float32(1.0 / 255.0), out=light)
         return light
-    n = int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest) + 1)))
     cols, rows = (grid.cols, grid.rows) if grid is not None else np.meshgrid(
         np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     # OpenCV remaps four channels several times faster than three
     rgba = cv2.cvtColor(image, cv2.COLOR_RGB2RGBA, dst=buf("rgba", (h, w, 4), np.uint8))
     acc, sample = buf("acc", (h, w, 4), np.uint16), buf("sample", (h, w, 4), np.uint8)
     mx, my = buf("mx", (h, w), np.float32), buf("my", (h, w), np.float32)
-    acc.fill(0)
-    for k in range(n):
-        a = (k + 0.5) / n - 0.5  # the sample's time from mid-exposure, as a share of the exposure
-        # at time a·T the pixel sees what the mid-exposure image holds a·(du, dv) behind it
-        cv2.scaleAdd(du, -a, cols, dst=mx)
-        cv2.scaleAdd(dv, -a, rows, dst=my)
-        cv2.remap(rgba, mx, my, cv2.INTER_LINEAR, dst=sample, borderMode=cv2.BORDER_REPLICATE)
-        np.add(acc, sample, out=acc)
-    np.multiply(cv2.cvtColor(acc, cv2.COLOR_RGBA2RGB, dst=buf("acc3", (h, w, 3), np.uint16)),
-                np.float32(1.0 / (255.0 * n)), out=light)
+    for r0 in range(0, h, BLUR_BAND_ROWS):  # whole rows: every array below is a contiguous view, written in place
+        band = slice(r0, min(h, r0 + BLUR_BAND_ROWS))
+        n = blur_samples(float(length[band].max()))
+        acc[band] = 0
+        for k in range(n):
+            a = (k + 0.5) / n - 0.5  # the sample's time from mid-exposure, as a share of the exposure
+            # at time a·T the pixel sees what the mid-exposure image holds a·(du, dv) behind it
+            cv2.scaleAdd(du[band], -a, cols[band], dst=mx[band])
+            cv2.scaleAdd(dv[band], -a, rows[band], dst=my[band])
+            cv2.remap(rgba, mx[band], my[band], cv2.INTER_LINEAR, dst=sample[band], borderMode=cv2.BORDER_REPLICATE)
+            np.add(acc[band], sample[band], out=acc[band])
+        np.multiply(acc[band, :, :3], np.float32(1.0 / (255.0 * n)), out=light[band])
     return light
 
 

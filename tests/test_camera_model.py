@@ -163,3 +163,24 @@ def test_every_effect_on_is_deterministic_finite_and_per_frame():
     c = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 10))
     assert a.dtype == np.uint8 and a.shape == img.shape
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_blur_is_the_mean_of_samples_along_each_streak():
+    import cv2
+
+    img = np.vstack([textured(3), textured(4), textured(5)])  # 144 rows: three bands
+    h, w = img.shape[:2]
+    du = np.full((h, w), 0.3, np.float32)
+    dv = np.tile(np.linspace(-6.0, 0.5, h, dtype=np.float32)[:, None], (1, w))
+    out = cm.motion_blur(img, du, dv)
+    cols, rows = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    used = set()
+    for r in (0, 47, 60, 100, 143):  # rows of different bands take different numbers of samples
+        band = slice(r - r % cm.BLUR_BAND_ROWS, r - r % cm.BLUR_BAND_ROWS + cm.BLUR_BAND_ROWS)
+        n = cm.blur_samples(float(np.hypot(du[band], dv[band]).max()))
+        ref = np.mean([cv2.remap(img, cols - np.float32(a) * du, rows - np.float32(a) * dv, cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+                       for a in (np.arange(n) + 0.5) / n - 0.5], axis=0) / 255.0
+        assert np.abs(out[r] - ref[r]).max() < 1e-6
+        used.add(n)
+    assert len(used) == 3

@@ -14,6 +14,15 @@ camera:
   grid: null            # [columns, rows] of the ray grid; null = image size
   max_depth_m: 60
   depth_scale: 1000     # depth PNG units per metre (1000 = mm, up to 65.5 m)
+  sensor:               # the RGB camera (mine_o3d/camera_model.py); every effect is off at 0 / null
+    exposure_s: 0.01    # motion blur over 10 ms of the walk
+    ev: -0.5            # stops
+    white_balance: [1.0, 1.0, 1.05]
+    vignetting: 0.3     # share of the cos⁴ fall-off
+    full_well_e: 6000   # electrons at full scale: shot noise
+    read_noise_e: 6     # electrons rms
+    gamma: 1.8          # pixel = light^(1/1.8)
+  haze: {density_per_m: 0.03, airlight: 0.05}   # dust: e^(−0.03·r), lit by the cap lamp
 
 tunnel:
   centreline:           # floor centre line through these control points
@@ -79,3 +88,4 @@ outputs:
   polygons: false       # true: polygons for hole-free masks, RLE for the rest
   meshes: true
   min_area_px: 4
+  jpeg_quality: 90      # RGB frames as .jpg; 0 = PNG
