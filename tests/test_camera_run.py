@@ -25,7 +25,7 @@ ZERO = {"sensor": {"exposure_s": 0.0, "ev": 0.0, "gain_db": 0.0, "white_balance"
 
 def with_rgb(frames: int, camera: dict | None = None, jpeg: int = 0) -> dict:
     c = tiny_config(frames, fps=2.0)
-    c["outputs"] = {"rgb": True, "meshes": False, "jpeg_quality": jpeg}
+    c["outputs"] = {"rgb": True, "jpeg_quality": jpeg}
     if camera is not None:
         c["camera"].update(copy.deepcopy(camera))
     return c
@@ -72,6 +72,21 @@ def test_jpeg_frames_are_named_everywhere_a_loader_looks(clean_and_camera):
     files = json.loads((cam / "dataset.json").read_text())["files"]
     assert set(names) <= set(files) and not any(f.startswith("scenes/scene_000/rgb/") and f.endswith(".png")
                                                  for f in files)  # the files the dataset holds
+
+
+def test_jpeg_frames_are_read_by_the_preview_and_the_mapping_loader(clean_and_camera, tmp_path):
+    from mine_o3d.mapping.dataset import load_scene
+    from mine_o3d.preview import contact_sheet
+
+    _, cam = clean_and_camera
+    out = tmp_path / "copy"
+    shutil.copytree(cam, out)
+    sheet = cv2.imread(str(contact_sheet(out, frames=2, columns=2)))
+    assert sheet is not None and sheet.std() > 5  # the RGB frames under the labels, not the grey stand-in
+    data = load_scene(out, "scene_000")
+    rgb = data.rgb(1)
+    jpg = cv2.cvtColor(cv2.imread(str(cam / "scenes/scene_000/rgb/000001.jpg")), cv2.COLOR_BGR2RGB)
+    assert data.has_rgb and np.array_equal(rgb, jpg)
 
 
 def test_every_effect_at_zero_is_byte_identical_to_none(clean_and_camera, tmp_path):
