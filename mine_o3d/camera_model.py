@@ -12,7 +12,9 @@ pixel / 255 is the light reaching the sensor. Per frame, in this order:
    ``ẏ = (y·V_z − V_y)/Z + Ω_x − Ω_z·x + Ω_x·y² − Ω_y·x·y``
    (translation parallax ∝ 1/Z from the exact depth, rotation independent of
    it), and the blurred pixel averages N samples of the sharp image along that
-   flow (``cv2.remap``; N from the longest streak, ≤ ``MAX_BLUR_SAMPLES``).
+   flow (``cv2.remap``, bilinear; N from the longest streak in the pixel's band
+   of rows, samples at most a pixel apart up to ``MAX_BLUR_SAMPLES``). The
+   velocity is the walk's at the frame time, held over the exposure.
    The sharp image is the pose at mid-exposure, which is also the pose the
    labels are cast from: the labels are the frame's pose at its time, and a
    blurred edge straddles them symmetrically;
@@ -51,7 +53,7 @@ from .scene.lighting import CAP_LAMP_COLOR, CAP_LAMP_INNER_DEG, CAP_LAMP_OUTER_D
 from .types import Intrinsics
 
 STREAM_CAMERA = 7  # SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)): the sensor noise of one frame
-MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many
+MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many (12 px)
 BLUR_BAND_ROWS = 48  # the number of samples is chosen per band of this many rows
 _GAUSS_LEVELS = 1 << 16  # the noise draws 16 random bits per sample and maps them to a normal quantile
 
@@ -156,11 +158,12 @@ def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s
 
 
 def blur_samples(longest_px: float) -> int:
-    """Samples along a streak of ``longest_px`` pixels: one per pixel of it and
-    one more (at least 2, at most ``MAX_BLUR_SAMPLES``); 1 (none) for no streak."""
+    """Samples along a streak of ``longest_px`` pixels: one per pixel of it, so
+    that they are at most a pixel apart (at least 2, at most ``MAX_BLUR_SAMPLES``);
+    1 (none) for no streak."""
     if longest_px <= 0.0:
         return 1
-    return int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest_px) + 1)))
+    return int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest_px))))
 
 
 def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGrid | None = None,
