@@ -122,8 +122,7 @@ def write_format(data, fmt: str) -> None:
     world = data.poses.copy()
     world[:, :3, 3] += data.origin
     n = len(world)
-    images = "rgb" if data.has_rgb else "depth"
-    names = [f"{images}/{f:06d}.png" for f in range(n)]
+    names = [data.rgb_name(f) if data.has_rgb else f"depth/{f:06d}.png" for f in range(n)]
     w, h = data.image_size if data.has_rgb else (data.width, data.height)
     k = data.image_K if data.has_rgb else data.K
     tmp = Path(tempfile.mkdtemp(dir=data.root, prefix=".formats."))

@@ -47,11 +47,16 @@ class SceneData:
             return None
         import cv2
 
-        path = self.root / "rgb" / f"{f:06d}.png"
-        img = read_png(path if path.is_file() else path.with_suffix(".jpg"))[..., ::-1]  # .jpg: outputs.jpeg_quality
+        img = read_png(self.root / self.rgb_name(f))[..., ::-1]
         if img.shape[:2] != (self.height, self.width):
             img = cv2.resize(img, (self.width, self.height), interpolation=cv2.INTER_AREA)
         return np.ascontiguousarray(img)
+
+    def rgb_name(self, f: int) -> str:
+        """Frame ``f``'s RGB file relative to the scene: ``rgb/<frame>.png``, or ``.jpg`` where the walk wrote
+        JPEG frames (outputs.jpeg_quality)."""
+        jpg = f"rgb/{f:06d}.jpg"
+        return jpg if (self.root / jpg).is_file() else f"rgb/{f:06d}.png"
 
     def classes(self, f: int) -> np.ndarray:
         """(rows, cols) uint8 category ids, 0 = none."""
