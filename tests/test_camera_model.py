@@ -184,3 +184,19 @@ def test_blur_is_the_mean_of_samples_along_each_streak():
         assert np.abs(out[r] - ref[r]).max() < 1e-6
         used.add(n)
     assert len(used) == 3
+
+
+def test_degenerate_frames_and_extreme_settings_stay_finite():
+    fx = fx_of(exposure_s=1.0, ev=10.0, gain_db=48, vignetting=1.0, full_well_e=1e-3, read_noise_e=1e4, gamma=5.0,
+               haze={"density_per_m": 10.0, "airlight": 1.0})
+    motion = cm.Motion(np.array([10.0, -10.0, 10.0]), np.array([20.0, -20.0, 20.0]))
+    for img in (np.zeros(SHAPE + (3,), np.uint8), np.full(SHAPE + (3,), 255, np.uint8), textured()):
+        for depth in (np.zeros(SHAPE, np.float32), np.full(SHAPE, np.inf, np.float32),
+                      np.full(SHAPE, 1e-6, np.float32)):
+            du, dv = cm.blur_streaks(depth, INTR, motion, 1.0)
+            assert np.isfinite(du).all() and np.isfinite(dv).all()
+            light = cm.motion_blur(img, du, dv)
+            assert np.isfinite(light).all() and 0 <= light.min() and light.max() <= 1  # 12 samples however long
+            out = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 0))
+            assert out.dtype == np.uint8 and out.shape == img.shape
+    assert cm.blur_samples(0.0) == 1 and cm.blur_samples(0.01) == 2 and cm.blur_samples(1e9) == cm.MAX_BLUR_SAMPLES
