@@ -110,22 +110,31 @@ class PixelGrid:
     xy: np.ndarray
     one_x2: np.ndarray  # 1 + x²
     one_y2: np.ndarray  # 1 + y²
+    jacobian: tuple | None = None  # a lens's (∂x_d/∂x, ∂x_d/∂y, ∂y_d/∂x, ∂y_d/∂y) per pixel; None = a pinhole
 
 
-def normalised_coords(intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W) float64 x = (u + 0.5 − cx)/fx and y = (v + 0.5 − cy)/fy of every pixel centre."""
+def normalised_coords(intr: Intrinsics, rays: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) float64 x, y of every pixel centre's ray (camera frame, z = 1):
+    ``rays[..., 0]``, ``rays[..., 1]`` when given ((H, W, ≥2), e.g. a lens's
+    undistorted rays), else the pinhole's (u + 0.5 − cx)/fx and (v + 0.5 − cy)/fy."""
+    if rays is not None:
+        return np.asarray(rays[..., 0], dtype=np.float64), np.asarray(rays[..., 1], dtype=np.float64)
     u = (np.arange(intr.width) + 0.5 - intr.cx) / intr.fx
     v = (np.arange(intr.height) + 0.5 - intr.cy) / intr.fy
     shape = (intr.height, intr.width)
     return np.broadcast_to(u[None, :], shape), np.broadcast_to(v[:, None], shape)
 
 
-def pixel_grid(intr: Intrinsics) -> PixelGrid:
-    """The :class:`PixelGrid` of ``intr``'s image."""
-    x, y = normalised_coords(intr)
+def pixel_grid(intr: Intrinsics, rays: np.ndarray | None = None, jacobian=None) -> PixelGrid:
+    """The :class:`PixelGrid` of ``intr``'s image; through a lens, ``rays``
+    (H, W, 3) its undistorted z = 1 ray per pixel centre and ``jacobian`` the
+    four (H, W) derivatives of its distorted normalised point by the undistorted
+    one there (OpenCV's model: mine_o3d/lens.py)."""
+    x, y = normalised_coords(intr, rays)
     cols, rows = np.meshgrid(np.arange(intr.width, dtype=np.float32), np.arange(intr.height, dtype=np.float32))
     maps = (np.ascontiguousarray(a, dtype=np.float32) for a in (x, y, x * y, 1 + x * x, 1 + y * y))
-    return PixelGrid(cols, rows, *maps)
+    jac = None if jacobian is None else tuple(np.ascontiguousarray(j, dtype=np.float32) for j in jacobian)
+    return PixelGrid(cols, rows, *maps, jacobian=jac)
 
 
 def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s: float,
@@ -154,6 +163,11 @@ def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s
         cv2.addWeighted(q, c, d[0], d[1], 0.0, dst=tmp)
         cv2.scaleAdd(r, e, tmp, dst=tmp)
         cv2.add(out, tmp, dst=out)
+    if g.jacobian is not None:  # through the lens: (du, dv) = K · J · (ẋ, ẏ) T
+        j00, j01, j10, j11 = g.jacobian
+        du_lens = du * j00 + dv * (j01 * np.float32(intr.fx / intr.fy))
+        dv[...] = du * (j10 * np.float32(intr.fy / intr.fx)) + dv * j11
+        du[...] = du_lens
     return du, dv
 
 
@@ -202,19 +216,19 @@ def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGr
     return light
 
 
-def beam_profile(intr: Intrinsics) -> np.ndarray:
+def beam_profile(intr: Intrinsics, rays: np.ndarray | None = None) -> np.ndarray:
     """(H, W) float32 0–1: the cap lamp's beam along each pixel's ray (1 inside
     the inner cone, 0 outside the outer one, the spot's smooth fall-off between)."""
-    x, y = normalised_coords(intr)
+    x, y = normalised_coords(intr, rays)
     cos_t = 1.0 / np.sqrt(1.0 + x * x + y * y)
     c_in, c_out = np.cos(np.radians(CAP_LAMP_INNER_DEG)), np.cos(np.radians(CAP_LAMP_OUTER_DEG))
     t = np.clip((cos_t - c_out) / (c_in - c_out), 0.0, 1.0)
     return (t * t).astype(np.float32)
 
 
-def ray_lengths(intr: Intrinsics) -> np.ndarray:
+def ray_lengths(intr: Intrinsics, rays: np.ndarray | None = None) -> np.ndarray:
     """(H, W) float32 length of each pixel's ray with camera z = 1: range = z-depth × this."""
-    x, y = normalised_coords(intr)
+    x, y = normalised_coords(intr, rays)
     return np.sqrt(1.0 + x * x + y * y).astype(np.float32)
 
 
@@ -225,9 +239,9 @@ def transmittance(depth: np.ndarray, lengths: np.ndarray, density_per_m: float,
     return cv2.exp(r, dst=r)
 
 
-def vignette(intr: Intrinsics, strength: float) -> np.ndarray:
+def vignette(intr: Intrinsics, strength: float, rays: np.ndarray | None = None) -> np.ndarray:
     """(H, W) float32 1 − strength·(1 − cos⁴θ), θ each pixel ray's angle from the optical axis."""
-    x, y = normalised_coords(intr)
+    x, y = normalised_coords(intr, rays)
     cos2 = 1.0 / (1.0 + x * x + y * y)
     return (1.0 - strength * (1.0 - cos2 * cos2)).astype(np.float32)
 
@@ -294,9 +308,12 @@ def encode(light: np.ndarray, gains, table: np.ndarray, buf: Buffers | None = No
 
 class CameraFx:
     """The camera of ``camera.sensor`` and ``camera.haze`` at one image size:
-    what does not change per frame is made once; :meth:`apply` per frame."""
+    what does not change per frame is made once; :meth:`apply` per frame.
+    Through a lens, ``rays`` and ``jacobian`` as :func:`pixel_grid` takes them:
+    the pixels' rays then set the haze's distances, the vignetting and the beam,
+    and the streaks go through the lens."""
 
-    def __init__(self, sensor, haze, intr: Intrinsics, lamp_color=None):
+    def __init__(self, sensor, haze, intr: Intrinsics, lamp_color=None, rays=None, jacobian=None):
         self.sensor, self.haze, self.intr = sensor, haze, intr
         s = sensor
         self.on = bool(s.exposure_s > 0 or s.ev != 0 or s.gain_db != 0 or s.white_balance is not None
@@ -304,14 +321,15 @@ class CameraFx:
         if not self.on:
             return
         self._buf = Buffers()
-        self.grid = pixel_grid(intr) if s.exposure_s > 0 else None
-        gain = vignette(intr, s.vignetting) if s.vignetting > 0 else np.ones((intr.height, intr.width), np.float32)
+        self.grid = pixel_grid(intr, rays, jacobian) if s.exposure_s > 0 else None
+        gain = (vignette(intr, s.vignetting, rays) if s.vignetting > 0
+                else np.ones((intr.height, intr.width), np.float32))
         gain *= np.float32(2.0**s.ev)  # light × this before the sensor: exposure and vignetting
         self._exposure = None if s.vignetting == 0 and s.ev == 0 else cv2.merge((gain, gain, gain))
         if haze.density_per_m > 0:
             colour = lamp_color if lamp_color is not None else CAP_LAMP_COLOR
-            air = haze.airlight * beam_profile(intr) * gain  # the airlight is exposed like the light behind it
-            self._lengths = ray_lengths(intr)
+            air = haze.airlight * beam_profile(intr, rays) * gain  # the airlight is exposed like the light behind it
+            self._lengths = ray_lengths(intr, rays)
             self._airlight = cv2.merge(tuple((air * c).astype(np.float32) for c in colour))
         self._normal = normal_table() if s.full_well_e > 0 else None
         wb = s.white_balance if s.white_balance is not None else (1.0, 1.0, 1.0)

@@ -200,3 +200,50 @@ def test_degenerate_frames_and_extreme_settings_stay_finite():
             out = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 0))
             assert out.dtype == np.uint8 and out.shape == img.shape
     assert cm.blur_samples(0.0) == 1 and cm.blur_samples(0.01) == 2 and cm.blur_samples(1e9) == cm.MAX_BLUR_SAMPLES
+
+
+def test_streaks_through_a_lens_are_the_reprojection_through_it():
+    """With a lens's undistorted rays and Jacobian (radial k1 = 0.1 here), du, dv are the distorted image's."""
+    from scipy.spatial.transform import Rotation
+
+    k1 = 0.1
+    xd, yd = cm.normalised_coords(INTR)  # each pixel centre's distorted normalised point
+    x, y = xd.copy(), yd.copy()
+    for _ in range(100):  # undistort: x = x_d / (1 + k1·r²), to convergence
+        r2 = x * x + y * y
+        x, y = xd / (1 + k1 * r2), yd / (1 + k1 * r2)
+    r2 = x * x + y * y
+    assert np.allclose(x * (1 + k1 * r2), xd, atol=1e-12) and np.allclose(y * (1 + k1 * r2), yd, atol=1e-12)
+    jac = (1 + k1 * r2 + 2 * k1 * x * x, 2 * k1 * x * y, 2 * k1 * x * y, 1 + k1 * r2 + 2 * k1 * y * y)
+    rays = np.stack([x, y, np.ones_like(x)], -1)
+    depth = np.random.default_rng(8).uniform(1.0, 9.0, SHAPE).astype(np.float32)
+    motion = cm.Motion(np.array([0.4, 0.1, 1.2]), np.array([0.1, -0.3, 0.2]))
+    T = 0.004
+    du, dv = cm.blur_streaks(depth, INTR, motion, T, cm.pixel_grid(INTR, rays, jac))
+    X = rays * depth[..., None].astype(np.float64)
+
+    def seen(t):
+        p = (X - motion.velocity * t) @ Rotation.from_rotvec(motion.angular_velocity * t).as_matrix()
+        px, py = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+        radial = 1 + k1 * (px * px + py * py)
+        return INTR.fx * px * radial, INTR.fy * py * radial
+
+    (u1, v1), (u0, v0) = seen(T / 2), seen(-T / 2)
+    assert np.abs(du - (u1 - u0)).max() < 2e-3 * np.abs(du).max()
+    assert np.abs(dv - (v1 - v0)).max() < 2e-3 * np.abs(dv).max()
+    pinhole = cm.blur_streaks(depth, INTR, motion, T)[0]
+    assert np.abs(pinhole - (u1 - u0)).max() > 20 * np.abs(du - (u1 - u0)).max()  # the lens matters here
+
+
+def test_pinhole_rays_given_as_a_lens_change_nothing():
+    x, y = cm.normalised_coords(INTR)
+    rays = np.stack([x, y, np.ones_like(x)], -1)
+    ones, zeros = np.ones(SHAPE), np.zeros(SHAPE)
+    sensor = SensorConfig(exposure_s=0.01, vignetting=0.5, full_well_e=5000, gamma=2.2)
+    haze = HazeConfig(density_per_m=0.05, airlight=0.3)
+    img, depth = textured(), np.random.default_rng(1).uniform(0.5, 30, SHAPE).astype(np.float32)
+    motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
+    a = cm.CameraFx(sensor, haze, INTR).apply(img, depth, motion, cm.frame_rng(0, 0, 1))
+    b = cm.CameraFx(sensor, haze, INTR, rays=rays, jacobian=(ones, zeros, zeros, ones)).apply(
+        img, depth, motion, cm.frame_rng(0, 0, 1))
+    assert np.abs(a.astype(int) - b).max() <= 1  # float32 rounding of the identity lens at most
