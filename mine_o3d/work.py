@@ -15,6 +15,7 @@ from pathlib import Path
 from .config import Config
 from .finish import FrameContext, finish_frame
 from .label import Labeller
+from .lens import lens_of
 from .records import record_path
 from .sensors import from_config
 from .variation import Variation, build_variation
@@ -54,6 +55,7 @@ class SceneWork:
         self.variation = variation
         self.cfg, self.v = cfg, variation.index
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
+        self.lens = lens_of(cfg, self.intr)  # None for a pinhole; its tables are made once, on first use
         by_name = self.scene.classes.by_name
         self.category_of = {obj.id: by_name[obj.class_name].id for obj in self.scene.objects}
         self.thing_ids = [obj.id for obj in self.scene.objects if by_name[obj.class_name].isthing]
@@ -89,17 +91,31 @@ class SceneWork:
         t0 = time.perf_counter()
         self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals=o.normals, supersample=cfg.camera.supersample,
                                  max_range=cfg.camera.max_depth_m, cull_segment=cfg.tunnel.cull_segment_m,
-                                 threads=self._threads)
+                                 threads=self._threads, lens=self.lens)
         t0 = self.timer.add("raycast_setup", t0)
         if self._render:
             from .render import renderer_for
 
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
-            from .camera_model import CameraFx
-
-            fx = CameraFx(cfg.camera.sensor, cfg.camera.haze, self.intr)
-            self.camera = fx if fx.on else None
+            if self.lens is not None:
+                self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
+            self.camera = self._camera_model()
             self.timer.add("render_setup", t0)
+
+    def _camera_model(self):
+        """The RGB camera of camera.sensor and camera.haze, through the lens if there is one; None when every
+        effect is off."""
+        from .camera_model import CameraFx
+
+        c = self.cfg.camera
+        fx = CameraFx(c.sensor, c.haze, self.intr)
+        if not fx.on or self.lens is None:
+            return fx if fx.on else None
+        from .lens import jacobian
+
+        rays = self.lens.directions(self.intr.width, self.intr.height)
+        return CameraFx(c.sensor, c.haze, self.intr, rays=rays, jacobian=jacobian(self.lens.coeffs, rays[..., 0],
+                                                                                   rays[..., 1]))
 
     def prepare(self, f: int) -> None:
         """Raycasting scene (and renderer) ready for frame ``f``, ahead of it:
@@ -134,7 +150,11 @@ class SceneWork:
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
-            maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
+            far = 2.0 * cfg.camera.max_depth_m + 100.0
+            if self.lens is None:
+                maps["rgb"] = self.renderer.render(self.intr, pose, far=far)
+            else:  # a wide pinhole render, remapped through the lens
+                maps["rgb"] = self.lens.remap(self.renderer.render(self.lens.source, pose, far=far))
             t0 = timer.add("render", t0)
             if self.camera is not None:  # blur, haze, exposure, noise, gamma: the RGB only, never a label
                 from .camera_model import camera_frame
