@@ -7,7 +7,7 @@ non-finite numbers are refused, so a validated Config never carries NaN/Inf.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (
     Field,
@@ -16,6 +16,7 @@ from pydantic import (
     model_serializer,
 )
 
+from ..classes import THING_NAMES
 from .base import (
     _KELVIN_RANGE,
     _LAMP_RANGE,
@@ -31,6 +32,9 @@ from .objects import (
     ClutterEntry,
     ObjectConfig,
 )
+from .reading import quote
+
+BuiltinThing = Literal[THING_NAMES]  # the built-in equipment classes (mine_o3d/classes.py), by name
 
 # ---------------------------------------------------------------- camera
 _PRESET = "; null = the preset's (mine_o3d/sensors.py)"
@@ -241,6 +245,9 @@ class Config(_Strict):
     variations: int = Field(1, ge=1, le=100000, description="scene variations drawn from this description (count)")
     camera: CameraConfig = Field(CameraConfig(), description="image size and camera (see camera)")
     tunnel: TunnelConfig = Field(description="centreline and cross-section (see tunnel)")
+    builtin_classes: Literal["all", "none"] | list[BuiltinThing] = Field(
+        "all", description="which built-in equipment classes the dataset lists (all, none, or a list of names); "
+                           "their category ids stay 1–6 either way and floor, wall and roof are always listed")
     catalogues: list[str] = Field([], max_length=32, description="asset catalogue files relative to this file's "
                                                                  "folder, besides assets/catalogue.yaml")
     classes: list[ClassEntry] = Field([], max_length=200, description="classes this trajectory adds (see classes[i])")
@@ -251,6 +258,14 @@ class Config(_Strict):
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
+
+    @field_validator("builtin_classes", mode="before")
+    @classmethod
+    def _builtin_names(cls, v: Any) -> Any:
+        names = get_args(BuiltinThing)
+        if v in ("all", "none") if isinstance(v, str) else isinstance(v, list) and all(n in names for n in v):
+            return v
+        raise ValueError(f"use all, none or a list of built-in classes ({', '.join(names)}); got {quote(v)}")
 
     _library: Any = PrivateAttr(None)  # the loaded assets (mine_o3d.library.AssetLibrary), set by parse_config
 

@@ -19,7 +19,8 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..types import Mesh
-from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry
+from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry, confined
+from .reader import reader
 
 _AXES = MappingProxyType({"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1),
                           "-z": (0, 0, -1)})
@@ -40,46 +41,43 @@ class LoadedAsset:
 
 
 def _read(path: Path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged. Open3D's model reader
-    (assimp) handles every format and gives glTF materials; UVs and the texture are kept when every part
-    shares one textured material."""
-    import open3d as o3d
-
+    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged, read by Open3D's model
+    reader (assimp: every format, glTF materials) in the reader process (mine_o3d.library.reader); UVs and the
+    texture are kept when every part shares one textured material."""
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise ConfigError(f"{where}: '{path.suffix}' is not a mesh format mine_o3d reads; use one of "
                           f"{', '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise ConfigError(f"{where}: no such file; put the mesh there or fix the catalogue's file key")
-    model = o3d.io.read_triangle_model(str(path), print_progress=False)
-    parts = [m for m in model.meshes if len(m.mesh.triangles) > 0]
-    if not parts:
-        raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file); export it again "
-                          "as a triangle mesh")
-    verts, tris, off = [], [], 0
-    for m in parts:
-        verts.append(np.asarray(m.mesh.vertices, dtype=np.float64))
-        tris.append(np.asarray(m.mesh.triangles, dtype=np.int64) + off)
-        off += len(verts[-1])
-    uv, texture = None, None
-    mats = {m.material_idx for m in parts}
-    if len(mats) == 1 and all(m.mesh.has_triangle_uvs() for m in parts):
-        texture = _albedo(model.materials[mats.pop()]) if model.materials else None
-        uv = np.concatenate([np.asarray(m.mesh.triangle_uvs, dtype=np.float64) for m in parts]) if texture is not None \
-            else None
-    return np.concatenate(verts), np.concatenate(tris), uv, texture
+    if path.suffix.lower() in (".gltf", ".glb"):
+        _check_references(path, where)
+    arrays, said = reader().read(path, where)
+    if arrays is None:
+        raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file"
+                          f"{': ' + said if said else ''}); export it again as a triangle mesh")
+    return arrays["vertices"], arrays["triangles"], arrays.get("uv"), arrays.get("texture")
 
 
-def _albedo(material) -> np.ndarray | None:
-    """The material's albedo image as (h, w, 3) uint8, or None."""
-    img = material.albedo_img
-    if img is None:
-        return None
-    a = np.asarray(img)
-    if a.ndim != 3 or a.shape[2] < 3 or a.size == 0:
-        return None
-    if a.dtype != np.uint8:
-        a = np.clip(a.astype(np.float64) * (255.0 if a.max() <= 1.0 else 1.0), 0, 255).astype(np.uint8)
-    return np.ascontiguousarray(a[:, :, :3])
+def _check_references(path: Path, where: str) -> None:
+    """A glTF's buffers and images are embedded (``data:``) or files in the glTF's own folder: no absolute
+    path, no ``..`` out of it, no symlink out of it."""
+    import json
+    import struct
+    from urllib.parse import unquote
+
+    raw = path.read_bytes()
+    try:
+        if path.suffix.lower() == ".glb":  # 12-byte header, then the JSON chunk (length, type, bytes)
+            length, kind = struct.unpack_from("<II", raw, 12)
+            raw = raw[20:20 + length] if kind == 0x4E4F534A else b"{}"
+        doc = json.loads(raw.decode("utf-8"))
+    except (struct.error, UnicodeDecodeError, ValueError):
+        return  # not readable as glTF: the reader says so
+    refs = [x.get("uri") for key in ("buffers", "images") for x in (doc.get(key) or []) if isinstance(x, dict)] \
+        if isinstance(doc, dict) else []
+    for uri in refs:
+        if isinstance(uri, str) and not uri.startswith("data:"):
+            confined(unquote(uri), (path.parent,), f"{where}: uri {uri!r}")
 
 
 def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
@@ -118,6 +116,36 @@ def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.
     probe = v[:: max(1, len(v) // 200_000)].astype(np.float32)
     err = float(rs.compute_distance(o3d.core.Tensor(probe)).numpy().max()) if len(dt) else float("inf")
     return dv, dt, err
+
+
+def transfer_uvs(v: np.ndarray, t: np.ndarray, uv: np.ndarray, dv: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """(3·len(dt), 2) per-corner UVs of a decimated mesh (dv, dt) from the input's (v, t; uv per corner of t).
+
+    Each corner takes its UV from the input triangle nearest to a point 1 % of the way from the corner to its
+    triangle's centroid (so that a corner on a UV seam takes its own triangle's side), by the corner's
+    barycentric coordinates in that triangle's plane: exact wherever the input's UVs are linear across the
+    surface. A corner far outside the triangle found (weights beyond ±2) takes the UV of the nearest point."""
+    import open3d as o3d
+
+    shift = (v.min(0) + v.max(0)) / 2  # float32 queries near the origin
+    rs = o3d.t.geometry.RaycastingScene()
+    rs.add_triangles(o3d.core.Tensor((v - shift).astype(np.float32)), o3d.core.Tensor(t.astype(np.uint32)))
+    corners = dv[dt]  # (k, 3, 3)
+    probe = corners + 0.01 * (corners.mean(1, keepdims=True) - corners)
+    ans = rs.compute_closest_points(o3d.core.Tensor((probe.reshape(-1, 3) - shift).astype(np.float32)))
+    tri = ans["primitive_ids"].numpy().astype(np.int64)
+    near = ans["primitive_uvs"].numpy().astype(np.float64)
+    a, b, c = (v[t[tri, k]] for k in range(3))
+    e0, e1, e2 = b - a, c - a, corners.reshape(-1, 3) - a
+    d00, d01, d11 = (e0 * e0).sum(1), (e0 * e1).sum(1), (e1 * e1).sum(1)
+    d20, d21 = (e2 * e0).sum(1), (e2 * e1).sum(1)
+    den = d00 * d11 - d01 * d01
+    safe = np.where(den > 0, den, 1.0)
+    wb, wc = (d11 * d20 - d01 * d21) / safe, (d00 * d21 - d01 * d20) / safe
+    w = np.stack([1 - wb - wc, wb, wc], 1)
+    wild = (den <= 0) | (np.abs(w).max(1) > 2) | ~np.isfinite(w).all(1)
+    w[wild] = np.stack([1 - near[wild].sum(1), near[wild, 0], near[wild, 1]], 1)
+    return (w[:, :, None] * uv.reshape(-1, 3, 2)[tri]).sum(1)
 
 
 def frame_rotation(entry: AssetEntry, where: str) -> np.ndarray:
@@ -168,11 +196,12 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
             raise ConfigError(f"{where}: {len(t)} triangles exceed max_triangles = {entry.max_triangles}; decimate "
                               "it, raise the budget or set over_budget: decimate")
         n0 = len(t)
-        v, t, err = decimate(v, t, entry.max_triangles)
-        if len(t) == 0 or not np.isfinite(err):
+        dv, dt, err = decimate(v, t, entry.max_triangles)
+        if len(dt) == 0 or not np.isfinite(err):
             raise ConfigError(f"{where}: quadric decimation to {entry.max_triangles} triangles left no surface; "
                               "raise max_triangles or set over_budget: refuse and simplify it yourself")
-        uv, texture = None, None  # decimation does not carry UVs
+        uv = None if uv is None else transfer_uvs(v, t, uv, dv, dt)  # Open3D's decimation drops UVs
+        v, t = dv, dt
         report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
     v = v * UNITS[entry.units]
     _plausible(float(np.ptp(v, axis=0).max()), entry, where)
