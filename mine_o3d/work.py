@@ -70,6 +70,7 @@ class SceneWork:
             self.lidar = (sensor_of(cfg.lidar), camera_from_lidar(cfg.lidar),
                           frozenset(scan_frames(cfg.lidar, len(self.traj.times))))
         self.lidar_labeller: Labeller | None = None  # the LiDAR's own culled scene (None: it shares the camera's)
+        self.camera = None  # a camera_model.CameraFx when an effect of camera.sensor or camera.haze is on
 
     @classmethod
     def build(cls, cfg: Config, v: int, config_path: str | None = None, *, render: bool, threads: int = 0) -> SceneWork:
@@ -110,7 +111,23 @@ class SceneWork:
             self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
             if self.lens is not None:
                 self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
+            self.camera = self._camera_model()
             self.timer.add("render_setup", t0)
+
+    def _camera_model(self):
+        """The RGB camera of camera.sensor and camera.haze, through the lens if there is one; None when every
+        effect is off."""
+        from .camera_model import CameraFx
+
+        c = self.cfg.camera
+        fx = CameraFx(c.sensor, c.haze, self.intr)
+        if not fx.on or self.lens is None:
+            return fx if fx.on else None
+        from .lens import jacobian
+
+        rays = self.lens.directions(self.intr.width, self.intr.height)
+        return CameraFx(c.sensor, c.haze, self.intr, rays=rays, jacobian=jacobian(self.lens.coeffs, rays[..., 0],
+                                                                                   rays[..., 1]))
 
     def prepare(self, f: int) -> None:
         """Raycasting scene (and renderer) ready for frame ``f``, ahead of it:
@@ -133,7 +150,7 @@ class SceneWork:
             category_of=dict(self.category_of), thing_ids=tuple(self.thing_ids),
             void_ids=tuple(o.id for o in self.scene.objects if not self.scene.classes.by_name[o.class_name].labelled),
             sensor=from_config(cfg.camera.depth_sensor), seed=cfg.seed,
-            grid_k=tuple(map(tuple, self.intr.scaled(*cfg.grid).matrix.tolist())))
+            grid_k=tuple(map(tuple, self.intr.scaled(*cfg.grid).matrix.tolist())), jpeg_quality=o.jpeg_quality)
 
     def maps(self, f: int) -> dict:
         """Raycast (and render) frame ``f``: the maps :func:`finish_frame` turns into files."""
@@ -153,6 +170,12 @@ class SceneWork:
             else:  # a wide pinhole render, remapped through the lens
                 maps["rgb"] = self.lens.remap(self.renderer.render(self.lens.source, pose, far=far))
             t0 = timer.add("render", t0)
+            if self.camera is not None:  # blur, haze, exposure, noise, gamma: the RGB only, never a label
+                from .camera_model import camera_frame
+
+                maps["render"] = maps["rgb"]
+                maps["rgb"] = camera_frame(self.camera, maps["rgb"], labels.depth, self.traj, f, cfg.seed, self.v)
+                t0 = timer.add("camera", t0)
         if self.lidar is not None and f in self.lidar[2]:
             maps["lidar"] = self._scan(f)
             timer.add("lidar", t0)
