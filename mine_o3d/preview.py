@@ -64,20 +64,33 @@ def _label_anchor(contour: np.ndarray) -> tuple[int, int]:
     return int(p[0]), int(p[1])
 
 
+def _sheet_frames(scenes: list[Path], frames: int) -> list[tuple[Path, Path]]:
+    """(scene folder, label file) of the tiles: the first ``frames`` frames of a single scene, or with K scenes
+    the first frames of each in turn (up to ``frames`` tiles, every scene shown while there is room), so that
+    the sheet of a K-variation dataset shows how its variations differ."""
+    per_scene = [sorted((s / "labels").glob("*.png"))[:frames] if (s / "labels").is_dir() else [] for s in scenes]
+    out, k = [], 0
+    while len(out) < frames and any(k < len(p) for p in per_scene):
+        out += [(s, p[k]) for s, p in zip(scenes, per_scene) if k < len(p)][: frames - len(out)]
+        k += 1
+    return out
+
+
 def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int = 320) -> Path | None:
-    """OUT/previews/contact_sheet.png from the first ``frames`` frames of the
-    first scene: RGB where it exists, else shaded depth, with label overlays."""
+    """OUT/previews/contact_sheet.png from the first ``frames`` frames (of
+    every scene variation in turn, when there are several): RGB where it
+    exists, else shaded depth, with label overlays; each tile names its
+    scene and frame."""
     import json
 
     scenes = sorted((out / "scenes").iterdir()) if (out / "scenes").is_dir() else []
     if not scenes or not (scenes[0] / "labels").is_dir():
         return None
-    s = scenes[0]
-    cam = json.loads((s / "camera.json").read_text())
     manifest = out / "dataset.json"
     classes = table_from_manifest(json.loads(manifest.read_text())["classes"]) if manifest.is_file() else BUILTIN
     tiles = []
-    for lp in sorted((s / "labels").glob("*.png"))[:frames]:
+    for s, lp in _sheet_frames(scenes, frames):
+        cam = json.loads((s / "camera.json").read_text())
         inst = cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
         cls = cv2.imread(str(s / "classes" / lp.name), cv2.IMREAD_UNCHANGED)
         rgb_path, depth_path = s / "rgb" / lp.name, s / "depth" / lp.name
@@ -91,7 +104,8 @@ def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int
         tile = overlay(base, inst, cls, classes=classes)
         th = int(round(tile.shape[0] * tile_width / tile.shape[1]))
         tile = cv2.resize(tile, (tile_width, th), interpolation=cv2.INTER_AREA)
-        cv2.putText(tile, lp.stem, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
+        name = lp.stem if len(scenes) == 1 else f"{s.name} {lp.stem}"
+        cv2.putText(tile, name, (4, th - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 0), 1, cv2.LINE_AA)
         tiles.append(tile)
     if not tiles:
         return None

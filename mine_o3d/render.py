@@ -158,32 +158,53 @@ class Renderer:
                                 lighting.cap_lamp_intensity, 40.0, np.radians(12), np.radians(35), False)
         self._lights.append("caplamp")
 
-    def _add_object(self, obj, look: Look, pieces: dict | None) -> None:
-        """One scene object with its look: whole, or (pieces: {stretch:
-        triangle indices}) one hidden piece per stretch."""
+    def _material(self, look: Look):
         import open3d as o3d
 
-        rs = self._r.scene
-        full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=pieces is None)
-        full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
         mat = self._rendering.MaterialRecord()
         mat.shader = "defaultLit"
         mat.albedo_img = o3d.geometry.Image(np.ascontiguousarray(look.albedo))
         mat.base_roughness = look.roughness
         mat.base_metallic = look.metallic
-        if pieces is None:
+        return mat
+
+    def _add_object(self, obj, look: Look, pieces: dict | None) -> None:
+        """One scene object with its look: whole, or (pieces: {stretch:
+        triangle indices}) one hidden piece per stretch; a look with an
+        alternate (shotcrete sections) splits each part by material."""
+        rs = self._r.scene
+        whole = pieces is None and look.alternate is None
+        full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=whole)
+        full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
+        mat = self._material(look)
+        if whole:
             name = f"obj{obj.id}"
             rs.add_geometry(name, full, mat)
             self._names.append(name)
             return
+        mats = [(mat, None)]
+        if look.alternate is not None:
+            alt = np.asarray(look.alternate_triangles, bool)
+            mats = [(mat, ~alt), (self._material(look.alternate), alt)]
         normals = np.asarray(full.vertex_normals)
-        for k, tri_idx in pieces.items():
-            m = legacy_mesh(obj.mesh, self._scene.local_origin, triangles=tri_idx, vertex_normals=normals, uvs=True)
-            name = f"obj{obj.id}_s{k}"
-            rs.add_geometry(name, m, mat)
-            rs.show_geometry(name, False)
-            self._names.append(name)
-            self._pieces.setdefault(k, []).append(name)
+        parts = pieces if pieces is not None else {None: np.arange(len(obj.mesh.triangles))}
+        for k, tri_idx in parts.items():
+            for j, (m_rec, keep) in enumerate(mats):
+                idx = tri_idx if keep is None else tri_idx[keep[tri_idx]]
+                if len(idx) == 0:
+                    continue
+                m = legacy_mesh(obj.mesh, self._scene.local_origin, triangles=idx, vertex_normals=normals, uvs=True)
+                name = f"obj{obj.id}_s{k}" + (f"_m{j}" if j else "")
+                rs.add_geometry(name, m, m_rec)
+                self._names.append(name)
+                if k is not None:
+                    rs.show_geometry(name, False)
+                    self._pieces.setdefault(k, []).append(name)
+
+    def set_cap_lamp(self, scale: float) -> None:
+        """The cap lamp at ``scale`` × the loaded lighting's intensity (per-frame randomisation)."""
+        if "caplamp" in self._lights and self._lighting is not None:
+            self._r.scene.scene.update_light_intensity("caplamp", self._lighting.cap_lamp_intensity * scale)
 
     def _set_lamps(self, lamps) -> None:
         rs = self._r.scene

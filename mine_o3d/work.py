@@ -129,6 +129,10 @@ class SceneWork:
         if self.renderer is not None:
             if self.labeller.cull is not None:  # the stretches the raycast used for this pose
                 self.renderer.show_window(*self.labeller.window)
+            if cfg.randomise.per_frame:  # drawn from the frame's own stream: any worker, any order, same light
+                from .scene.randomise import cap_lamp_scale
+
+                self.renderer.set_cap_lamp(cap_lamp_scale(cfg, self.v, f))
             maps["rgb"] = self.renderer.render(self.intr, pose, far=2.0 * cfg.camera.max_depth_m + 100.0)
             timer.add("render", t0)
         return maps

@@ -28,6 +28,14 @@ tunnel:
     height: 4.5
     wall_height: 3.0    # springline of the arch
   sample_spacing: 0.25
+  rock:                 # rock with shape (docs/config.md: tunnel.rock); all 0 = the smooth design profile
+    amplitude_m: 0.25   # bare-rock roughness on walls and roof, ± metres
+    overbreak_m: 0.10   # walls and roof move outward only, by 0 to overbreak + amplitude
+    scale_m: 1.0
+    octaves: 3
+    spacing_m: 0.15     # vertex spacing of the displaced surface (≈ 2000 triangles per metre here)
+    floor: {amplitude_m: 0.02, rut_depth_m: 0.04, loose_rock_m: 0.05, loose_rock_density: 0.3}
+    shotcrete: {share: 0.4, section_m: [10, 30], smoothing: 0.25}
 
 classes:                # classes of this trajectory, beside the six built-in ones (assets/catalogue.yaml)
   - {name: transformer, color: [148, 103, 189], placement: floor}
@@ -68,6 +76,20 @@ trajectory:
   lateral_offset: 0.0
   step: {frequency_hz: 1.8, bob_vertical_m: 0.02, bob_lateral_m: 0.015}
   head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
+
+randomise:              # per variation (per object for paint, per frame for the cap lamp); defaults change nothing
+  paint_hue_deg: 12
+  paint_saturation: [0.75, 1.15]
+  paint_value: [0.75, 1.15]
+  rust: [0.0, 0.3]
+  dirt: [0.0, 0.4]
+  wetness: [0.0, 0.6]
+  rock_hue_deg: 8
+  rock_value: [0.8, 1.2]
+  floor_value: [0.8, 1.2]
+  lamp_height_m: [-0.3, 0.3]
+  cap_lamp_kelvin: [4500, 6500]
+  cap_lamp_flicker: [0.85, 1.0]
 
 outputs:
   rgb: true             # render RGB (Open3D offscreen, CPU); false: labels only

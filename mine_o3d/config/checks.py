@@ -28,6 +28,9 @@ MAX_OBJECT_PARTS = 1_000_000
 MAX_RUN_TRIANGLES = 10**9
 # Triangles counted per object part in MAX_RUN_TRIANGLES (a 20-sided pipe ring is 40).
 TRIANGLES_PER_PART = 40
+# Rock surface triangles per metre of tunnel (tunnel.rock): 2 × ring points × rings per metre. 12,000 a metre is
+# a 0.06 m mesh on a 5 × 4.5 m profile; culling keeps a frame's share of it to the stretches in view.
+MAX_ROCK_TRIANGLES_PER_M = 12_000
 # render.plan_lighting places the first lamp between 2 m and the maximum spacing.
 MIN_LAMP_SPACING_MAX_M = 2.0
 
@@ -139,6 +142,30 @@ def object_parts(cfg: Config, length: float) -> float:
     return parts
 
 
+def profile_perimeter(cfg: Config) -> float:
+    """Length of the profile's outline (floor, walls and the arch's polygon), metres."""
+    prof = cfg.tunnel.profile
+    w, h = prof.width, prof.height
+    if prof.shape != "arched":
+        return 2 * (w + h)
+    wh = prof.wall_height if prof.wall_height is not None else 0.65 * h
+    rise, half = h - wh, w / 2
+    r = (half * half + rise * rise) / (2 * rise)
+    zc = h - r
+    a = np.arctan2(wh - zc, -half) - np.arctan2(wh - zc, half)
+    chord = 2 * r * np.sin(abs(a) / (2 * prof.segments))
+    return w + 2 * wh + prof.segments * chord
+
+
+def rock_triangles_per_m(cfg: Config) -> float:
+    """Triangles per metre of tunnel of the rock surface (mine_o3d.scene.rock): 2 × ring points × rings per
+    metre, ring points ~ perimeter / spacing (+ one per profile corner), rings at most spacing apart."""
+    t = cfg.tunnel
+    points = profile_perimeter(cfg) / t.rock.spacing_m + t.profile.segments + 4
+    per = np.ceil(t.sample_spacing / t.rock.spacing_m - 1e-9)
+    return float(2 * points * per / t.sample_spacing)
+
+
 def centreline_length(cfg: Config) -> float:
     """Length of the polyline through the control points, metres: a lower
     bound of the spline's length (the spline passes through every point)."""
@@ -156,6 +183,13 @@ def _budget_checks(cfg: Config, path: str) -> None:
                            "rings, "
                            f"over the budget of {MAX_SWEEP_RINGS}; shorten the tunnel or raise tunnel.sample_spacing")
     triangles = 2 * rings * (t.profile.segments + 4)
+    if t.rock.active:
+        per_m = rock_triangles_per_m(cfg)
+        if per_m > MAX_ROCK_TRIANGLES_PER_M:
+            raise config_error(path, "tunnel.rock.spacing_m",
+                               f"the rock surface would have {per_m:.0f} triangles per metre of tunnel, over the "
+                               f"budget of {MAX_ROCK_TRIANGLES_PER_M}; raise spacing_m (now {t.rock.spacing_m:g} m)")
+        triangles = per_m * length
     if triangles > MAX_TUNNEL_TRIANGLES:
         raise config_error(path, "tunnel.profile.segments",
                            f"the tunnel would have {triangles:.3g} triangles, over the budget of "

@@ -24,6 +24,7 @@ from .base import (
     _Ranged,
     _Strict,
 )
+from .looks import RandomiseConfig, RockConfig
 from .objects import (
     ClassEntry,
     ClutterEntry,
@@ -111,6 +112,8 @@ class TunnelConfig(_Strict):
         25.0, ge=1, le=MAX_LENGTH_M, description="metres (≥ 1): raycast only the stretches of this length the "
                                                  "camera can see within max_depth_m; null = all"
     )
+    rock: RockConfig = Field(RockConfig(), description="rock with shape: displaced walls, roof and floor (see "
+                                                       "tunnel.rock); off by default")
 
 
 # ---------------------------------------------------------------- walk
@@ -197,6 +200,8 @@ class Config(_Strict):
                                                                         "clutter[i])")
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
+    randomise: RandomiseConfig = Field(RandomiseConfig(), description="domain randomisation of the RGB look (see "
+                                                                      "randomise); off by default")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
 
     _library: Any = PrivateAttr(None)  # the loaded assets (mine_o3d.library.AssetLibrary), set by parse_config

@@ -20,12 +20,17 @@ from ..types import Scene, SceneObject
 from .clutter import place_clutter
 from .colliders import WALKWAY, ColliderSet
 from .placement import place_object, walkway_colliders
+from .rock import rock_meshes, shotcrete_sections
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
 
 STREAM_SCENE = 1
 STREAM_TRAJECTORY = 2
 STREAM_LOOKS = 3
 STREAM_CLUTTER = 4
+# (v, 5, 0): shotcrete sections; (v, 5, 1): the rock's noise key; (v, 5, 2, id): a sectioned surface's looks
+STREAM_ROCK = 5
+# (v, 6, 0, id): an object's paint, rust, dirt; (v, 6, 1): tones; (v, 6, 2, frame): the cap lamp; (v, 6, 3): lamps
+STREAM_RANDOMISE = 6
 
 STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
 FIRST_THING_ID = 4
@@ -78,10 +83,6 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     check_bends(samples, profile, centre)
     check_stations(cfg.objects, samples.length)
     table = class_table(cfg)
-    objects: list[SceneObject] = []
-    for name, mesh in tunnel_meshes(samples, profile, cfg.tunnel.texture_scale_m).items():
-        objects.append(SceneObject(STUFF_IDS[name], name, name, mesh))
-
     colliders = ColliderSet()
     tr = cfg.trajectory
     colliders.add(
@@ -90,10 +91,11 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         WALKWAY,
         "walkway",
     )
-    objects += _place_entries(cfg, variation, table, samples, profile, colliders)
+    things = _place_entries(cfg, variation, table, samples, profile, colliders)
     if any(c.count for c in cfg.clutter):
-        objects += place_clutter(cfg, variation, samples, profile, colliders, objects[-1].id + 1, rng_for,
-                                 STREAM_CLUTTER)
+        things += place_clutter(cfg, variation, samples, profile, colliders,
+                                (things[-1].id if things else FIRST_THING_ID - 1) + 1, rng_for, STREAM_CLUTTER)
+    objects = _stuff(cfg, variation, samples, profile, things) + things
     lo, hi = samples.position.min(0), samples.position.max(0)
     origin = np.round((lo + hi) / 2)
     return Scene(
@@ -106,6 +108,20 @@ def build_scene(cfg, variation: int = 0) -> Scene:
         variation=variation,
         classes=table,
     )
+
+
+def _stuff(cfg, variation: int, samples, profile, things: list[SceneObject]) -> list[SceneObject]:
+    """The floor, wall and roof: swept from the profile, or (tunnel.rock on) displaced rock that keeps still
+    where the placed ``things`` touch it; shotcrete flags per triangle in attributes["shotcrete"]."""
+    rock, scale = cfg.tunnel.rock, cfg.tunnel.texture_scale_m
+    if not rock.active:
+        return [SceneObject(STUFF_IDS[n], n, n, m) for n, m in tunnel_meshes(samples, profile, scale).items()]
+    sections = shotcrete_sections(rock, samples.length, rng_for(cfg.seed, variation, STREAM_ROCK, 0))
+    key = int(rng_for(cfg.seed, variation, STREAM_ROCK, 1).integers(0, 2**63))
+    boxes = [o for t in things for o in t.colliders]
+    meshes = rock_meshes(rock, samples, profile, scale, key, sections, boxes)
+    return [SceneObject(STUFF_IDS[n], n, n, m, attributes={"shotcrete": flags} if flags.any() else {})
+            for n, (m, flags) in meshes.items()]
 
 
 def _place_entries(cfg, variation: int, table, samples, profile, colliders) -> list[SceneObject]:

@@ -9,12 +9,13 @@ physical units, which the config states.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .build import STREAM_LOOKS, rng_for
+from .build import STREAM_LOOKS, STREAM_RANDOMISE, rng_for
 from .materials import Look, scene_looks
+from .randomise import randomise_looks, section_looks
 
 
 @dataclass(frozen=True)
@@ -80,10 +81,32 @@ def plan_lighting(cfg, scene, rng: np.random.Generator) -> Lighting:
     )
 
 
+def randomise_lighting(cfg, scene, variation: int, lighting: Lighting) -> Lighting:
+    """``lighting`` with cfg.randomise's cap lamp colour and lamp heights, drawn from the variation's stream
+    ``(variation, STREAM_RANDOMISE, 3)``; unchanged when those ranges are degenerate."""
+    rnd = cfg.randomise
+    if not rnd.lights_active:
+        return lighting
+    rng = rng_for(cfg.seed, variation, STREAM_RANDOMISE, 3)
+    cap = kelvin_to_rgb(float(rng.uniform(*rnd.cap_lamp_kelvin)))
+    lamps, profile = [], scene.profile
+    for lamp in lighting.lamps:
+        # the lamp moves up or down its wall (its side kept, 0.15 m off the wall, 0.2 m clear of floor and crown)
+        _, y, z = scene.samples.to_local(lamp.position[None, :])[0]
+        z = float(np.clip(z + rng.uniform(*rnd.lamp_height_m), 0.2, profile.height - 0.2))
+        y = float(np.sign(y)) * (float(profile.half_width(np.array(z))) - 0.15)
+        p, _, n, b = (a[0] for a in scene.samples.frame_at(np.array([lamp.station])))
+        lamps.append(replace(lamp, position=p + y * n + z * b))
+    return replace(lighting, cap_lamp_color=cap, lamps=tuple(lamps))
+
+
 def scene_appearance(cfg, scene, variation: int = 0) -> tuple[dict[int, Look], Lighting]:
     """Looks (per instance id) and lighting of scene variation ``variation``
     (cfg: a validated Config), both from the variation's one looks stream:
-    the looks are drawn first, then the lighting."""
+    the looks are drawn first, then the lighting; then the shotcrete sections'
+    looks and cfg.randomise's changes, each from streams of their own."""
     rng = rng_for(cfg.seed, variation, STREAM_LOOKS)
     looks = scene_looks(rng, scene)
-    return looks, plan_lighting(cfg.lighting, scene, rng)
+    lighting = plan_lighting(cfg.lighting, scene, rng)
+    looks = randomise_looks(cfg, scene, variation, section_looks(cfg, scene, variation, looks))
+    return looks, randomise_lighting(cfg, scene, variation, lighting)

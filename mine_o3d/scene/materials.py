@@ -20,6 +20,9 @@ class Look:
     albedo: np.ndarray  # (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 sRGB
     roughness: float
     metallic: float
+    # a second look for some of the object's triangles (shotcrete sections of the rock): (m,) bool per triangle
+    alternate: Look | None = None
+    alternate_triangles: np.ndarray | None = None
 
 
 def fractal_noise(rng: np.random.Generator, size: int = TEXTURE_SIZE, octaves: int = 5) -> np.ndarray:
@@ -51,11 +54,20 @@ def stuff_look(rng: np.random.Generator, name: str) -> Look:
         grit = (rng.random(n.shape) > 0.97).astype(np.float32) * 0.3
         return Look(_tint(np.clip(n + grit, 0, 1), (0.10, 0.08, 0.06), (0.38, 0.31, 0.24)), 0.9, 0.0)
     shade = rng.uniform(0.8, 1.1)
-    if rng.random() < 0.5:  # shotcrete: light grey, fine
-        fine = fractal_noise(rng, octaves=2) * 0.25
-        light = (0.62 * shade, 0.60 * shade, 0.57 * shade)
-        return Look(_tint(np.clip(0.6 * n + fine, 0, 1), (0.30 * shade,) * 3, light), 0.95, 0.0)
-    # bare rock: darker, brown-grey, strong contrast
+    if rng.random() < 0.5:
+        return shotcrete_look(rng, n, shade)
+    return rock_look(n, shade)
+
+
+def shotcrete_look(rng: np.random.Generator, n: np.ndarray, shade: float) -> Look:
+    """Shotcrete: light grey, fine (n: a fractal_noise texture; shade: brightness, ~0.8–1.1)."""
+    fine = fractal_noise(rng, octaves=2) * 0.25
+    light = (0.62 * shade, 0.60 * shade, 0.57 * shade)
+    return Look(_tint(np.clip(0.6 * n + fine, 0, 1), (0.30 * shade,) * 3, light), 0.95, 0.0)
+
+
+def rock_look(n: np.ndarray, shade: float) -> Look:
+    """Bare rock: darker, brown-grey, strong contrast (n: a fractal_noise texture; shade: brightness)."""
     return Look(_tint(n**1.4, (0.08, 0.07, 0.06), (0.45 * shade, 0.40 * shade, 0.34 * shade)), 0.85, 0.0)
 
 
