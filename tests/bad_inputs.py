@@ -793,3 +793,15 @@ CASES += [
     C("train-resume-nothing", "train", train_on_template("--resume"), "--resume: no checkpoints/epoch_*.pt there", "`--resume` into a folder with no run", cli="train", subprocess=True),
     C("train-bad-lr", "train", train_on_template("--lr", "-1"), "argument --lr: expected a positive number", "`--lr -1`", cli="train", subprocess=True),
 ]
+
+# rock with shape and domain randomisation: the triangle budget and the ranges
+CASES += [
+    C("rock-too-fine", "size budget", tiny_with(tunnel__rock={"amplitude_m": 0.1, "spacing_m": 0.02}), "tunnel.rock.spacing_m: the rock surface would have", "`tunnel.rock.spacing_m: 0.02` (over the triangles-per-metre budget)"),
+    C("rock-amplitude-huge", "sizes", tiny_with(tunnel__rock={"amplitude_m": 5.0}), "tunnel.rock.amplitude_m: input should be less than or equal to 1", "`tunnel.rock.amplitude_m: 5`"),
+    C("rock-overbreak-negative", "sizes", tiny_with(tunnel__rock={"overbreak_m": -0.1}), "tunnel.rock.overbreak_m: input should be greater than or equal to 0", "`tunnel.rock.overbreak_m: -0.1` (walls move outward only)"),
+    C("rock-ruts-deep", "sizes", tiny_with(tunnel__rock={"floor": {"rut_depth_m": 0.5}}), "tunnel.rock.floor.rut_depth_m: input should be less than or equal to 0.1", "`tunnel.rock.floor.rut_depth_m: 0.5`"),
+    C("shotcrete-section-zero", "sizes", tiny_with(tunnel__rock={"shotcrete": {"share": 0.5, "section_m": [0.0, 5.0]}}), "tunnel.rock.shotcrete.section_m: " + EACH_BOUND, "`shotcrete.section_m: [0, 5]`"),
+    C("randomise-value-reversed", "sizes", tiny_with(randomise={"paint_value": [1.2, 0.8]}), "randomise.paint_value: value error, range must be [min, max]", "`randomise.paint_value: [1.2, 0.8]`"),
+    C("randomise-rust-over-one", "sizes", tiny_with(randomise={"rust": [0.0, 1.5]}), "randomise.rust: " + EACH_BOUND, "`randomise.rust: [0, 1.5]`"),
+    C("randomise-unknown-key", "config keys", tiny_with(randomise={"exposure": [0.5, 2.0]}), "randomise.exposure", "`randomise.exposure` (not a key: exposure belongs to the camera)"),
+]

@@ -28,14 +28,17 @@ def tree_bytes(root: Path) -> dict:
 
 
 def cfg_frames(n: int) -> dict:
-    """TINY walking ``n`` frames, with objects drawn from asset files, a class added in the YAML and one piece
-    of every clutter kind: what a run is made of must not depend on how it was made, for these too."""
+    """TINY walking ``n`` frames, with objects drawn from asset files, a class added in the YAML, one piece
+    of every clutter kind and rock with shape: what a run is made of must not depend on how it was made, for
+    these too."""
     c = tiny_config(n, fps=2.0)
     c["classes"] = [{"name": "transformer", "color": [148, 103, 189]}]
     c["objects"][1]["assets"] = {"parametric": 1, "butterfly_valve": 1}
     c["objects"][5]["assets"] = {"parametric": 1, "split_case_pump": 1}
     c["objects"].append({"class": "transformer", "count": 1})
     c["clutter"] = [{"kind": k, "count": 1} for k in ("rails", "cables", "duct", "rock_bolts", "grate")]
+    c["tunnel"]["rock"] = {"amplitude_m": 0.2, "overbreak_m": 0.1, "spacing_m": 0.25,  # the labels see the rock
+                           "floor": {"rut_depth_m": 0.05, "loose_rock_m": 0.05}, "shotcrete": {"share": 0.5}}
     return c
 
 

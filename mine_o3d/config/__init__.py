@@ -14,6 +14,7 @@ from .base import (
 from .checks import (
     MAX_OBJECT_PARTS,
     MAX_RAYS_PER_FRAME,
+    MAX_ROCK_TRIANGLES_PER_M,
     MAX_RUN_PIXELS,
     MAX_RUN_TRIANGLES,
     MAX_SWEEP_RINGS,
@@ -22,6 +23,7 @@ from .checks import (
     config_error,
 )
 from .load import allowed_keys, format_validation_error, load_config, parse_config, resolved_dict
+from .looks import RandomiseConfig, RockConfig, RockFloorConfig, ShotcreteConfig
 from .models import (
     CameraConfig,
     Config,
@@ -80,6 +82,7 @@ __all__ = [
     "MAX_OBJECT_PARTS",
     "MAX_QUOTE_CHARS",
     "MAX_RAYS_PER_FRAME",
+    "MAX_ROCK_TRIANGLES_PER_M",
     "MAX_RUN_PIXELS",
     "MAX_RUN_TRIANGLES",
     "MAX_SWEEP_RINGS",
@@ -98,7 +101,11 @@ __all__ = [
     "ProfileConfig",
     "PumpObject",
     "PumpSize",
+    "RandomiseConfig",
+    "RockConfig",
+    "RockFloorConfig",
     "SUPPORTED_VERSION",
+    "ShotcreteConfig",
     "StepConfig",
     "TrajectoryConfig",
     "TunnelConfig",
