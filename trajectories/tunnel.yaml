@@ -29,11 +29,11 @@ tunnel:
     wall_height: 3.0    # springline of the arch
   sample_spacing: 0.25
   rock:                 # rock with shape (docs/config.md: tunnel.rock); all 0 = the smooth design profile
-    amplitude_m: 0.25   # bare-rock roughness on walls and roof, ± metres
+    amplitude_m: 0.3    # bare-rock roughness on walls and roof, ± metres
     overbreak_m: 0.10   # walls and roof move outward only, by 0 to overbreak + amplitude
-    scale_m: 1.0
-    octaves: 3
-    spacing_m: 0.15     # vertex spacing of the displaced surface (≈ 2000 triangles per metre here)
+    scale_m: 1.5
+    octaves: 2
+    spacing_m: 0.25     # vertex spacing of the displaced surface (≈ 600 triangles per metre here)
     floor: {amplitude_m: 0.02, rut_depth_m: 0.04, loose_rock_m: 0.05, loose_rock_density: 0.3}
     shotcrete: {share: 0.4, section_m: [10, 30], smoothing: 0.25}
 
