@@ -8,6 +8,7 @@ what is already there.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import MappingProxyType
 
 import numpy as np
@@ -80,7 +81,9 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     centre = Centreline(np.array(cfg.tunnel.centreline, dtype=np.float64))
     samples = centre.sample(cfg.tunnel.sample_spacing)
     profile = profile_from_config(cfg.tunnel.profile)
-    check_bends(samples, profile, centre)
+    rock = cfg.tunnel.rock
+    reach = rock.overbreak_m + rock.amplitude_m if rock.active else 0.0  # the rock's walls lie up to this outside
+    check_bends(samples, replace(profile, width=profile.width + 2 * reach, height=profile.height + reach), centre)
     check_stations(cfg.objects, samples.length)
     table = class_table(cfg)
     colliders = ColliderSet()
