@@ -11,7 +11,7 @@ import pytest
 
 from mine_o3d import build_variation
 from mine_o3d.backends import local
-from mine_o3d.config import parse_config
+from mine_o3d.config import ConfigError, parse_config
 from mine_o3d.label import Labeller, SegmentPlan
 from mine_o3d.preview import contact_sheet
 from mine_o3d.render import renderer_for
@@ -91,7 +91,7 @@ def test_on_is_seeded_and_within_its_ranges():
 
 def test_bad_ranges_name_their_key():
     for key, value in (("paint_value", [1.2, 0.8]), ("rust", [0, 1.5]), ("paint_hue_deg", -1)):
-        with pytest.raises(Exception, match=f"randomise.{key}"):
+        with pytest.raises(ConfigError, match=f"randomise.{key}"):
             config({key: value})
 
 
