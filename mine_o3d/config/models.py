@@ -28,6 +28,7 @@ from .base import (
     _Strict,
 )
 from .lidar import LidarConfig
+from .looks import RandomiseConfig, RockConfig
 from .objects import (
     ClassEntry,
     ClutterEntry,
@@ -167,6 +168,8 @@ class TunnelConfig(_Strict):
         25.0, ge=1, le=MAX_LENGTH_M, description="metres (≥ 1): raycast only the stretches of this length the "
                                                  "camera can see within max_depth_m; null = all"
     )
+    rock: RockConfig = Field(RockConfig(), description="rock with shape: displaced walls, roof and floor (see "
+                                                       "tunnel.rock); off by default")
 
 
 # ---------------------------------------------------------------- walk
@@ -258,6 +261,8 @@ class Config(_Strict):
                                                                         "clutter[i])")
     trajectory: TrajectoryConfig = Field(TrajectoryConfig(), description="the walk (see trajectory)")
     lighting: LightingConfig = Field(LightingConfig(), description="RGB lighting ranges (see lighting)")
+    randomise: RandomiseConfig = Field(RandomiseConfig(), description="domain randomisation of the RGB look (see "
+                                                                      "randomise); off by default")
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
     lidar: LidarConfig | None = Field(None, description="a spinning LiDAR on the head (see lidar); absent or null = "
                                                         "none, nothing cast")
