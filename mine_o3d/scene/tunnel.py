@@ -15,6 +15,12 @@ from ..geometry import FrameSamples
 from ..types import Mesh
 from .primitives import sweep
 
+# Widest floor strip, metres. A floor swept from one straight line is a row of triangles as wide as the
+# tunnel whose bounding boxes, on bends and ramps, each cover metres of floor: every ray that reaches the
+# floor near rails, grates or equipment footings then tests them all. The same plane cut into narrow strips
+# keeps the boxes local (bench/assets.py measures the bundled walk with and without its clutter).
+FLOOR_STRIP_M = 1.0
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -55,7 +61,8 @@ class Profile:
         """Polylines of the surfaces, ordered clockwise around the opening in
         the (y, z) plane so that swept faces point into the tunnel."""
         hw, wh, h = self.width / 2, self.wall_height, self.height
-        floor = np.array([[hw, 0.0], [-hw, 0.0]])
+        strips = max(1, int(np.ceil(self.width / FLOOR_STRIP_M)))
+        floor = np.stack([np.linspace(hw, -hw, strips + 1), np.zeros(strips + 1)], -1)
         right = np.array([[-hw, 0.0], [-hw, wh]])
         left = np.array([[hw, wh], [hw, 0.0]])
         if self.shape == "arched":
