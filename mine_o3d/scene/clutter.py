@@ -3,7 +3,9 @@ are none of them — rails on the floor, cables on hangers along a wall, a
 ventilation duct under the roof, rock bolts with mesh panels, floor grates.
 
 Each kind is one function drawing a candidate in tunnel coordinates: (mesh,
-colliders, params, ignore_walkway). Rails and grates lie flat on the floor, so
+colliders, params, ignore_walkway), where mesh is a function that builds the
+mesh: only the candidate that passes the tests is built (a draw is made
+before any mesh, so deferring it changes nothing). Rails and grates lie flat on the floor, so
 the walkway may pass over them; everything else keeps out of it. Clutter is
 placed after the equipment, by the same tests (inside the opening, clear of
 every solid), under the ``clutter`` class: its own instance ids and meshes in
@@ -20,6 +22,19 @@ from ..types import OBB, Mesh
 from .primitives import box, box_obb, circle, cylinder, place, sweep
 
 RECT = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+UNIT_BOX = box((1.0, 1.0, 1.0))
+
+
+def boxes(half: np.ndarray, center: np.ndarray) -> Mesh:
+    """Many axis-aligned boxes in one mesh: the vertices of :func:`box` for each row.
+
+    half, center : (n, 3) float   half sizes and centres
+    """
+    half, center = np.asarray(half, dtype=np.float64), np.asarray(center, dtype=np.float64)
+    n, k = len(half), len(UNIT_BOX.vertices)
+    verts = UNIT_BOX.vertices[None] * half[:, None] + center[:, None]
+    tris = UNIT_BOX.triangles[None] + k * np.arange(n)[:, None, None]
+    return Mesh(verts.reshape(-1, 3), tris.reshape(-1, 3), np.tile(UNIT_BOX.uvs, (n, 1)))
 
 
 def _u(rng, r) -> float:
@@ -65,17 +80,16 @@ def rails(rng, entry, samples, profile):
     if span is None:
         return "station range shorter than 1 m"
     gauge, y = _u(rng, (0.6, 0.9)), float(rng.uniform(-0.25, 0.25)) * profile.width
-    parts, obbs = [], []
-    for side in (-0.5, 0.5):
-        st, path, t, n, b = _run(samples, span, y + side * gauge, 0.13)
-        parts.append(sweep(path, n, b, RECT * [0.07, 0.12], closed=True, caps=True))
-        obbs += _chunks(path, t, n, (0.035, 0.06), every=4)
-    st, path, t, n, b = _run(samples, span, y, 0.035, 0.7)
-    for k in range(len(st)):
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = np.stack([t[k], n[k], b[k]], -1), path[k]
-        parts.append(box((0.1, gauge / 2 + 0.2, 0.035)).transformed(m))
-    return Mesh.merge(parts), tuple(obbs), {"kind": "rails", "gauge": gauge, "from": span[0], "to": span[1]}, True
+    runs = [_run(samples, span, y + side * gauge, 0.13) for side in (-0.5, 0.5)]
+    obbs = [o for st, path, t, n, b in runs for o in _chunks(path, t, n, (0.035, 0.06), every=4)]
+
+    def mesh() -> Mesh:
+        parts = [sweep(path, n, b, RECT * [0.07, 0.12], closed=True, caps=True) for st, path, t, n, b in runs]
+        sleeper = box((0.1, gauge / 2 + 0.2, 0.035))
+        parts += [sleeper.transformed(m) for m in _frames(*_run(samples, span, y, 0.035, 0.7))]
+        return Mesh.merge(parts)
+
+    return mesh, tuple(obbs), {"kind": "rails", "gauge": gauge, "from": span[0], "to": span[1]}, True
 
 
 def cables(rng, entry, samples, profile):
@@ -86,21 +100,33 @@ def cables(rng, entry, samples, profile):
     side = 1 if entry.side == "left" or (entry.side == "either" and rng.random() < 0.5) else -1
     z0 = _u(rng, (1.2, 2.4))
     hw = float(profile.half_width(np.array(z0 + 0.3)))
-    parts, obbs, k = [], [], int(rng.integers(2, 5))
-    for j in range(k):
-        r = _u(rng, (0.012, 0.03))
-        st, path, t, n, b = _run(samples, span, side * (hw - 0.12), z0 + 0.07 * j)
-        parts.append(sweep(path, n, b, circle(r, 10), closed=True, caps=True))
+    k = int(rng.integers(2, 5))
+    radii = [_u(rng, (0.012, 0.03)) for _ in range(k)]
     st, path, t, n, b = _run(samples, span, side * (hw - 0.12), z0 + 0.035 * (k - 1))
-    obbs += _chunks(path, t, n, (0.04, 0.035 * k + 0.03), every=4)
-    st, path, t, n, b = _run(samples, span, side * (hw - 0.06), z0 + 0.035 * (k - 1), 1.5)
+    obbs = _chunks(path, t, n, (0.04, 0.035 * k + 0.03), every=4)
+    hangers = _frames(*_run(samples, span, side * (hw - 0.06), z0 + 0.035 * (k - 1), 1.5))
+    obbs += [box_obb((0.015, 0.1, 0.04 * k + 0.05), pass_through=True).transformed(m) for m in hangers]
+
+    def mesh() -> Mesh:
+        parts = []
+        for j, r in enumerate(radii):
+            st, path, t, n, b = _run(samples, span, side * (hw - 0.12), z0 + 0.07 * j)
+            parts.append(sweep(path, n, b, circle(r, 10), closed=True, caps=True))
+        parts += [box((0.015, 0.09, 0.04 * k + 0.05)).transformed(m) for m in hangers]
+        return Mesh.merge(parts)
+
+    return mesh, tuple(obbs), {"kind": "cables", "cables": k, "from": span[0], "to": span[1],
+                               "side": "left" if side > 0 else "right"}, False
+
+
+def _frames(st, path, t, n, b) -> list[np.ndarray]:
+    """4×4 transforms (x along the run, y, z its normal and binormal) at each station of a run."""
+    out = []
     for i in range(len(st)):
         m = np.eye(4)
         m[:3, :3], m[:3, 3] = np.stack([t[i], n[i], b[i]], -1), path[i]
-        parts.append(box((0.015, 0.09, 0.04 * k + 0.05)).transformed(m))
-        obbs.append(box_obb((0.015, 0.1, 0.04 * k + 0.05), pass_through=True).transformed(m))
-    return Mesh.merge(parts), tuple(obbs), {"kind": "cables", "cables": k, "from": span[0], "to": span[1],
-                                            "side": "left" if side > 0 else "right"}, False
+        out.append(m)
+    return out
 
 
 def duct(rng, entry, samples, profile):
@@ -113,15 +139,15 @@ def duct(rng, entry, samples, profile):
     top = float(np.min(_roof(profile, np.array([y - r, y, y + r]))))
     z = top - r - 0.15
     st, path, t, n, b = _run(samples, span, y, z)
-    parts = [sweep(path, n, b, circle(r, 24), closed=True, caps=True)]
     obbs = _chunks(path, t, n, (r, r), every=2)
-    st, path, t, n, b = _run(samples, span, y, z + r + 0.08, 2.0)
-    for i in range(len(st)):
-        m = np.eye(4)
-        m[:3, :3], m[:3, 3] = np.stack([t[i], n[i], b[i]], -1), path[i]
-        parts.append(box((0.02, 0.02, 0.12)).transformed(m))
-        obbs.append(box_obb((0.02, 0.02, 0.12), pass_through=True).transformed(m))
-    return Mesh.merge(parts), tuple(obbs), {"kind": "duct", "diameter": 2 * r, "from": span[0], "to": span[1]}, False
+    straps = _frames(*_run(samples, span, y, z + r + 0.08, 2.0))
+    obbs += [box_obb((0.02, 0.02, 0.12), pass_through=True).transformed(m) for m in straps]
+
+    def mesh() -> Mesh:
+        parts = [sweep(path, n, b, circle(r, 24), closed=True, caps=True)]
+        return Mesh.merge(parts + [box((0.02, 0.02, 0.12)).transformed(m) for m in straps])
+
+    return mesh, tuple(obbs), {"kind": "duct", "diameter": 2 * r, "from": span[0], "to": span[1]}, False
 
 
 def _roof(profile, y):
@@ -146,30 +172,34 @@ def rock_bolts(rng, entry, samples, profile):
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = np.stack([t, side * n, b], -1), pos + side * (hw - 0.03) * n + (z0 + z1) / 2 * b
     half_l, half_h = (span[1] - span[0]) / 2, (z1 - z0) / 2
-    parts = _wire_mesh(half_l, half_h, 0.15, 0.45)
-    for x in np.arange(-half_l + 0.25, half_l, 1.0):
-        for z in np.arange(-half_h + 0.25, half_h, 1.0):
-            parts.append(box((0.075, 0.006, 0.075), (x, -0.01, z)))
-            nut = place(np.array([0.0, -1.0, 0.0]), np.array([x, -0.04, z]))
-            parts.append(cylinder(0.02, 0.05, 8).transformed(nut))
     obbs = (box_obb((half_l, 0.03, half_h), (0, -0.03, 0), pass_through=True).transformed(m),)
-    return Mesh.merge(parts).transformed(m), obbs, {"kind": "rock_bolts", "station": s,
-                                                     "side": "left" if side > 0 else "right"}, False
+
+    def mesh() -> Mesh:
+        parts = [_wire_mesh(half_l, half_h, 0.15, 0.45)]
+        for x in np.arange(-half_l + 0.25, half_l, 1.0):
+            for z in np.arange(-half_h + 0.25, half_h, 1.0):
+                parts.append(box((0.075, 0.006, 0.075), (x, -0.01, z)))
+                nut = place(np.array([0.0, -1.0, 0.0]), np.array([x, -0.04, z]))
+                parts.append(cylinder(0.02, 0.05, 8).transformed(nut))
+        return Mesh.merge(parts).transformed(m)
+
+    return mesh, obbs, {"kind": "rock_bolts", "station": s, "side": "left" if side > 0 else "right"}, False
 
 
-def _wire_mesh(half_l: float, half_h: float, pitch: float, piece: float) -> list[Mesh]:
+def _wire_mesh(half_l: float, half_h: float, pitch: float, piece: float) -> Mesh:
     """A welded-wire panel in the plane y = 0: wires every ``pitch`` metres, each cut into pieces of about
     ``piece`` metres, so that the raycaster's BVH holds small boxes instead of long overlapping ones."""
-    parts = []
+    halves, centres = [], []
     for along, across, half_a, half_b in ((0, 2, half_l, half_h), (2, 0, half_h, half_l)):
         n = max(1, int(np.ceil(2 * half_b / piece)))
-        for a in np.arange(-half_a, half_a + 1e-9, pitch):
-            for k in range(n):
-                lo, hi = -half_b + 2 * half_b * k / n, -half_b + 2 * half_b * (k + 1) / n
-                half, c = [0.003, 0.003, 0.003], [0.0, 0.0, 0.0]
-                half[across], c[across], c[along] = (hi - lo) / 2, (hi + lo) / 2, a
-                parts.append(box(tuple(half), tuple(c)))
-    return parts
+        a = np.arange(-half_a, half_a + 1e-9, pitch)
+        k = np.arange(n)
+        lo, hi = -half_b + 2 * half_b * k / n, -half_b + 2 * half_b * (k + 1) / n  # (n,): the pieces of a wire
+        half, c = np.full((len(a), n, 3), 0.003), np.zeros((len(a), n, 3))
+        half[..., across], c[..., across], c[..., along] = (hi - lo) / 2, (hi + lo) / 2, a[:, None]
+        halves.append(half.reshape(-1, 3))
+        centres.append(c.reshape(-1, 3))
+    return boxes(np.concatenate(halves), np.concatenate(centres))
 
 
 def grate(rng, entry, samples, profile):
@@ -184,11 +214,15 @@ def grate(rng, entry, samples, profile):
     pos, t, n, b = (a[0] for a in samples.frame_at(np.array([s])))
     m = np.eye(4)
     m[:3, :3], m[:3, 3] = np.stack([t, n, b], -1), pos + y * n + 0.02 * b
-    parts = [box((w / 2, 0.02, 0.02), (0, sgn * d / 2, 0)) for sgn in (-1, 1)]
-    parts += [box((0.02, d / 2, 0.02), (sgn * w / 2, 0, 0)) for sgn in (-1, 1)]
-    parts += [box((0.004, d / 2, 0.018), (x, 0, 0)) for x in np.arange(-w / 2 + 0.04, w / 2 - 0.02, 0.035)]
     obbs = (box_obb((w / 2 + 0.02, d / 2 + 0.02, 0.02)).transformed(m),)
-    return Mesh.merge(parts).transformed(m), obbs, {"kind": "grate", "station": s, "size": [w, d]}, True
+
+    def mesh() -> Mesh:
+        parts = [box((w / 2, 0.02, 0.02), (0, sgn * d / 2, 0)) for sgn in (-1, 1)]
+        parts += [box((0.02, d / 2, 0.02), (sgn * w / 2, 0, 0)) for sgn in (-1, 1)]
+        parts += [box((0.004, d / 2, 0.018), (x, 0, 0)) for x in np.arange(-w / 2 + 0.04, w / 2 - 0.02, 0.035)]
+        return Mesh.merge(parts).transformed(m)
+
+    return mesh, obbs, {"kind": "grate", "station": s, "size": [w, d]}, True
 
 
 KINDS = MappingProxyType({"rails": rails, "cables": cables, "duct": duct, "rock_bolts": rock_bolts, "grate": grate})
@@ -215,9 +249,9 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
             else:
                 raise PlacementError(f"clutter[{i}] #{k + 1}: could not place {entry.kind} in {entry.max_tries} "
                                      "tries clear of the equipment; lower count or widen station")
-            mesh, obbs, params, _ = c
+            build_mesh, obbs, params, _ = c
             colliders.add(obbs, next_id, f"{CLUTTER}#{next_id}")
-            out.append(SceneObject(next_id, CLUTTER, f"{CLUTTER}_{entry.kind}_{k + 1:03d}", mesh, obbs,
+            out.append(SceneObject(next_id, CLUTTER, f"{CLUTTER}_{entry.kind}_{k + 1:03d}", build_mesh(), obbs,
                                    dict(params, clutter_entry=i)))
             next_id += 1
     return out
