@@ -81,3 +81,24 @@ def test_rectangular_profile_builds(tiny_dict):
     scene = build_scene(parse_config(tiny_dict))
     roof = [o for o in scene.objects if o.class_name == "roof"][0]
     assert np.allclose(scene.samples.to_local(roof.mesh.vertices)[:, 2], 4.0, atol=1e-6)
+
+
+def test_floor_is_swept_in_narrow_strips_of_one_level_surface(tiny_dict):
+    """The floor is cut across into strips at most FLOOR_STRIP_M wide (local bounding boxes for the
+    raycaster's BVH), still one level surface from wall to wall with the tunnel's area."""
+    from mine_o3d.scene.tunnel import FLOOR_STRIP_M
+
+    scene = build_scene(parse_config(tiny_dict))
+    floor = [o for o in scene.objects if o.class_name == "floor"][0].mesh
+    wall = [o for o in scene.objects if o.class_name == "wall"][0].mesh
+    local = scene.samples.to_local(floor.vertices)
+    assert np.allclose(local[:, 2], 0.0, atol=1e-6)
+    lateral = local[floor.triangles, 1]
+    assert (lateral.max(1) - lateral.min(1)).max() <= FLOOR_STRIP_M + 1e-6
+    rings = len(scene.samples.s)
+    assert len(floor.triangles) == 2 * 5 * (rings - 1)  # 5 m wide: five strips
+    edge = scene.samples.to_local(wall.vertices)[:, 2] < 1e-9  # the walls' bottom edges meet the floor's sides
+    assert {tuple(p) for p in np.round(wall.vertices[edge], 9)} <= {tuple(p) for p in np.round(floor.vertices, 9)}
+    v = floor.vertices[floor.triangles]
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum()
+    assert area == pytest.approx(5.0 * scene.samples.length, rel=1e-3)
