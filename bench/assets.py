@@ -1,25 +1,34 @@
 """Asset files and placement at scale → the ``assets`` block of docs/performance.md.
 
-    python bench/assets.py [--sizes 50000,500000,5000000] [--lengths 1000,2500,5000,10000] [--quick]
+    python bench/assets.py [--sizes 50000,500000,5000000] [--lengths 1000,2500,5000,10000] [--frames 20] [--quick]
 
 * **Asset size**: one centrifugal pump made from a PLY sphere of N triangles
   (binary, written here): seconds to read and check it (``load_config``), to
-  build the scene, and milliseconds per frame of labels (raycast + maps, 320×240,
-  one thread) — the per-frame cost should stay flat beyond the BVH's log factor.
+  build the scene, and CPU milliseconds per frame of labels (raycast + maps,
+  320×240, one thread) — the per-frame cost should stay flat beyond the BVH's log factor.
 * **Placement**: a straight drive of L metres with one floor object, one
   ladder and one pipe per 10 m; seconds to place them all and seconds per
   object (flat = O(N): the spatial hash, not all pairs).
 * **Bundled walk**: labels (no RGB) of ``trajectories/tunnel.yaml`` against the
-  same walk without its asset files and clutter, ms per frame (rounds interleaved,
-  medians: the RGB render, the larger share of ``make walk``, is not measured here).
+  same walk without its asset files and clutter, ms per frame as the walk casts them
+  (its view range and culling, one thread), the two alternating frame by frame: CPU
+  time of this process, which a shared machine disturbs far less than the wall clock,
+  and wall time (medians of rounds).
+* **Whole walk**: the same two configs made into datasets of a short stretch with RGB,
+  one process each (Open3D allows one renderer per process), interleaved: seconds for
+  the run (scene, raycaster and renderer set-up, frames, files) and ms per frame in the
+  frame loop (set-up excluded) with its raycast (every core) and render shares.
 
-``--quick`` runs 50 k / 500 k triangles, 1 and 2.5 km: a check that it runs.
+``--quick`` runs 50 k / 500 k triangles, 1 and 2.5 km and a 5-frame whole walk: a check that it runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -50,14 +59,15 @@ def sphere_ply(path: Path, triangles: int) -> int:
     return len(m.triangles)
 
 
-def label_ms(var, cfg, frames: int) -> float:
+def label_ms(var, frames: int) -> float:
+    """CPU ms per frame of ``Labeller.cast`` (one thread) on the walk's first ``frames`` poses."""
     lab = Labeller(var.scene, var.intrinsics, GRID, threads=1)
     poses = var.walk.world_from_camera[:frames]
     lab.cast(poses[0])  # the BVH is built on the first cast
-    t0 = time.perf_counter()
+    c0 = time.process_time()
     for p in poses:
         lab.cast(p)
-    return 1000 * (time.perf_counter() - t0) / len(poses)
+    return 1000 * (time.process_time() - c0) / len(poses)
 
 
 def base_dict(length: float) -> dict:
@@ -83,7 +93,7 @@ def asset_rows(sizes: list[int], tmp: Path) -> list[list[str]]:
         t1 = time.perf_counter()
         var = build_variation(cfg)
         t2 = time.perf_counter()
-        rows.append([f"{got:,}", f"{t1 - t0:.2f}", f"{t2 - t1:.2f}", f"{label_ms(var, cfg, 30):.1f}"])
+        rows.append([f"{got:,}", f"{t1 - t0:.2f}", f"{t2 - t1:.2f}", f"{label_ms(var, 30):.1f}"])
         print(" | ".join(rows[-1]), flush=True)
     return rows
 
@@ -108,35 +118,91 @@ def placement_rows(lengths: list[float]) -> list[list[str]]:
     return rows
 
 
-def walk_rows(frames: int, rounds: int = 5) -> list[list[str]]:
-    """Labels of the bundled walk with and without its asset files and clutter, rounds interleaved (medians):
-    on a shared machine the two are measured under the same load."""
-    from mine_o3d.config import parse_config
-
+def walk_configs() -> dict[str, dict]:
+    """The bundled walk and the same walk without its asset files, its added class and its clutter."""
     data = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
     plain = copy.deepcopy(data)
     plain.pop("clutter")
     plain.pop("classes")
     plain["objects"] = [{k: v for k, v in o.items() if k != "assets"} for o in plain["objects"]
                         if o["class"] != "transformer"]
+    return {"without asset files and clutter": plain, "trajectories/tunnel.yaml": data}
+
+
+def walk_rows(frames: int, rounds: int = 5) -> list[list[str]]:
+    """Labels of the bundled walk with and without its asset files and clutter, as the walk casts them (view
+    range, culling window; one thread). The two alternate frame by frame, so that on a shared machine both are
+    measured under the same load; CPU and wall ms per frame, medians of ``rounds`` passes over the frames."""
+    from mine_o3d.config import parse_config
+
     built = []
-    for name, d in (("without asset files and clutter", plain), ("trajectories/tunnel.yaml", data)):
+    for name, d in walk_configs().items():
         d = copy.deepcopy(d)
         d["outputs"]["rgb"] = False
         t0 = time.perf_counter()
         cfg = parse_config(d)
         var = build_variation(cfg)
-        built.append((name, cfg, var, time.perf_counter() - t0, []))
-    for _ in range(rounds):
-        for _name, cfg, var, _build, ms in built:
-            ms.append(label_ms(var, cfg, frames))
+        build = time.perf_counter() - t0
+        lab = Labeller(var.scene, var.intrinsics, GRID, max_range=cfg.camera.max_depth_m,
+                       cull_segment=cfg.tunnel.cull_segment_m, threads=1)
+        built.append((name, var, lab, build, np.zeros((rounds, 2))))
+    n = min(frames, *(len(b[1].walk.stations) for b in built))
+    for _name, var, lab, _build, _ms in built:
+        lab.cast(var.walk.world_from_camera[0], float(var.walk.stations[0]))  # the BVH is built on the first cast
+    for r in range(rounds):
+        for f in range(n):
+            for _name, var, lab, _build, ms in built:
+                c0, t0 = time.process_time(), time.perf_counter()
+                lab.cast(var.walk.world_from_camera[f], float(var.walk.stations[f]))
+                t1, c1 = time.perf_counter(), time.process_time()
+                ms[r] += (1000 * (c1 - c0) / n, 1000 * (t1 - t0) / n)
     rows = []
-    for name, _cfg, var, build, ms in built:
+    for name, var, _lab, build, ms in built:
         tris = sum(len(o.mesh.triangles) for o in var.scene.objects)
-        rows.append([name, f"{len(var.scene.objects)}", f"{tris:,}", f"{build:.2f}", f"{np.median(ms):.1f}"])
+        cpu, wall = np.median(ms, axis=0)
+        rows.append([name, f"{len(var.scene.objects)}", f"{tris:,}", f"{build:.2f}", f"{cpu:.1f}", f"{wall:.1f}"])
         print(" | ".join(rows[-1]), flush=True)
-    ratio = np.median(built[1][4]) / np.median(built[0][4])
-    rows.append(["ratio", "", "", "", f"{ratio:.2f}"])
+    ratio = np.median(built[1][4], axis=0) / np.median(built[0][4], axis=0)
+    rows.append(["ratio", "", "", "", f"{ratio[0]:.2f}", f"{ratio[1]:.2f}"])
+    print(" | ".join(rows[-1]), flush=True)
+    return rows
+
+
+def one_walk(name: str, frames: int) -> dict:
+    """A dataset of the first ``frames`` frames of one of :func:`walk_configs`, with RGB, one process:
+    the run's wall seconds and its stage timings."""
+    from mine_o3d.config import parse_config
+    from mine_o3d.pipeline import run
+
+    d = copy.deepcopy(walk_configs()[name])
+    d["trajectory"]["frames"], d["outputs"]["rgb"] = frames, True
+    cfg = parse_config(d)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        summary = run(cfg, Path(tmp) / "out", workers=1)
+        wall = time.perf_counter() - t0
+    return dict(summary.seconds, run=wall)
+
+
+def whole_walk_rows(frames: int, rounds: int) -> list[list[str]]:
+    """:func:`one_walk` of both configs in fresh processes, rounds interleaved (medians)."""
+    got: dict[str, list[dict]] = {name: [] for name in walk_configs()}
+    for _ in range(rounds):
+        for name in got:
+            out = subprocess.run([sys.executable, __file__, "--one-walk", name, "--frames", str(frames)],
+                                 check=True, capture_output=True, text=True).stdout
+            got[name].append(json.loads(out.strip().splitlines()[-1]))
+    rows, per, keys = [], [], ("frame", "raycast", "render")
+    for name, runs in got.items():
+        for r in runs:  # the frame loop without the raycaster's and renderer's set-up
+            r["frame"] = r["frame_loop"] - r.get("raycast_setup", 0.0) - r.get("render_setup", 0.0)
+        med = {k: float(np.median([r.get(k, 0.0) for r in runs])) for k in ("run", *keys)}
+        per.append(med)
+        rows.append([name, f"{med['run']:.1f}"] + [f"{1000 * med[k] / frames:.0f}" for k in keys])
+        print(" | ".join(rows[-1]), flush=True)
+    rows.append(["ratio", f"{per[1]['run'] / per[0]['run']:.2f}"]
+                + [f"{per[1][k] / per[0][k]:.2f}" for k in keys])
+    print(" | ".join(rows[-1]), flush=True)
     return rows
 
 
@@ -145,19 +211,34 @@ def main() -> None:
     ap.add_argument("--sizes", default="50000,500000,5000000")
     ap.add_argument("--lengths", default="1000,2500,5000,10000")
     ap.add_argument("--quick", action="store_true", help="small sizes and lengths: a check that it runs")
+    ap.add_argument("--one-walk", help=argparse.SUPPRESS)  # a child process of the whole-walk rows
+    ap.add_argument("--frames", type=int, default=20, help="frames of the whole walk (with RGB)")
     args = ap.parse_args()
+    if args.one_walk:
+        print(json.dumps(one_walk(args.one_walk, args.frames)))
+        return
+    load0 = os.getloadavg()[0]
     sizes = [50_000, 500_000] if args.quick else [int(s) for s in args.sizes.split(",")]
     lengths = [1000.0, 2500.0] if args.quick else [float(s) for s in args.lengths.split(",")]
+    rounds = 2 if args.quick else 5
     with tempfile.TemporaryDirectory() as tmp:
         a = asset_rows(sizes, Path(tmp))
     p = placement_rows(lengths)
-    w = walk_rows(30, 2) if args.quick else walk_rows(100)
+    w = walk_rows(30 if args.quick else 100, rounds)
+    frames = 5 if args.quick else args.frames
+    ww = whole_walk_rows(frames, 1 if args.quick else 3)
+    how = "1 run" if args.quick else "median of 3 interleaved runs"
+    load = f"Load average (1 min) {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end."
     body = "\n\n".join([
+        load,
         table(["asset triangles", "read + check s", "scene build s",
-               f"labels ms/frame ({GRID[0]}×{GRID[1]}, 1 thread)"], a),
+               f"labels CPU ms/frame ({GRID[0]}×{GRID[1]}, 1 thread)"], a),
         table(["drive", "objects", "placement s", "ms per object"], p),
-        table(["bundled walk", "objects", "triangles", "scene build s",
-               f"labels ms/frame (median of {5 if not args.quick else 2} interleaved rounds)"], w),
+        table(["bundled walk, labels only", "objects", "triangles", "scene build s",
+               f"labels CPU ms/frame ({GRID[0]}×{GRID[1]}, 1 thread, median of {rounds} rounds)",
+               "labels wall ms/frame"], w),
+        table([f"whole walk, {frames} frames with RGB ({how})",
+               "run s", "ms/frame (set-up excluded)", "of which raycast", "of which render"], ww),
     ])
     publish("assets", "### Asset files and placement at scale", body)
 
