@@ -16,8 +16,9 @@
   and wall time (medians of rounds).
 * **Whole walk**: the same two configs made into datasets of a short stretch with RGB,
   one process each (Open3D allows one renderer per process), interleaved: seconds for
-  the run (scene, raycaster and renderer set-up, frames, files) and ms per frame in the
-  frame loop (set-up excluded) with its raycast (every core) and render shares.
+  the run (scene, raycaster and renderer set-up, frames, files), wall and CPU of every
+  thread, and ms per frame in the frame loop (set-up excluded) with its raycast (every
+  core) and render shares.
 
 ``--quick`` runs 50 k / 500 k triangles, 1 and 2.5 km and a 5-frame whole walk: a check that it runs.
 """
@@ -178,10 +179,10 @@ def one_walk(name: str, frames: int) -> dict:
     d["trajectory"]["frames"], d["outputs"]["rgb"] = frames, True
     cfg = parse_config(d)
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        summary = run(cfg, Path(tmp) / "out", workers=1)
-        wall = time.perf_counter() - t0
-    return dict(summary.seconds, run=wall)
+        c0, t0 = time.process_time(), time.perf_counter()
+        summary = run(cfg, Path(tmp) / "out", workers=1)  # with RGB: frames made in this process
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return dict(summary.seconds, run=wall, run_cpu=cpu)
 
 
 def whole_walk_rows(frames: int, rounds: int) -> list[list[str]]:
@@ -196,11 +197,12 @@ def whole_walk_rows(frames: int, rounds: int) -> list[list[str]]:
     for name, runs in got.items():
         for r in runs:  # the frame loop without the raycaster's and renderer's set-up
             r["frame"] = r["frame_loop"] - r.get("raycast_setup", 0.0) - r.get("render_setup", 0.0)
-        med = {k: float(np.median([r.get(k, 0.0) for r in runs])) for k in ("run", *keys)}
+        med = {k: float(np.median([r.get(k, 0.0) for r in runs])) for k in ("run", "run_cpu", *keys)}
         per.append(med)
-        rows.append([name, f"{med['run']:.1f}"] + [f"{1000 * med[k] / frames:.0f}" for k in keys])
+        rows.append([name, f"{med['run']:.1f}", f"{med['run_cpu']:.1f}"] + [f"{1000 * med[k] / frames:.0f}"
+                                                                           for k in keys])
         print(" | ".join(rows[-1]), flush=True)
-    rows.append(["ratio", f"{per[1]['run'] / per[0]['run']:.2f}"]
+    rows.append(["ratio", f"{per[1]['run'] / per[0]['run']:.2f}", f"{per[1]['run_cpu'] / per[0]['run_cpu']:.2f}"]
                 + [f"{per[1][k] / per[0][k]:.2f}" for k in keys])
     print(" | ".join(rows[-1]), flush=True)
     return rows
@@ -238,7 +240,8 @@ def main() -> None:
                f"labels CPU ms/frame ({GRID[0]}×{GRID[1]}, 1 thread, median of {rounds} rounds)",
                "labels wall ms/frame"], w),
         table([f"whole walk, {frames} frames with RGB ({how})",
-               "run s", "ms/frame (set-up excluded)", "of which raycast", "of which render"], ww),
+               "run s", "run CPU s (every thread)", "ms/frame (set-up excluded)", "of which raycast",
+               "of which render"], ww),
     ])
     publish("assets", "### Asset files and placement at scale", body)
 
