@@ -5,8 +5,10 @@
 rgb.png (rendered frames), overlay.png (RGB with class-coloured masks, outlines
 and names from the raycast labels of the same pose), depth.png (z-depth, near
 bright): four frames in a 2×2 grid, each at half the image size. camera.png:
-two frames as rendered (a pinhole, top) and as the trajectory's camera.sensor,
-camera.haze and outputs.jpeg_quality record them (bottom).
+before and after, two frames of the same walk — the top row without rock
+(tunnel.rock), randomisation (randomise) or camera model (camera.sensor,
+camera.haze, outputs.jpeg_quality): a clean pinhole render of the smooth design
+tunnel; the bottom row as the bundled trajectory records them.
 """
 
 from __future__ import annotations
@@ -23,12 +25,14 @@ from mine_o3d.label import Labeller
 from mine_o3d.preview import overlay, shaded_depth
 from mine_o3d.render import renderer_for
 
+PLAIN = {"tunnel.rock": {}, "randomise": {}, "camera.sensor": {}, "camera.haze": {}, "outputs.jpeg_quality": 0}
 FRAMES = (5, 30, 40, 50)  # between them: every class large in view
 HERE = Path(__file__).resolve().parent
 
 
 def main() -> None:
     cfg = load_config(HERE.parent / "trajectories" / "tunnel.yaml")
+    plain = before(cfg)
     var = build_variation(cfg)
     scene, traj, intr = var.scene, var.walk, var.intrinsics
     r = renderer_for(cfg, scene)
@@ -52,13 +56,24 @@ def main() -> None:
     out.mkdir(exist_ok=True)
     for name, imgs in rows.items():
         small = [cv2.resize(i, (intr.width // 2, intr.height // 2), interpolation=cv2.INTER_AREA) for i in imgs]
-        if name == "camera":  # the pinhole above, the camera below
+        if name == "camera":  # before above, after below
             clean = [cv2.resize(i, (intr.width // 2, intr.height // 2), interpolation=cv2.INTER_AREA)
-                     for i in rows["rgb"]]
-            small = clean[1:3] + small[1:3]
+                     for i in plain]
+            small = clean + small[1:3]
         grid = np.vstack([np.hstack(small[:2]), np.hstack(small[2:])])
         cv2.imwrite(str(out / f"{name}.png"), cv2.cvtColor(grid, cv2.COLOR_RGB2BGR))
         print(out / f"{name}.png")
+
+
+def before(cfg) -> list:
+    """Frames FRAMES[1:3] of the bundled walk with PLAIN's keys: the smooth design tunnel, its
+    looks not randomised, rendered through a clean pinhole (the equipment and the walk are the
+    same: rock and randomisation draw from streams of their own). The one renderer of this
+    process is left holding that scene; main() loads the bundled one after it."""
+    plain_cfg = load_config(HERE.parent / "trajectories" / "tunnel.yaml", PLAIN)
+    var = build_variation(plain_cfg)
+    r = renderer_for(plain_cfg, var.scene)
+    return [r.render(var.intrinsics, var.walk.world_from_camera[f]) for f in FRAMES[1:3]]
 
 
 if __name__ == "__main__":
