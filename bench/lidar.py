@@ -13,7 +13,10 @@ same poses; a scan adds building its rays and the labelled returns. Medians of
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import open3d as o3d
@@ -22,7 +25,7 @@ from report import ROOT, publish, table
 from mine_o3d import build_variation
 from mine_o3d.config import load_config
 from mine_o3d.label import Labeller
-from mine_o3d.lidar import HELMET, PRESETS, directions, scan
+from mine_o3d.lidar import HELMET, PRESETS, directions, scan, write_scan
 
 
 def raw_rays(lab: Labeller, world_from_lidar: np.ndarray, lidar) -> o3d.core.Tensor:
@@ -32,20 +35,12 @@ def raw_rays(lab: Labeller, world_from_lidar: np.ndarray, lidar) -> o3d.core.Ten
     return o3d.core.Tensor(np.concatenate([o, wd], 1).astype(np.float32))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scans", type=int, default=20)
-    ap.add_argument("--quick", action="store_true")
-    args = ap.parse_args()
-    n = 3 if args.quick else args.scans
-    var = build_variation(load_config(ROOT / "trajectories" / "mapping.yaml"), 0)
-    lab = Labeller(var.scene, var.intrinsics, (8, 8), cull_segment=None)
-    poses = [var.walk.world_from_camera[i] @ HELMET for i in np.linspace(0, len(var.walk.times) - 1, n).astype(int)]
-    rows = []
-    for name, lidar in PRESETS.items():
-        rays = [raw_rays(lab, p, lidar) for p in poses]
-        raw, ours = [], []
-        for _ in range(3):
+def rates(lab: Labeller, poses: list, lidar, rounds: int) -> tuple[float, float, float, float]:
+    """(raw scans/s, scans/s, median ratio, scans/s with the PLY written), medians over ``rounds``."""
+    rays = [raw_rays(lab, p, lidar) for p in poses]
+    raw, ours, ratio, written = [], [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(rounds):
             t0 = time.perf_counter()
             for r in rays:
                 lab.cast_raw(r)
@@ -54,11 +49,35 @@ def main() -> None:
             for p in poses:
                 scan(lab, p, lidar)
             ours.append(len(poses) / (time.perf_counter() - t0))
-        r_raw, r_ours = float(np.median(raw)), float(np.median(ours))
-        rows.append([name, str(lidar.channels * lidar.azimuths), f"{r_raw:.1f}", f"{r_ours:.1f}",
-                     f"{r_ours / r_raw:.2f}"])
-    publish("lidar", f"### LiDAR scans against raw `cast_rays` ({n} poses of trajectories/mapping.yaml, whole scene)",
-            table(["preset", "rays per scan", "raw scans/s", "mine_o3d.lidar scans/s", "ratio"], rows))
+            ratio.append(ours[-1] / raw[-1])
+            t0 = time.perf_counter()
+            for i, p in enumerate(poses):
+                write_scan(Path(tmp) / f"{i}.ply", scan(lab, p, lidar))
+            written.append(len(poses) / (time.perf_counter() - t0))
+    return tuple(float(np.median(x)) for x in (raw, ours, ratio, written))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scans", type=int, default=20)
+    ap.add_argument("--rounds", type=int, default=9)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    n, rounds = (3, 3) if args.quick else (args.scans, args.rounds)
+    var = build_variation(load_config(ROOT / "trajectories" / "mapping.yaml"), 0)
+    lab = Labeller(var.scene, var.intrinsics, (8, 8), cull_segment=None)
+    poses = [var.walk.world_from_camera[i] @ HELMET for i in np.linspace(0, len(var.walk.times) - 1, n).astype(int)]
+    rows, load = [], os.getloadavg()[0]
+    for name, lidar in PRESETS.items():
+        r_raw, r_ours, ratio, r_written = rates(lab, poses, lidar, rounds)
+        rows.append([name, str(lidar.channels * lidar.azimuths), f"{r_raw:.1f}", f"{r_ours:.1f}", f"{ratio:.2f}",
+                     f"{r_written:.1f}"])
+        print(" | ".join(rows[-1]), flush=True)
+    load = max(load, os.getloadavg()[0])
+    publish("lidar", f"### LiDAR scans against raw `cast_rays` ({n} poses of trajectories/mapping.yaml, whole scene, "
+                     f"{rounds} alternating rounds; load average up to {load:.1f} on {os.cpu_count()} cores)",
+            table(["preset", "rays per scan", "raw scans/s", "mine_o3d.lidar scans/s", "ratio (median of rounds)",
+                   "scans/s with PLY written"], rows))
 
 
 if __name__ == "__main__":

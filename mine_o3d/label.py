@@ -172,6 +172,9 @@ class Labeller:
     def ids_of(self, geometry_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(instance ids uint16, category ids uint8) of :meth:`cast_raw`'s geometry ids (0 for a miss)."""
         g = np.asarray(geometry_ids)
+        if self._lut16 is not None and g.size:  # as in cast: uint16 ids through OpenCV's LUT, no int64 indices
+            g16 = g.astype(np.uint16)
+            return cv2.LUT(g16, self._lut16[0]).reshape(g.shape), cv2.LUT(g16, self._lut16[1]).reshape(g.shape)
         return (np.take(self._lut_instance, g, mode="clip"), np.take(self._lut_class, g, mode="clip"))
 
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:

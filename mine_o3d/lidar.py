@@ -70,29 +70,73 @@ def directions(lidar: Lidar) -> tuple[np.ndarray, np.ndarray]:
     return d, ring
 
 
+@functools.lru_cache(maxsize=8)
+def _axes(lidar: Lidar) -> np.ndarray:
+    """(3, n) float32 ray directions, one contiguous row per axis: every per-scan pass below runs over a
+    contiguous row of n floats (numpy is slow on (n, 3) arrays, whose innermost loop is 3 long)."""
+    a = np.ascontiguousarray(directions(lidar)[0].T, dtype=np.float32)
+    a.flags.writeable = False
+    return a
+
+
+def scan_rays(axes: np.ndarray, world_from_lidar: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(n, 6) float32 rays in the labeller's local frame: the origin (float64 difference, then float32) and
+    R·d, as per-axis multiply-adds (the products and sums Open3D's matmul of label.py forms, in a third of
+    its time)."""
+    n = axes.shape[1]
+    rays = np.empty((n, 6), np.float32)
+    o = (world_from_lidar[:3, 3] - origin).astype(np.float32)
+    r = world_from_lidar[:3, :3].astype(np.float32)
+    acc, tmp = np.empty(n, np.float32), np.empty(n, np.float32)
+    for i in range(3):
+        rays[:, i] = o[i]
+        np.multiply(axes[0], r[i, 0], out=acc)
+        acc += np.multiply(axes[1], r[i, 1], out=tmp)
+        acc += np.multiply(axes[2], r[i, 2], out=tmp)
+        rays[:, 3 + i] = acc
+    return rays
+
+
 def scan(labeller: Labeller, world_from_lidar: np.ndarray, lidar: Lidar) -> dict:
     """One revolution from ``world_from_lidar`` (world frame) through ``labeller``'s scene (built with
     ``cull_segment=None``: a LiDAR sees all around). Returns the returns only: ``xyz`` (n, 3) float32
     in the LiDAR frame, ``range`` (n,) float32 metres, ``ring`` uint16, ``instance`` uint16, ``class_id`` uint8."""
-    d, ring = directions(lidar)
-    r = world_from_lidar[:3, :3]
-    rays = np.empty((len(d), 6), np.float32)
-    rays[:, :3] = world_from_lidar[:3, 3] - labeller.origin
-    for i in range(3):  # multiply-adds, not a BLAS product (threads that cost more than they save here)
-        rays[:, 3 + i] = r[i, 0] * d[:, 0] + r[i, 1] * d[:, 1] + r[i, 2] * d[:, 2]
-    ans = labeller.cast_raw(o3d.core.Tensor(rays))
-    t = ans["t_hit"].numpy()  # unit directions: t is the range
-    keep = np.isfinite(t) & (t >= lidar.min_range_m) & (t <= lidar.max_range_m)
+    axes = _axes(lidar)
+    rays = scan_rays(axes, world_from_lidar, labeller.origin)
+    ans = labeller.cast_raw(o3d.core.Tensor.from_numpy(rays))  # shares the buffer: no copy
+    t = ans["t_hit"].numpy()  # unit directions: t is the range; a miss is inf, outside every range
+    keep = (t >= lidar.min_range_m) & (t <= lidar.max_range_m)
+    rng = t[keep]  # boolean masks: faster than index arrays on 1-D rows
+    xyz = np.empty((len(rng), 3), np.float32)
+    for i in range(3):
+        np.multiply(axes[i][keep], rng, out=xyz[:, i])
     inst, cls = labeller.ids_of(ans["geometry_ids"].numpy()[keep])
-    return {"xyz": (d[keep] * t[keep, None]).astype(np.float32), "range": t[keep].astype(np.float32),
-            "ring": ring[keep], "instance": inst.astype(np.uint16), "class_id": cls.astype(np.uint8)}
+    return {"xyz": xyz, "range": rng, "ring": directions(lidar)[1][keep], "instance": inst, "class_id": cls}
+
+
+PLY_FIELDS = (("x", "<f4", "float"), ("y", "<f4", "float"), ("z", "<f4", "float"), ("range", "<f4", "float"),
+              ("ring", "<i4", "int"), ("instance", "<i4", "int"), ("class_id", "<i4", "int"))
+PLY_RECORD = np.dtype([(name, dtype) for name, dtype, _ in PLY_FIELDS])
+
+
+def ply_header(points: int) -> bytes:
+    """The binary PLY header of a scan of ``points`` returns (the properties ``open3d.t.io`` reads back)."""
+    props = "".join(f"property {kind} {name}\n" for name, _, kind in PLY_FIELDS)
+    return (f"ply\nformat binary_little_endian 1.0\ncomment mine_o3d LiDAR scan, LiDAR frame\n"
+            f"element vertex {points}\n{props}end_header\n").encode("ascii")
 
 
 def write_scan(path: Path, s: dict) -> None:
-    """A scan as a binary PLY that ``open3d.t.io.read_point_cloud`` reads with every attribute."""
-    pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(s["xyz"]))
-    pc.point["range"] = o3d.core.Tensor(s["range"][:, None])
-    for key in ("ring", "instance", "class_id"):
-        pc.point[key] = o3d.core.Tensor(s[key].astype(np.int32)[:, None])
-    if not o3d.t.io.write_point_cloud(str(path), pc, write_ascii=False):
-        raise OSError(f"{path}: Open3D could not write the scan")
+    """A scan as a binary PLY that ``open3d.t.io.read_point_cloud`` reads with every attribute: the header,
+    then the returns as one buffer of packed records."""
+    rec = np.empty(len(s["range"]), PLY_RECORD)
+    for i, axis in enumerate("xyz"):
+        rec[axis] = s["xyz"][:, i]
+    for key in ("range", "ring", "instance", "class_id"):
+        rec[key] = s[key]
+    try:
+        with open(path, "wb") as f:
+            f.write(ply_header(len(rec)))
+            f.write(rec.data)
+    except OSError as err:
+        raise OSError(f"{path}: the scan could not be written ({err.strerror or err})") from None

@@ -66,3 +66,20 @@ def test_a_scan_is_a_ply_open3d_reads_with_its_attributes(tmp_path):
     np.testing.assert_array_equal(pc.point.positions.numpy(), s["xyz"])
     for key in ("range", "ring", "instance", "class_id"):
         np.testing.assert_array_equal(pc.point[key].numpy().ravel(), s[key])
+
+
+def test_a_scan_that_sees_nothing_is_an_empty_ply(tmp_path):
+    far = np.eye(4)
+    far[:3, 3] = (1000.0, 0.0, 0.0)  # outside the room: every ray misses
+    s = scan(labeller(), far, PRESETS["16"])
+    assert all(len(v) == 0 for v in s.values()) and s["xyz"].shape == (0, 3)
+    write_scan(tmp_path / "empty.ply", s)
+    pc = o3d.t.io.read_point_cloud(str(tmp_path / "empty.ply"))
+    assert pc.point.positions.shape[0] == 0 and set(pc.point) >= {"range", "ring", "instance", "class_id"}
+
+
+def test_returns_beyond_the_range_limits_are_dropped():
+    lidar = PRESETS["16"]
+    near_only = type(lidar)("near", lidar.elevations_deg, lidar.azimuth_step_deg, 0.5, 10.0)
+    s = scan(labeller(), np.eye(4), near_only)  # the room's walls are 30 m away; only the valve is within 10 m
+    assert len(s["range"]) > 0 and s["range"].max() <= 10.0 and set(np.unique(s["instance"])) == {4}
