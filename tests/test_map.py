@@ -13,7 +13,7 @@ import yaml
 
 from mine_o3d.config import parse_config
 from mine_o3d.mapping.dataset import load_scene
-from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, write_tum
+from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, rpe_distance, rpe_table, write_tum
 from mine_o3d.mapping.run import MapOptions, map_scene
 from mine_o3d.pipeline import run
 
@@ -126,10 +126,46 @@ def test_ate_and_rpe_equal_evo(scene, tmp_path):
     rel.process_data((ref, got))
     assert rpe(np.array(ours_gt), np.array(ours_est))["trans_rmse_m"] == pytest.approx(
         rel.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+    for delta in (5, 10):  # longer deltas, translation and rotation: evo_rpe --delta N --delta_unit f --all_pairs
+        for relation, key in ((evo_metrics.PoseRelation.translation_part, "trans_rmse_m"),
+                              (evo_metrics.PoseRelation.rotation_angle_deg, "rot_rmse_deg")):
+            rel = evo_metrics.RPE(relation, delta=delta, delta_unit=evo_metrics.Unit.frames, all_pairs=True)
+            rel.process_data((ref, got))
+            ours = rpe(np.array(ours_gt), np.array(ours_est), delta)
+            assert ours[key] == pytest.approx(rel.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+            assert ours["pairs"] == len(rel.error)
     got.align(ref, correct_scale=False)  # evo's Umeyama alignment, in place
     ape.process_data((ref, got))
     assert ate_rmse(np.array(ours_gt), np.array(ours_est), align=True) == pytest.approx(
         ape.get_statistic(evo_metrics.StatisticsType.rmse), abs=1e-6)
+
+
+def _line(n: int, step: float) -> np.ndarray:
+    """n poses along world +x, ``step`` metres apart, all with the identity rotation."""
+    poses = np.tile(np.eye(4), (n, 1, 1))
+    poses[:, 0, 3] = step * np.arange(n)
+    return poses
+
+
+def test_rpe_over_distance_is_a_share_of_the_travel():
+    gt = _line(60, 0.3)  # 17.7 m in 0.3 m steps
+    long = gt.copy()
+    long[:, :3, 3] *= 1.01  # every displacement 1 % too long
+    r = rpe_distance(gt, long, 1.0)
+    assert r["trans_pct"] == pytest.approx(1.0, abs=1e-9) and r["rot_deg_per_m"] == pytest.approx(0.0, abs=1e-6)
+    assert r["segments"] == 60 - 4  # from frame i to i + 4 (1.2 m, the first beyond 1 m)
+    turning = gt.copy()
+    for k, m in enumerate(turning):  # heading drifting 0.5° per metre travelled, positions exact
+        a = np.radians(0.5 * 0.3 * k)
+        m[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    r = rpe_distance(gt, turning, 10.0)
+    assert r["rot_deg_per_m"] == pytest.approx(0.5, rel=1e-6) and r["segments"] == 60 - 34
+    assert rpe_distance(gt, long, 20.0) is None  # the path is shorter than that
+    assert rpe_distance(np.tile(np.eye(4), (5, 1, 1)), np.tile(np.eye(4), (5, 1, 1)), 1.0) is None  # standing still
+    table = rpe_table(gt, long)
+    assert [r["delta_frames"] for r in table["frames"]] == [1, 5, 10, 30]
+    assert [r["delta_m"] for r in table["metres"]] == [1.0, 10.0]
+    assert [r["delta_frames"] for r in rpe_table(gt[:8], long[:8])["frames"]] == [1, 5]
 
 
 def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, capsys):
@@ -144,7 +180,7 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
                                                     "report.md"]
     m = json.loads((out / "metrics.json").read_text())
     for key in ("accuracy_m", "completeness_m", "precision", "recall", "fscore", "tau_m", "instances",
-                "coverage_per_class", "ate_rmse_m", "rpe"):
+                "coverage_per_class", "ate_rmse_m", "rpe", "rpe_deltas"):
         assert key in m
     assert m["frames"] == 12 and m["poses"] == "noisy"
     import open3d as o3d

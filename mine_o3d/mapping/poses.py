@@ -4,7 +4,12 @@ Poses are ``world_from_camera`` (n, 4, 4) float64 in the OpenCV optical frame
 (docs/conventions.md). ATE and RPE follow the definitions of the TUM RGB-D
 benchmark as evo implements them (a test checks against evo to 1e-6): ATE is
 the RMSE of the position differences, RPE the RMSE of the translation of
-``(gt_i⁻¹ gt_j)⁻¹ (est_i⁻¹ est_j)`` over frame pairs ``j = i + delta``.
+``(gt_i⁻¹ gt_j)⁻¹ (est_i⁻¹ est_j)`` over every frame pair ``j = i + delta``
+(evo's ``--all_pairs``).
+RPE over travelled distance is KITTI's odometry score (Geiger et al. 2012):
+from every frame, the segment to the first frame more than ``delta_m`` further
+along the GT path; its translation error in % and rotation error in degrees,
+both per metre of that segment's GT path length, averaged over the segments.
 """
 
 from __future__ import annotations
@@ -111,18 +116,46 @@ def rigid_alignment(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.nd
     return r, md - r @ ms
 
 
+RPE_FRAMES = (1, 5, 10, 30)  # frame deltas reported (those shorter than the run)
+RPE_METRES = (1.0, 10.0)  # travelled-distance deltas reported (those the GT path is long enough for)
+
+
+def _pair_errors(gt: np.ndarray, est: np.ndarray, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(translation metres, rotation degrees) of ``(gt_i⁻¹ gt_j)⁻¹ (est_i⁻¹ est_j)`` per pair."""
+    err = se3_inverse_batch(se3_inverse_batch(gt[i]) @ gt[j]) @ (se3_inverse_batch(est[i]) @ est[j])
+    cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return np.linalg.norm(err[:, :3, 3], axis=1), np.degrees(np.arccos(cos))
+
+
 def rpe(gt: np.ndarray, est: np.ndarray, delta: int = 1) -> dict:
     """Relative pose error over frame pairs ``delta`` apart: translation RMSE
     (metres) and rotation RMSE (degrees)."""
     gt, est = np.asarray(gt), np.asarray(est)
     if len(gt) <= delta:
         return {"delta_frames": delta, "trans_rmse_m": 0.0, "rot_rmse_deg": 0.0, "pairs": 0}
-    ig, ie = se3_inverse_batch(gt[:-delta]), se3_inverse_batch(est[:-delta])
-    rel_gt = ig @ gt[delta:]
-    rel_est = ie @ est[delta:]
-    err = se3_inverse_batch(rel_gt) @ rel_est
-    trans = np.linalg.norm(err[:, :3, 3], axis=1)
-    cos = np.clip((np.trace(err[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    rot = np.degrees(np.arccos(cos))
+    i = np.arange(len(gt) - delta)
+    trans, rot = _pair_errors(gt, est, i, i + delta)
     return {"delta_frames": delta, "trans_rmse_m": float(np.sqrt(np.mean(trans**2))),
-            "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "pairs": int(len(err))}
+            "rot_rmse_deg": float(np.sqrt(np.mean(rot**2))), "pairs": int(len(i))}
+
+
+def rpe_distance(gt: np.ndarray, est: np.ndarray, delta_m: float) -> dict | None:
+    """KITTI-style RPE over ``delta_m`` metres of GT travel (module docstring): ``trans_pct`` (% of the
+    distance) and ``rot_deg_per_m``, means over ``segments``; None when the GT path is not that long."""
+    gt, est = np.asarray(gt), np.asarray(est)
+    path = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1))])
+    j = np.searchsorted(path, path + delta_m, side="right")  # the first frame strictly beyond delta_m
+    i = np.flatnonzero(j < len(gt))
+    if len(i) == 0:
+        return None
+    j = j[i]
+    length = path[j] - path[i]
+    trans, rot = _pair_errors(gt, est, i, j)
+    return {"delta_m": float(delta_m), "trans_pct": float(np.mean(100.0 * trans / length)),
+            "rot_deg_per_m": float(np.mean(rot / length)), "segments": int(len(i))}
+
+
+def rpe_table(gt: np.ndarray, est: np.ndarray) -> dict:
+    """RPE at every delta of RPE_FRAMES shorter than the run and RPE_METRES the GT path holds."""
+    by_m = [rpe_distance(gt, est, d) for d in RPE_METRES]
+    return {"frames": [rpe(gt, est, d) for d in RPE_FRAMES if d < len(gt)], "metres": [r for r in by_m if r]}

@@ -64,6 +64,7 @@ def write_report(path: Path, m: dict) -> None:
     if "odometry_failures" in m:
         lines.append(f"| odometry ({m['odometry_method']}) steps that failed (previous motion repeated) | "
                      f"{m['odometry_failures']} |")
+    lines += _rpe_lines(m.get("rpe_deltas"))
     lines += ["", "![map](map.png)", "", "## Coverage per class", "", "| class | coverage |", "|---|---|"]
     lines += [f"| {k} | {v:.3f} |" for k, v in m["coverage_per_class"].items()]
     lines += ["", "## Coverage per instance", "", "| id | name | class | area, m² | coverage |",
@@ -72,3 +73,15 @@ def write_report(path: Path, m: dict) -> None:
               for r in m["instances"]]
     lines += ["", "Definitions: mine_o3d/mapping/evaluate.py; poses and drift: mine_o3d/mapping/poses.py."]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _rpe_lines(table: dict | None) -> list:
+    """The RPE table of report.md: per frame delta (RMSE) and per travelled distance (KITTI-style means)."""
+    if not table:
+        return []
+    lines = ["", "## Relative pose error", "", "| over | pairs | translation | rotation |", "|---|---|---|---|"]
+    lines += [f"| {r['delta_frames']} frames | {r['pairs']} | {r['trans_rmse_m']:.4f} m RMSE | "
+              f"{r['rot_rmse_deg']:.3f}° RMSE |" for r in table["frames"]]
+    lines += [f"| {r['delta_m']:g} m of travel | {r['segments']} | {r['trans_pct']:.2f} % | "
+              f"{r['rot_deg_per_m']:.4f}°/m |" for r in table["metres"]]
+    return lines

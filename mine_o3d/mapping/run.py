@@ -15,7 +15,7 @@ from ..sensors import PRESETS, sense
 from .dataset import SceneData
 from .evaluate import observed_points, score
 from .fusion import ODOMETRY_METHODS, Fusion, rgbd_odometry
-from .poses import Drift, ate_rmse, drifted, rpe
+from .poses import Drift, ate_rmse, drifted, rpe, rpe_table
 
 POSE_SOURCES = ("gt", "noisy", "odometry")
 SENSORS = ("dataset", *PRESETS)  # dataset: depth/ as the walk wrote it
@@ -109,5 +109,5 @@ def map_scene(data: SceneData, opts: MapOptions, progress: bool = False) -> MapR
     if opts.poses != "gt":
         gt = data.poses[frames]
         m.update(ate_rmse_m=ate_rmse(gt, poses), ate_aligned_rmse_m=ate_rmse(gt, poses, align=True),
-                 rpe=rpe(gt, poses, 1))
+                 rpe=rpe(gt, poses, 1), rpe_deltas=rpe_table(gt, poses))
     return MapResult(mesh, m, frames, poses, m.pop("_accuracy"), len(frames) / max(busy, 1e-9))
