@@ -1,7 +1,8 @@
 """CLI: ``python -m mine_o3d.map OUT --out DIR [--scene S] [--voxel 0.05] [--poses gt|noisy|odometry]``.
 
 Fuses one scene of dataset OUT with Open3D's VoxelBlockGrid and scores the
-map against the exported meshes (DIR/fused.ply, metrics.json, report.md,
+map against the exported meshes (DIR/fused.ply; semantic.ply, the fused surface
+with its voted classes, where the walk wrote class maps; metrics.json, report.md,
 map.png); ``--formats colmap,transforms`` writes the scene's poses for COLMAP
 and nerfstudio/instant-ngp beside its groundtruth.txt. Exit status 2 on bad
 input, with nothing written.
@@ -22,7 +23,8 @@ from .cli import OneLineParser, one_line_errors, positive_int, seed_int
 from .errors import OutputError
 from .sensors import PRESETS
 
-MAP_FILES = frozenset({"fused.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt", "poses_odometry.txt"})
+MAP_FILES = frozenset({"fused.ply", "semantic.ply", "metrics.json", "report.md", "map.png", "poses_noisy.txt",
+                       "poses_odometry.txt"})
 FORMATS = ("colmap", "transforms")
 
 
@@ -76,8 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, own_process: bool = False) -> int:
+    """``own_process``: the process is this command alone (``python -m``), so the picture's renderer may start in
+    it; otherwise the picture is rendered in a spawned process (Open3D allows one renderer, of one size, a process)."""
     args = build_parser().parse_args(argv)
+    args.own_process = own_process
     return one_line_errors(lambda: run_map(args))
 
 
@@ -143,9 +148,11 @@ def write_format(data, fmt: str) -> None:
 
 
 def _map(args: argparse.Namespace, data) -> int:
+    from .mapping.picture import write_picture
     from .mapping.poses import Drift, write_tum
-    from .mapping.report import write_picture, write_report
+    from .mapping.report import write_report
     from .mapping.run import MapOptions, map_scene
+    from .mapping.semantic import write_semantic_ply
 
     opts = MapOptions(args.voxel, args.tau, args.max_range, args.poses,
                       Drift(args.drift_position, args.drift_heading, args.seed), args.sensor, args.seed,
@@ -158,14 +165,17 @@ def _map(args: argparse.Namespace, data) -> int:
         m = dict(res.metrics, dataset=str(Path(args.dataset).resolve().name))
         mesh = o3d_world(res.mesh, data.origin)
         _write_ply(tmp / "fused.ply", mesh)
+        if res.classes is not None:
+            write_semantic_ply(tmp / "semantic.ply", np.asarray(mesh.vertices), np.asarray(mesh.triangles),
+                               res.classes)
         (tmp / "metrics.json").write_text(json.dumps(m, indent=2, sort_keys=True, allow_nan=False) + "\n")
         est = res.poses.copy()
         est[:, :3, 3] += data.origin
         if args.poses != "gt":
             write_tum(tmp / f"poses_{args.poses}.txt", data.times[res.frames], est, f"{args.poses} poses")
-        gt_xy = data.poses[res.frames][:, :3, 3]
-        write_picture(tmp / "map.png", np.asarray(res.mesh.vertices), res.errors, m["tau_m"], gt_xy[:, :2],
-                      None if args.poses == "gt" else res.poses[:, :2, 3], m["coverage_per_class"])
+        write_picture(tmp / "map.png", res.mesh, res.errors, m["tau_m"], data.poses[res.frames][:, :3, 3],
+                      None if args.poses == "gt" else res.poses[:, :3, 3], m["coverage_per_class"],
+                      getattr(args, "own_process", False))
         write_report(tmp / "report.md", m)
         if out.exists():
             shutil.rmtree(out)
@@ -194,4 +204,4 @@ def _write_ply(path: Path, mesh) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(own_process=True))

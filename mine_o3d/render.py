@@ -291,7 +291,7 @@ class Renderer:
     # ------------------------------------------------------------ other geometry
     def render_geometries(self, geometries, cameras, *, far: float = 1.0e5, background=(1.0, 1.0, 1.0, 1.0),
                           sun_direction=(-0.3, -0.4, -1.0), sun_lux: float = 90000.0,
-                          line_width: float = 2.0) -> list[np.ndarray]:
+                          line_width: float = 2.0, exact: bool = False) -> list[np.ndarray]:
         """(H, W, 3) uint8 images of ready-made Open3D geometries, one per camera:
         the pose viewer's overview, drawn by this process's one renderer.
 
@@ -300,22 +300,24 @@ class Renderer:
             (defaultLit, their vertex colours), lines unlit.
         cameras : (Intrinsics at this renderer's size, (4, 4) world_from_camera).
         The look: Open3D's default view with a plain background and a sun, no
-        lamps. Whatever scene was loaded is unloaded (load one again to render
-        frames); the dataset's exact view is restored afterwards.
+        lamps; ``exact``: meshes unlit in their vertex colours as given, with the
+        dataset's view (no tone mapping, one sample: render larger and shrink to
+        smooth edges). Whatever scene was loaded is unloaded (load one again to
+        render frames); the dataset's exact view is restored afterwards.
         """
         for intr, _ in cameras:
             self._check(intr)
         rs = self._r.scene
         self._clear()
         lit, line = self._rendering.MaterialRecord(), self._rendering.MaterialRecord()
-        lit.shader, line.shader, line.line_width = "defaultLit", "unlitLine", line_width
+        lit.shader, line.shader, line.line_width = "defaultUnlit" if exact else "defaultLit", "unlitLine", line_width
         try:
-            self._dataset_view(False)
+            self._dataset_view(exact)
             for name, g, kind in geometries:
                 rs.add_geometry(name, g, lit if kind == "mesh" else line)
             rs.set_background(list(background))
             rs.scene.set_sun_light(list(sun_direction), [1.0, 1.0, 1.0], sun_lux)
-            rs.scene.enable_sun_light(True)
+            rs.scene.enable_sun_light(not exact)
             images = []
             for intr, pose in cameras:
                 self._camera(intr, np.asarray(pose, dtype=np.float64), far, np.zeros(3))
@@ -346,6 +348,11 @@ def get_renderer(width: int, height: int) -> Renderer:
             "image needs a new process (Open3D allows one offscreen renderer per process)"
         )
     return _RENDERER
+
+
+def renderer_size() -> tuple[int, int] | None:
+    """(width, height) of this process's renderer; None before one was made."""
+    return None if _RENDERER is None else (_RENDERER.width, _RENDERER.height)
 
 
 def _shutdown() -> None:

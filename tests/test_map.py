@@ -8,13 +8,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 import pytest
 import yaml
 
+from mine_o3d.classes import BY_NAME
 from mine_o3d.config import parse_config
 from mine_o3d.mapping.dataset import load_scene
+from mine_o3d.mapping.evaluate import score
 from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, rpe_distance, rpe_table, write_tum
 from mine_o3d.mapping.run import MapOptions, map_scene
+from mine_o3d.mapping.semantic import class_colors
 from mine_o3d.pipeline import run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,6 +56,21 @@ def test_ideal_depth_with_gt_poses_lands_on_the_meshes(gt_map):
     assert m["semantic_accuracy"] > 0.9
     assert "ate_rmse_m" not in m
     assert len(gt_map.errors) == m["fused_points"] and np.all(np.isfinite(gt_map.errors))
+
+
+def test_semantic_accuracy_per_class_scores_each_vote_against_the_nearest_gt_class(gt_map, scene):
+    per_class, m = gt_map.metrics["semantic_accuracy_per_class"], gt_map.metrics
+    assert len(gt_map.classes) == m["fused_points"] and set(per_class) >= {"floor", "wall", "roof"}
+    for name in ("floor", "wall", "roof"):
+        assert per_class[name]["accuracy"] > 0.9, (name, per_class[name])
+    voted = sum(v["vertices"] for v in per_class.values())
+    assert voted == round(m["semantic_voted_share"] * m["fused_points"])
+    overall = sum(v["accuracy"] * v["vertices"] for v in per_class.values()) / voted
+    assert overall == pytest.approx(m["semantic_accuracy"], abs=1e-12)
+    all_wall = np.where(gt_map.classes > 0, BY_NAME["wall"].id, 0)  # every vote says wall
+    pts = np.asarray(gt_map.mesh.vertices)[::50]
+    wrong = score(gt_map.mesh, scene.meshes(), pts, m["tau_m"], 0, all_wall)["semantic_accuracy_per_class"]
+    assert wrong["wall"]["accuracy"] == 1.0 and wrong["floor"]["accuracy"] == 0.0 and wrong["roof"]["accuracy"] == 0.0
 
 
 def test_the_walks_depth_sensor_is_fused_from_depth_and_scored_against_depth_gt(scene, gt_map):
@@ -177,7 +196,7 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
     assert main(argv) == 0
     assert "frames/s" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["fused.ply", "map.png", "metrics.json", "poses_noisy.txt",
-                                                    "report.md"]
+                                                    "report.md", "semantic.ply"]
     m = json.loads((out / "metrics.json").read_text())
     for key in ("accuracy_m", "completeness_m", "precision", "recall", "fscore", "tau_m", "instances",
                 "coverage_per_class", "ate_rmse_m", "rpe", "rpe_deltas"):
@@ -191,6 +210,15 @@ def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, 
     assert np.linalg.norm(np.asarray(fused.vertices).mean(0) - origin) < 60  # world coordinates, as the meshes
     from mine_o3d.mapping.poses import read_tum
 
+    semantic = o3d.t.io.read_point_cloud(str(out / "semantic.ply"))  # Open3D's tensor reader keeps class_id
+    np.testing.assert_array_equal(semantic.point.positions.numpy(), np.asarray(fused.vertices))
+    voted = semantic.point["class_id"].numpy().ravel()
+    assert set(np.unique(voted)) >= {7, 8, 9} and voted.min() >= 0
+    np.testing.assert_array_equal(semantic.point.colors.numpy(), class_colors(voted))
+    assert tuple(class_colors(np.array([8]))[0]) == BY_NAME["wall"].color
+    coloured = o3d.io.read_triangle_mesh(str(out / "semantic.ply"))
+    np.testing.assert_array_equal(np.asarray(coloured.triangles), np.asarray(fused.triangles))
+    assert set(m["semantic_accuracy_per_class"]) >= {"floor", "wall", "roof"}
     times, _ = read_tum(out / "poses_noisy.txt")
     assert len(times) == 12
     assert "F-score" in (out / "report.md").read_text()
@@ -239,3 +267,46 @@ def test_mine_o3d_never_imports_evo():
     for path in (ROOT / "mine_o3d").rglob("*.py"):
         text = path.read_text()
         assert "import evo" not in text and "from evo" not in text, path
+
+
+def _hot_and_cold(view: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of a BGR view's red end of the error scale (≥ ~2τ) and of its dark purple-blue end (≈ 0)."""
+    b, r = view[..., 0].astype(int), view[..., 2].astype(int)
+    return (r > 60) & (r > 2 * b), (b > r + 5) & (view.max(axis=2) < 160)
+
+
+def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene, tmp_path):
+    import copy
+
+    import cv2
+
+    from mine_o3d.mapping.evaluate import gt_scene
+    from mine_o3d.mapping.picture import BARS_W, PANEL_W, VIEW_SIZE, _project, write_picture
+    from mine_o3d.render import get_renderer
+
+    from .helpers import TINY
+
+    get_renderer(TINY["camera"]["width"], TINY["camera"]["height"])  # this process renders TINY: the view spawns
+    mesh = copy.deepcopy(gt_map.mesh)
+    v = np.asarray(mesh.vertices)
+    long_axis = int(np.argmax(np.ptp(v[:, :2], axis=0)))
+    far_end = v[:, long_axis] > np.percentile(v[:, long_axis], 75)
+    v[far_end] += [0.0, 0.0, 0.2]  # a quarter of the map lifted 20 cm (2τ is 10 cm)
+    gt, _ = gt_scene(scene.meshes())
+    error = gt.compute_distance(o3d.core.Tensor(v.astype(np.float32))).numpy()
+    path = scene.poses[:, :3, 3]
+    views = {}
+    for name, m, e in (("ideal", gt_map.mesh, gt_map.errors), ("lifted", mesh, error)):
+        coverage = gt_map.metrics["coverage_per_class"]
+        intr, pose = write_picture(tmp_path / f"{name}.png", m, e, 0.1, path, None, coverage)
+        img = cv2.imread(str(tmp_path / f"{name}.png"))
+        assert img.shape == (VIEW_SIZE[1], VIEW_SIZE[0] + PANEL_W + BARS_W, 3)
+        views[name] = img[:, : VIEW_SIZE[0]]
+        assert np.mean(np.any(views[name] < 200, axis=2)) > 0.15  # the map fills the view, on white
+    hot_ideal, _ = _hot_and_cold(views["ideal"])
+    hot, cold = _hot_and_cold(views["lifted"])
+    assert hot.mean() > 0.02 and cold.mean() > 0.02 and hot_ideal.mean() < 0.2 * hot.mean()
+    rows, cols = np.nonzero(hot)
+    at = np.array([cols.mean(), rows.mean()])
+    lifted, rest = (_project(intr, pose, v[sel].mean(0, keepdims=True))[0] for sel in (far_end, ~far_end))
+    assert np.linalg.norm(at - lifted) < np.linalg.norm(at - rest)  # the red lies over the lifted quarter

@@ -10,7 +10,8 @@ manner of Tanks and Temples (Knapitsch et al. 2017):
 - per-instance coverage: the share of an instance's whole surface (area-
   weighted samples, seeded) within ``tau`` of the fused surface;
 - semantic accuracy: the share of fused points whose voted class is the class
-  of the GT surface nearest to them.
+  of the GT surface nearest to them (of the points that got a vote), overall
+  and per class (of the points nearest to that class's surfaces).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from collections import defaultdict
 import numpy as np
 import open3d as o3d
 
-from ..classes import BY_NAME
+from ..classes import BY_ID, BY_NAME
 from .dataset import SceneData
 from .fusion import to_world, voxel_key
 
@@ -100,7 +101,17 @@ def score(fused: o3d.geometry.TriangleMesh, meshes, observed: np.ndarray, tau: f
         truth = cats[ans["geometry_ids"].numpy().astype(np.int64)]
         out["semantic_accuracy"] = float(np.mean(fused_classes[voted] == truth[voted])) if voted.any() else 0.0
         out["semantic_voted_share"] = float(np.mean(voted))
+        out["semantic_accuracy_per_class"] = _semantic_per_class(fused_classes[voted], truth[voted])
     return out
+
+
+def _semantic_per_class(voted: np.ndarray, truth: np.ndarray) -> dict:
+    """Per GT class (by name): the share of the voted points nearest to it whose vote is that class."""
+    out = {}
+    for c in np.unique(truth):
+        near = truth == c
+        out[BY_ID[int(c)].name] = {"accuracy": float(np.mean(voted[near] == c)), "vertices": int(near.sum())}
+    return dict(sorted(out.items()))
 
 
 def _coverage(fused_scene, meshes, tau: float, seed: int) -> tuple[list, dict]:

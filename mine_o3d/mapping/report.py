@@ -1,44 +1,9 @@
-"""The human-readable side of a mapping run: ``report.md`` and ``map.png``
-(the fused surface seen from above, coloured by its distance to the GT
-meshes, with both trajectories; and the surface coverage per class)."""
+"""The human-readable side of a mapping run: ``report.md`` (its picture,
+``map.png``, is drawn by mine_o3d.mapping.picture)."""
 
 from __future__ import annotations
 
 from pathlib import Path
-
-import numpy as np
-
-
-def write_picture(path: Path, vertices: np.ndarray, error: np.ndarray, tau: float, gt_xy: np.ndarray,
-                  est_xy: np.ndarray | None, coverage: dict) -> None:
-    """``vertices`` (n, 3) and ``error`` (n,) metres of the fused surface; trajectories (k, 2) in the same frame."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (top, bars) = plt.subplots(1, 2, figsize=(13, 5), gridspec_kw={"width_ratios": [2.2, 1]})
-    order = np.argsort(vertices[:, 2])  # higher surfaces drawn last: the roof hides the floor as in a top view
-    order = order[vertices[order, 2] < np.percentile(vertices[:, 2], 80)]  # drop the roof to see inside
-    sc = top.scatter(vertices[order, 0], vertices[order, 1], c=np.minimum(error[order], 2 * tau), s=0.3,
-                     cmap="viridis", vmin=0, vmax=2 * tau, rasterized=True)
-    top.plot(gt_xy[:, 0], gt_xy[:, 1], "r-", lw=1.2, label="ground-truth poses")
-    if est_xy is not None:
-        top.plot(est_xy[:, 0], est_xy[:, 1], "m--", lw=1.2, label="poses used for fusion")
-    top.set_aspect("equal")
-    top.set_xlabel("x, m (local frame)")
-    top.set_ylabel("y, m")
-    top.set_title("fused surface below the roof, from above: distance to GT")
-    top.legend(loc="best", fontsize=8)
-    fig.colorbar(sc, ax=top, label=f"distance to GT surface, m (clipped at 2τ = {2 * tau:.3f})")
-    names = list(coverage)
-    bars.barh(names, [coverage[n] for n in names], color="tab:blue")
-    bars.set_xlim(0, 1)
-    bars.set_xlabel("share of the class's surface within τ of the map")
-    bars.set_title("coverage per class")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def write_report(path: Path, m: dict) -> None:
@@ -67,6 +32,11 @@ def write_report(path: Path, m: dict) -> None:
     lines += _rpe_lines(m.get("rpe_deltas"))
     lines += ["", "![map](map.png)", "", "## Coverage per class", "", "| class | coverage |", "|---|---|"]
     lines += [f"| {k} | {v:.3f} |" for k, v in m["coverage_per_class"].items()]
+    if "semantic_accuracy_per_class" in m:
+        lines += ["", "## Semantic map per class (semantic.ply)", "",
+                  "| class (nearest GT) | fused vertices voted | share voted this class |", "|---|---|---|"]
+        per_class = m["semantic_accuracy_per_class"]
+        lines += [f"| {k} | {v['vertices']} | {v['accuracy']:.3f} |" for k, v in per_class.items()]
     lines += ["", "## Coverage per instance", "", "| id | name | class | area, m² | coverage |",
               "|---|---|---|---|---|"]
     lines += [f"| {r['id']} | {r['name']} | {r['class']} | {r['area_m2']:.2f} | {r['coverage']:.3f} |"

@@ -45,6 +45,7 @@ class MapResult:
     poses: np.ndarray  # (n, 4, 4) world_from_camera used for fusion, local frame
     errors: np.ndarray  # (n_vertices,) distance of each fused vertex to the GT surface, metres
     frames_per_s: float  # fusion throughput (integration only); kept out of the metrics, which are deterministic
+    classes: np.ndarray | None = None  # (n_vertices,) voted category id of each fused vertex (0: none); None: no labels
 
 
 def sensor_depth(data: SceneData, opts: MapOptions, f: int) -> np.ndarray:
@@ -103,11 +104,12 @@ def map_scene(data: SceneData, opts: MapOptions, progress: bool = False) -> MapR
     if len(observed) == 0:
         raise OutputError(f"{data.root}: no depth within {opts.max_range} m in the frames fused; raise --max-range")
     verts = np.asarray(mesh.vertices)
-    m = score(mesh, data.meshes(), observed, tau, opts.seed, fusion.classes_at(verts) if data.has_classes else None)
+    voted = fusion.classes_at(verts) if data.has_classes else None
+    m = score(mesh, data.meshes(), observed, tau, opts.seed, voted)
     m.update(extra, scene=data.name, frames=len(frames), voxel_m=opts.voxel, max_range_m=opts.max_range,
              poses=opts.poses, sensor=opts.sensor, seed=opts.seed)
     if opts.poses != "gt":
         gt = data.poses[frames]
         m.update(ate_rmse_m=ate_rmse(gt, poses), ate_aligned_rmse_m=ate_rmse(gt, poses, align=True),
                  rpe=rpe(gt, poses, 1), rpe_deltas=rpe_table(gt, poses))
-    return MapResult(mesh, m, frames, poses, m.pop("_accuracy"), len(frames) / max(busy, 1e-9))
+    return MapResult(mesh, m, frames, poses, m.pop("_accuracy"), len(frames) / max(busy, 1e-9), voted)
