@@ -294,19 +294,16 @@ def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene,
     v[far_end] += [0.0, 0.0, 0.2]  # a quarter of the map lifted 20 cm (2τ is 10 cm)
     gt, _ = gt_scene(scene.meshes())
     error = gt.compute_distance(o3d.core.Tensor(v.astype(np.float32))).numpy()
-    path = scene.poses[:, :3, 3]
-    views = {}
-    for name, m, e in (("ideal", gt_map.mesh, gt_map.errors), ("lifted", mesh, error)):
-        coverage = gt_map.metrics["coverage_per_class"]
-        intr, pose = write_picture(tmp_path / f"{name}.png", m, e, 0.1, path, None, coverage)
-        img = cv2.imread(str(tmp_path / f"{name}.png"))
-        assert img.shape == (VIEW_SIZE[1], VIEW_SIZE[0] + PANEL_W + BARS_W, 3)
-        views[name] = img[:, : VIEW_SIZE[0]]
-        assert np.mean(np.any(views[name] < 200, axis=2)) > 0.15  # the map fills the view, on white
-    hot_ideal, _ = _hot_and_cold(views["ideal"])
-    hot, cold = _hot_and_cold(views["lifted"])
-    assert hot.mean() > 0.02 and cold.mean() > 0.02 and hot_ideal.mean() < 0.2 * hot.mean()
-    rows, cols = np.nonzero(hot)
-    at = np.array([cols.mean(), rows.mean()])
+    intr, pose = write_picture(tmp_path / "map.png", mesh, error, 0.1, scene.poses[:, :3, 3], None,
+                               gt_map.metrics["coverage_per_class"])
+    img = cv2.imread(str(tmp_path / "map.png"))
+    assert img.shape == (VIEW_SIZE[1], VIEW_SIZE[0] + PANEL_W + BARS_W, 3)
+    view = img[:, : VIEW_SIZE[0]]
+    assert np.mean(np.any(view < 200, axis=2)) > 0.15  # the map fills the view, on white
+    hot, cold = _hot_and_cold(view)
+    assert hot.mean() > 0.02 and cold.mean() > 0.1
     lifted, rest = (_project(intr, pose, v[sel].mean(0, keepdims=True))[0] for sel in (far_end, ~far_end))
-    assert np.linalg.norm(at - lifted) < np.linalg.norm(at - rest)  # the red lies over the lifted quarter
+    for mask, near, other in ((hot, lifted, rest), (cold, rest, lifted)):  # red over the lifted quarter, blue elsewhere
+        rows, cols = np.nonzero(mask)
+        at = np.array([cols.mean(), rows.mean()])
+        assert np.linalg.norm(at - near) < np.linalg.norm(at - other)

@@ -97,8 +97,14 @@ def render_view(vertices: np.ndarray, triangles: np.ndarray, rgb: np.ndarray, in
     size, want = renderer_size(), (intr.width * SUPERSAMPLE, intr.height * SUPERSAMPLE)
     if size == want or (size is None and here):
         return _render_here(vertices, triangles, rgb, intr, pose)
-    with multiprocessing.get_context("spawn").Pool(1) as pool:
-        return pool.apply(_render_here, (vertices, triangles, rgb, intr, pose))
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    try:  # an executor, not a Pool: a worker that dies is an error here, not a worker started again
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            return pool.submit(_render_here, vertices, triangles, rgb, intr, pose).result()
+    except BrokenProcessPool as err:
+        raise RenderUnavailable(f"the process rendering the map's view ended early ({err})") from None
 
 
 def _render_here(vertices, triangles, rgb, intr, pose) -> np.ndarray:
