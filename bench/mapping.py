@@ -11,7 +11,11 @@ depth, no RGB), then:
 * the same map under ground-truth poses, three drift rates, Open3D's RGB-D
   odometry (first 40 frames), and with ground-truth poses through each
   depth-sensor preset (made from the raycast depth, ``depth_gt/``), scored by
-  ``mine_o3d.mapping.evaluate`` (Tanks-and-Temples style, τ = 2 voxels).
+  ``mine_o3d.mapping.evaluate`` (Tanks-and-Temples style, τ = 2 voxels), with
+  the semantic map's accuracy and, for estimated poses, ATE and KITTI-style
+  RPE over 1 m and 10 m of travel;
+* the picture (docs/images/map.png) of the map under the smallest drift,
+  rendered in this process (its only renderer).
 
 ``--quick`` (30 frames) checks that the bench runs end to end.
 """
@@ -19,6 +23,7 @@ depth, no RGB), then:
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import tempfile
 import time
@@ -31,8 +36,8 @@ from report import ROOT, provenance, publish, table, update_section
 from mine_o3d.config import parse_config
 from mine_o3d.mapping.dataset import load_scene
 from mine_o3d.mapping.fusion import Fusion
+from mine_o3d.mapping.picture import write_picture
 from mine_o3d.mapping.poses import Drift
-from mine_o3d.mapping.report import write_picture
 from mine_o3d.mapping.run import MapOptions, map_scene
 from mine_o3d.pipeline import run
 from mine_o3d.sensors import PRESETS
@@ -57,6 +62,12 @@ def fusion_speed(data, frames: list[int]) -> list[list[str]]:
     return rows
 
 
+def rpe_cells(m: dict) -> list[str]:
+    """'trans % / rot °/m' over 1 m and 10 m of travel ('–' with GT poses or a path too short)."""
+    by_m = {r["delta_m"]: r for r in m.get("rpe_deltas", {}).get("metres", [])}
+    return [f"{by_m[d]['trans_pct']:.2f} / {by_m[d]['rot_deg_per_m']:.3f}" if d in by_m else "–" for d in (1.0, 10.0)]
+
+
 def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
     runs = [("gt", "ideal", MapOptions(sensor="ideal"))]
     for k in (1, 3, 10):
@@ -66,17 +77,19 @@ def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
     runs.append(("odometry (first 40 frames)", "ideal", MapOptions(poses="odometry", frames=12 if quick else 40,
                                                                    sensor="ideal")))
     runs += [("gt", name, MapOptions(sensor=name)) for name in PRESETS if name != "ideal"]
-    rows, first = [], None
+    rows, shown = [], None
     for label, sensor, opts in runs:
         res = map_scene(data, opts)
         m = res.metrics
-        first = first or res
+        if opts.poses == "noisy" and shown is None:
+            shown = res
         ate = f"{m['ate_rmse_m']:.3f}" if "ate_rmse_m" in m else "–"
         rows.append([label, sensor, str(m["frames"]), f"{1000 * m['accuracy_m']['median']:.1f}",
                      f"{1000 * m['completeness_m']['median']:.1f}", f"{m['precision']:.3f}", f"{m['recall']:.3f}",
-                     f"{m['fscore']:.3f}", ate, f"{res.frames_per_s:.1f}"])
+                     f"{m['fscore']:.3f}", f"{m.get('semantic_accuracy', 0):.3f}", ate, *rpe_cells(m),
+                     f"{res.frames_per_s:.1f}"])
         print(rows[-1], flush=True)
-    return rows, first
+    return rows, shown
 
 
 def main() -> None:
@@ -93,16 +106,20 @@ def main() -> None:
         run(parse_config(cfg), tmp / "out")
         data = load_scene(tmp / "out", "scene_000")
         speed = fusion_speed(data, list(range(min(n, 120))))
-        publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {min(n, 120)} frames of trajectories/mapping.yaml)",
+        publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {min(n, 120)} frames of trajectories/mapping.yaml; "
+                           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)",
                 table(["input", "image", "voxel, m", "frames/s"], speed))
-        rows, gt = experiments(data, args.quick)
+        rows, noisy = experiments(data, args.quick)
         pic = ROOT / "docs" / "images" / "map.png"
-        write_picture(pic, np.asarray(gt.mesh.vertices), gt.errors, gt.metrics["tau_m"],
-                      data.poses[gt.frames][:, :2, 3], None, gt.metrics["coverage_per_class"])
+        write_picture(pic, noisy.mesh, noisy.errors, noisy.metrics["tau_m"], data.poses[noisy.frames][:, :3, 3],
+                      noisy.poses[:, :3, 3], noisy.metrics["coverage_per_class"], here=True)
         header = ["poses", "depth sensor", "frames", "accuracy median, mm", "completeness median, mm", "precision",
-                  "recall", "F-score", "ATE, m", "fusion frames/s"]
-        body = (f"{provenance()}\n\n{n} frames of trajectories/mapping.yaml (20 fps, 640×480), 5 cm voxels, "
-                f"τ = 10 cm, fused up to 10 m.\n\n" + table(header, rows) + "\n\n![map](images/map.png)")
+                  "recall", "F-score", "semantic accuracy", "ATE, m", "RPE 1 m, % / °/m", "RPE 10 m, % / °/m",
+                  "fusion frames/s"]
+        body = (f"{provenance()}, load average {os.getloadavg()[0]:.1f} at the end\n\n{n} frames of "
+                f"trajectories/mapping.yaml (20 fps, 640×480), 5 cm voxels, τ = 10 cm, fused up to 10 m. Fusion "
+                "frames/s are the figures that depend on the machine and its load. The picture: the first noisy "
+                "row's map.\n\n" + table(header, rows) + "\n\n![map](images/map.png)")
         update_section("mapping-experiments", body, ROOT / "docs" / "mapping.md")
         print(body)
     finally:
