@@ -1,13 +1,17 @@
 """LiDAR scan throughput against raw ``cast_rays`` on the same rays → the
 ``lidar`` block of docs/performance.md.
 
-    python bench/lidar.py [--scans 20] [--quick]
+    python bench/lidar.py [--scans 20] [--rounds 9] [--quick]
 
 For each preset of mine_o3d/lidar.py: scans of the bundled mapping walk's
 scene (whole scene, no culling) from the helmet mount at ``--scans`` poses of
 the walk; raw is ``RaycastingScene.cast_rays`` alone on pre-built rays for the
-same poses; a scan adds building its rays and the labelled returns. Medians of
-3 rounds, alternating; target ratio >= 0.8.
+same poses, on the same threads; a scan adds building its rays and the
+labelled returns. In each of ``--rounds`` rounds every pose is cast raw and
+then scanned, one after the other (both under the same moment's load); the
+ratio is the median of the rounds' ratios, and the block records the load
+average. Target ratio >= 0.8. The last column adds writing each scan's PLY
+(not part of the ratio).
 """
 
 from __future__ import annotations
@@ -41,15 +45,16 @@ def rates(lab: Labeller, poses: list, lidar, rounds: int) -> tuple[float, float,
     raw, ours, ratio, written = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(rounds):
-            t0 = time.perf_counter()
-            for r in rays:
+            t_raw = t_scan = 0.0
+            for r, p in zip(rays, poses):  # pose by pose, raw then scan: both under the same moment's load
+                t0 = time.perf_counter()
                 lab.cast_raw(r)
-            raw.append(len(rays) / (time.perf_counter() - t0))
-            t0 = time.perf_counter()
-            for p in poses:
+                t1 = time.perf_counter()
                 scan(lab, p, lidar)
-            ours.append(len(poses) / (time.perf_counter() - t0))
-            ratio.append(ours[-1] / raw[-1])
+                t_raw, t_scan = t_raw + t1 - t0, t_scan + time.perf_counter() - t1
+            raw.append(len(rays) / t_raw)
+            ours.append(len(poses) / t_scan)
+            ratio.append(t_raw / t_scan)
             t0 = time.perf_counter()
             for i, p in enumerate(poses):
                 write_scan(Path(tmp) / f"{i}.ply", scan(lab, p, lidar))
