@@ -43,8 +43,9 @@ from mine_o3d.pipeline import run
 from mine_o3d.sensors import PRESETS
 
 
-def fusion_speed(data, frames: list[int]) -> list[list[str]]:
-    """Integration frames/s (median of 3 rounds) without and with colour and votes."""
+def fusion_speed(data, frames: list[int], load: list) -> list[list[str]]:
+    """Integration frames/s (median of 3 rounds) without and with colour and votes; the load average after
+    each round appended to ``load``."""
     depth = [data.depth(f) for f in frames]
     grey = np.full((data.height, data.width, 3), 128, np.uint8)
     cls = [data.classes(f) for f in frames]
@@ -58,6 +59,7 @@ def fusion_speed(data, frames: list[int]) -> list[list[str]]:
             for i, f in enumerate(frames):
                 fu.integrate(data.K, data.poses[f], depth[i], grey if colour else None, cls[i] if votes else None)
             rates.append(len(frames) / (time.perf_counter() - t0))
+            load.append(os.getloadavg()[0])
         rows.append([label, f"{data.width}×{data.height}", "0.05", f"{np.median(rates):.1f}"])
     return rows
 
@@ -68,7 +70,7 @@ def rpe_cells(m: dict) -> list[str]:
     return [f"{by_m[d]['trans_pct']:.2f} / {by_m[d]['rot_deg_per_m']:.3f}" if d in by_m else "–" for d in (1.0, 10.0)]
 
 
-def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
+def experiments(data, quick: bool, load: list) -> tuple[list[list[str]], object]:
     runs = [("gt", "ideal", MapOptions(sensor="ideal"))]
     for k in (1, 3, 10):
         d = Drift(0.01 * k, 0.3 * k, seed=0)
@@ -89,6 +91,7 @@ def experiments(data, quick: bool) -> tuple[list[list[str]], object]:
                      f"{m['fscore']:.3f}", f"{m.get('semantic_accuracy', 0):.3f}", ate, *rpe_cells(m),
                      f"{res.frames_per_s:.1f}"])
         print(rows[-1], flush=True)
+        load.append(os.getloadavg()[0])
     return rows, shown
 
 
@@ -105,18 +108,19 @@ def main() -> None:
     try:
         run(parse_config(cfg), tmp / "out")
         data = load_scene(tmp / "out", "scene_000")
-        speed = fusion_speed(data, list(range(min(n, 120))))
+        load = [os.getloadavg()[0]]
+        speed = fusion_speed(data, list(range(min(n, 120))), load)
         publish("mapping", f"### TSDF fusion (`VoxelBlockGrid`, {min(n, 120)} frames of trajectories/mapping.yaml; "
-                           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)",
+                           f"load average {max(load):.1f} on {os.cpu_count()} cores)",
                 table(["input", "image", "voxel, m", "frames/s"], speed))
-        rows, noisy = experiments(data, args.quick)
+        rows, noisy = experiments(data, args.quick, load)
         pic = ROOT / "docs" / "images" / "map.png"
         write_picture(pic, noisy.mesh, noisy.errors, noisy.metrics["tau_m"], data.poses[noisy.frames][:, :3, 3],
                       noisy.poses[:, :3, 3], noisy.metrics["coverage_per_class"], here=True)
         header = ["poses", "depth sensor", "frames", "accuracy median, mm", "completeness median, mm", "precision",
                   "recall", "F-score", "semantic accuracy", "ATE, m", "RPE 1 m, % / °/m", "RPE 10 m, % / °/m",
                   "fusion frames/s"]
-        body = (f"{provenance()}, load average {os.getloadavg()[0]:.1f} at the end\n\n{n} frames of "
+        body = (f"{provenance()}, load average up to {max(load):.1f} during the runs\n\n{n} frames of "
                 f"trajectories/mapping.yaml (20 fps, 640×480), 5 cm voxels, τ = 10 cm, fused up to 10 m. Fusion "
                 "frames/s are the figures that depend on the machine and its load. The picture: the first noisy "
                 "row's map.\n\n" + table(header, rows) + "\n\n![map](images/map.png)")

@@ -183,7 +183,7 @@ def write_picture(path: Path, mesh, error: np.ndarray, tau: float, gt_path: np.n
         view = np.full((intr.height, intr.width, 3), 235, np.uint8)
         cv2.putText(view, "Open3D's offscreen renderer could not start here", (12, intr.height // 2), FONT, 0.7,
                     INK, 1, cv2.LINE_AA)
-    for pts, colour in ((gt_path, INK), (est_path, (255, 0, 255))):
+    for pts, colour in ((est_path, (255, 0, 255)), (gt_path, INK)):  # the ground truth on top
         if pts is not None and len(pts) > 1:
             cv2.polylines(view, [_project(intr, pose, pts)], False, colour, 2, cv2.LINE_AA)
     cv2.putText(view, "fused surface, roof cut away: distance to GT", (12, 28), FONT, 0.7, INK, 2, cv2.LINE_AA)
