@@ -307,3 +307,15 @@ def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene,
         rows, cols = np.nonzero(mask)
         at = np.array([cols.mean(), rows.mean()])
         assert np.linalg.norm(at - near) < np.linalg.norm(at - other)
+
+
+def test_gt_scene_takes_the_datasets_category_ids():
+    """Classes added in a YAML and clutter are scored by the ids the dataset gave them (not the built-in table)."""
+    from mine_o3d.mapping.evaluate import _semantic_per_class, gt_scene
+
+    box = o3d.geometry.TriangleMesh.create_box()
+    recs = [({"class": "transformer", "category_id": 10}, box), ({"class": "clutter", "category_id": 11}, box)]
+    _, cats = gt_scene(recs)
+    assert cats.tolist() == [10, 11]
+    per = _semantic_per_class(np.array([10, 11, 10]), np.array([10, 11, 11]), {10: "transformer", 11: "clutter"})
+    assert per == {"clutter": {"accuracy": 0.5, "vertices": 2}, "transformer": {"accuracy": 1.0, "vertices": 1}}

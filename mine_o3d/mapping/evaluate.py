@@ -21,7 +21,6 @@ from collections import defaultdict
 import numpy as np
 import open3d as o3d
 
-from ..classes import BY_ID, BY_NAME
 from .dataset import SceneData
 from .fusion import to_world, voxel_key
 
@@ -35,7 +34,7 @@ def gt_scene(meshes) -> tuple[o3d.t.geometry.RaycastingScene, np.ndarray]:
     cats = []
     for rec, mesh in meshes:
         scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
-        cats.append(BY_NAME[rec["class"]].id)
+        cats.append(int(rec["category_id"]))  # the dataset's own ids: classes added in a YAML and clutter too
     return scene, np.array(cats, np.int64)
 
 
@@ -112,16 +111,18 @@ def score_points(points: np.ndarray, to_fused, meshes, observed: np.ndarray, tau
         truth = cats[ans["geometry_ids"].numpy().astype(np.int64)]
         out["semantic_accuracy"] = float(np.mean(fused_classes[voted] == truth[voted])) if voted.any() else 0.0
         out["semantic_voted_share"] = float(np.mean(voted))
-        out["semantic_accuracy_per_class"] = _semantic_per_class(fused_classes[voted], truth[voted])
+        names = {int(rec["category_id"]): rec["class"] for rec, _ in meshes}
+        out["semantic_accuracy_per_class"] = _semantic_per_class(fused_classes[voted], truth[voted], names)
     return out
 
 
-def _semantic_per_class(voted: np.ndarray, truth: np.ndarray) -> dict:
-    """Per GT class (by name): the share of the voted points nearest to it whose vote is that class."""
+def _semantic_per_class(voted: np.ndarray, truth: np.ndarray, names: dict) -> dict:
+    """Per GT class (by name, ``names``: category id → class): the share of the voted points nearest to
+    it whose vote is that class."""
     out = {}
     for c in np.unique(truth):
         near = truth == c
-        out[BY_ID[int(c)].name] = {"accuracy": float(np.mean(voted[near] == c)), "vertices": int(near.sum())}
+        out[names[int(c)]] = {"accuracy": float(np.mean(voted[near] == c)), "vertices": int(near.sum())}
     return dict(sorted(out.items()))
 
 
