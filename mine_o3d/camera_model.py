@@ -313,11 +313,13 @@ class CameraFx:
     the pixels' rays then set the haze's distances, the vignetting and the beam,
     and the streaks go through the lens."""
 
-    def __init__(self, sensor, haze, intr: Intrinsics, lamp_color=None, rays=None, jacobian=None):
+    def __init__(self, sensor, haze, intr: Intrinsics, lamp_color=None, rays=None, jacobian=None,
+                 vary_exposure: bool = False):
         self.sensor, self.haze, self.intr = sensor, haze, intr
         s = sensor
         self.on = bool(s.exposure_s > 0 or s.ev != 0 or s.gain_db != 0 or s.white_balance is not None
-                       or s.vignetting > 0 or s.full_well_e > 0 or s.gamma != 0 or haze.density_per_m > 0)
+                       or s.vignetting > 0 or s.full_well_e > 0 or s.gamma != 0 or haze.density_per_m > 0
+                       or vary_exposure)
         if not self.on:
             return
         self._buf = Buffers()
@@ -337,11 +339,13 @@ class CameraFx:
         self._encode = encode_table(s.gamma)
 
     def apply(self, rgb: np.ndarray, depth: np.ndarray, motion: Motion | None,
-              rng: np.random.Generator) -> np.ndarray:
+              rng: np.random.Generator, ev_offset: float = 0.0) -> np.ndarray:
         """(H, W, 3) uint8 frame this camera makes of ``rgb`` (H, W, 3) uint8
         linear light; ``depth`` (H, W) z-depth in metres (inf = a miss),
         ``motion`` the camera's at the frame time (None = still), ``rng`` the
-        frame's (:func:`frame_rng`). Returns ``rgb`` itself when every effect is off."""
+        frame's (:func:`frame_rng`); ``ev_offset`` stops more (or less) light
+        this frame, light and airlight alike (randomise.exposure_ev). Returns
+        ``rgb`` itself when every effect is off."""
         if not self.on:
             return rgb
         s, hz, buf = self.sensor, self.haze, self._buf
@@ -358,13 +362,15 @@ class CameraFx:
             cv2.subtract(light, self._airlight, dst=light)
             cv2.multiply(light, t3, dst=light)
             cv2.add(light, self._airlight, dst=light)
+        if ev_offset:
+            cv2.multiply(light, _all(2.0**ev_offset), dst=light)
         if s.full_well_e > 0:
             light = sensor_noise(light, s.full_well_e, s.read_noise_e, rng, self._normal, buf)
         return encode(light, self._gains, self._encode, buf)
 
 
 def camera_frame(fx: CameraFx, rgb: np.ndarray, depth: np.ndarray, walk, f: int, seed: int,
-                 variation: int) -> np.ndarray:
+                 variation: int, ev_offset: float = 0.0) -> np.ndarray:
     """Frame ``f`` of ``walk`` (a trajectory.Trajectory) as camera ``fx`` makes
     it of the rendered ``rgb``, with the raycast ``depth`` (grid size, taken per
     image pixel from the cell holding its centre), the walk's velocities at the
@@ -375,4 +381,4 @@ def camera_frame(fx: CameraFx, rgb: np.ndarray, depth: np.ndarray, walk, f: int,
     if walk.velocity is not None:
         motion = Motion.from_world(walk.world_from_camera[f], walk.velocity[f], walk.angular_velocity[f])
     depth = upsample_nearest(depth, fx.intr.width, fx.intr.height)
-    return fx.apply(rgb, depth, motion, frame_rng(seed, variation, f))
+    return fx.apply(rgb, depth, motion, frame_rng(seed, variation, f), ev_offset)

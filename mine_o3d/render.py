@@ -210,6 +210,11 @@ class Renderer:
                     rs.show_geometry(name, False)
                     self._pieces.setdefault(k, []).append(name)
 
+    @property
+    def lighting(self) -> Lighting | None:
+        """The lighting of the loaded scene."""
+        return self._lighting
+
     def set_cap_lamp(self, scale: float) -> None:
         """The cap lamp at ``scale`` × the loaded lighting's intensity (per-frame randomisation)."""
         if "caplamp" in self._lights and self._lighting is not None:

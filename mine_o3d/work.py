@@ -119,15 +119,16 @@ class SceneWork:
         effect is off."""
         from .camera_model import CameraFx
 
-        c = self.cfg.camera
-        fx = CameraFx(c.sensor, c.haze, self.intr)
+        c, vary = self.cfg.camera, self.cfg.randomise.exposure_varies
+        lamp = self.renderer.lighting.cap_lamp_color  # the variation's (randomise.cap_lamp_kelvin): the haze's light
+        fx = CameraFx(c.sensor, c.haze, self.intr, lamp_color=lamp, vary_exposure=vary)
         if not fx.on or self.lens is None:
             return fx if fx.on else None
         from .lens import jacobian
 
         rays = self.lens.directions(self.intr.width, self.intr.height)
-        return CameraFx(c.sensor, c.haze, self.intr, rays=rays, jacobian=jacobian(self.lens.coeffs, rays[..., 0],
-                                                                                   rays[..., 1]))
+        return CameraFx(c.sensor, c.haze, self.intr, lamp_color=lamp, rays=rays,
+                        jacobian=jacobian(self.lens.coeffs, rays[..., 0], rays[..., 1]), vary_exposure=vary)
 
     def prepare(self, f: int) -> None:
         """Raycasting scene (and renderer) ready for frame ``f``, ahead of it:
@@ -178,7 +179,10 @@ class SceneWork:
                 from .camera_model import camera_frame
 
                 maps["render"] = maps["rgb"]
-                maps["rgb"] = camera_frame(self.camera, maps["rgb"], labels.depth, self.traj, f, cfg.seed, self.v)
+                from .scene.randomise import exposure_offset
+
+                maps["rgb"] = camera_frame(self.camera, maps["rgb"], labels.depth, self.traj, f, cfg.seed, self.v,
+                                           exposure_offset(cfg, self.v, f))
                 t0 = timer.add("camera", t0)
         if self.lidar is not None and f in self.lidar[2]:
             maps["lidar"] = self._scan(f)

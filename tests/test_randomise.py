@@ -169,3 +169,26 @@ def test_variations_look_different_and_resume_gives_identical_bytes(tmp_path):
         for j in range(i + 1, 3):
             assert np.abs(stats[i] - stats[j]).max() > 0.1, (i, j)  # 10 % in brightness or contrast, or 0.01 in hue
 
+
+
+def test_exposure_varies_per_frame_and_scales_the_light():
+    """randomise.exposure_ev: a seeded per-frame offset in stops, applied by the camera model to light and airlight
+    alike (2^ev); off at its default."""
+    from mine_o3d.camera_model import CameraFx
+    from mine_o3d.config.models import HazeConfig, SensorConfig
+    from mine_o3d.scene.randomise import exposure_offset
+    from mine_o3d.types import Intrinsics
+
+    assert [exposure_offset(config(), 0, f) for f in range(3)] == [0.0, 0.0, 0.0]
+    cfg = config({"exposure_ev": [-1.0, 1.0]})
+    offs = [exposure_offset(cfg, 0, f) for f in range(20)]
+    assert all(-1.0 <= o <= 1.0 for o in offs) and len(set(offs)) == 20
+    assert offs == [exposure_offset(cfg, 0, f) for f in range(20)]  # the frame's own stream: any order, the same
+    assert offs[:5] != [exposure_offset(cfg, 1, f) for f in range(5)]  # another variation, other offsets
+    intr = Intrinsics.from_hfov(8, 6, 90.0)
+    fx = CameraFx(SensorConfig(), HazeConfig(), intr, vary_exposure=True)  # linear, noiseless: only the exposure
+    grey = np.full((6, 8, 3), 60, np.uint8)
+    rng = np.random.default_rng(0)
+    assert (fx.apply(grey, np.ones((6, 8)), None, rng) == 60).all()
+    assert (fx.apply(grey, np.ones((6, 8)), None, rng, ev_offset=1.0) == 120).all()
+    assert (fx.apply(grey, np.ones((6, 8)), None, rng, ev_offset=-1.0) == 30).all()

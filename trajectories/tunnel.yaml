@@ -99,6 +99,7 @@ randomise:              # per variation (per object for paint, per frame for the
   lamp_height_m: [-0.3, 0.3]
   cap_lamp_kelvin: [4500, 6500]
   cap_lamp_flicker: [0.85, 1.0]
+  exposure_ev: [-0.3, 0.3]      # stops, per frame, on top of camera.sensor.ev
 
 outputs:
   rgb: true             # render RGB (Open3D offscreen, CPU); false: labels only

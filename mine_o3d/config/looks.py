@@ -91,6 +91,10 @@ class RandomiseConfig(_Ranged):
     cap_lamp_flicker: _FACTOR_RANGE = Field([1.0, 1.0], description="cap lamp intensity multiplier range, drawn per "
                                                                     "frame (battery, aim)")
 
+    exposure_ev: _OFFSET_RANGE = Field([0.0, 0.0], description="exposure offset range, stops, drawn per frame "
+                                                               "(auto-exposure hunting, a lamp's aim) and added to "
+                                                               "camera.sensor.ev; applied by the RGB camera model")
+
     @property
     def active(self) -> bool:
         return self.looks_active or self.lights_active or self.per_frame
@@ -108,3 +112,7 @@ class RandomiseConfig(_Ranged):
     @property
     def per_frame(self) -> bool:
         return self.cap_lamp_flicker != [1.0, 1.0]
+
+    @property
+    def exposure_varies(self) -> bool:
+        return self.exposure_ev != [0.0, 0.0]

@@ -118,6 +118,15 @@ def section_looks(cfg, scene, variation: int, looks: dict[int, Look]) -> dict[in
     return out
 
 
+def exposure_offset(cfg, variation: int, frame: int) -> float:
+    """Frame ``frame``'s exposure offset in stops (0.0 when randomise.exposure_ev is [0, 0]), from the
+    frame's own stream ``(variation, STREAM_RANDOMISE, 4, frame)``: any worker, any order, the same."""
+    r = cfg.randomise.exposure_ev
+    if r == [0.0, 0.0]:
+        return 0.0
+    return float(rng_for(cfg.seed, variation, STREAM_RANDOMISE, 4, frame).uniform(r[0], r[1]))
+
+
 def cap_lamp_scale(cfg, variation: int, frame: int) -> float:
     """The cap lamp's intensity multiplier in frame ``frame`` (1.0 when randomise.cap_lamp_flicker is [1, 1])."""
     r = cfg.randomise.cap_lamp_flicker
