@@ -86,7 +86,7 @@ trajectory:
   step: {frequency_hz: 1.8, bob_vertical_m: 0.02, bob_lateral_m: 0.015}
   head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
 
-randomise:              # per variation (per object for paint, per frame for the cap lamp); defaults change nothing
+randomise:              # per variation (per object for paint, per frame for cap lamp and exposure); defaults change nothing
   paint_hue_deg: 12
   paint_saturation: [0.75, 1.15]
   paint_value: [0.75, 1.15]
