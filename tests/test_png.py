@@ -66,3 +66,62 @@ def test_refuses_unknown_level():
 def test_write_error_names_the_file(tmp_path):
     with pytest.raises(OutputError, match="missing"):
         write_png(tmp_path / "missing" / "x.png", CASES["grey8"])
+
+
+def _real_looking_maps(rng) -> dict[str, np.ndarray]:
+    """Maps shaped like a tunnel frame's at 640×480: class ids in long runs,
+    instance ids in blocks, a smooth depth with holes, their panoptic colours."""
+    h, w = 480, 640
+    instance = np.zeros((h, w), np.uint16)
+    for _ in range(60):
+        r, c = rng.integers(0, h), rng.integers(0, w)
+        instance[r : r + rng.integers(2, 120), c : c + rng.integers(2, 200)] = rng.integers(1, 400)
+    classes = (instance % 7).astype(np.uint8)
+    v, u = np.mgrid[0:h, 0:w]
+    depth = (4000 + 9 * v + 2 * u + rng.integers(0, 3, (h, w))).astype(np.uint16)
+    depth[instance == 0] = 0
+    panoptic = np.stack([instance & 255, instance >> 8, (instance * 37) & 255], axis=-1).astype(np.uint8)
+    return {"class": classes, "instance": instance, "depth": depth, "panoptic": panoptic}
+
+
+# Run in fresh interpreters: fill the heap with look-alike data (and, through
+# MALLOC_PERTURB_, every allocation and free with a chosen byte), encode other
+# maps first, then print the digests of the maps in ``argv[1]``. The package is
+# entered below its __init__ (scipy, pydantic: longer than the check itself)
+_ENCODE_ELSEWHERE = """
+import hashlib, json, sys, types
+import numpy as np
+sys.modules["mine_o3d"] = types.ModuleType("mine_o3d")
+sys.modules["mine_o3d"].__path__ = [sys.argv[3]]
+from mine_o3d.writers.png import LEVELS, encode_png, filtered_rows
+maps = dict(np.load(sys.argv[1]))
+salt = int(sys.argv[2])
+junk = [bytearray(filtered_rows(m).tobytes()[salt:] * (1 + k % 3)) for k, m in enumerate(maps.values())]
+junk += [np.full(1 << (14 + k), salt + k, np.uint8) for k in range(8)]
+other = {k: np.roll(m, 17 * salt + 1, axis=1) for k, m in maps.items()}
+[encode_png(m, 1) for m in other.values()]
+del junk[::2]
+digests = {f"{k} {lv}": hashlib.sha256(encode_png(m, lv)).hexdigest() for k, m in maps.items() for lv in LEVELS}
+print(json.dumps(digests))
+"""
+
+
+def test_bytes_do_not_depend_on_the_process(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    maps = _real_looking_maps(np.random.default_rng(11))
+    np.savez(tmp_path / "maps.npz", **maps)
+    here = {f"{k} {lv}": hashlib.sha256(encode_png(m, lv)).hexdigest() for k, m in maps.items() for lv in LEVELS}
+    package = str(Path(__file__).resolve().parents[1] / "mine_o3d")
+    procs = [subprocess.Popen([sys.executable, "-c", _ENCODE_ELSEWHERE, str(tmp_path / "maps.npz"), str(salt), package],
+                              env={**os.environ, "MALLOC_PERTURB_": str(perturb)},
+                              stdout=subprocess.PIPE, text=True)
+             for salt, perturb in ((1, 0), (2, 85), (3, 170))]
+    for p in procs:
+        out, _ = p.communicate(timeout=120)
+        assert p.returncode == 0
+        assert json.loads(out) == here

@@ -194,8 +194,10 @@ class OutputsConfig(_Strict):
     polygons: bool = Field(False, description="COCO polygons for hole-free masks instead of RLE (true/false)")
     meshes: bool = Field(True, description="write each scene variation's meshes (true/false)")
     min_area_px: int = Field(4, ge=1, description="instances with fewer visible pixels are not annotated, pixels")
-    png_compression: int = Field(1, ge=0, le=3, description="ISA-L deflate level of the PNGs: 0 fastest … 3 smallest "
-                                                            "(pixels are lossless at every level)")
+    png_compression: int = Field(1, ge=0, le=3, description="PNG deflate effort: 0 stored uncompressed (fastest, "
+                                                            "largest), 1 libdeflate's fastest level, 2 its level 6, "
+                                                            "3 its level 9 (smallest); pixels are lossless at every "
+                                                            "level")
 
 
 class Config(_Strict):

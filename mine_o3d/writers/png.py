@@ -1,14 +1,22 @@
-"""PNG encoding for the per-frame maps: numpy filtering + ISA-L deflate.
+"""PNG encoding for the per-frame maps: numpy filtering + libdeflate.
 
 Why not OpenCV's encoder: libpng + zlib took a large share of each frame's
-time next to the raycast, and the same PNG filter done in numpy with the IDAT
-compressed by Intel ISA-L (the ``isal`` package) is several times faster, the
-files within a few KB of OpenCV's; ``python bench/png.py`` measures both on
-the bundled walk (docs/performance.md).
+time next to the raycast; the same PNG filter done in numpy with the IDAT
+compressed in one call by libdeflate (the ``deflate`` package, which bundles
+it) is faster and its files are smaller; ``python bench/png.py`` measures both
+on the bundled walk (docs/performance.md).
+
+Why libdeflate: its output is a pure function of the input, the level and the
+libdeflate version (its author: "no version of libdeflate has ever been
+non-deterministic"); each call allocates a fresh compressor and compresses the
+whole buffer, so nothing from earlier calls or from the process's heap
+reaches the parse. Intel ISA-L, used before, gave a different parse of the
+same pixels in different processes.
 
 The files are plain PNGs (one IDAT chunk, 8-bit grey / RGB / RGBA or 16-bit
 grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
-(tests/test_png.py). Encoding is a pure function of the pixels and the level.
+(tests/test_png.py). Encoding is a pure function of the pixels and the level,
+whatever process runs it (tests/test_png.py checks fresh processes).
 """
 
 from __future__ import annotations
@@ -16,22 +24,25 @@ from __future__ import annotations
 import hashlib
 import os
 import struct
+import zlib
 from pathlib import Path
 from types import MappingProxyType
 
+import deflate
 import numpy as np
-from isal import isal_zlib
 
 from ..errors import OutputError
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 LEVELS = (0, 1, 2, 3)
-BLOCK_BYTES = 1 << 16  # ISA-L's deflate levels: 0 fastest … 3 smallest
+# outputs.png_compression → libdeflate level: stored (no compression), its
+# fastest, its default, its slowest before the near-optimal parsers (10–12)
+LIBDEFLATE_LEVEL = MappingProxyType({0: 0, 1: 1, 2: 6, 3: 9})
 _COLOUR_TYPE = MappingProxyType({1: 0, 3: 2, 4: 6})  # channels → PNG colour type (grey, RGB, RGBA)
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
-    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", isal_zlib.crc32(data, isal_zlib.crc32(kind)))
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(data, zlib.crc32(kind)))
 
 
 def filtered_rows(image: np.ndarray) -> np.ndarray:
@@ -65,14 +76,7 @@ def encode_png(image: np.ndarray, level: int = 1) -> bytes:
         raise OutputError(f"PNG compression level must be one of {LEVELS}, got {level}")
     bit_depth = 16 if image.dtype == np.uint16 else 8
     header = struct.pack(">IIBBBBB", w, h, bit_depth, _COLOUR_TYPE[channels], 0, 0, 0)
-    # Filtered and compressed in blocks of rows that stay in the CPU cache (the
-    # SUB filter works within a row, so blocks change nothing but the speed)
-    comp = isal_zlib.compressobj(level)
-    row_bytes = w * channels * image.itemsize
-    step = max(1, BLOCK_BYTES // row_bytes)
-    parts = [comp.compress(filtered_rows(image[r : r + step])) for r in range(0, h, step)]
-    parts.append(comp.flush())
-    idat = b"".join(parts)
+    idat = deflate.zlib_compress(filtered_rows(image), LIBDEFLATE_LEVEL[level])
     return SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
 
 
