@@ -1,4 +1,4 @@
-"""PNG encoding: the pipeline's encoder (numpy SUB filter + ISA-L) against OpenCV's.
+"""PNG encoding: the pipeline's encoder (numpy SUB filter + libdeflate) against OpenCV's.
 
     python bench/png.py [--trajectory trajectories/tunnel.yaml] [--frames 20] [--quick]
 

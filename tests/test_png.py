@@ -1,5 +1,6 @@
-"""Our PNG encoder (numpy SUB filter + ISA-L deflate) writes files that the
-usual readers decode to the exact pixels."""
+"""Our PNG encoder (numpy SUB filter + libdeflate) writes files that the
+usual readers decode to the exact pixels, and the same pixels give the same
+bytes in any process."""
 
 import hashlib
 
