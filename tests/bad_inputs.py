@@ -441,7 +441,6 @@ CASES: list[Case] = [
     C("kelvin-reversed", "config keys", tiny_with(lighting__lamp_kelvin=[6000.0, 2700.0]), "lighting.lamp_kelvin: value error, range must be [min, max]", "`lamp_kelvin: [6000, 2700]`"),
     C("dim-probability", "config keys", tiny_with(lighting__dim_probability=1.5), "lighting.dim_probability", "`dim_probability: 1.5`"),
     C("coverage-needs-supersample", "config keys", tiny_with(outputs__coverage=True), "outputs.coverage: needs camera.supersample > 1", "`outputs.coverage: true` with supersample 1"),
-    C("jpeg-needs-rgb", "config keys", tiny_with(outputs__jpeg_quality=90), "outputs.jpeg_quality: is the RGB frames' file format, but outputs.rgb is off", "`outputs.jpeg_quality: 90` with rgb off"),
     C("jpeg-quality-101", "config keys", tiny_with(outputs__jpeg_quality=101), "outputs.jpeg_quality: input should be less than or equal to 100", "`jpeg_quality: 101`"),
     C("read-noise-needs-full-well", "config keys", tiny_with(camera__sensor={"read_noise_e": 3.0}), "camera.sensor.read_noise_e: needs camera.sensor.full_well_e > 0", "`camera.sensor.read_noise_e: 3` without full_well_e"),
     C("white-balance-zero", "config keys", tiny_with(camera__sensor={"white_balance": [1.0, 0.0, 1.0]}), "camera.sensor.white_balance[1]: input should be greater than 0", "`white_balance: [1, 0, 1]`"),

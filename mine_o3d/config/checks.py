@@ -183,9 +183,6 @@ def _lighting_checks(cfg: Config, path: str) -> None:
 
 def _output_checks(cfg: Config, path: str) -> None:
     out, cam = cfg.outputs, cfg.camera
-    if out.jpeg_quality and not out.rgb:
-        raise config_error(path, "outputs.jpeg_quality", "is the RGB frames' file format, but outputs.rgb is off; turn "
-                                                         "outputs.rgb on or set jpeg_quality to 0")
     if cam.sensor.read_noise_e > 0 and cam.sensor.full_well_e == 0:
         raise config_error(path, "camera.sensor.read_noise_e", "needs camera.sensor.full_well_e > 0 (the electrons "
                                                                "at full scale the noise is measured against)")

@@ -240,7 +240,7 @@ class OutputsConfig(_Strict):
                                                             "3 its level 9 (smallest); pixels are lossless at every "
                                                             "level")
     jpeg_quality: int = Field(0, ge=0, le=100, description="0 = RGB frames as PNG; 1–100 = as JPEG files (.jpg) "
-                                                           "of this quality")
+                                                           "of this quality (nothing to do with outputs.rgb off)")
 
 
 class Config(_Strict):
