@@ -140,3 +140,23 @@ def twin_floor_walk(frames: int = 10) -> dict:
     cfg["camera"].update(width=64, height=48, max_depth_m=3.0)
     cfg["tunnel"]["cull_segment_m"] = 1.0
     return cfg
+
+
+class Interrupted:
+    """A backend that makes the first ``n`` frames of each variation (rendering RGB if ``rgb``), then is
+    interrupted: the staging folder a Ctrl-C leaves, for ``--resume`` tests."""
+
+    processes = 1
+
+    def __init__(self, n: int, rgb: bool = False):
+        self.n, self.rgb = n, rgb
+
+    def check(self, cfg):
+        pass
+
+    def make(self, job, todo, on_frames, first=None):
+        from mine_o3d.backends import local
+
+        yield from local.create(1, rgb=self.rgb).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, first)
+        raise KeyboardInterrupt
+

@@ -12,7 +12,7 @@ import pytest
 from mine_o3d.backends import local
 from mine_o3d.config import parse_config
 
-from .helpers import run, tiny_config
+from .helpers import Interrupted, run, tiny_config
 
 # the bundled walk's kind of values, strong enough to see in 128×96
 CAMERA = {"sensor": {"exposure_s": 0.02, "ev": -0.5, "white_balance": [1.0, 1.0, 1.05], "vignetting": 0.3,
@@ -107,21 +107,9 @@ def test_effects_on_resume_and_two_workers_give_identical_bytes(clean_and_camera
     run(cfg, tmp_path / "two", backend=two)
     assert tree_bytes(tmp_path / "two") == tree_bytes(ref)
 
-    class Interrupted:
-        """Makes the first two frames, then is interrupted."""
-
-        processes = 1
-
-        def check(self, cfg):
-            pass
-
-        def make(self, job, todo, on_frames, first=None):
-            yield from local.create(1, rgb=True).make(job, [(v, fs[:2]) for v, fs in todo], on_frames, first)
-            raise KeyboardInterrupt
-
     out = tmp_path / "resumed"
     with pytest.raises(KeyboardInterrupt):
-        run(cfg, out, backend=Interrupted())
+        run(cfg, out, backend=Interrupted(2, rgb=True))
     run(cfg, out, resume=True)  # frames 2 and 3 made by a fresh walk of the same frames
     assert tree_bytes(out) == tree_bytes(ref)
     shutil.rmtree(tmp_path / "two")

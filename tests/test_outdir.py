@@ -18,7 +18,7 @@ from mine_o3d.config import parse_config
 from mine_o3d.errors import OutputError
 from mine_o3d.outdir import StagedDir, resolve_out
 
-from .helpers import run, tiny_config
+from .helpers import Interrupted, run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -184,24 +184,6 @@ def test_read_only_file_system(traj, tmp_path):
     if r.returncode == 77 or "unshare failed" in r.stderr or "Operation not permitted" in r.stderr:
         pytest.skip("this machine does not allow a private mount namespace")
     assert r.returncode == 2 and "read-only" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
-
-
-class Interrupted:
-    """A backend that makes the first ``n`` frames of each variation, then is interrupted."""
-
-    processes = 1
-
-    def __init__(self, n: int):
-        self.n = n
-
-    def check(self, cfg):
-        pass
-
-    def make(self, job, todo, on_frames, first=None):
-        from mine_o3d.backends import local
-
-        yield from local.create(1, rgb=False).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, first)
-        raise KeyboardInterrupt
 
 
 def interrupted_run(cfg: dict, out: Path, n: int) -> Path:

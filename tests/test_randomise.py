@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from mine_o3d import build_variation
-from mine_o3d.backends import local
 from mine_o3d.config import ConfigError, parse_config
 from mine_o3d.label import Labeller, SegmentPlan
 from mine_o3d.preview import contact_sheet
@@ -20,7 +19,7 @@ from mine_o3d.scene.lighting import plan_lighting, scene_appearance
 from mine_o3d.scene.materials import scene_looks
 from mine_o3d.scene.randomise import cap_lamp_scale, shift_hsv
 
-from .helpers import TINY, run, tiny_config
+from .helpers import TINY, Interrupted, run, tiny_config
 from .test_rock import ROCK
 
 RANDOMISE = {"paint_hue_deg": 40, "paint_saturation": [0.5, 1.2], "paint_value": [0.6, 1.2], "rust": [0.1, 0.4],
@@ -142,19 +141,9 @@ def test_variations_look_different_and_resume_gives_identical_bytes(tmp_path):
     cfg = parse_config(d)
     out = tmp_path / "full"
     run(cfg, out)
-    class Interrupted:
-        processes = 1
-
-        def check(self, cfg):
-            pass
-
-        def make(self, job, todo, on_frames, first=None):
-            yield from local.create(1, rgb=True).make(job, [(v, fs[:2]) for v, fs in todo], on_frames, first)
-            raise KeyboardInterrupt
-
     again = tmp_path / "again"
     with pytest.raises(KeyboardInterrupt):
-        run(cfg, again, backend=Interrupted())
+        run(cfg, again, backend=Interrupted(2, rgb=True))
     run(cfg, again, resume=True)
     files = sorted(p.relative_to(out) for p in out.rglob("*") if p.is_file() and p.name != "dataset.json")
     assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file() and p.name != "dataset.json")

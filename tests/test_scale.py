@@ -16,7 +16,7 @@ from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import parse_config
 from mine_o3d.errors import ConfigError, OutputError
 
-from .helpers import run, tiny_config
+from .helpers import Interrupted, run, tiny_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -144,23 +144,11 @@ def test_resume_redoes_a_damaged_frame(tmp_path):
     run(cfg, out)
     ref = tree_bytes(out)
 
-    class Interrupted:
-        """A backend that makes two frames of each variation, then is interrupted."""
-
-        processes = 1
-
-        def check(self, cfg):
-            pass
-
-        def make(self, job, todo, on_frames, first=None):
-            yield from local.create(1, rgb=False).make(job, [(v, fs[:2]) for v, fs in todo], on_frames, first)
-            raise KeyboardInterrupt
-
     import shutil
 
     shutil.rmtree(out)
     with pytest.raises(KeyboardInterrupt):
-        run(cfg, out, backend=Interrupted())
+        run(cfg, out, backend=Interrupted(2))
     assert staged.is_dir() and not out.exists()  # the partial run stays, for --resume
     (staged / "scenes/scene_000/labels/000001.png").write_bytes(b"broken")
     (staged / "scenes/scene_000/lidar/000000.ply").write_bytes(b"broken")
