@@ -13,6 +13,7 @@ input, with nothing written.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
@@ -95,6 +96,21 @@ def main(argv: list[str] | None = None, own_process: bool = False) -> int:
     return one_line_errors(lambda: run_map(args))
 
 
+@contextlib.contextmanager
+def _staged(out: Path):
+    """A fresh folder beside ``out`` to write the map into; it replaces ``out`` when the block ends without
+    an error, and is removed otherwise (nothing half-written at ``out``)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.map."))
+    try:
+        yield tmp
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def _check_out(out: Path, overwrite: bool) -> None:
     """Refuse an --out that holds anything but an earlier map (that one only with --overwrite)."""
     if out.is_symlink() or (out.exists() and not out.is_dir()):
@@ -173,9 +189,7 @@ def _map(args: argparse.Namespace, data) -> int:
                       args.frames, args.stride, args.odometry)
     res = map_scene(data, opts, progress=not args.no_progress)
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.map."))
-    try:
+    with _staged(out) as tmp:
         m = dict(res.metrics, dataset=str(Path(args.dataset).resolve().name))
         mesh = o3d_world(res.mesh, data.origin)
         _write_ply(tmp / "fused.ply", mesh)
@@ -191,11 +205,6 @@ def _map(args: argparse.Namespace, data) -> int:
                       None if args.poses == "gt" else res.poses[:, :3, 3], m["coverage_per_class"],
                       getattr(args, "own_process", False))
         write_report(tmp / "report.md", m)
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     print(f"mapped {m['frames']} frames of {data.name} into {out} at {res.frames_per_s:.1f} frames/s: "
           f"accuracy median {m['accuracy_m']['median']:.4f} m, completeness median {m['completeness_m']['median']:.4f}"
           f" m, F-score {m['fscore']:.3f} at {m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m"
@@ -221,15 +230,8 @@ def _map_lidar(args: argparse.Namespace, root: Path, name: str) -> int:
                            Drift(args.drift_position, args.drift_heading, args.seed), args.icp, args.seed,
                            args.frames, args.stride)
     res = map_lidar(data, opts)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.map."))
-    try:
+    with _staged(out) as tmp:
         m = write_lidar_map(tmp, res, data.origin, str(root.resolve().name))
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     print(f"mapped {m['frames']} LiDAR scans of {data.name} into {out}: accuracy median {m['accuracy_m']['median']:.4f}"
           f" m, completeness median {m['completeness_m']['median']:.4f} m, F-score {m['fscore']:.3f} at "
           f"{m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m" if "ate_rmse_m" in m else ""))
