@@ -3,8 +3,9 @@
 Why not OpenCV's encoder: libpng + zlib took a large share of each frame's
 time next to the raycast; the same PNG filter done in numpy with the IDAT
 compressed in one call by libdeflate (the ``deflate`` package, which bundles
-it) is as fast or faster and its files are smaller; ``python bench/png.py``
-measures both on the bundled walk (docs/performance.md).
+it) is faster on all but the instance-id maps (about as fast there) and its
+files are smaller; ``python bench/png.py`` measures both on the bundled walk
+(docs/performance.md).
 
 Why libdeflate: its output is a pure function of the input, the level and the
 libdeflate version (its author: "no version of libdeflate has ever been
