@@ -6,9 +6,11 @@ Renders ``--frames`` frames spread along the walk (with their raycast depth and
 the walk's velocities), then times, in interleaved rounds, each effect of the
 trajectory's ``camera.sensor`` / ``camera.haze`` alone (its keys only, the
 others off) and all of them together, per 640×480 frame: wall time with
-OpenCV's threads, and CPU time on one thread (``cv2.setNumThreads(1)``, the
-process's CPU seconds: what the frame costs a core, less exposed to other
-processes on a busy machine). The JPEG row is the file encoding at
+OpenCV's threads (the frame's time on this machine, as the walk runs it: the
+target's measure), and CPU time with OpenCV on one thread
+(``cv2.setNumThreads(1)``; the process's CPU seconds, the camera model's
+second thread included: what the frame costs the cores when every core is
+busy, e.g. with ``--workers``). The JPEG row is the file encoding at
 ``outputs.jpeg_quality`` beside the PNG encoding it replaces. Prints and writes
 the ``camera-fx`` block of docs/performance.md.
 """
@@ -67,7 +69,7 @@ def frames(cfg, var, n: int) -> list[tuple]:
 
 
 def time_all(cams: dict, shots: list, rounds: int, quality: int) -> tuple[dict, dict]:
-    """Median ms per frame: {name: wall} with OpenCV's threads, {name: CPU} on one thread."""
+    """Median ms per frame: {name: wall} with OpenCV's threads, {name: CPU} with OpenCV on one thread."""
     wall: dict[str, list] = {k: [] for k in [*cams, "JPEG file", "PNG file"]}
     cpu: dict[str, list] = {k: [] for k in wall}
     threads = cv2.getNumThreads()
@@ -97,7 +99,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--trajectory", default="trajectories/tunnel.yaml")
     ap.add_argument("--frames", type=int, default=8)
-    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=10)
     args = ap.parse_args()
     cfg = load_config(args.trajectory)
     var = build_variation(cfg, 0, args.trajectory)
@@ -120,9 +122,11 @@ def main() -> None:
         f"exposure {s.exposure_s * 1000:g} ms (longest streak {max(streaks, default=0):.1f} px), ev {s.ev:g}, "
         f"vignetting {s.vignetting:g}, white balance {s.white_balance}, gain {s.gain_db:g} dB, full well "
         f"{s.full_well_e:g} e⁻, read noise {s.read_noise_e:g} e⁻, gamma {s.gamma:g}, haze {h.density_per_m:g}/m "
-        f"(airlight {h.airlight:g}), JPEG quality {cfg.outputs.jpeg_quality}. Target: all together ≤ 15 ms.",
+        f"(airlight {h.airlight:g}), JPEG quality {cfg.outputs.jpeg_quality}. Target: all together ≤ 15 ms "
+        "wall per frame.",
         "",
-        table(["effect (alone: decode + it + encode)", "CPU ms, 1 thread", "wall ms, OpenCV threads"], rows),
+        table(["effect (alone: decode + it + encode)", "CPU ms, OpenCV on 1 thread", "wall ms, OpenCV threads"],
+              rows),
     ])
     publish("camera-fx", "### RGB camera model (bundled walk)", body)
 

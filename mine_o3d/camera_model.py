@@ -40,10 +40,19 @@ as a .jpg). Every random draw comes from the frame's own stream
 (:func:`frame_rng`), so a frame's pixels do not depend on which process made it
 or on what was made before. Only the RGB changes: the label maps are the
 raycast of the frame's pose.
+
+Cost (bench/camera_fx.py): every step is a few OpenCV passes over the frame;
+the exposure, vignetting and the blur's mean share one pass, the frame's normal
+draws and the haze's transmittance are made on a second thread while the first
+blurs, and the steps after the blur run strip by strip (:func:`strips`) so
+that their work arrays stay in cache. Each pixel's value is the same whatever
+the strips or threads.
 """
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -55,12 +64,15 @@ from .types import Intrinsics
 STREAM_CAMERA = 7  # SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)): the sensor noise of one frame
 MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many (12 px)
 BLUR_BAND_ROWS = 48  # the number of samples is chosen per band of this many rows
+STRIP_PIXELS = 1 << 15  # pixels per strip of the per-pixel steps (32768: 51 rows of 640, ~0.4 MB a float array)
 _GAUSS_LEVELS = 1 << 16  # the noise draws 16 random bits per sample and maps them to a normal quantile
 
 
 def frame_rng(seed: int, variation: int, frame: int) -> np.random.Generator:
-    """The camera's random stream for one frame (changing the walk's length never changes a frame's noise)."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA, frame)))
+    """The camera's random stream for one frame (changing the walk's length never changes a frame's noise):
+    SFC64, whose raw words come twice as fast as PCG64's, seeded by the frame's SeedSequence."""
+    return np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA,
+                                                                                        frame))))
 
 
 def _all(v: float) -> tuple[float, float, float, float]:
@@ -69,17 +81,26 @@ def _all(v: float) -> tuple[float, float, float, float]:
 
 
 class Buffers:
-    """Work arrays kept from frame to frame, by name: a fresh 640×480×3
-    float32 array costs its page faults on every frame."""
+    """Work arrays kept from frame to frame, by name and shape: a fresh
+    640×480×3 float32 array costs its page faults on every frame."""
 
     def __init__(self):
-        self._arrays: dict[str, np.ndarray] = {}
+        self._arrays: dict[tuple, np.ndarray] = {}
 
     def __call__(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        a = self._arrays.get(name)
-        if a is None or a.shape != tuple(shape) or a.dtype != dtype:
-            a = self._arrays[name] = np.empty(shape, dtype)
+        key = (name, tuple(shape), np.dtype(dtype).str)
+        a = self._arrays.get(key)
+        if a is None:
+            a = self._arrays[key] = np.empty(shape, dtype)
         return a
+
+
+def strips(height: int, width: int) -> list[slice]:
+    """Row ranges of about ``STRIP_PIXELS`` pixels: the per-pixel steps after
+    the blur run strip by strip, so that their work arrays stay in the core's
+    cache between steps (each step is one pass over them)."""
+    rows = max(1, STRIP_PIXELS // max(1, width))
+    return [slice(r, min(height, r + rows)) for r in range(0, height, rows)]
 
 
 @dataclass(frozen=True)
@@ -99,12 +120,12 @@ class Motion:
 
 @dataclass(frozen=True)
 class PixelGrid:
-    """(H, W) float32 maps of an image's pixel centres: column and row indices
-    (what cv2.remap samples), normalised coordinates x = (u + 0.5 − cx)/fx,
-    y = (v + 0.5 − cy)/fy and the products the motion field uses."""
+    """(H, W) float32 maps of an image's pixel centres: ``base`` (H, W, 2)
+    their column and row indices (what cv2.remap samples), normalised
+    coordinates x = (u + 0.5 − cx)/fx, y = (v + 0.5 − cy)/fy and the products
+    the motion field uses."""
 
-    cols: np.ndarray
-    rows: np.ndarray
+    base: np.ndarray
     x: np.ndarray
     y: np.ndarray
     xy: np.ndarray
@@ -131,10 +152,15 @@ def pixel_grid(intr: Intrinsics, rays: np.ndarray | None = None, jacobian=None) 
     four (H, W) derivatives of its distorted normalised point by the undistorted
     one there (OpenCV's model: mine_o3d/lens.py)."""
     x, y = normalised_coords(intr, rays)
-    cols, rows = np.meshgrid(np.arange(intr.width, dtype=np.float32), np.arange(intr.height, dtype=np.float32))
     maps = (np.ascontiguousarray(a, dtype=np.float32) for a in (x, y, x * y, 1 + x * x, 1 + y * y))
     jac = None if jacobian is None else tuple(np.ascontiguousarray(j, dtype=np.float32) for j in jacobian)
-    return PixelGrid(cols, rows, *maps, jacobian=jac)
+    return PixelGrid(pixel_indices(intr.height, intr.width), *maps, jacobian=jac)
+
+
+def pixel_indices(h: int, w: int) -> np.ndarray:
+    """(h, w, 2) float32 column and row of every pixel: cv2.remap's identity map."""
+    cols, rows = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    return cv2.merge((cols, rows))
 
 
 def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s: float,
@@ -155,12 +181,12 @@ def blur_streaks(depth: np.ndarray, intr: Intrinsics, motion: Motion, exposure_s
     su, sv = intr.fx * exposure_s, intr.fy * exposure_s
     du, dv = buf("du", shape, np.float32), buf("dv", shape, np.float32)
     # translation (x·V_z − V_x)/Z, rotation −Ω_y(1 + x²) + Ω_z·y + Ω_x·xy; and their twins for y
-    for out, p, (a, b), (q, c), d, (r, e) in (
+    for out, p, (a, b), (q, c), (d, f), (r, e) in (
             (du, g.x, (su * vz, -su * vx), (g.one_x2, -su * wy), (g.y, su * wz), (g.xy, su * wx)),
             (dv, g.y, (sv * vz, -sv * vy), (g.one_y2, sv * wx), (g.x, -sv * wz), (g.xy, -sv * wy))):
         cv2.addWeighted(p, a, p, 0.0, b, dst=out)
         cv2.multiply(out, inv_z, dst=out)
-        cv2.addWeighted(q, c, d[0], d[1], 0.0, dst=tmp)
+        cv2.addWeighted(q, c, d, f, 0.0, dst=tmp)
         cv2.scaleAdd(r, e, tmp, dst=tmp)
         cv2.add(out, tmp, dst=out)
     if g.jacobian is not None:  # through the lens: (du, dv) = K · J · (ẋ, ẏ) T
@@ -180,40 +206,69 @@ def blur_samples(longest_px: float) -> int:
     return int(min(MAX_BLUR_SAMPLES, max(2, np.ceil(longest_px))))
 
 
+def _sample_runs(longest: np.ndarray) -> list[tuple[slice, int]]:
+    """(rows, N) of the bands of ``BLUR_BAND_ROWS`` rows, N from each band's
+    longest streak (``longest``: per row), neighbouring bands of the same N
+    joined: one call per sample for each run of rows."""
+    runs: list[tuple[slice, int]] = []
+    for r0 in range(0, len(longest), BLUR_BAND_ROWS):
+        r1 = min(len(longest), r0 + BLUR_BAND_ROWS)
+        n = blur_samples(float(longest[r0:r1].max()))
+        if runs and runs[-1][1] == n:
+            runs[-1] = (slice(runs[-1][0].start, r1), n)
+        else:
+            runs.append((slice(r0, r1), n))
+    return runs
+
+
 def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGrid | None = None,
-                buf: Buffers | None = None) -> np.ndarray:
+                buf: Buffers | None = None, gain: np.ndarray | None = None, scale: float = 1.0) -> np.ndarray:
     """(H, W, 3) float32 light (0–1): the mean of ``image`` ((H, W, 3) uint8
-    linear light) sampled at the midpoints of N equal parts of each pixel's
-    streak, centred on the pixel: what the pixel saw while its scene point
-    moved by (du, dv) during the exposure. N (:func:`blur_samples`) is chosen
-    per band of ``BLUR_BAND_ROWS`` rows from its longest streak, so the near
-    floor's long streaks do not cost the far tunnel's short ones."""
+    linear light, interpolated bilinearly in float) sampled at the midpoints
+    of N equal parts of each pixel's streak, centred on the pixel: what the
+    pixel saw while its scene point moved by (du, dv) during the exposure. N
+    (:func:`blur_samples`) is chosen per band of ``BLUR_BAND_ROWS`` rows from
+    its longest streak, so the near floor's long streaks do not cost the far
+    tunnel's short ones. The mean is multiplied by ``scale`` and, when given,
+    by ``gain`` ((H, W, 4) float32 per pixel, the fourth channel unused) in
+    the same pass."""
     h, w = du.shape
     buf = Buffers() if buf is None else buf
     light = buf("light", (h, w, 3), np.float32)
-    length = cv2.magnitude(du, dv)
-    if not du.size or float(length.max()) == 0.0:
-        np.multiply(image, np.float32(1.0 / 255.0), out=light)
-        return light
-    cols, rows = (grid.cols, grid.rows) if grid is not None else np.meshgrid(
-        np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    # OpenCV remaps four channels several times faster than three
-    rgba = cv2.cvtColor(image, cv2.COLOR_RGB2RGBA, dst=buf("rgba", (h, w, 4), np.uint8))
-    acc, sample = buf("acc", (h, w, 4), np.uint16), buf("sample", (h, w, 4), np.uint8)
-    mx, my = buf("mx", (h, w), np.float32), buf("my", (h, w), np.float32)
-    for r0 in range(0, h, BLUR_BAND_ROWS):  # whole rows: every array below is a contiguous view, written in place
-        band = slice(r0, min(h, r0 + BLUR_BAND_ROWS))
-        n = blur_samples(float(length[band].max()))
-        acc[band] = 0
+    longest = cv2.magnitude(du, dv).max(axis=1) if du.size else np.zeros(0, np.float32)  # per row
+    if not du.size or float(longest.max()) == 0.0:
+        return _exposed(image, gain, scale, light)
+    base = grid.base if grid is not None else pixel_indices(h, w)
+    # OpenCV remaps four float channels faster than three, or than 8-bit ones
+    src = buf("src", (h, w, 4), np.float32)
+    np.copyto(src, cv2.cvtColor(image, cv2.COLOR_RGB2RGBA, dst=buf("rgba", (h, w, 4), np.uint8)))
+    duv = cv2.merge((du, dv), dst=buf("duv", (h, w, 2), np.float32))
+    acc, sample = buf("acc", (h, w, 4), np.float32), buf("sample", (h, w, 4), np.float32)
+    where = buf("map", (h, w, 2), np.float32)
+    for band, n in _sample_runs(longest):  # whole rows: every array below is a contiguous view, written in place
         for k in range(n):
             a = (k + 0.5) / n - 0.5  # the sample's time from mid-exposure, as a share of the exposure
             # at time a·T the pixel sees what the mid-exposure image holds a·(du, dv) behind it
-            cv2.scaleAdd(du[band], -a, cols[band], dst=mx[band])
-            cv2.scaleAdd(dv[band], -a, rows[band], dst=my[band])
-            cv2.remap(rgba, mx[band], my[band], cv2.INTER_LINEAR, dst=sample[band], borderMode=cv2.BORDER_REPLICATE)
-            np.add(acc[band], sample[band], out=acc[band])
-        np.multiply(acc[band, :, :3], np.float32(1.0 / (255.0 * n)), out=light[band])
-    return light
+            cv2.scaleAdd(duv[band], -a, base[band], dst=where[band])
+            cv2.remap(src, where[band], None, cv2.INTER_LINEAR, dst=(sample if k else acc)[band],
+                      borderMode=cv2.BORDER_REPLICATE)
+            if k:
+                cv2.add(acc[band], sample[band], dst=acc[band])
+        c = scale / (255.0 * n)
+        if gain is None:
+            cv2.multiply(acc[band], _all(c), dst=acc[band])
+        else:
+            cv2.multiply(acc[band], gain[band], dst=acc[band], scale=c)
+    return cv2.cvtColor(acc, cv2.COLOR_RGBA2RGB, dst=light)
+
+
+def _exposed(image: np.ndarray, gain: np.ndarray | None, scale: float, out: np.ndarray) -> np.ndarray:
+    """``out`` = uint8 ``image`` / 255 × ``scale`` (× ``gain``, per pixel and channel), in one pass."""
+    if gain is None:  # (cv2.multiply by a scalar into another type is ten times slower)
+        return cv2.addWeighted(image, scale / 255.0, image, 0.0, 0.0, dst=out, dtype=cv2.CV_32F)
+    if gain.shape != image.shape:
+        gain = np.ascontiguousarray(gain[..., :image.shape[-1]])
+    return cv2.multiply(image, gain, dst=out, scale=scale / 255.0, dtype=cv2.CV_32F)
 
 
 def beam_profile(intr: Intrinsics, rays: np.ndarray | None = None) -> np.ndarray:
@@ -255,24 +310,31 @@ def normal_table() -> np.ndarray:
     return (q / np.sqrt(np.mean(q * q))).astype(np.float32)
 
 
-def gaussian(rng: np.random.Generator, shape: tuple[int, ...], table: np.ndarray,
-             out: np.ndarray | None = None) -> np.ndarray:
-    """float32 standard normal draws of ``shape``: 16 random bits each (the
-    generator's raw 64-bit words, four draws a word), mapped through
-    :func:`normal_table`: several times faster than numpy's normals, mean 0, variance 1."""
+def random16(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """uint16 random draws of ``shape``: the generator's raw 64-bit words, four draws a word."""
     n = int(np.prod(shape))
     words = rng.bit_generator.random_raw(-(-n // 4)).astype("<u8", copy=False)
-    return cv2.LUT(words.view("<u2")[:n].reshape(shape), table, dst=out)
+    return words.view("<u2")[:n].reshape(shape)
 
 
-def sensor_noise(light: np.ndarray, full_well_e: float, read_noise_e: float, rng: np.random.Generator,
-                 table: np.ndarray | None = None, buf: Buffers | None = None) -> np.ndarray:
+def gaussian(rng: np.random.Generator, shape: tuple[int, ...], table: np.ndarray,
+             out: np.ndarray | None = None) -> np.ndarray:
+    """float32 standard normal draws of ``shape``: 16 random bits each
+    (:func:`random16`) mapped through :func:`normal_table`: several times
+    faster than numpy's normals, mean 0, variance 1."""
+    return cv2.LUT(random16(rng, shape), table, dst=out)
+
+
+def sensor_noise(light: np.ndarray, full_well_e: float, read_noise_e: float, rng: np.random.Generator | None,
+                 table: np.ndarray | None = None, buf: Buffers | None = None,
+                 normal: np.ndarray | None = None) -> np.ndarray:
     """(H, W, C) float32 light (0–1 of full scale) as read out: ``e = light ·
     full_well_e`` electrons (light clipped to the full well) with shot noise
     (variance e) and read noise (``read_noise_e`` rms), back in units of full
-    scale (negative values are left to the quantiser). ``table``: a
-    :func:`normal_table`, made here when None. With ``buf``, ``light`` is
-    overwritten with the result."""
+    scale (negative values are left to the quantiser). The standard normal
+    draws are ``normal`` (light's shape) when given, else :func:`gaussian`'s
+    from ``rng`` through ``table`` (a :func:`normal_table`, made here when
+    None). With ``buf``, ``light`` is overwritten with the result."""
     out = light if buf is not None else light.copy()
     buf = Buffers() if buf is None else buf
     cv2.min(out, _all(1.0), dst=out)
@@ -280,9 +342,21 @@ def sensor_noise(light: np.ndarray, full_well_e: float, read_noise_e: float, rng
     std = cv2.addWeighted(out, 1.0 / full_well_e, out, 0.0, (read_noise_e / full_well_e) ** 2,
                           dst=buf("std", out.shape, np.float32))
     cv2.sqrt(std, dst=std)
-    n = gaussian(rng, out.shape, normal_table() if table is None else table, buf("normal", out.shape, np.float32))
-    cv2.multiply(std, n, dst=std)
+    if normal is None:
+        normal = gaussian(rng, out.shape, normal_table() if table is None else table,
+                          buf("normal", out.shape, np.float32))
+    cv2.multiply(std, normal, dst=std)
     return cv2.add(out, std, dst=out)
+
+
+def dust_haze(light: np.ndarray, t3: np.ndarray, airlight: np.ndarray, k: float = 1.0) -> np.ndarray:
+    """``light`` (H, W, 3) float32, exposed, seen through dust, in place:
+    ``A·k + (light − A·k)·t`` with ``t3`` the :func:`transmittance` along each
+    pixel's ray in three channels and ``A`` the exposed ``airlight`` (H, W, 3)
+    times this frame's stops ``k``."""
+    cv2.scaleAdd(airlight, -k, light, dst=light)
+    cv2.multiply(light, t3, dst=light)
+    return cv2.scaleAdd(airlight, k, light, dst=light)
 
 
 def encode_table(gamma: float) -> np.ndarray:
@@ -291,19 +365,23 @@ def encode_table(gamma: float) -> np.ndarray:
     return np.rint(255.0 * (ramp if gamma == 0 else ramp ** (1.0 / gamma))).astype(np.uint8)
 
 
-def encode(light: np.ndarray, gains, table: np.ndarray, buf: Buffers | None = None) -> np.ndarray:
+def encode(light: np.ndarray, gains, table: np.ndarray, buf: Buffers | None = None,
+           out: np.ndarray | None = None) -> np.ndarray:
     """(H, W, 3) uint8 of linear ``light`` (H, W, 3) × per-channel ``gains``
     (3,), clipped to [0, 1] and quantised to 16-bit linear steps (the read-out),
-    then through ``table`` (:func:`encode_table`: the gamma, 8 bits)."""
+    then through ``table`` (:func:`encode_table`: the gamma, 8 bits); into
+    ``out`` when given."""
     buf = Buffers() if buf is None else buf
     steps = float(_GAUSS_LEVELS - 1)
-    v = cv2.multiply(light, tuple(float(g) * steps for g in gains) + (0.0,), dst=buf("code", light.shape, np.float32))
-    cv2.add(v, _all(0.5), dst=v)
+    m = np.zeros((3, 4), np.float32)
+    m[:, 3] = 0.5  # light × gain × steps + 0.5 per channel, in one pass
+    m[[0, 1, 2], [0, 1, 2]] = [float(g) * steps for g in gains]
+    v = cv2.transform(light, m, dst=buf("code", light.shape, np.float32))
     cv2.min(v, _all(steps), dst=v)
     cv2.max(v, _all(0.0), dst=v)
     idx = buf("index", light.shape, np.uint16)
     np.copyto(idx, v, casting="unsafe")  # truncated after + 0.5: rounded
-    return cv2.LUT(idx, table)
+    return cv2.LUT(idx, table, dst=out)
 
 
 class CameraFx:
@@ -322,21 +400,40 @@ class CameraFx:
                        or vary_exposure)
         if not self.on:
             return
-        self._buf = Buffers()
+        self._buf, self._aside = Buffers(), Buffers()  # this thread's work arrays, and the second thread's
+        self._pool, self._pool_pid = None, None
         self.grid = pixel_grid(intr, rays, jacobian) if s.exposure_s > 0 else None
-        gain = (vignette(intr, s.vignetting, rays) if s.vignetting > 0
-                else np.ones((intr.height, intr.width), np.float32))
-        gain *= np.float32(2.0**s.ev)  # light × this before the sensor: exposure and vignetting
-        self._exposure = None if s.vignetting == 0 and s.ev == 0 else cv2.merge((gain, gain, gain))
+        # light × 2^ev × the vignetting before the sensor, in the pass that reads the rendered image
+        self._ev = 2.0**s.ev
+        v = vignette(intr, s.vignetting, rays) if s.vignetting > 0 else None
+        self._vignette = None if v is None else cv2.merge((v, v, v, v) if s.exposure_s > 0 else (v, v, v))
         if haze.density_per_m > 0:
             colour = lamp_color if lamp_color is not None else CAP_LAMP_COLOR
-            air = haze.airlight * beam_profile(intr, rays) * gain  # the airlight is exposed like the light behind it
+            air = haze.airlight * beam_profile(intr, rays) * np.float32(self._ev)
+            if v is not None:
+                air *= v  # the airlight is exposed like the light behind it
             self._lengths = ray_lengths(intr, rays)
             self._airlight = cv2.merge(tuple((air * c).astype(np.float32) for c in colour))
         self._normal = normal_table() if s.full_well_e > 0 else None
         wb = s.white_balance if s.white_balance is not None else (1.0, 1.0, 1.0)
         self._gains = tuple(10.0 ** (s.gain_db / 20.0) * float(g) for g in wb)
         self._encode = encode_table(s.gamma)
+
+    def _helper(self) -> ThreadPoolExecutor:
+        """The second thread, this process's own (a forked child makes its own: threads do not survive a fork)."""
+        if self._pool_pid != os.getpid():
+            self._pool, self._pool_pid = ThreadPoolExecutor(1, thread_name_prefix="camera-fx"), os.getpid()
+        return self._pool
+
+    def _through(self, depth: np.ndarray) -> np.ndarray:
+        """(H, W, 3) the haze's transmittance of ``depth`` (the second thread's buffers)."""
+        h, w = depth.shape
+        t = transmittance(depth, self._lengths, self.haze.density_per_m, self._aside("t", (h, w), np.float32))
+        return cv2.merge((t, t, t), dst=self._aside("t3", (h, w, 3), np.float32))
+
+    def _normals(self, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+        """Standard normal draws of ``shape`` from the frame's stream (the second thread's buffer)."""
+        return cv2.LUT(random16(rng, shape), self._normal, dst=self._aside("normal", shape, np.float32))
 
     def apply(self, rgb: np.ndarray, depth: np.ndarray, motion: Motion | None,
               rng: np.random.Generator, ev_offset: float = 0.0) -> np.ndarray:
@@ -349,24 +446,28 @@ class CameraFx:
         if not self.on:
             return rgb
         s, hz, buf = self.sensor, self.haze, self._buf
+        k = 2.0**ev_offset  # this frame's stops, on the light and the airlight alike
+        noise = s.full_well_e > 0
+        haze = hz.density_per_m > 0
+        # made on a second thread while this one blurs: the frame's normal draws and the haze's transmittance
+        draws = self._helper().submit(self._normals, rng, rgb.shape) if noise else None
+        through = self._helper().submit(self._through, depth) if haze else None
         if s.exposure_s > 0 and motion is not None:
             du, dv = blur_streaks(depth, self.intr, motion, s.exposure_s, self.grid, buf)
-            light = motion_blur(rgb, du, dv, self.grid, buf)
+            light = motion_blur(rgb, du, dv, self.grid, buf, self._vignette, self._ev * k)
         else:
-            light = np.multiply(rgb, np.float32(1.0 / 255.0), out=buf("light", rgb.shape, np.float32))
-        if self._exposure is not None:
-            cv2.multiply(light, self._exposure, dst=light)
-        if hz.density_per_m > 0:  # exposed airlight A + (exposed light − A)·t
-            t = transmittance(depth, self._lengths, hz.density_per_m, buf("t", depth.shape, np.float32))
-            t3 = cv2.merge((t, t, t), dst=buf("t3", rgb.shape, np.float32))
-            cv2.subtract(light, self._airlight, dst=light)
-            cv2.multiply(light, t3, dst=light)
-            cv2.add(light, self._airlight, dst=light)
-        if ev_offset:
-            cv2.multiply(light, _all(2.0**ev_offset), dst=light)
-        if s.full_well_e > 0:
-            light = sensor_noise(light, s.full_well_e, s.read_noise_e, rng, self._normal, buf)
-        return encode(light, self._gains, self._encode, buf)
+            light = _exposed(rgb, self._vignette, self._ev * k, buf("light", rgb.shape, np.float32))
+        normals = draws.result() if noise else None
+        t3 = through.result() if haze else None
+        out = np.empty(rgb.shape, np.uint8)
+        for rows in strips(*rgb.shape[:2]):
+            part = light[rows]
+            if haze:
+                dust_haze(part, t3[rows], self._airlight[rows], k)
+            if noise:
+                sensor_noise(part, s.full_well_e, s.read_noise_e, None, buf=buf, normal=normals[rows])
+            encode(part, self._gains, self._encode, buf, out[rows])
+        return out
 
 
 def camera_frame(fx: CameraFx, rgb: np.ndarray, depth: np.ndarray, walk, f: int, seed: int,

@@ -178,8 +178,8 @@ def test_blur_is_the_mean_of_samples_along_each_streak():
     for r in (0, 47, 60, 100, 143):  # rows of different bands take different numbers of samples
         band = slice(r - r % cm.BLUR_BAND_ROWS, r - r % cm.BLUR_BAND_ROWS + cm.BLUR_BAND_ROWS)
         n = cm.blur_samples(float(np.hypot(du[band], dv[band]).max()))
-        ref = np.mean([cv2.remap(img, cols - np.float32(a) * du, rows - np.float32(a) * dv, cv2.INTER_LINEAR,
-                                 borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+        ref = np.mean([cv2.remap(img.astype(np.float32), cols - np.float32(a) * du, rows - np.float32(a) * dv,
+                                 cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
                        for a in (np.arange(n) + 0.5) / n - 0.5], axis=0) / 255.0
         assert np.abs(out[r] - ref[r]).max() < 1e-6
         used.add(n)

@@ -100,6 +100,16 @@ def test_the_wide_source_render_covers_every_pixel_at_full_density():
         assert np.abs(np.diff(mx, axis=1)).min() >= 0.999 and np.abs(np.diff(my, axis=0)).min() >= 0.999
 
 
+def test_the_rgb_remap_is_opencvs_bilinear_remap_of_the_source():
+    """Lens.remap goes through four channels for speed; the pixels are OpenCV's three-channel remap's."""
+    lens = Lens(Intrinsics.from_hfov(128, 96, 90), LENS)
+    src = lens.source
+    img = np.random.default_rng(4).integers(0, 256, (src.height, src.width, 3), dtype=np.uint8)
+    ref = cv2.remap(img, *lens.maps, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    out = lens.remap(img)
+    assert out.shape == (96, 128, 3) and np.array_equal(out, ref)
+
+
 def _walk(out: Path, distortion, frames: int = 2) -> Path:
     c = tiny_config(frames)
     if distortion != "absent":
