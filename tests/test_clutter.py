@@ -106,3 +106,19 @@ def test_the_warehouse_trajectory_walks_with_its_own_classes(tmp_path):
     names = {c["id"]: c["name"] for c in inst["categories"]}
     seen = {names[a["category_id"]] for a in inst["annotations"]}
     assert {"transformer", "electrical_cabinet", "axial_fan"} <= seen
+
+
+def test_a_run_with_no_clear_stretch_of_its_length_is_placed_shorter():
+    """A ladder on the left wall mid-tunnel leaves no clear 30 m cable run on that wall: the run is halved."""
+    c = copy.deepcopy(TINY)
+    c["objects"] = [{"class": "ladder", "count": 1, "placement": {"station": [18, 19], "side": "left"}}]
+    c["clutter"] = [{"kind": "cables", "count": 1, "side": "left", "length": [30, 34]}]
+    scene = build_variation(parse_config(c)).scene
+    (ladder,) = [o for o in scene.objects if o.class_name == "ladder"]
+    (cable,) = [o for o in scene.objects if o.class_name == "clutter"]
+    a = cable.attributes
+    assert a["shortened_from"] == [30, 34] and 15 <= a["to"] - a["from"] <= 17
+    assert not (a["from"] < ladder.attributes["station"] < a["to"])
+    c["clutter"][0]["length"] = [8, 10]  # a run that fits is drawn as asked
+    (cable,) = [o for o in build_variation(parse_config(c)).scene.objects if o.class_name == "clutter"]
+    assert "shortened_from" not in cable.attributes and 8 <= cable.attributes["to"] - cable.attributes["from"] <= 10

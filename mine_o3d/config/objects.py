@@ -222,7 +222,9 @@ class ClutterEntry(_Ranged):
                                                       "= none, nothing computed")
     station: StationRange | None = Field(None, description="[from, to] metres along the centreline (≥ 0); null = "
                                                               "whole tunnel")
-    length: LengthRange = Field([8.0, 25.0], description="[min, max] length of a run (rails, cables, duct), metres")
+    length: LengthRange = Field([8.0, 25.0], description="[min, max] length of a run (rails, cables, duct), metres; "
+                                                          "with no clear run this long in max_tries tries, runs of "
+                                                          "½, ¼ and ⅛ of it are tried before the placement fails")
     side: Side = Field("either", description="which wall for cables and rock bolts: left, right or either")
     clearance: float = Field(0.02, ge=0, le=5, description="minimum gap to other solids, metres")
     max_tries: int = Field(100, ge=1, le=100000, description="candidate positions drawn before the placement fails "

@@ -5,11 +5,14 @@ ventilation duct under the roof, rock bolts with mesh panels, floor grates.
 Each kind is one function drawing a candidate in tunnel coordinates: (mesh,
 colliders, params, ignore_walkway), where mesh is a function that builds the
 mesh: only the candidate that passes the tests is built (a draw is made
-before any mesh, so deferring it changes nothing). Rails and grates lie flat on the floor, so
-the walkway may pass over them; everything else keeps out of it. Clutter is
-placed after the equipment, by the same tests (inside the opening, clear of
-every solid), under the ``clutter`` class: its own instance ids and meshes in
-the label maps, never a COCO instance, void in panoptic.
+before any mesh, so deferring it changes nothing). Rails and grates lie flat
+on the floor, so the walkway may pass over them; everything else keeps out of
+it. Clutter is placed after the equipment, by the same tests (inside the
+opening, clear of every solid), under the ``clutter`` class: its own instance
+ids and meshes in the label maps, never a COCO instance, void in panoptic. A
+run (rails, cables, duct) that finds no clear stretch of its drawn length
+among the walls' equipment is tried shorter, ``RUN_SHRINKS`` times halved; its
+params then say ``shortened_from``.
 """
 
 from __future__ import annotations
@@ -225,6 +228,8 @@ def grate(rng, entry, samples, profile):
     return mesh, obbs, {"kind": "grate", "station": s, "size": [w, d]}, True
 
 
+RUNS = frozenset({"rails", "cables", "duct"})  # kinds drawn as runs of ClutterEntry.length
+RUN_SHRINKS = 3  # a run with no clear stretch of its length is tried at ½, ¼ and ⅛ of it before placement fails
 KINDS = MappingProxyType({"rails": rails, "cables": cables, "duct": duct, "rock_bolts": rock_bolts, "grate": grate})
 
 
@@ -240,18 +245,34 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
     for i, entry in enumerate(cfg.clutter):
         for k in range(entry.count):
             rng = rng_for(cfg.seed, variation, stream, i, k)
-            for _ in range(entry.max_tries):
-                c = KINDS[entry.kind](rng, entry, samples, profile)
-                if isinstance(c, str) or not inside_tunnel(c[1], samples, profile):
-                    continue
-                if colliders.first_hit(c[1], entry.clearance, (WALKWAY,) if c[3] else ()) is None:
+            c, drawn = None, entry
+            for shrink in range(RUN_SHRINKS + 1 if entry.kind in RUNS else 1):
+                if shrink:  # no clear run of the asked length: half as long, the same rules
+                    drawn = entry.model_copy(update={"length": [v * 0.5**shrink for v in entry.length]})
+                c = _first_clear(rng, drawn, samples, profile, colliders, inside_tunnel, WALKWAY)
+                if c is not None:
                     break
-            else:
+            if c is None:
+                shorter = (f" (runs down to {entry.length[0] * 0.5**RUN_SHRINKS:g} m included)"
+                           if entry.kind in RUNS else "")
                 raise PlacementError(f"clutter[{i}] #{k + 1}: could not place {entry.kind} in {entry.max_tries} "
-                                     "tries clear of the equipment; lower count or widen station")
+                                     f"tries clear of the equipment{shorter}; lower count or widen station")
             build_mesh, obbs, params, _ = c
+            if drawn is not entry:
+                params = dict(params, shortened_from=list(entry.length))
             colliders.add(obbs, next_id, f"{CLUTTER}#{next_id}")
             out.append(SceneObject(next_id, CLUTTER, f"{CLUTTER}_{entry.kind}_{k + 1:03d}", build_mesh(), obbs,
                                    dict(params, clutter_entry=i)))
             next_id += 1
     return out
+
+
+def _first_clear(rng, entry, samples, profile, colliders, inside_tunnel, walkway):
+    """The first of ``entry.max_tries`` candidates inside the opening and clear of every solid, or None."""
+    for _ in range(entry.max_tries):
+        c = KINDS[entry.kind](rng, entry, samples, profile)
+        if isinstance(c, str) or not inside_tunnel(c[1], samples, profile):
+            continue
+        if colliders.first_hit(c[1], entry.clearance, (walkway,) if c[3] else ()) is None:
+            return c
+    return None
