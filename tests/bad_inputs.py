@@ -679,6 +679,17 @@ def glb_cube(uri: str | None = None) -> bytes:
     return struct.pack("<III", 0x46546C67, 2, 12 + len(body)) + body
 
 
+def obj_with_mtl(mtllib: str, mtl_text: str) -> Callable[[Path], list[str]]:
+    """Setup: asset_case's, the OBJ naming ``mtllib`` and thing.mtl holding ``mtl_text``."""
+    inner = asset_case(f"mtllib {mtllib}\n" + CUBE_MM, units="mm")
+
+    def setup(tmp: Path) -> list[str]:
+        (tmp / "thing.mtl").write_text(mtl_text, encoding="utf-8")
+        return inner(tmp)
+
+    return setup
+
+
 # a PLY face naming vertex 500000000 of 3: Open3D's reader segfaults on it
 PLY_BAD_FACE = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
                 "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n500 0 0\n0 500 0\n"
@@ -689,6 +700,8 @@ CASES += [
     C("asset-glb-truncated", "asset files", asset_case(glb_cube()[:300], "thing.glb", "thing.glb", units="mm"), "assets[0] (thing): no triangles could be read", "a binary glTF cut short"),
     C("asset-gltf-truncated", "asset files", asset_case(glb_cube()[20:200], "thing.gltf", "thing.gltf", units="mm"), "no triangles could be read", "a glTF whose JSON is cut short"),
     C("asset-gltf-uri-escape", "asset files", asset_case(glb_cube("../cube.bin"), "thing.glb", "thing.glb", units="mm"), "uri '../cube.bin': '../cube.bin' resolves to", "a glTF whose buffer is `../cube.bin`"),
+    C("asset-obj-mtllib-escape", "asset files", obj_with_mtl("../thing.mtl", "newmtl m\n"), "mtllib '../thing.mtl': '../thing.mtl' resolves to", "an OBJ whose `mtllib` is `../thing.mtl`"),
+    C("asset-mtl-map-escape", "asset files", obj_with_mtl("thing.mtl", "newmtl m\nmap_Kd -s 1 1 1 /etc/rock.png\n"), "thing.mtl: map_kd '/etc/rock.png': '/etc/rock.png' is an absolute path", "an MTL whose `map_Kd` is `/etc/rock.png`"),
     C("asset-dotdot", "asset files", asset_case(CUBE_MM, "../thing.obj", units="mm"), "outside the folders assets may come from", "an asset `file: ../thing.obj`"),
     C("asset-absolute", "asset files", asset_case(CUBE_MM, "/etc/thing.obj", units="mm"), "is an absolute path", "an asset `file: /etc/thing.obj`"),
     C("asset-missing", "asset files", asset_case(None, units="mm"), "no such file", "an asset file that does not exist"),

@@ -100,6 +100,20 @@ def test_paths_out_of_the_allowed_folders_are_refused(tmp_path, bad, expect):
     assert expect in str(info.value) and "\n" not in str(info.value)
 
 
+def test_an_obj_naming_its_material_and_texture_inside_its_folder_loads(tmp_path):
+    """mtllib and map_Kd below the OBJ's folder are fine (escapes are refused: tests/bad_inputs.py)."""
+    import cv2
+
+    write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
+    text = (tmp_path / "crate.obj").read_text()
+    (tmp_path / "crate.obj").write_text("mtllib crate.mtl\nusemtl paint\n" + text)
+    (tmp_path / "tex").mkdir()
+    cv2.imwrite(str(tmp_path / "tex" / "crate.png"), np.full((8, 8, 3), 90, np.uint8))
+    (tmp_path / "crate.mtl").write_text("newmtl paint\nKd 1 1 1\nmap_Kd -s 1 1 1 tex/crate.png\n")
+    p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
+    assert load_config(p).library.assets["crate"].mesh.triangles.shape == (12, 3)
+
+
 def test_catalogue_path_escaping_the_trajectory_folder_is_refused(tmp_path):
     inner = tmp_path / "inner"
     inner.mkdir()

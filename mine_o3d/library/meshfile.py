@@ -51,6 +51,8 @@ def _read(path: Path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | 
         raise ConfigError(f"{where}: no such file; put the mesh there or fix the catalogue's file key")
     if path.suffix.lower() in (".gltf", ".glb"):
         _check_references(path, where)
+    elif path.suffix.lower() == ".obj":
+        _check_obj_references(path, where)
     arrays, said = reader().read(path, where)
     if arrays is None:
         raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file"
@@ -78,6 +80,35 @@ def _check_references(path: Path, where: str) -> None:
     for uri in refs:
         if isinstance(uri, str) and not uri.startswith("data:"):
             confined(unquote(uri), (path.parent,), f"{where}: uri {uri!r}")
+
+
+# MTL statements naming an image file (the file name is the statement's last word, after its options)
+_MTL_MAPS = frozenset({"map_ka", "map_kd", "map_ks", "map_ke", "map_ns", "map_d", "map_bump", "bump", "disp", "decal",
+                       "refl", "norm", "map_pr", "map_pm", "map_ps", "map_kn"})
+
+
+def _statements(path: Path, keys: frozenset) -> list[tuple[str, list[str]]]:
+    """(keyword, words) of the lines of a text file whose first word (lower case) is in ``keys``."""
+    out = []
+    with open(path, "rb") as fh:
+        for raw in fh:
+            words = raw.decode("utf-8", "replace").split()
+            if words and words[0].lower() in keys:
+                out.append((words[0].lower(), words[1:]))
+    return out
+
+
+def _check_obj_references(path: Path, where: str) -> None:
+    """An OBJ's material libraries (``mtllib``) and their image maps (``map_Kd`` and the like) are files in
+    the OBJ's own folder or below it: no absolute path, no ``..`` out of it, no symlink out of it."""
+    for _, names in _statements(path, frozenset({"mtllib"})):
+        for name in names:
+            mtl = confined(name, (path.parent,), f"{where}: mtllib {name!r}")
+            if not mtl.is_file():
+                continue  # assimp reads the mesh without it: no material, no texture
+            for key, words in _statements(mtl, _MTL_MAPS):
+                if words:
+                    confined(words[-1], (path.parent,), f"{where}: {mtl.name}: {key} {words[-1]!r}")
 
 
 def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
