@@ -419,6 +419,10 @@ class CameraFx:
         self._gains = tuple(10.0 ** (s.gain_db / 20.0) * float(g) for g in wb)
         self._encode = encode_table(s.gamma)
 
+    def __getstate__(self) -> dict:
+        """Pickled (sent to another process) without its thread: the other process starts its own."""
+        return dict(self.__dict__, _pool=None, _pool_pid=None)
+
     def _helper(self) -> ThreadPoolExecutor:
         """The second thread, this process's own (a forked child makes its own: threads do not survive a fork)."""
         if self._pool_pid != os.getpid():

@@ -247,3 +247,15 @@ def test_pinhole_rays_given_as_a_lens_change_nothing():
     b = cm.CameraFx(sensor, haze, INTR, rays=rays, jacobian=(ones, zeros, zeros, ones)).apply(
         img, depth, motion, cm.frame_rng(0, 0, 1))
     assert np.abs(a.astype(int) - b).max() <= 1  # float32 rounding of the identity lens at most
+
+
+def test_a_camera_pickled_after_use_gives_the_same_frames():
+    """Its second thread stays behind; the copy starts its own (a worker process gets cameras this way)."""
+    import pickle
+
+    fx = fx_of(exposure_s=0.01, full_well_e=5000, haze={"density_per_m": 0.05})
+    img, depth = textured(), np.random.default_rng(2).uniform(0.5, 30, SHAPE).astype(np.float32)
+    motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
+    a = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 3))
+    copy = pickle.loads(pickle.dumps(fx))
+    assert np.array_equal(copy.apply(img, depth, motion, cm.frame_rng(0, 0, 3)), a)
