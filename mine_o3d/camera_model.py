@@ -337,7 +337,8 @@ def sensor_noise(light: np.ndarray, full_well_e: float, read_noise_e: float, rng
     None). With ``buf``, ``light`` is overwritten with the result."""
     out = light if buf is not None else light.copy()
     buf = Buffers() if buf is None else buf
-    cv2.min(out, _all(1.0), dst=out)
+    cv2.min(out, _all(1.0), dst=out)  # electrons: at most the full well and never fewer than none
+    cv2.max(out, _all(0.0), dst=out)
     # in units of full scale: variance light/full_well + (read_noise/full_well)²
     std = cv2.addWeighted(out, 1.0 / full_well_e, out, 0.0, (read_noise_e / full_well_e) ** 2,
                           dst=buf("std", out.shape, np.float32))
@@ -420,8 +421,8 @@ class CameraFx:
         self._encode = encode_table(s.gamma)
 
     def __getstate__(self) -> dict:
-        """Pickled (sent to another process) without its thread: the other process starts its own."""
-        return dict(self.__dict__, _pool=None, _pool_pid=None)
+        """Pickled (sent to another process) without its thread and work arrays: the other process makes its own."""
+        return dict(self.__dict__, _pool=None, _pool_pid=None, _buf=Buffers(), _aside=Buffers())
 
     def _helper(self) -> ThreadPoolExecutor:
         """The second thread, this process's own (a forked child makes its own: threads do not survive a fork)."""

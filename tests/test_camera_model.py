@@ -259,3 +259,13 @@ def test_a_camera_pickled_after_use_gives_the_same_frames():
     a = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 3))
     copy = pickle.loads(pickle.dumps(fx))
     assert np.array_equal(copy.apply(img, depth, motion, cm.frame_rng(0, 0, 3)), a)
+
+
+def test_black_seen_through_no_dust_stays_black_without_read_noise():
+    """Haze at t = 1 (depth 0) may leave light a rounding below zero; the sensor reads it as no electrons."""
+    fx = cm.CameraFx(SensorConfig(full_well_e=20000.0), HazeConfig(density_per_m=0.1, airlight=1.0), INTR,
+                     vary_exposure=True)
+    img, depth = np.zeros(SHAPE + (3,), np.uint8), np.zeros(SHAPE, np.float32)
+    for ev in (0.0, 0.25, -1.3):
+        out = fx.apply(img, depth, None, cm.frame_rng(0, 0, 0), ev_offset=ev)
+        assert out.max() == 0
