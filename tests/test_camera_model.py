@@ -269,3 +269,15 @@ def test_black_seen_through_no_dust_stays_black_without_read_noise():
     for ev in (0.0, 0.25, -1.3):
         out = fx.apply(img, depth, None, cm.frame_rng(0, 0, 0), ev_offset=ev)
         assert out.max() == 0
+
+
+def test_pixels_do_not_depend_on_the_strips(monkeypatch):
+    fx = fx_of(exposure_s=0.01, vignetting=0.4, full_well_e=5000, read_noise_e=3, white_balance=[1.1, 1.0, 0.9],
+               gamma=2.2, haze={"density_per_m": 0.05, "airlight": 0.3})
+    img, depth = textured(), np.random.default_rng(5).uniform(0.5, 30, SHAPE).astype(np.float32)
+    motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
+    outs = []
+    for pixels in (1 << 30, 1 << 15, 97):  # one strip, the default, strips of less than a row
+        monkeypatch.setattr(cm, "STRIP_PIXELS", pixels)
+        outs.append(fx.apply(img, depth, motion, cm.frame_rng(1, 0, 4), ev_offset=0.3))
+    assert all(np.array_equal(outs[0], o) for o in outs[1:])
