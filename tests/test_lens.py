@@ -378,3 +378,36 @@ def test_two_workers_write_the_same_distorted_dataset(tmp_path):
     assert s.processes == 2
     a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
     assert a.keys() == b.keys() and [k for k in a if a[k] != b[k]] == []
+
+
+# in a process of its own: the lens's wide render needs a renderer of its size
+LENS_RUNS = """
+import json, sys
+from pathlib import Path
+import pytest
+from mine_o3d.backends import local
+from mine_o3d.config import parse_config
+from tests.helpers import Interrupted, run
+from tests.test_camera_run import CAMERA, tree_bytes, with_rgb
+c = with_rgb(4, CAMERA, jpeg=90)
+c["camera"]["distortion"] = json.loads(sys.argv[1])
+c["randomise"] = {"cap_lamp_flicker": [0.85, 1.0], "exposure_ev": [-0.3, 0.3]}
+cfg, tmp = parse_config(c), Path(sys.argv[2])
+run(cfg, tmp / "one")
+run(cfg, tmp / "two", backend=local.create(2, rgb=True, wait_for_helpers=True))
+with pytest.raises(KeyboardInterrupt):
+    run(cfg, tmp / "resumed", backend=Interrupted(2, rgb=True))
+run(cfg, tmp / "resumed", resume=True)
+ref = tree_bytes(tmp / "one")
+print(json.dumps({"files": len(ref), "two": tree_bytes(tmp / "two") == ref,
+                  "resumed": tree_bytes(tmp / "resumed") == ref}))
+"""
+
+
+@pytest.mark.slow
+def test_distorted_rgb_with_every_effect_is_the_same_bytes_from_two_workers_and_a_resume(tmp_path):
+    out = subprocess.run([sys.executable, "-c", LENS_RUNS, json.dumps(LENS), str(tmp_path)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res == {"files": res["files"], "two": True, "resumed": True} and res["files"] > 20, res
