@@ -70,7 +70,7 @@ _GAUSS_LEVELS = 1 << 16  # the noise draws 16 random bits per sample and maps th
 
 def frame_rng(seed: int, variation: int, frame: int) -> np.random.Generator:
     """The camera's random stream for one frame (changing the walk's length never changes a frame's noise):
-    SFC64, whose raw words come twice as fast as PCG64's, seeded by the frame's SeedSequence."""
+    SFC64 (cheaper raw words than PCG64's), seeded by the frame's SeedSequence."""
     return np.random.Generator(np.random.SFC64(np.random.SeedSequence(seed, spawn_key=(variation, STREAM_CAMERA,
                                                                                         frame))))
 
@@ -264,7 +264,7 @@ def motion_blur(image: np.ndarray, du: np.ndarray, dv: np.ndarray, grid: PixelGr
 
 def _exposed(image: np.ndarray, gain: np.ndarray | None, scale: float, out: np.ndarray) -> np.ndarray:
     """``out`` = uint8 ``image`` / 255 × ``scale`` (× ``gain``, per pixel and channel), in one pass."""
-    if gain is None:  # (cv2.multiply by a scalar into another type is ten times slower)
+    if gain is None:  # (cv2.multiply by a scalar into another type takes a slow path)
         return cv2.addWeighted(image, scale / 255.0, image, 0.0, 0.0, dst=out, dtype=cv2.CV_32F)
     if gain.shape != image.shape:
         gain = np.ascontiguousarray(gain[..., :image.shape[-1]])

@@ -213,7 +213,7 @@ class Lens:
     def remap(self, image: np.ndarray) -> np.ndarray:
         """The distorted image of a :attr:`source` render: bilinear (OpenCV
         interpolates at 1/32 pixel). Three 8-bit channels go through four: the
-        same pixels, OpenCV remaps four twice as fast."""
+        same pixels, and OpenCV's four-channel remap is the faster one."""
         if image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8:
             rgba = cv2.remap(cv2.cvtColor(image, cv2.COLOR_RGB2RGBA), *self.maps, interpolation=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REPLICATE)

@@ -22,6 +22,8 @@ from types import MappingProxyType
 import numpy as np
 
 from ..types import OBB, Mesh
+from .colliders import WALKWAY
+from .placement import inside_tunnel
 from .primitives import box, box_obb, circle, cylinder, place, sweep
 
 RECT = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
@@ -238,8 +240,6 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
     from ..classes import CLUTTER
     from ..errors import PlacementError
     from ..types import SceneObject
-    from .colliders import WALKWAY
-    from .placement import inside_tunnel
 
     out, next_id = [], first_id
     for i, entry in enumerate(cfg.clutter):
@@ -249,7 +249,7 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
             for shrink in range(RUN_SHRINKS + 1 if entry.kind in RUNS else 1):
                 if shrink:  # no clear run of the asked length: half as long, the same rules
                     drawn = entry.model_copy(update={"length": [v * 0.5**shrink for v in entry.length]})
-                c = _first_clear(rng, drawn, samples, profile, colliders, inside_tunnel, WALKWAY)
+                c = _first_clear(rng, drawn, samples, profile, colliders)
                 if c is not None:
                     break
             if c is None:
@@ -267,12 +267,12 @@ def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: in
     return out
 
 
-def _first_clear(rng, entry, samples, profile, colliders, inside_tunnel, walkway):
+def _first_clear(rng, entry, samples, profile, colliders):
     """The first of ``entry.max_tries`` candidates inside the opening and clear of every solid, or None."""
     for _ in range(entry.max_tries):
         c = KINDS[entry.kind](rng, entry, samples, profile)
         if isinstance(c, str) or not inside_tunnel(c[1], samples, profile):
             continue
-        if colliders.first_hit(c[1], entry.clearance, (walkway,) if c[3] else ()) is None:
+        if colliders.first_hit(c[1], entry.clearance, (WALKWAY,) if c[3] else ()) is None:
             return c
     return None
