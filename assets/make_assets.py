@@ -22,10 +22,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from mine_o3d.core.types import Mesh  # noqa: E402
 from mine_o3d.scene import assets as builders  # noqa: E402
 from mine_o3d.scene.materials import fractal_noise  # noqa: E402
 from mine_o3d.scene.primitives import box, cylinder, place, torus  # noqa: E402
-from mine_o3d.types import Mesh  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 X, Y, Z = np.eye(3)

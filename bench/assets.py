@@ -45,7 +45,7 @@ from report import publish, table  # noqa: E402
 
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.label import Labeller  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GRID = (320, 240)
@@ -173,7 +173,7 @@ def one_walk(name: str, frames: int) -> dict:
     """A dataset of the first ``frames`` frames of one of :func:`walk_configs`, with RGB, one process:
     the run's wall seconds and its stage timings."""
     from mine_o3d.config import parse_config
-    from mine_o3d.pipeline import run
+    from mine_o3d.run.pipeline import run
 
     d = copy.deepcopy(walk_configs()[name])
     d["trajectory"]["frames"], d["outputs"]["rgb"] = frames, True

@@ -26,12 +26,13 @@ import numpy as np
 from report import publish, table
 
 from mine_o3d import build_variation
-from mine_o3d.camera_model import CameraFx, Motion, blur_streaks, frame_rng
 from mine_o3d.config import load_config
 from mine_o3d.config.models import HazeConfig, SensorConfig
-from mine_o3d.label import Labeller
-from mine_o3d.render import renderer_for
-from mine_o3d.writers.png import encode_png
+from mine_o3d.core.seeds import STREAM_CAMERA, frame_rng
+from mine_o3d.dataset.writers.png import encode_png
+from mine_o3d.sensors.camera import CameraFx, Motion, blur_streaks
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.sensors.render import renderer_for
 
 # each effect alone: the sensor keys it reads (haze: the haze config)
 EFFECTS = {
@@ -80,9 +81,9 @@ def time_all(cams: dict, shots: list, rounds: int, quality: int) -> tuple[dict, 
             for name, fx in cams.items():
                 for f, rgb, depth, motion in shots:
                     t0 = clock()
-                    fx.apply(rgb, depth, motion, frame_rng(0, 0, f))
+                    fx.apply(rgb, depth, motion, frame_rng(0, 0, STREAM_CAMERA, f))
                     store[name].append(clock() - t0)
-            out = [cams["all together"].apply(rgb, d, m, frame_rng(0, 0, f)) for f, rgb, d, m in shots]
+            out = [cams["all together"].apply(rgb, d, m, frame_rng(0, 0, STREAM_CAMERA, f)) for f, rgb, d, m in shots]
             for img in out:
                 t0 = clock()
                 cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])

@@ -34,9 +34,9 @@ from report import publish, table  # noqa: E402
 
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config, parse_config  # noqa: E402
-from mine_o3d.label import Labeller  # noqa: E402
-from mine_o3d.scene.build import STREAM_TRAJECTORY  # noqa: E402
-from mine_o3d.trajectory import HeadNoise, walk  # noqa: E402
+from mine_o3d.core.seeds import STREAM_TRAJECTORY  # noqa: E402
+from mine_o3d.scene.trajectory import HeadNoise, walk  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 from tests.helpers import twin_floor_walk, with_twin_floor  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

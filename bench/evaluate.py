@@ -28,8 +28,8 @@ from report import publish, table
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mine_o3d.classes import panoptic_categories  # noqa: E402
-from mine_o3d.evaluate import run  # noqa: E402
+from mine_o3d.cli.evaluate import run  # noqa: E402
+from mine_o3d.core.classes import panoptic_categories  # noqa: E402
 
 H, W, THINGS = 480, 640, 16
 
@@ -102,8 +102,8 @@ def make(root: Path, n_images: int, per_image: int) -> Path:
 
 def stages(data: Path, pred: Path) -> dict[str, float]:
     """Seconds of each stage of one evaluation, run apart."""
-    from mine_o3d.evaluation import coco_scores, load_ground_truth, pixel_scores, select_images
-    from mine_o3d.predictions import load_predictions
+    from mine_o3d.evaluation.predictions import load_predictions
+    from mine_o3d.evaluation.score import coco_scores, load_ground_truth, pixel_scores, select_images
 
     t = {}
     t0 = time.perf_counter()

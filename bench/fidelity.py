@@ -31,8 +31,7 @@ sys.path.insert(0, str(ROOT))
 from report import provenance  # noqa: E402
 
 from mine_o3d import build_variation  # noqa: E402
-from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.fidelity import (  # noqa: E402
+from mine_o3d.analysis.fidelity import (  # noqa: E402
     MEAN_IOU_MIN,
     MEAN_MIN_PX,
     MIN_PX,
@@ -43,9 +42,10 @@ from mine_o3d.fidelity import (  # noqa: E402
     majority,
     variant_mask,
 )
-from mine_o3d.label import Labeller  # noqa: E402
-from mine_o3d.metrics import boundary_f, max_inscribed_width  # noqa: E402
+from mine_o3d.config import load_config  # noqa: E402
+from mine_o3d.evaluation.metrics import boundary_f, max_inscribed_width  # noqa: E402
 from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 
 REF_S = REFERENCE_S
 MIN_AREA = MIN_PX
@@ -271,8 +271,8 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
             f"reference pixels. Here: pooled **{crit['pooled_iou']:.4f}**, mean ≥ {MEAN_MIN_PX} px "
             f"**{crit['mean_iou_100']:.4f}** ({crit['instances_100']} of {crit['instances']} instances) — "
             f"**{'met' if crit['passes'] else 'NOT met'}**, at {img['ms']:.1f} ms per frame. The thresholds are "
-            "`mine_o3d.fidelity.POOLED_IOU_MIN` / `MEAN_IOU_MIN`; `tests/test_fidelity.py` checks them on real "
-            "casts (four of these poses) and this report on all of them."
+            "`mine_o3d.analysis.fidelity.POOLED_IOU_MIN` / `MEAN_IOU_MIN`; `tests/test_fidelity.py` checks them on "
+            "real casts (four of these poses) and this report on all of them."
         ),
         "",
         (

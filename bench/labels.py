@@ -11,7 +11,7 @@ frame rate is scaled so the walk covers the same stretch of tunnel) and prints:
   clock starts), and on one thread (every 4th pose): what each of the N
   processes below casts with;
 * pipeline, 1 process: frames/s of the per-frame work of
-  ``mine_o3d.pipeline.run`` (rays -> id/class/depth maps -> COCO RLE +
+  ``mine_o3d.run.pipeline.run`` (rays -> id/class/depth maps -> COCO RLE +
   panoptic -> PNG files and the frame's record), raycasting on every core:
   wall time of its frame loop, less the one-time set-up of the raycasting scene;
 * pipeline, N processes (N = cores, as ``--workers auto`` picks for a long
@@ -37,11 +37,11 @@ import numpy as np
 from report import publish, table
 
 from mine_o3d import build_variation
-from mine_o3d.backends import local
-from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import load_config
-from mine_o3d.label import Labeller
-from mine_o3d.pipeline import run
+from mine_o3d.run.backends import local
+from mine_o3d.run.backends.base import usable_cores
+from mine_o3d.run.pipeline import run
+from mine_o3d.sensors.raycast import Labeller
 
 PER_FRAME = ("raycast", "write_maps", "annotate", "panoptic", "commit")
 BATCH = 50  # raw: rays are made BATCH poses at a time, outside the clock

@@ -39,8 +39,8 @@ from report import publish, table  # noqa: E402
 
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.label import Labeller  # noqa: E402
-from mine_o3d.lens import Lens  # noqa: E402
+from mine_o3d.sensors.lens import Lens  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 
 WIDE_ANGLE = [-0.25, 0.08, 0.001, -0.0015, -0.01]
 

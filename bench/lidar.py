@@ -3,7 +3,7 @@
 
     python bench/lidar.py [--scans 20] [--rounds 9] [--quick]
 
-For each preset of mine_o3d/lidar.py: scans of the bundled mapping walk's
+For each preset of mine_o3d/sensors/lidar.py: scans of the bundled mapping walk's
 scene (whole scene, no culling) from the helmet mount at ``--scans`` poses of
 the walk; raw is ``RaycastingScene.cast_rays`` alone on pre-built rays for the
 same poses, on the same threads; a scan adds building its rays and the
@@ -28,8 +28,10 @@ from report import ROOT, publish, table
 
 from mine_o3d import build_variation
 from mine_o3d.config import load_config
-from mine_o3d.label import Labeller
-from mine_o3d.lidar import HELMET, PRESETS, directions, scan, write_scan
+from mine_o3d.config.lidar import HELMET, PRESETS
+from mine_o3d.dataset.writers.lidar import write_scan_ply
+from mine_o3d.sensors.lidar import directions, scan
+from mine_o3d.sensors.raycast import Labeller
 
 
 def raw_rays(lab: Labeller, world_from_lidar: np.ndarray, lidar) -> o3d.core.Tensor:
@@ -57,7 +59,7 @@ def rates(lab: Labeller, poses: list, lidar, rounds: int) -> tuple[float, float,
             ratio.append(t_raw / t_scan)
             t0 = time.perf_counter()
             for i, p in enumerate(poses):
-                write_scan(Path(tmp) / f"{i}.ply", scan(lab, p, lidar))
+                write_scan_ply(Path(tmp) / f"{i}.ply", scan(lab, p, lidar))
             written.append(len(poses) / (time.perf_counter() - t0))
     return tuple(float(np.median(x)) for x in (raw, ours, ratio, written))
 
@@ -81,8 +83,8 @@ def main() -> None:
     load = max(load, os.getloadavg()[0])
     publish("lidar", f"### LiDAR scans against raw `cast_rays` ({n} poses of trajectories/mapping.yaml, whole scene, "
                      f"{rounds} alternating rounds; load average up to {load:.1f} on {os.cpu_count()} cores)",
-            table(["preset", "rays per scan", "raw scans/s", "mine_o3d.lidar scans/s", "ratio (median of rounds)",
-                   "scans/s with PLY written"], rows))
+            table(["preset", "rays per scan", "raw scans/s", "mine_o3d.sensors.lidar scans/s",
+                   "ratio (median of rounds)", "scans/s with PLY written"], rows))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from report import ROOT, provenance, table, update_section
 from mine_o3d.config import parse_config
 from mine_o3d.mapping.lidar_map import LidarMapOptions, load_lidar_scene, map_lidar
 from mine_o3d.mapping.poses import Drift
-from mine_o3d.pipeline import run
+from mine_o3d.run.pipeline import run
 
 
 def experiments(data) -> list[list[str]]:

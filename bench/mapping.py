@@ -39,8 +39,8 @@ from mine_o3d.mapping.fusion import Fusion
 from mine_o3d.mapping.picture import write_picture
 from mine_o3d.mapping.poses import Drift
 from mine_o3d.mapping.run import MapOptions, map_scene
-from mine_o3d.pipeline import run
-from mine_o3d.sensors import PRESETS
+from mine_o3d.run.pipeline import run
+from mine_o3d.sensors.depth import PRESETS
 
 
 def fusion_speed(data, frames: list[int], load: list) -> list[list[str]]:

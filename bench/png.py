@@ -4,7 +4,7 @@
 
 On real maps of the bundled walk (instance ids uint16, class ids uint8, depth
 uint16, panoptic RGB and, when the renderer starts, the RGB frame): mean
-milliseconds per image and kilobytes, for ``mine_o3d.writers.png.encode_png``
+milliseconds per image and kilobytes, for ``mine_o3d.dataset.writers.png.encode_png``
 at level 1 and for ``cv2.imencode`` at compression 1 with the SUB filter and
 zlib's RLE strategy for maps (default strategy for smooth images), OpenCV's
 best settings for these images. Both decode to the same pixels
@@ -29,9 +29,9 @@ from report import publish, table  # noqa: E402
 
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.label import Labeller  # noqa: E402
-from mine_o3d.writers.images import encode_depth, panoptic_rgb  # noqa: E402
-from mine_o3d.writers.png import encode_png  # noqa: E402
+from mine_o3d.dataset.writers.images import encode_depth, panoptic_rgb  # noqa: E402
+from mine_o3d.dataset.writers.png import encode_png  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 
 # OpenCV's best settings for these images: SUB filter,
 # zlib's RLE strategy for piecewise-constant maps, the default one for smooth images
@@ -75,7 +75,7 @@ def main() -> None:
     lab = Labeller(var.scene, intr, cfg.grid, max_range=cfg.camera.max_depth_m)
     renderer = None
     if cfg.outputs.rgb:
-        from mine_o3d.render import renderer_for
+        from mine_o3d.sensors.render import renderer_for
 
         renderer = renderer_for(cfg, var.scene)
     idx = np.linspace(0, len(var.walk.times) - 1, args.frames).round().astype(int)

@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 
 from mine_o3d import build_variation  # noqa: E402
 from mine_o3d.config import load_config  # noqa: E402
-from mine_o3d.label import Labeller, majority  # noqa: E402
 from mine_o3d.scene.build import FIRST_THING_ID  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller, majority  # noqa: E402
 
 FINE = 16
 PAIRS = [(1, FINE), (3, FINE), (8, FINE), (1, 8)]

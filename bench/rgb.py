@@ -22,9 +22,9 @@ from report import publish, table
 
 from mine_o3d import build_variation
 from mine_o3d.config import load_config
-from mine_o3d.label import Labeller
-from mine_o3d.render import renderer_for
-from mine_o3d.writers.png import encode_png
+from mine_o3d.dataset.writers.png import encode_png
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.sensors.render import renderer_for
 
 
 def peak_rss_mb() -> float:

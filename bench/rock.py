@@ -24,9 +24,9 @@ from report import publish, table
 
 from mine_o3d import build_variation
 from mine_o3d.config import load_config
-from mine_o3d.label import Labeller
-from mine_o3d.render import renderer_for
 from mine_o3d.scene.randomise import cap_lamp_scale
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.sensors.render import renderer_for
 
 
 def versions(cfg) -> dict:

@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 from report import publish, table  # noqa: E402
 
 from mine_o3d.config import parse_config  # noqa: E402
-from mine_o3d.pipeline import run  # noqa: E402
+from mine_o3d.run.pipeline import run  # noqa: E402
 from mine_o3d.scene.build import build_scene  # noqa: E402
 
 

@@ -19,13 +19,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mine_o3d.errors import GeometryError  # noqa: E402
-from mine_o3d.geometry import Centreline  # noqa: E402
-from mine_o3d.label import Labeller  # noqa: E402
+from mine_o3d.core.errors import GeometryError  # noqa: E402
+from mine_o3d.core.geometry import Centreline  # noqa: E402
+from mine_o3d.core.types import Intrinsics  # noqa: E402
+from mine_o3d.dataset.writers.images import encode_depth  # noqa: E402
+from mine_o3d.scene.trajectory import HeadNoise, head_angles, oscillator_transition  # noqa: E402
 from mine_o3d.scene.tunnel import Profile, check_bends  # noqa: E402
-from mine_o3d.trajectory import HeadNoise, head_angles, oscillator_transition  # noqa: E402
-from mine_o3d.types import Intrinsics  # noqa: E402
-from mine_o3d.writers.images import encode_depth  # noqa: E402
+from mine_o3d.sensors.raycast import Labeller  # noqa: E402
 from tests.helpers import (  # noqa: E402
     CENTRELINES,
     HAIRPIN,

@@ -19,11 +19,11 @@ import cv2
 import numpy as np
 
 from mine_o3d import build_variation
-from mine_o3d.camera_model import CameraFx, camera_frame
+from mine_o3d.analysis.preview import overlay, shaded_depth
 from mine_o3d.config import load_config
-from mine_o3d.label import Labeller
-from mine_o3d.preview import overlay, shaded_depth
-from mine_o3d.render import renderer_for
+from mine_o3d.sensors.camera import CameraFx, camera_frame
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.sensors.render import renderer_for
 
 PLAIN = {"tunnel.rock": {}, "randomise": {}, "camera.sensor": {}, "camera.haze": {}, "outputs.jpeg_quality": 0}
 FRAMES = (5, 30, 40, 50)  # between them: every class large in view

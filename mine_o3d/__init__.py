@@ -1,24 +1,34 @@
 """mine_o3d: labelled synthetic datasets of underground mine tunnels, built
-with Open3D's raycaster. See docs/conventions.md for the frames and units."""
+with Open3D's raycaster, after the method of Kilian et al. 2024 (Frontiers in
+Artificial Intelligence 7:1453931). See docs/conventions.md for the frames and
+units and docs/architecture.md for the stages.
+
+The public names are imported on first use (a module ``__getattr__``), so
+``import mine_o3d.<module>`` loads only what that module needs."""
+
+from __future__ import annotations
+
+import importlib
+from types import MappingProxyType
 
 __version__ = "0.1.0"
 
-from .config import Config, load_config, parse_config  # noqa: E402
-from .errors import ConfigError, GeometryError, MineO3DError, OutputError, PlacementError, RunStopped  # noqa: E402
-from .variation import Variation, build_variation, intrinsics_of  # noqa: E402
+# public name → the module that defines it
+_PUBLIC = MappingProxyType({
+    "Config": "config", "load_config": "config", "parse_config": "config",
+    "MineO3DError": "core.errors", "ConfigError": "core.errors", "GeometryError": "core.errors",
+    "PlacementError": "core.errors", "OutputError": "core.errors", "RunStopped": "core.errors",
+    "Variation": "scene.variation", "build_variation": "scene.variation", "intrinsics_of": "scene.variation",
+})
 
-__all__ = [
-    "__version__",
-    "Config",
-    "load_config",
-    "parse_config",
-    "MineO3DError",
-    "ConfigError",
-    "GeometryError",
-    "PlacementError",
-    "OutputError",
-    "RunStopped",
-    "Variation",
-    "build_variation",
-    "intrinsics_of",
-]
+__all__ = ["__version__", *_PUBLIC]
+
+
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        return getattr(importlib.import_module(f"{__name__}.{_PUBLIC[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))

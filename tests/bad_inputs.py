@@ -213,7 +213,7 @@ def walk_args(*extra: str) -> Callable[[Path], list[str]]:
 @functools.lru_cache(maxsize=1)
 def dataset_template() -> Path:
     """A two-frame dataset of TINY, made once per process (stats cases copy it)."""
-    from mine_o3d.walk import main
+    from mine_o3d.cli.walk import main
 
     root = Path(tempfile.mkdtemp(prefix="mine_o3d_bad_inputs_"))
     data = copy.deepcopy(TINY)

@@ -19,9 +19,9 @@ import copy
 
 import numpy as np
 
-from mine_o3d.pipeline import run  # noqa: F401 - the library entry point; tests that make a dataset import it here
+from mine_o3d.core.types import Scene, SceneObject
+from mine_o3d.run.pipeline import run  # noqa: F401 - the library entry point; tests that make a dataset import it here
 from mine_o3d.scene.primitives import box
-from mine_o3d.types import Scene, SceneObject
 
 TINY = {
     "version": 1,
@@ -155,7 +155,7 @@ class Interrupted:
         pass
 
     def make(self, job, todo, on_frames, first=None):
-        from mine_o3d.backends import local
+        from mine_o3d.run.backends import local
 
         yield from local.create(1, rgb=self.rgb).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, first)
         raise KeyboardInterrupt

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from mine_o3d.annotate import annotate, polygons_decode_exactly, signed_area, trace, upsample_nearest
+from mine_o3d.dataset.annotate import annotate, polygons_decode_exactly, signed_area, trace, upsample_nearest
 
 
 def decode(seg, h, w):
@@ -133,7 +133,7 @@ def test_polygons_on_a_coarse_grid_decode_exactly_at_image_size(name):
 @pytest.mark.parametrize("shape", [(1, 1), (1, 9), (9, 1), (7, 5), (32, 48)])
 def test_runs_match_pycocotools_on_random_maps(shape):
     """Runs' area, bbox and RLE of every id equal pycocotools' own encoding of its mask."""
-    from mine_o3d.annotate import Runs
+    from mine_o3d.dataset.annotate import Runs
 
     rng = np.random.default_rng(sum(shape))
     for trial in range(20):
@@ -155,7 +155,7 @@ def test_runs_match_pycocotools_on_random_maps(shape):
 
 @pytest.mark.parametrize("dtype", [np.uint16, np.int32])  # OpenCV's table look-up and numpy's isin
 def test_panoptic_segments_void_small_ones(dtype):
-    from mine_o3d.annotate import panoptic_segments
+    from mine_o3d.dataset.annotate import panoptic_segments
 
     m = np.zeros((6, 8), dtype)
     m[0, :2] = 7  # 2 px: under min_area

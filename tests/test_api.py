@@ -16,8 +16,8 @@ PUBLIC_NAMES = {
     "__version__",
     "Config", "load_config", "parse_config",  # mine_o3d.config
     "MineO3DError", "ConfigError", "GeometryError", "PlacementError", "OutputError",
-    "RunStopped",  # mine_o3d.errors
-    "Variation", "build_variation", "intrinsics_of",  # mine_o3d.variation
+    "RunStopped",  # mine_o3d.core.errors
+    "Variation", "build_variation", "intrinsics_of",  # mine_o3d.scene.variation
 }
 
 

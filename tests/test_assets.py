@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from mine_o3d import build_variation
-from mine_o3d.classes import table_from_manifest
 from mine_o3d.config import ConfigError, load_config, parse_config
+from mine_o3d.core.classes import table_from_manifest
 from mine_o3d.library.catalogue import ASSETS_DIR, BUNDLED_CATALOGUE, read_catalogue
 from mine_o3d.scene.primitives import box
 
@@ -234,7 +234,7 @@ def added_dataset(tmp_path_factory):
 
 
 def test_added_class_is_in_coco_panoptic_manifest_and_stats(added_dataset):
-    from mine_o3d import stats
+    from mine_o3d.analysis import stats
 
     out = added_dataset
     manifest = json.loads((out / "dataset.json").read_text())
@@ -254,7 +254,7 @@ def test_added_class_is_in_coco_panoptic_manifest_and_stats(added_dataset):
 def test_added_class_is_drawn_in_the_previews(added_dataset):
     import cv2
 
-    from mine_o3d.preview import overlay
+    from mine_o3d.analysis.preview import overlay
 
     out = added_dataset
     table = table_from_manifest(json.loads((out / "dataset.json").read_text())["classes"])
@@ -289,10 +289,10 @@ def test_textured_gltf_renders_its_texture_under_flat_light(tmp_path):
 
     import cv2
 
-    from mine_o3d.label import Labeller
-    from mine_o3d.render import FLAT_LIGHT, renderer_for
-    from mine_o3d.scene.lighting import scene_appearance
+    from mine_o3d.scene.lighting import FLAT_LIGHT, scene_appearance
     from mine_o3d.scene.materials import Look
+    from mine_o3d.sensors.raycast import Labeller
+    from mine_o3d.sensors.render import renderer_for
 
     spec = importlib.util.spec_from_file_location("make_assets", ASSETS_DIR / "make_assets.py")
     mod = importlib.util.module_from_spec(spec)
@@ -340,10 +340,10 @@ def test_a_textured_mesh_over_budget_keeps_its_uvs_and_renders_textured(tmp_path
     import cv2
     import open3d as o3d
 
-    from mine_o3d.label import Labeller
-    from mine_o3d.render import FLAT_LIGHT, renderer_for
-    from mine_o3d.scene.lighting import scene_appearance
-    from mine_o3d.types import Mesh
+    from mine_o3d.core.types import Mesh
+    from mine_o3d.scene.lighting import FLAT_LIGHT, scene_appearance
+    from mine_o3d.sensors.raycast import Labeller
+    from mine_o3d.sensors.render import renderer_for
 
     mod = _make_assets_module()
     dense = o3d.geometry.TriangleMesh.create_box(0.6, 0.6, 0.6).subdivide_midpoint(3)  # 768 triangles
@@ -410,7 +410,7 @@ def test_assets_md_is_generated_and_current():
 
 
 def test_a_changed_asset_file_is_another_run(tmp_path):
-    from mine_o3d.pipeline import config_key
+    from mine_o3d.run.pipeline import config_key
 
     write_obj(tmp_path / "crate.obj", box((400.0, 250.0, 600.0)))
     p = setup(tmp_path, [crate_entry()], [{"class": "crate"}], [CRATE_CLASS])
@@ -476,7 +476,7 @@ def test_another_application_lists_only_its_own_classes(tmp_path):
 
 
 def test_the_tunnel_still_lists_every_builtin_class_with_its_id():
-    from mine_o3d.classes import class_table
+    from mine_o3d.core.classes import class_table
 
     table = class_table(load_config(ROOT_TRAJ / "tunnel.yaml"))
     assert [(c.id, c.name) for c in table.classes] == [

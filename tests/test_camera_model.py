@@ -4,9 +4,11 @@ in electrons, haze by distance, vignetting and gamma, each against its formula."
 import numpy as np
 import pytest
 
-from mine_o3d import camera_model as cm
 from mine_o3d.config.models import HazeConfig, SensorConfig
-from mine_o3d.types import Intrinsics
+from mine_o3d.core.seeds import STREAM_CAMERA, frame_rng
+from mine_o3d.core.types import Intrinsics
+from mine_o3d.sensors import blur
+from mine_o3d.sensors import camera as cm
 
 INTR = Intrinsics.from_hfov(64, 48, 90.0)
 SHAPE = (INTR.height, INTR.width)
@@ -26,14 +28,14 @@ def fx_of(**sensor) -> cm.CameraFx:
 def test_every_effect_off_returns_the_rendered_frame_itself():
     fx = fx_of()
     img = textured()
-    assert not fx.on and fx.apply(img, np.full(SHAPE, 3.0, np.float32), None, cm.frame_rng(0, 0, 0)) is img
+    assert not fx.on and fx.apply(img, np.full(SHAPE, 3.0, np.float32), None, frame_rng(0, 0, STREAM_CAMERA, 0)) is img
 
 
 def test_motion_blur_is_zero_at_zero_velocity():
     fx = fx_of(exposure_s=0.02)  # blur only; gamma 0: the linear light back in 8 bits
     img = textured()
     still = cm.Motion(np.zeros(3), np.zeros(3))
-    out = fx.apply(img, np.full(SHAPE, 2.0, np.float32), still, cm.frame_rng(0, 0, 0))
+    out = fx.apply(img, np.full(SHAPE, 2.0, np.float32), still, frame_rng(0, 0, STREAM_CAMERA, 0))
     assert out is not img and np.array_equal(out, img)
 
 
@@ -44,7 +46,7 @@ def test_motion_blur_grows_with_velocity():
     for speed in (0.1, 0.4, 1.6):
         moving = cm.Motion(np.array([speed, 0.0, 0.0]), np.array([0.0, 0.5 * speed, 0.0]))
         du, dv = cm.blur_streaks(depth, INTR, moving, 0.02)
-        out = fx.apply(img, depth, moving, cm.frame_rng(0, 0, 0))
+        out = fx.apply(img, depth, moving, frame_rng(0, 0, STREAM_CAMERA, 0))
         change.append((float(np.abs(du).max()), float(np.abs(out.astype(int) - img).mean())))
     (s1, c1), (s2, c2), (s3, c3) = change
     assert s2 == pytest.approx(4 * s1, rel=1e-5) and s3 == pytest.approx(4 * s2, rel=1e-5)  # linear in velocity
@@ -95,7 +97,7 @@ def test_noise_through_the_camera_in_8_bits_and_dim_frames_are_noisier():
     for grey in (10, 100):
         img = np.full((480, 640, 3), grey, np.uint8)
         out = cm.CameraFx(fx.sensor, fx.haze, Intrinsics.from_hfov(640, 480, 90.0)).apply(
-            img, np.full((480, 640), 3.0, np.float32), None, cm.frame_rng(1, 0, grey)).astype(np.float64)
+            img, np.full((480, 640), 3.0, np.float32), None, frame_rng(1, 0, STREAM_CAMERA, grey)).astype(np.float64)
         level = grey / 255.0
         var = 255.0**2 * (level * full_well + read**2) / full_well**2 + 1.0 / 12.0  # + rounding to 8 bits
         assert out.mean() == pytest.approx(grey, rel=0.05)
@@ -108,10 +110,10 @@ def test_gaussian_draws_have_unit_variance_and_depend_on_the_stream_only():
     table = cm.normal_table()
     assert abs(float(table.astype(np.float64).mean())) < 1e-6
     assert float((table.astype(np.float64) ** 2).mean()) == pytest.approx(1.0, abs=1e-6)
-    a = cm.gaussian(cm.frame_rng(3, 0, 5), (300, 300), table)
+    a = cm.gaussian(frame_rng(3, 0, STREAM_CAMERA, 5), (300, 300), table)
     assert abs(a.mean()) < 0.01 and a.var() == pytest.approx(1.0, rel=0.02)
-    assert np.array_equal(a, cm.gaussian(cm.frame_rng(3, 0, 5), (300, 300), table))
-    assert not np.array_equal(a, cm.gaussian(cm.frame_rng(3, 0, 6), (300, 300), table))
+    assert np.array_equal(a, cm.gaussian(frame_rng(3, 0, STREAM_CAMERA, 5), (300, 300), table))
+    assert not np.array_equal(a, cm.gaussian(frame_rng(3, 0, STREAM_CAMERA, 6), (300, 300), table))
 
 
 def test_haze_is_zero_at_zero_density_and_attenuates_as_exp_of_distance():
@@ -119,7 +121,7 @@ def test_haze_is_zero_at_zero_density_and_attenuates_as_exp_of_distance():
     depth = np.tile(np.linspace(0.5, 40.0, INTR.width, dtype=np.float32), (INTR.height, 1))
     assert not fx_of(haze={"density_per_m": 0.0, "airlight": 0.5}).on
     sigma = 0.05
-    out = fx_of(haze={"density_per_m": sigma}).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    out = fx_of(haze={"density_per_m": sigma}).apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0))
     x, y = cm.normalised_coords(INTR)
     r = depth * np.sqrt(1 + x * x + y * y)  # the distance along each ray
     expect = 200.0 * np.exp(-sigma * r)
@@ -132,7 +134,7 @@ def test_airlight_fills_a_miss_with_the_lamp_lit_dust():
 
     img = np.zeros(SHAPE + (3,), np.uint8)
     depth = np.full(SHAPE, np.inf, np.float32)
-    out = fx_of(haze={"density_per_m": 0.1, "airlight": 0.4}).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    out = fx_of(haze={"density_per_m": 0.1, "airlight": 0.4}).apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0))
     centre = out[INTR.height // 2, INTR.width // 2].astype(float)
     assert np.allclose(centre, 255 * 0.4 * np.array(CAP_LAMP_COLOR), atol=0.6)  # inside the beam's inner cone
     assert out[0, 0].max() == 0  # a corner ray (56° off axis) is outside the 35° beam
@@ -142,13 +144,13 @@ def test_airlight_fills_a_miss_with_the_lamp_lit_dust():
 def test_vignetting_exposure_white_balance_and_gamma():
     img = np.full(SHAPE + (3,), 100, np.uint8)
     depth = np.full(SHAPE, 5.0, np.float32)
-    out = fx_of(vignetting=1.0).apply(img, depth, None, cm.frame_rng(0, 0, 0)).astype(float)
+    out = fx_of(vignetting=1.0).apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0)).astype(float)
     x, y = cm.normalised_coords(INTR)
     cos4 = (1.0 / (1.0 + x * x + y * y)) ** 2
     assert np.abs(out[..., 1] - 100 * cos4).max() <= 0.5 + 1e-3
-    out = fx_of(ev=1.0, white_balance=[1.5, 1.0, 0.5]).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    out = fx_of(ev=1.0, white_balance=[1.5, 1.0, 0.5]).apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0))
     assert out[0, 0].tolist() == [255, 200, 100]  # 100 × 2 × gains, clipped at full scale
-    out = fx_of(gamma=2.2).apply(img, depth, None, cm.frame_rng(0, 0, 0))
+    out = fx_of(gamma=2.2).apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0))
     assert out[0, 0, 0] == round(255 * (100 / 255) ** (1 / 2.2))
 
 
@@ -158,9 +160,9 @@ def test_every_effect_on_is_deterministic_finite_and_per_frame():
     img, depth = textured(), np.random.default_rng(2).uniform(0.5, 30, SHAPE).astype(np.float32)
     depth[:3] = np.inf
     motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
-    a = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 9))
-    b = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 9))
-    c = fx.apply(img, depth, motion, cm.frame_rng(5, 1, 10))
+    a = fx.apply(img, depth, motion, frame_rng(5, 1, STREAM_CAMERA, 9))
+    b = fx.apply(img, depth, motion, frame_rng(5, 1, STREAM_CAMERA, 9))
+    c = fx.apply(img, depth, motion, frame_rng(5, 1, STREAM_CAMERA, 10))
     assert a.dtype == np.uint8 and a.shape == img.shape
     assert np.array_equal(a, b) and not np.array_equal(a, c)
 
@@ -176,8 +178,8 @@ def test_blur_is_the_mean_of_samples_along_each_streak():
     cols, rows = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     used = set()
     for r in (0, 47, 60, 100, 143):  # rows of different bands take different numbers of samples
-        band = slice(r - r % cm.BLUR_BAND_ROWS, r - r % cm.BLUR_BAND_ROWS + cm.BLUR_BAND_ROWS)
-        n = cm.blur_samples(float(np.hypot(du[band], dv[band]).max()))
+        band = slice(r - r % blur.BLUR_BAND_ROWS, r - r % blur.BLUR_BAND_ROWS + blur.BLUR_BAND_ROWS)
+        n = blur.blur_samples(float(np.hypot(du[band], dv[band]).max()))
         ref = np.mean([cv2.remap(img.astype(np.float32), cols - np.float32(a) * du, rows - np.float32(a) * dv,
                                  cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
                        for a in (np.arange(n) + 0.5) / n - 0.5], axis=0) / 255.0
@@ -197,9 +199,10 @@ def test_degenerate_frames_and_extreme_settings_stay_finite():
             assert np.isfinite(du).all() and np.isfinite(dv).all()
             light = cm.motion_blur(img, du, dv)
             assert np.isfinite(light).all() and 0 <= light.min() and light.max() <= 1  # 12 samples however long
-            out = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 0))
+            out = fx.apply(img, depth, motion, frame_rng(0, 0, STREAM_CAMERA, 0))
             assert out.dtype == np.uint8 and out.shape == img.shape
-    assert cm.blur_samples(0.0) == 1 and cm.blur_samples(0.01) == 2 and cm.blur_samples(1e9) == cm.MAX_BLUR_SAMPLES
+    assert blur.blur_samples(0.0) == 1 and blur.blur_samples(0.01) == 2
+    assert blur.blur_samples(1e9) == blur.MAX_BLUR_SAMPLES
 
 
 def test_streaks_through_a_lens_are_the_reprojection_through_it():
@@ -243,9 +246,9 @@ def test_pinhole_rays_given_as_a_lens_change_nothing():
     haze = HazeConfig(density_per_m=0.05, airlight=0.3)
     img, depth = textured(), np.random.default_rng(1).uniform(0.5, 30, SHAPE).astype(np.float32)
     motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
-    a = cm.CameraFx(sensor, haze, INTR).apply(img, depth, motion, cm.frame_rng(0, 0, 1))
+    a = cm.CameraFx(sensor, haze, INTR).apply(img, depth, motion, frame_rng(0, 0, STREAM_CAMERA, 1))
     b = cm.CameraFx(sensor, haze, INTR, rays=rays, jacobian=(ones, zeros, zeros, ones)).apply(
-        img, depth, motion, cm.frame_rng(0, 0, 1))
+        img, depth, motion, frame_rng(0, 0, STREAM_CAMERA, 1))
     assert np.abs(a.astype(int) - b).max() <= 1  # float32 rounding of the identity lens at most
 
 
@@ -256,9 +259,9 @@ def test_a_camera_pickled_after_use_gives_the_same_frames():
     fx = fx_of(exposure_s=0.01, full_well_e=5000, haze={"density_per_m": 0.05})
     img, depth = textured(), np.random.default_rng(2).uniform(0.5, 30, SHAPE).astype(np.float32)
     motion = cm.Motion(np.array([0.1, 0.2, 1.2]), np.array([0.1, 0.3, 0.0]))
-    a = fx.apply(img, depth, motion, cm.frame_rng(0, 0, 3))
+    a = fx.apply(img, depth, motion, frame_rng(0, 0, STREAM_CAMERA, 3))
     copy = pickle.loads(pickle.dumps(fx))
-    assert np.array_equal(copy.apply(img, depth, motion, cm.frame_rng(0, 0, 3)), a)
+    assert np.array_equal(copy.apply(img, depth, motion, frame_rng(0, 0, STREAM_CAMERA, 3)), a)
 
 
 def test_black_seen_through_no_dust_stays_black_without_read_noise():
@@ -267,7 +270,7 @@ def test_black_seen_through_no_dust_stays_black_without_read_noise():
                      vary_exposure=True)
     img, depth = np.zeros(SHAPE + (3,), np.uint8), np.zeros(SHAPE, np.float32)
     for ev in (0.0, 0.25, -1.3):
-        out = fx.apply(img, depth, None, cm.frame_rng(0, 0, 0), ev_offset=ev)
+        out = fx.apply(img, depth, None, frame_rng(0, 0, STREAM_CAMERA, 0), ev_offset=ev)
         assert out.max() == 0
 
 
@@ -279,5 +282,5 @@ def test_pixels_do_not_depend_on_the_strips(monkeypatch):
     outs = []
     for pixels in (1 << 30, 1 << 15, 97):  # one strip, the default, strips of less than a row
         monkeypatch.setattr(cm, "STRIP_PIXELS", pixels)
-        outs.append(fx.apply(img, depth, motion, cm.frame_rng(1, 0, 4), ev_offset=0.3))
+        outs.append(fx.apply(img, depth, motion, frame_rng(1, 0, STREAM_CAMERA, 4), ev_offset=0.3))
     assert all(np.array_equal(outs[0], o) for o in outs[1:])

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mine_o3d.backends import local
 from mine_o3d.config import parse_config
+from mine_o3d.run.backends import local
 
 from .helpers import Interrupted, run, tiny_config
 
@@ -75,8 +75,8 @@ def test_jpeg_frames_are_named_everywhere_a_loader_looks(clean_and_camera):
 
 
 def test_jpeg_frames_are_read_by_the_preview_and_the_mapping_loader(clean_and_camera, tmp_path):
+    from mine_o3d.analysis.preview import contact_sheet
     from mine_o3d.mapping.dataset import load_scene
-    from mine_o3d.preview import contact_sheet
 
     _, cam = clean_and_camera
     out = tmp_path / "copy"
@@ -87,7 +87,7 @@ def test_jpeg_frames_are_read_by_the_preview_and_the_mapping_loader(clean_and_ca
     rgb = data.rgb(1)
     jpg = cv2.cvtColor(cv2.imread(str(cam / "scenes/scene_000/rgb/000001.jpg")), cv2.COLOR_BGR2RGB)
     assert data.has_rgb and np.array_equal(rgb, jpg)
-    from mine_o3d.map import write_format
+    from mine_o3d.cli.map import write_format
 
     write_format(data, "colmap")  # COLMAP's images name the frames as written
     assert "rgb/000003.jpg" in (out / "scenes/scene_000/colmap/images.txt").read_text()

@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from mine_o3d import build_variation
-from mine_o3d.classes import class_table
 from mine_o3d.config import load_config, parse_config
+from mine_o3d.core.classes import class_table
 from mine_o3d.scene import clutter
 
 from .helpers import TINY, run

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from mine_o3d.config import load_config
-from mine_o3d.errors import ConfigError
+from mine_o3d.core.errors import ConfigError
 
 
 def expect_error(write_cfg, data, pattern):

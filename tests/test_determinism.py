@@ -6,8 +6,8 @@ import pytest
 
 from mine_o3d import build_variation
 from mine_o3d.config import parse_config
-from mine_o3d.label import Labeller
 from mine_o3d.scene.segments import STEP, SegmentPlan
+from mine_o3d.sensors.raycast import Labeller
 
 from .helpers import twin_floor_walk, with_twin_floor
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from mine_o3d.evaluate import main, run
+from mine_o3d.cli.evaluate import main, run
 
 H, W = 20, 40
 FLOOR, WALL, PIPE, VALVE = 7, 8, 1, 2

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mine_o3d.fidelity import (
+from mine_o3d.analysis.fidelity import (
     MEAN_IOU_MIN,
     POOLED_IOU_MIN,
     REFERENCE_S,
@@ -14,10 +14,10 @@ from mine_o3d.fidelity import (
     reference,
     variant_mask,
 )
-from mine_o3d.label import Labeller
-from mine_o3d.metrics import boundary_f, dice, iou, max_inscribed_width, panoptic_quality
+from mine_o3d.core.types import Intrinsics, Scene, SceneObject
+from mine_o3d.evaluation.metrics import boundary_f, dice, iou, max_inscribed_width, panoptic_quality
 from mine_o3d.scene.primitives import box
-from mine_o3d.types import Intrinsics, Scene, SceneObject
+from mine_o3d.sensors.raycast import Labeller
 
 
 def square_scene():
@@ -148,7 +148,7 @@ def test_pipeline_coverage_output(tmp_path, tiny_dict):
 
 def test_coverage_needs_supersampling(tiny_dict):
     from mine_o3d.config import parse_config
-    from mine_o3d.errors import ConfigError
+    from mine_o3d.core.errors import ConfigError
 
     tiny_dict["outputs"] = {"coverage": True}
     with pytest.raises(ConfigError, match="outputs.coverage: needs camera.supersample > 1"):

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mine_o3d.errors import GeometryError
-from mine_o3d.geometry import Centreline, camera_rotation, matrix_from_quat, quat_from_matrix
+from mine_o3d.core.errors import GeometryError
+from mine_o3d.core.geometry import Centreline, camera_rotation, matrix_from_quat, quat_from_matrix
 
 from .helpers import ROTATION_LOOKING_ALONG_X, frame_determinants, frame_orthonormality_error
 

@@ -16,10 +16,10 @@ import pytest
 
 from mine_o3d import build_variation
 from mine_o3d.config import parse_config
-from mine_o3d.errors import ConfigError
-from mine_o3d.label import Labeller, grid_directions
-from mine_o3d.lens import Lens, lens_problem, source_camera, undistort
-from mine_o3d.types import Intrinsics
+from mine_o3d.core.errors import ConfigError
+from mine_o3d.core.types import Intrinsics
+from mine_o3d.sensors.lens import Lens, lens_problem, source_camera, undistort
+from mine_o3d.sensors.raycast import Labeller, grid_directions
 
 from .helpers import run, tiny_config
 from .test_scale import tree_bytes
@@ -82,7 +82,7 @@ def test_lenses_that_fold_over_the_image_are_refused(coeffs, why):
 def test_newton_inverse_is_exact_where_the_model_is_strong():
     c = (-0.28, 0.07, 0.002, -0.001, 0.0)
     x, y = np.meshgrid(np.linspace(-1.2, 1.2, 41), np.linspace(-0.9, 0.9, 31))
-    from mine_o3d.lens import distort
+    from mine_o3d.sensors.lens import distort
 
     xd, yd = distort(c, x, y)
     xu, yu, res = undistort(c, xd, yd)
@@ -267,13 +267,13 @@ ID_PASS = """
 import copy, json, sys
 import numpy as np
 from mine_o3d.config import parse_config
-from mine_o3d.label import Labeller
-from mine_o3d.work import SceneWork
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.run.work import SceneWork
 from tests.helpers import TINY
 c = copy.deepcopy(TINY)
 c["camera"]["distortion"] = json.loads(sys.argv[1])
 c["outputs"] = {"rgb": True}
-w = SceneWork.build(parse_config(c), 0, render=True)
+w = SceneWork.build(parse_config(c), 0)
 w.start()
 src = Labeller(w.scene, w.lens.source, (w.lens.source.width, w.lens.source.height))
 def ious(ray, ids):
@@ -298,7 +298,7 @@ for f, pose in enumerate(w.traj.world_from_camera):
     assert rgb.shape == (96, 128, 3) and 3 < rgb.mean() < 200
 import cv2, tempfile
 from pathlib import Path
-from mine_o3d.pipeline import run
+from mine_o3d.run.pipeline import run
 c["trajectory"]["frames"] = 2
 with tempfile.TemporaryDirectory() as tmp:  # the whole run, in the process whose renderer has the source's size
     run(parse_config(c), Path(tmp) / "o")
@@ -357,7 +357,7 @@ def test_zero_distortion_config_equals_absent(tmp_path):
 
 
 def test_mapping_refuses_a_distorted_dataset(distorted):
-    from mine_o3d.errors import OutputError
+    from mine_o3d.core.errors import OutputError
     from mine_o3d.mapping.dataset import load_scene
 
     with pytest.raises(OutputError, match=r"camera\.json: distortion .*camera\.distortion: null"):
@@ -368,7 +368,7 @@ def test_mapping_refuses_a_distorted_dataset(distorted):
 def test_two_workers_write_the_same_distorted_dataset(tmp_path):
     """The lens's tables are made in each process from the config alone: helpers write the same bytes,
     here with a coarser grid and supersampling, which go through the lens too."""
-    from mine_o3d.backends import local
+    from mine_o3d.run.backends import local
 
     c = tiny_config(16, fps=2.0)
     c["camera"].update(distortion=LENS, grid=[64, 48], supersample=2)
@@ -385,7 +385,7 @@ LENS_RUNS = """
 import json, sys
 from pathlib import Path
 import pytest
-from mine_o3d.backends import local
+from mine_o3d.run.backends import local
 from mine_o3d.config import parse_config
 from tests.helpers import Interrupted, run
 from tests.test_camera_run import CAMERA, tree_bytes, with_rgb

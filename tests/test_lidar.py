@@ -1,4 +1,4 @@
-"""The spinning LiDAR (mine_o3d/lidar.py): its rings and elevations are the
+"""The spinning LiDAR (mine_o3d/sensors/lidar.py): its rings and elevations are the
 preset's, its returns carry the labels of what they hit, and its scans are
 PLY files Open3D reads with every attribute."""
 
@@ -8,10 +8,12 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from mine_o3d.label import Labeller
-from mine_o3d.lidar import HELMET, PRESETS, directions, scan, write_scan
+from mine_o3d.config.lidar import HELMET, PRESETS
+from mine_o3d.core.types import Intrinsics, Scene, SceneObject
+from mine_o3d.dataset.writers.lidar import write_scan_ply
 from mine_o3d.scene.primitives import box
-from mine_o3d.types import Intrinsics, Scene, SceneObject
+from mine_o3d.sensors.lidar import directions, scan
+from mine_o3d.sensors.raycast import Labeller
 
 from .helpers import looking_along_x
 
@@ -61,7 +63,7 @@ def test_the_helmet_mount_puts_the_lidar_above_the_camera_and_level():
 
 def test_a_scan_is_a_ply_open3d_reads_with_its_attributes(tmp_path):
     s = scan(labeller(), np.eye(4), PRESETS["32"])
-    write_scan(tmp_path / "scan.ply", s)
+    write_scan_ply(tmp_path / "scan.ply", s)
     pc = o3d.t.io.read_point_cloud(str(tmp_path / "scan.ply"))
     np.testing.assert_array_equal(pc.point.positions.numpy(), s["xyz"])
     for key in ("range", "ring", "instance", "class_id"):
@@ -73,7 +75,7 @@ def test_a_scan_that_sees_nothing_is_an_empty_ply(tmp_path):
     far[:3, 3] = (1000.0, 0.0, 0.0)  # outside the room: every ray misses
     s = scan(labeller(), far, PRESETS["16"])
     assert all(len(v) == 0 for v in s.values()) and s["xyz"].shape == (0, 3)
-    write_scan(tmp_path / "empty.ply", s)
+    write_scan_ply(tmp_path / "empty.ply", s)
     pc = o3d.t.io.read_point_cloud(str(tmp_path / "empty.ply"))
     assert pc.point.positions.shape[0] == 0 and set(pc.point) >= {"range", "ring", "instance", "class_id"}
 

@@ -12,10 +12,10 @@ import open3d as o3d
 import pytest
 
 from mine_o3d.config import parse_config, resolved_dict
-from mine_o3d.lidar import HELMET
+from mine_o3d.config.lidar import HELMET
+from mine_o3d.dataset.writers.lidar import scan_ply
 from mine_o3d.mapping.poses import read_tum
-from mine_o3d.pipeline import config_key
-from mine_o3d.writers.lidar import scan_ply
+from mine_o3d.run.pipeline import config_key
 
 from .helpers import run, tiny_config
 
@@ -125,7 +125,7 @@ def test_an_empty_scan_is_a_ply_open3d_reads(tmp_path):
     ({"vertical_fov_deg": [-20.0, 20.0], "channels": 5}, 5, (-20.0, 20.0)),
 ])
 def test_the_channels_come_from_one_source(lidar, n_channels, elevations):
-    from mine_o3d.lidar_scans import sensor_of
+    from mine_o3d.config.lidar import sensor_of
 
     c = tiny_config(1)
     c["lidar"] = lidar

@@ -15,7 +15,7 @@ import yaml
 from mine_o3d.config import parse_config
 from mine_o3d.mapping.lidar_map import LidarMapOptions, load_lidar_scene, map_lidar, voxel_average
 from mine_o3d.mapping.poses import Drift, read_tum
-from mine_o3d.pipeline import run
+from mine_o3d.run.pipeline import run
 
 ROOT = Path(__file__).resolve().parents[1]
 VOXEL = 0.05
@@ -70,7 +70,7 @@ def test_voxel_average_is_the_mean_and_the_majority_class():
 
 
 def test_the_cli_writes_a_point_cloud_map(lidar_walk, scans, tmp_path, capsys):
-    from mine_o3d.map import main
+    from mine_o3d.cli.map import main
 
     out = tmp_path / "map"
     argv = [str(lidar_walk), "--out", str(out), "--source", "lidar", "--poses", "noisy", "--icp", "--frames", "4",
@@ -92,7 +92,7 @@ def test_the_cli_writes_a_point_cloud_map(lidar_walk, scans, tmp_path, capsys):
 
 
 def test_the_depth_maps_are_not_needed_and_lidar_is(lidar_walk, tiny_dataset, tmp_path, capsys):
-    from mine_o3d.map import main
+    from mine_o3d.cli.map import main
 
     assert not (lidar_walk / "scenes" / "scene_000" / "depth").exists()
     assert main([str(tiny_dataset), "--out", str(tmp_path / "m"), "--source", "lidar"]) == 2

@@ -12,14 +12,14 @@ import open3d as o3d
 import pytest
 import yaml
 
-from mine_o3d.classes import BY_NAME
 from mine_o3d.config import parse_config
+from mine_o3d.core.classes import BY_NAME
 from mine_o3d.mapping.dataset import load_scene
 from mine_o3d.mapping.evaluate import score
 from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, rpe_distance, rpe_table, write_tum
 from mine_o3d.mapping.run import MapOptions, map_scene
 from mine_o3d.mapping.semantic import class_colors
-from mine_o3d.pipeline import run
+from mine_o3d.run.pipeline import run
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPPING_FRAMES = 40  # 2 s of the bundled mapping walk at 20 fps
@@ -188,7 +188,7 @@ def test_rpe_over_distance_is_a_share_of_the_travel():
 
 
 def test_the_cli_writes_a_map_its_metrics_and_report(mapping_dataset, tmp_path, capsys):
-    from mine_o3d.map import main
+    from mine_o3d.cli.map import main
 
     out = tmp_path / "map"
     argv = [str(mapping_dataset), "--out", str(out), "--poses", "noisy", "--frames", "12", "--no-progress",
@@ -282,7 +282,7 @@ def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene,
 
     from mine_o3d.mapping.evaluate import gt_scene
     from mine_o3d.mapping.picture import BARS_W, PANEL_W, VIEW_SIZE, _project, write_picture
-    from mine_o3d.render import get_renderer
+    from mine_o3d.sensors.render import get_renderer
 
     from .helpers import TINY
 

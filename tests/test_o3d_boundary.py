@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from mine_o3d import build_variation, parse_config
-from mine_o3d.o3d_convert import legacy_lines, legacy_mesh, pinhole_intrinsic
-from mine_o3d.scene.build import STREAM_LOOKS, rng_for
+from mine_o3d.core.o3d_convert import legacy_lines, legacy_mesh, pinhole_intrinsic
+from mine_o3d.core.seeds import STREAM_LOOKS, rng_for
+from mine_o3d.core.types import Intrinsics, Mesh
 from mine_o3d.scene.lighting import plan_lighting, scene_appearance
 from mine_o3d.scene.materials import scene_looks
 from mine_o3d.scene.segments import SegmentPlan
-from mine_o3d.types import Intrinsics, Mesh
 
 from .helpers import tiny_config
 
@@ -73,13 +73,13 @@ def test_only_o3d_convert_makes_open3d_geometry_from_our_types():
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in makers:
                 found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.func.attr}")
-    assert found and all(f.startswith("mine_o3d/o3d_convert.py:") for f in found), found
+    assert found and all(f.startswith("mine_o3d/core/o3d_convert.py:") for f in found), found
 
 
 def test_only_render_py_makes_an_offscreen_renderer():
     users = [p.relative_to(ROOT).as_posix() for p in sorted((ROOT / "mine_o3d").rglob("*.py"))
              if "OffscreenRenderer(" in p.read_text(encoding="utf-8")]
-    assert users == ["mine_o3d/render.py"]
+    assert users == ["mine_o3d/sensors/render.py"]
 
 
 def test_scene_plans_need_no_open3d():
@@ -143,8 +143,8 @@ import json, sys
 import numpy as np
 from mine_o3d import build_variation, parse_config
 from mine_o3d import render
-from mine_o3d.label import Labeller
-from mine_o3d.view import write_overview_png
+from mine_o3d.sensors.raycast import Labeller
+from mine_o3d.cli.view import write_overview_png
 
 cfg = parse_config(json.loads(sys.argv[1]))
 v = build_variation(cfg)

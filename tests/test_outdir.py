@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mine_o3d import walk
+from mine_o3d.cli import walk
 from mine_o3d.config import parse_config
-from mine_o3d.errors import OutputError
-from mine_o3d.outdir import StagedDir, resolve_out
+from mine_o3d.core.errors import OutputError
+from mine_o3d.dataset.outdir import StagedDir, resolve_out
 
 from .helpers import Interrupted, run, tiny_config
 
@@ -228,7 +228,7 @@ def test_resumed_dataset_holds_exactly_the_files_of_its_run(tmp_path):
 def test_a_second_run_on_the_same_out_refuses_at_once(tmp_path):
     out = tmp_path / "o"
     cfg = parse_config(tiny_config(2))
-    from mine_o3d.pipeline import config_key
+    from mine_o3d.run.pipeline import config_key
 
     first = StagedDir(resolve_out(out), False, run={"config_key": config_key(cfg)})
     with first as partial:

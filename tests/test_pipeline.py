@@ -12,9 +12,9 @@ import pytest
 from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
-from mine_o3d.annotate import upsample_nearest
 from mine_o3d.config import parse_config
-from mine_o3d.errors import OutputError
+from mine_o3d.core.errors import OutputError
+from mine_o3d.dataset.annotate import upsample_nearest
 
 from .helpers import TINY, run, tiny_config
 

@@ -10,8 +10,8 @@ import open3d as o3d
 import pytest
 from PIL import Image
 
-from mine_o3d.errors import OutputError
-from mine_o3d.writers.png import LEVELS, encode_png, write_png
+from mine_o3d.core.errors import OutputError
+from mine_o3d.dataset.writers.png import LEVELS, encode_png, write_png
 
 RNG = np.random.default_rng(7)
 CASES = {
@@ -94,7 +94,7 @@ import hashlib, json, sys, types
 import numpy as np
 sys.modules["mine_o3d"] = types.ModuleType("mine_o3d")
 sys.modules["mine_o3d"].__path__ = [sys.argv[3]]
-from mine_o3d.writers.png import LEVELS, encode_png, filtered_rows
+from mine_o3d.dataset.writers.png import LEVELS, encode_png, filtered_rows
 maps = dict(np.load(sys.argv[1]))
 salt = int(sys.argv[2])
 junk = [bytearray(filtered_rows(m).tobytes()[salt:] * (1 + k % 3)) for k, m in enumerate(maps.values())]

@@ -8,10 +8,10 @@ import json
 
 import numpy as np
 
-from mine_o3d.map import main
+from mine_o3d.cli.map import main
+from mine_o3d.dataset.outdir import check_target
 from mine_o3d.mapping.formats import CV_TO_GL, read_colmap, read_transforms
 from mine_o3d.mapping.poses import read_tum
-from mine_o3d.outdir import check_target
 
 
 def test_colmap_and_transforms_round_trip_the_tum_poses(tiny_dataset_copy, capsys):
@@ -42,7 +42,7 @@ def test_colmap_poses_are_world_to_camera_and_project_as_ours(tiny_dataset_copy)
     assert qw >= 0 and abs(np.linalg.norm([qw, qx, qy, qz]) - 1.0) < 1e-9  # Hamilton, w first
     # a world point 3 m in front of pixel (10, 20) (its centre at 10.5, 20.5) under our pose
     x_world = tum[0][:3, :3] @ (3.0 * np.linalg.solve(k, [10.5, 20.5, 1.0])) + tum[0][:3, 3]
-    from mine_o3d.geometry import matrix_from_quat
+    from mine_o3d.core.geometry import matrix_from_quat
 
     x_cam = matrix_from_quat(np.array([qx, qy, qz, qw])) @ x_world + [tx, ty, tz]  # COLMAP: X_cam = R·X + t
     uv = (k @ x_cam)[:2] / x_cam[2]

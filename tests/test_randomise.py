@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 
 from mine_o3d import build_variation
+from mine_o3d.analysis.preview import contact_sheet
 from mine_o3d.config import ConfigError, parse_config
-from mine_o3d.label import Labeller, SegmentPlan
-from mine_o3d.preview import contact_sheet
-from mine_o3d.render import renderer_for
-from mine_o3d.scene.build import STREAM_LOOKS, build_scene, rng_for
+from mine_o3d.core.seeds import STREAM_LOOKS, rng_for
+from mine_o3d.scene.build import build_scene
 from mine_o3d.scene.lighting import plan_lighting, scene_appearance
 from mine_o3d.scene.materials import scene_looks
 from mine_o3d.scene.randomise import cap_lamp_scale, shift_hsv
+from mine_o3d.sensors.raycast import Labeller, SegmentPlan
+from mine_o3d.sensors.render import renderer_for
 
 from .helpers import TINY, Interrupted, run, tiny_config
 from .test_rock import ROCK
@@ -163,10 +164,10 @@ def test_variations_look_different_and_resume_gives_identical_bytes(tmp_path):
 def test_exposure_varies_per_frame_and_scales_the_light():
     """randomise.exposure_ev: a seeded per-frame offset in stops, applied by the camera model to light and airlight
     alike (2^ev); off at its default."""
-    from mine_o3d.camera_model import CameraFx
     from mine_o3d.config.models import HazeConfig, SensorConfig
+    from mine_o3d.core.types import Intrinsics
     from mine_o3d.scene.randomise import exposure_offset
-    from mine_o3d.types import Intrinsics
+    from mine_o3d.sensors.camera import CameraFx
 
     assert [exposure_offset(config(), 0, f) for f in range(3)] == [0.0, 0.0, 0.0]
     cfg = config({"exposure_ev": [-1.0, 1.0]})

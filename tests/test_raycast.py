@@ -4,8 +4,8 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from mine_o3d.label import Labeller, grid_directions
-from mine_o3d.types import Intrinsics
+from mine_o3d.core.types import Intrinsics
+from mine_o3d.sensors.raycast import Labeller, grid_directions
 
 from .helpers import box_scene, looking_along_x
 

@@ -12,10 +12,11 @@ import pytest
 
 from mine_o3d import build_variation
 from mine_o3d.config import parse_config
-from mine_o3d.label import Labeller, SegmentPlan
-from mine_o3d.render import RenderUnavailable, get_renderer, plan_lighting, renderer_for
-from mine_o3d.scene.build import STREAM_LOOKS, rng_for
+from mine_o3d.core.seeds import STREAM_LOOKS, rng_for
+from mine_o3d.scene.lighting import plan_lighting
 from mine_o3d.scene.materials import scene_looks
+from mine_o3d.sensors.raycast import Labeller, SegmentPlan
+from mine_o3d.sensors.render import RenderUnavailable, get_renderer, renderer_for
 
 from .helpers import TINY, run, tiny_config
 
@@ -84,7 +85,7 @@ def test_labels_only_never_starts_the_renderer(tmp_path, write_cfg):
     code = (
         f"import sys; from mine_o3d.config import load_config; from {run.__module__} import {run.__name__} as run; "
         f"run(load_config({str(p)!r}), {str(tmp_path / 'o')!r}); "
-        "print('mine_o3d.render' in sys.modules)"
+        "print('mine_o3d.sensors.render' in sys.modules)"
     )
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from mine_o3d import build_variation
-from mine_o3d.backends import Job, local
-from mine_o3d.backends.base import usable_cores
 from mine_o3d.config import parse_config
-from mine_o3d.errors import ConfigError, OutputError
+from mine_o3d.core.errors import ConfigError, OutputError
+from mine_o3d.run.backends import Job, local
+from mine_o3d.run.backends.base import usable_cores
 
 from .helpers import Interrupted, run, tiny_config
 
@@ -157,7 +157,7 @@ def test_resume_redoes_a_damaged_frame(tmp_path):
 
 
 def test_culled_and_unculled_labels_are_identical():
-    from mine_o3d.label import Labeller
+    from mine_o3d.sensors.raycast import Labeller
 
     c = cfg_frames(50)
     c["camera"]["max_depth_m"] = 8.0  # a short view range so that culling really drops geometry
@@ -207,7 +207,7 @@ def test_culled_and_unculled_datasets_are_identical(tmp_path):
 
 def test_id_maps_are_the_same_through_either_lookup():
     """OpenCV's 16-bit LUT (OpenCV ≥ 5, < 65535 geometries) and np.take give the same maps."""
-    from mine_o3d import label
+    from mine_o3d.sensors import raycast as label
 
     cfg = parse_config(cfg_frames(6))
     var = build_variation(cfg)
@@ -224,7 +224,7 @@ def test_id_maps_are_the_same_through_either_lookup():
 
 def test_ray_workers_are_bounded():
     pytest.importorskip("ray")
-    from mine_o3d.backends import ray as ray_backend
+    from mine_o3d.run.backends import ray as ray_backend
 
     with pytest.raises(OutputError, match="--workers 999: at most"):
         ray_backend.create(999, rgb=False).check(parse_config(cfg_frames(2)))

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config
-from mine_o3d.errors import GeometryError, PlacementError
+from mine_o3d.core.errors import GeometryError, PlacementError
+from mine_o3d.core.types import OBB
 from mine_o3d.scene.build import build_scene
 from mine_o3d.scene.placement import inside_tunnel, obb_overlap
-from mine_o3d.types import OBB
 
 
 def test_all_six_classes_placed_without_overlap(tiny_dict):

@@ -1,4 +1,4 @@
-"""Depth-sensor models (mine_o3d/sensors.py) on raycast walls: the noise they
+"""Depth-sensor models (mine_o3d/sensors/depth.py) on raycast walls: the noise they
 add matches their stated formula, and the returns they drop are the ones a
 real sensor misses."""
 
@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from mine_o3d.sensors import PRESETS, sense, sensor
-from mine_o3d.types import Intrinsics
+from mine_o3d.core.types import Intrinsics
+from mine_o3d.sensors.depth import PRESETS, sense, sensor
 
 INTR = Intrinsics.from_hfov(320, 240, 70.0)
 
@@ -95,8 +95,8 @@ def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
     import copy
 
     from mine_o3d.config import parse_config
-    from mine_o3d.outdir import check_target
-    from mine_o3d.pipeline import run
+    from mine_o3d.dataset.outdir import check_target
+    from mine_o3d.run.pipeline import run
     from tests.helpers import TINY
 
     cfg = copy.deepcopy(TINY)

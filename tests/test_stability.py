@@ -8,13 +8,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mine_o3d.config import parse_config
-from mine_o3d.errors import GeometryError, OutputError
-from mine_o3d.geometry import Centreline
-from mine_o3d.label import Labeller
+from mine_o3d.core.errors import GeometryError, OutputError
+from mine_o3d.core.geometry import Centreline
+from mine_o3d.core.types import Intrinsics
+from mine_o3d.dataset.writers.images import encode_depth
 from mine_o3d.scene.build import build_scene
-from mine_o3d.trajectory import HeadNoise, head_angles, oscillator_transition, walk
-from mine_o3d.types import Intrinsics
-from mine_o3d.writers.images import encode_depth
+from mine_o3d.scene.trajectory import HeadNoise, head_angles, oscillator_transition, walk
+from mine_o3d.sensors.raycast import Labeller
 
 from .helpers import (
     CENTRELINES,

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mine_o3d.evaluation import load_ground_truth
-from mine_o3d.predictions import load_predictions
+from mine_o3d.evaluation.predictions import load_predictions
+from mine_o3d.evaluation.score import load_ground_truth
 
 from .helpers import tiny_config
 

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config
-from mine_o3d.errors import ConfigError
-from mine_o3d.scene.build import STREAM_TRAJECTORY, build_scene
-from mine_o3d.trajectory import HeadNoise, head_angles, oscillator_transition, walk
+from mine_o3d.core.errors import ConfigError
+from mine_o3d.core.seeds import STREAM_TRAJECTORY
+from mine_o3d.scene.build import build_scene
+from mine_o3d.scene.trajectory import HeadNoise, head_angles, oscillator_transition, walk
 
 from .helpers import run, tiny_config
 
@@ -98,7 +99,7 @@ def _straight_walk(head: dict, velocities: bool):
 
 
 def test_walk_velocities_are_the_derivatives_of_the_walk():
-    from mine_o3d.trajectory import head_states
+    from mine_o3d.scene.trajectory import head_states
 
     still = {"yaw_deg": 0, "pitch_deg": 0, "roll_deg": 0}
     tr, a = _straight_walk(still, True)

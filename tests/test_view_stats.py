@@ -14,9 +14,9 @@ import cv2
 import pytest
 from pycocotools.coco import COCO
 
-from mine_o3d import stats
-from mine_o3d.classes import BY_NAME
-from mine_o3d.preview import contact_sheet
+from mine_o3d.analysis import stats
+from mine_o3d.analysis.preview import contact_sheet
+from mine_o3d.core.classes import BY_NAME
 
 from .helpers import tiny_config
 
@@ -66,8 +66,8 @@ def test_headless_view_writes_png_and_html_that_chromium_renders(tmp_path, write
 
 
 def test_view_writes_only_into_a_new_or_empty_directory_or_over_its_own_files(tmp_path):
-    from mine_o3d.errors import OutputError
-    from mine_o3d.view import check_view_out
+    from mine_o3d.cli.view import check_view_out
+    from mine_o3d.core.errors import OutputError
 
     (tmp_path / "empty").mkdir()
     own = tmp_path / "own"

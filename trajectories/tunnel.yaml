@@ -14,7 +14,7 @@ camera:
   grid: null            # [columns, rows] of the ray grid; null = image size
   max_depth_m: 60
   depth_scale: 1000     # depth PNG units per metre (1000 = mm, up to 65.5 m)
-  sensor:               # the RGB camera (mine_o3d/camera_model.py); every effect is off at 0 / null
+  sensor:               # the RGB camera (mine_o3d/sensors/camera.py); every effect is off at 0 / null
     exposure_s: 0.01    # motion blur over 10 ms of the walk
     ev: -0.5            # stops
     white_balance: [1.0, 1.0, 1.05]

@@ -7,10 +7,8 @@ errors that name the file and the dotted key, e.g. ``objects[2].placement.side``
 rules across keys and the size budget, ``load`` the file → Config path.
 """
 
-from ..errors import ConfigError
-from .base import (
-    SUPPORTED_VERSION,
-)
+from ..core.errors import ConfigError
+from .base import SUPPORTED_VERSION
 from .checks import (
     MAX_OBJECT_PARTS,
     MAX_RAYS_PER_FRAME,

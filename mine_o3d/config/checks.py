@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError
-from .models import (
-    Config,
-)
+from ..core.errors import ConfigError
+from .models import Config
 
 # Sweep rings per tunnel: 400k rings is 100 km at the default 0.25 m spacing.
 MAX_SWEEP_RINGS = 400_000
@@ -87,7 +85,7 @@ def _lidar_extrinsic(lc, path: str) -> None:
 def _lidar_checks(cfg: Config, path: str) -> None:
     if cfg.lidar is None:
         return
-    from ..lidar_scans import sensor_of  # the presets live with the LiDAR
+    from .lidar import sensor_of
 
     _lidar_channels(cfg.lidar, path)
     _lidar_extrinsic(cfg.lidar, path)
@@ -129,8 +127,8 @@ def _camera_checks(cfg: Config, path: str) -> None:
 
 def _lens_checks(cfg: Config, path: str) -> None:
     """camera.distortion can be inverted over the image (and, with RGB, rendered)."""
-    from ..lens import lens_problem, source_problem
-    from ..types import Intrinsics
+    from ..core.types import Intrinsics
+    from ..sensors.lens import lens_problem, source_problem
 
     cam = cfg.camera
     intr = Intrinsics.from_hfov(cam.width, cam.height, cam.hfov_deg)
@@ -297,7 +295,7 @@ def _pixel_budget(cfg: Config, path: str) -> None:
 
 def _class_checks(cfg: Config, path: str) -> None:
     """Added classes have new, unique names; every entry's class is built in or added."""
-    from ..classes import BY_NAME, CLUTTER
+    from ..core.classes import BY_NAME, CLUTTER
 
     added: dict[str, int] = {}
     for i, c in enumerate(cfg.classes):
@@ -319,7 +317,7 @@ def _class_checks(cfg: Config, path: str) -> None:
 
 def builtin_listed(cfg) -> tuple[str, ...]:
     """The built-in equipment classes a config's dataset lists (``builtin_classes``), in registry order."""
-    from ..classes import THING_NAMES
+    from ..core.classes import THING_NAMES
 
     b = cfg.builtin_classes
     return THING_NAMES if b == "all" else () if b == "none" else tuple(n for n in THING_NAMES if n in b)

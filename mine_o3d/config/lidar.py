@@ -1,4 +1,5 @@
-"""The ``lidar:`` section: a spinning LiDAR on the walker's head (mine_o3d/lidar.py).
+"""The ``lidar:`` section: a spinning LiDAR on the walker's head, and the sensor it
+describes (:class:`Lidar`, the presets, the helmet mount; cast by mine_o3d/sensors/lidar.py).
 
 Absent or null, no scan is cast and no LiDAR file is written. The channels come
 from one of ``preset``, ``elevations_deg`` or ``vertical_fov_deg`` with
@@ -8,14 +9,17 @@ preset's without one).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Annotated, Literal
 
+import numpy as np
 from pydantic import Field
 
 from .base import _Strict
 
 MAX_LIDAR_CHANNELS = 1024
-_PRESET = "; null = the preset's (mine_o3d/lidar.py)"
+_PRESET = "; null = the preset's (mine_o3d/sensors/lidar.py)"
 Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
 
 
@@ -24,8 +28,8 @@ class LidarConfig(_Strict):
     ``extrinsic``; its labelled returns go to ``scenes/<s>/lidar/<frame>.ply`` (docs/dataset-format.md)."""
 
     preset: Literal[16, 32, 64, 128] | None = Field(
-        None, description="16, 32, 64 or 128 channels (vertical fields of view in mine_o3d/lidar.py); null with "
-                          "neither elevations_deg nor vertical_fov_deg = 16")
+        None, description="16, 32, 64 or 128 channels (vertical fields of view in mine_o3d/sensors/lidar.py); null "
+                          "with neither elevations_deg nor vertical_fov_deg = 16")
     elevations_deg: Annotated[list[Annotated[float, Field(ge=-90, le=90)]],
                               Field(min_length=1, max_length=MAX_LIDAR_CHANNELS)] | None = Field(
         None, description="explicit channel elevations, degrees, strictly ascending (ring 0 the lowest); instead of "
@@ -48,3 +52,65 @@ class LidarConfig(_Strict):
                           "mount, 12 cm above the camera and level with it")
     every: int = Field(1, ge=1, le=10_000_000, description="a scan at every N-th frame (count), at the frame's pose "
                                                            "and timestamp; 1 = every frame")
+
+
+@dataclass(frozen=True)
+class Lidar:
+    """Channels at ``elevations_deg`` (ascending), one ray per ``azimuth_step_deg``, returns within
+    [``min_range_m``, ``max_range_m``]; ``rate_hz`` revolutions per second."""
+
+    name: str
+    elevations_deg: tuple
+    azimuth_step_deg: float = 0.2
+    min_range_m: float = 0.5
+    max_range_m: float = 100.0
+    rate_hz: float = 10.0
+
+    @property
+    def channels(self) -> int:
+        return len(self.elevations_deg)
+
+    @property
+    def azimuths(self) -> int:
+        return int(round(360.0 / self.azimuth_step_deg))
+
+
+def _linear(lo: float, hi: float, n: int) -> tuple:
+    return tuple(float(x) for x in np.linspace(lo, hi, n))
+
+
+PRESETS = MappingProxyType({  # vertical fields of view in the spirit of common 16/32/64/128-channel sensors
+    "16": Lidar("16", _linear(-15.0, 15.0, 16), 0.2, 0.5, 100.0),
+    "32": Lidar("32", _linear(-30.67, 10.67, 32), 0.2, 0.5, 100.0),
+    "64": Lidar("64", _linear(-24.9, 2.0, 64), 0.18, 0.5, 120.0),
+    "128": Lidar("128", _linear(-22.5, 22.5, 128), 0.35, 0.3, 120.0),
+})
+
+# camera_from_lidar on a helmet: 12 cm above the camera (camera −y), lidar x = camera z, y = −camera x, z = −camera y
+HELMET = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.12], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+HELMET.flags.writeable = False
+DEFAULT_PRESET = 16
+
+
+def sensor_of(lc: LidarConfig) -> Lidar:
+    """The LiDAR ``lc`` describes: its channels from the preset, ``elevations_deg`` or ``vertical_fov_deg`` with
+    ``channels``; every other key left null from the preset (16 channels without one)."""
+    base = PRESETS[str(lc.preset or DEFAULT_PRESET)]
+    name, elevations = base.name, base.elevations_deg
+    if lc.elevations_deg is not None:
+        name, elevations = "custom", tuple(float(e) for e in lc.elevations_deg)
+    elif lc.vertical_fov_deg is not None:
+        lo, hi = lc.vertical_fov_deg
+        name, elevations = "custom", tuple(float(e) for e in np.linspace(lo, hi, lc.channels))
+
+    def pick(value, default):
+        return float(default if value is None else value)
+
+    return Lidar(name, elevations, pick(lc.azimuth_step_deg, base.azimuth_step_deg),
+                 pick(lc.min_range_m, base.min_range_m), pick(lc.max_range_m, base.max_range_m),
+                 pick(lc.rate_hz, base.rate_hz))
+
+
+def camera_from_lidar(lc: LidarConfig) -> np.ndarray:
+    """(4, 4) float64 extrinsic: the config's, or the helmet mount."""
+    return HELMET.copy() if lc.extrinsic is None else np.array(lc.extrinsic, dtype=np.float64)

@@ -8,19 +8,11 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from ..errors import ConfigError
-from .base import (
-    SUPPORTED_VERSION,
-)
+from ..core.errors import ConfigError
+from .base import SUPPORTED_VERSION
 from .checks import cross_checks
-from .models import (
-    Config,
-)
-from .objects import (
-    CLASS_MODELS,
-    OBJECT_TAGS,
-    dotted_key,
-)
+from .models import Config
+from .objects import CLASS_MODELS, OBJECT_TAGS, dotted_key
 from .reading import quote, read_yaml
 
 
@@ -106,7 +98,7 @@ def _known_classes(data: dict, path: str) -> None:
 
 def _load_assets(cfg: Config, path: str) -> None:
     """Read the assets the entries use (once, here: a bad file fails before anything is written)."""
-    from ..classes import class_table
+    from ..core.classes import class_table
     from ..library import load_library
 
     p = Path(path)

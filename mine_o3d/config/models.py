@@ -16,7 +16,7 @@ from pydantic import (
     model_serializer,
 )
 
-from ..classes import THING_NAMES
+from ..core.classes import THING_NAMES
 from .base import (
     _KELVIN_RANGE,
     _LAMP_RANGE,
@@ -29,21 +29,17 @@ from .base import (
 )
 from .lidar import LidarConfig
 from .looks import RandomiseConfig, RockConfig
-from .objects import (
-    ClassEntry,
-    ClutterEntry,
-    ObjectConfig,
-)
+from .objects import ClassEntry, ClutterEntry, ObjectConfig
 from .reading import quote
 
-BuiltinThing = Literal[THING_NAMES]  # the built-in equipment classes (mine_o3d/classes.py), by name
+BuiltinThing = Literal[THING_NAMES]  # the built-in equipment classes (mine_o3d/core/classes.py), by name
 
 # ---------------------------------------------------------------- camera
-_PRESET = "; null = the preset's (mine_o3d/sensors.py)"
+_PRESET = "; null = the preset's (mine_o3d/sensors/depth.py)"
 
 
 class DepthSensorConfig(_Strict):
-    """The depth sensor whose output ``depth/`` holds (mine_o3d/sensors.py); with any
+    """The depth sensor whose output ``depth/`` holds (mine_o3d/sensors/depth.py); with any
     model but ``ideal`` the raycast depth is kept beside it in ``depth_gt/``."""
 
     model: Literal["ideal", "structured_light", "time_of_flight", "active_stereo"] = Field(
@@ -76,7 +72,7 @@ class DepthSensorConfig(_Strict):
 
 
 class SensorConfig(_Strict):
-    """What the RGB camera makes of the rendered light (mine_o3d/camera_model.py): every effect
+    """What the RGB camera makes of the rendered light (mine_o3d/sensors/camera.py): every effect
     is off at its default, and all off leave the renderer's image byte for byte."""
 
     exposure_s: float = Field(0.0, ge=0, le=1, description="exposure time, seconds: motion blur from the camera's "
@@ -97,7 +93,7 @@ class SensorConfig(_Strict):
 
 
 class HazeConfig(_Strict):
-    """Dust in the air (mine_o3d/camera_model.py): light from a surface at distance r along the ray
+    """Dust in the air (mine_o3d/sensors/camera.py): light from a surface at distance r along the ray
     is attenuated by exp(−density·r), and the dust lit by the cap lamp adds airlight."""
 
     density_per_m: float = Field(0.0, ge=0, le=10, description="extinction coefficient, 1/metres; 0 = no haze")

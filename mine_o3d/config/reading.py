@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 
 # The bundled walk is ~2 KB; 1 MiB leaves room for tens of thousands of control points.
 MAX_YAML_BYTES = 1 << 20

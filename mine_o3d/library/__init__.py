@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 from .catalogue import ASSETS_DIR, BUNDLED_CATALOGUE, AssetEntry, confined, read_catalogue
 from .meshfile import LoadedAsset, load_asset
 

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..config.objects import dotted_key
 from ..config.reading import read_yaml
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 
 
 def _bundled_assets() -> Path:

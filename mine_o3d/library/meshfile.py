@@ -17,8 +17,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..types import Mesh
+from ..core.errors import ConfigError
+from ..core.types import Mesh
 from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry, confined
 from .reader import reader
 
@@ -136,7 +136,7 @@ def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.
     distance (metres of the input) from an input vertex to the decimated surface."""
     import open3d as o3d
 
-    from ..o3d_convert import legacy_mesh
+    from ..core.o3d_convert import legacy_mesh
 
     m = legacy_mesh(Mesh(v, t))
     m.remove_duplicated_vertices()  # a triangle soup (STL) decimates only once its corners are shared

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..core.errors import ConfigError
 
 CHILD = Path(__file__).with_name("_child.py")
 READ_TIMEOUT_S = 600.0  # one file (a 5 M-triangle mesh reads in well under a minute)

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
-from ..errors import OutputError
-from ..stats import read_json, read_png
+from ..core.errors import OutputError
+from ..dataset.reader import read_json, read_png
 from .poses import read_tum
 
 

@@ -21,6 +21,7 @@ from collections import defaultdict
 import numpy as np
 import open3d as o3d
 
+from ..core.seeds import STREAM_MAP_SAMPLES, run_rng
 from .dataset import SceneData
 from .fusion import to_world, voxel_key
 
@@ -128,7 +129,7 @@ def _semantic_per_class(voted: np.ndarray, truth: np.ndarray, names: dict) -> di
 
 def _coverage(to_fused, meshes, tau: float, seed: int) -> tuple[list, dict]:
     """Per instance: the share of its surface within ``tau`` of the fused map; per class: area-weighted."""
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(18,)))
+    rng = run_rng(seed, STREAM_MAP_SAMPLES)
     rows, per_class = [], defaultdict(lambda: [0, 0])
     for rec, mesh in meshes:
         s = surface_samples(mesh, rng)

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
-from ..geometry import matrix_from_quat, quat_from_matrix, se3_inverse_batch
+from ..core.errors import OutputError
+from ..core.geometry import matrix_from_quat, quat_from_matrix, readonly, se3_inverse_batch
 
-CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])  # flips camera y and z: OpenCV optical frame ↔ OpenGL camera
+CV_TO_GL = readonly(np.diag([1.0, -1.0, -1.0, 1.0]))  # flips camera y and z: OpenCV optical frame ↔ OpenGL camera
 
 
 def _g(x: float) -> str:

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import open3d as o3d
 
-from ..geometry import se3_inverse_batch
-from ..o3d_convert import legacy_mesh
-from ..types import Mesh
+from ..core.geometry import se3_inverse_batch
+from ..core.o3d_convert import legacy_mesh
+from ..core.types import Mesh
 
 o3c = o3d.core
 VOTE_STRIDE = 2  # class votes from every 2nd pixel of every 2nd row: a quarter of the rays, the same voxels

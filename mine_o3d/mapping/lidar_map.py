@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 
-from ..errors import OutputError
-from ..geometry import se3_inverse_batch
-from ..stats import read_json
+from ..core.errors import OutputError
+from ..core.geometry import se3_inverse_batch
+from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
 from .evaluate import _thin, score_points
 from .fusion import to_world, voxel_key
@@ -290,7 +290,7 @@ def _kdtree(points: np.ndarray):
 def write_lidar_map(out: Path, res: LidarMapResult, origin: np.ndarray, dataset: str) -> dict:
     """fused.ply (the map's points and category ids, world frame), metrics.json, report.md and, unless the
     poses are GT, poses_<noisy|icp>.txt into the folder ``out`` (new, empty)."""
-    from ..writers.lidar import write_lidar_poses
+    from ..dataset.writers.lidar import write_lidar_poses
 
     m = dict(res.metrics, dataset=dataset)
     pc = o3d.t.geometry.PointCloud(o3d.core.Tensor(res.points + origin))

@@ -1,5 +1,5 @@
 """map.png: the fused surface coloured by its distance to the GT meshes,
-rendered by the process's one offscreen renderer (mine_o3d.render) from an
+rendered by the process's one offscreen renderer (mine_o3d.sensors.render) from an
 oblique camera fitted to the map, with the walked path, a colour scale and the
 surface coverage per class (drawn with OpenCV).
 
@@ -21,10 +21,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..errors import OutputError
-from ..geometry import camera_rotation
-from ..render import RenderUnavailable, renderer_size
-from ..types import Intrinsics, Mesh
+from ..core.errors import OutputError
+from ..core.geometry import camera_rotation
+from ..core.types import Intrinsics, Mesh
+from ..sensors.render import RenderUnavailable, renderer_size
 
 VIEW_SIZE = (960, 640)  # the view's pixels in the picture
 SUPERSAMPLE = 2  # rendered at twice the size (the renderer is made at that size) and shrunk: smooth edges
@@ -110,8 +110,8 @@ def render_view(vertices: np.ndarray, triangles: np.ndarray, rgb: np.ndarray, in
 def _render_here(vertices, triangles, rgb, intr, pose) -> np.ndarray:
     import open3d as o3d
 
-    from ..o3d_convert import legacy_mesh
-    from ..render import get_renderer
+    from ..core.o3d_convert import legacy_mesh
+    from ..sensors.render import get_renderer
 
     mesh = legacy_mesh(Mesh(vertices, triangles))
     mesh.compute_vertex_normals()

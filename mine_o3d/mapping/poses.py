@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
-from ..geometry import matrix_from_quat, quat_from_matrix, rot_z, se3_inverse_batch
+from ..core.errors import OutputError
+from ..core.geometry import matrix_from_quat, quat_from_matrix, rot_z, se3_inverse_batch
+from ..core.seeds import STREAM_MAP_DRIFT, run_rng
 
 
 def read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -79,7 +80,7 @@ def drifted(times: np.ndarray, world_from_camera: np.ndarray, drift: Drift) -> n
     through the camera centre. The same seed draws the same unit noise, so
     larger rates give proportionally larger drift."""
     gt = np.asarray(world_from_camera, dtype=np.float64)
-    rng = np.random.default_rng(np.random.SeedSequence(drift.seed, spawn_key=(17,)))
+    rng = run_rng(drift.seed, STREAM_MAP_DRIFT)
     unit = rng.standard_normal((len(gt), 4))
     est = gt.copy()
     inv = se3_inverse_batch(gt)

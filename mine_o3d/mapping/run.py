@@ -10,8 +10,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import open3d as o3d
 
-from ..errors import OutputError
-from ..sensors import PRESETS, sense
+from ..core.errors import OutputError
+from ..core.seeds import STREAM_MAP_ODOMETRY, run_rng
+from ..sensors.depth import PRESETS, sense
 from .dataset import SceneData
 from .evaluate import observed_points, score
 from .fusion import ODOMETRY_METHODS, Fusion, rgbd_odometry
@@ -56,7 +57,7 @@ def sensor_depth(data: SceneData, opts: MapOptions, f: int) -> np.ndarray:
     d = data.depth(f, ideal=True)
     if opts.sensor == "ideal":
         return d
-    rng = np.random.default_rng(np.random.SeedSequence(opts.seed, spawn_key=(19, f)))
+    rng = run_rng(opts.seed, STREAM_MAP_ODOMETRY, f)
     return sense(PRESETS[opts.sensor], d, data.K, rng, data.rgb(f))
 
 

@@ -2,7 +2,7 @@
 that class's colour, as a binary PLY.
 
 Vertices carry ``x, y, z`` (double, world frame, as fused.ply), ``red, green,
-blue`` (the class colours of mine_o3d/classes.py; dark grey where no vote fell)
+blue`` (the class colours of mine_o3d/core/classes.py; dark grey where no vote fell)
 and ``class_id`` (int, 0 = no vote). ``open3d.t.io.read_point_cloud`` keeps
 ``class_id`` as a point attribute; ``open3d.io.read_triangle_mesh`` reads the
 coloured mesh.
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..classes import BY_ID
-from ..errors import OutputError
+from ..core.classes import BY_ID
+from ..core.errors import OutputError
 
 UNVOTED_COLOR = (40, 40, 40)
 VERTEX = np.dtype([("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),

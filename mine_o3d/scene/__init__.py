@@ -1,1 +1,2 @@
-"""Scene construction: tunnel profile and sweep, equipment assets, placement rules."""
+"""Scene construction: tunnel profile and sweep, rock, equipment assets,
+placement rules, clutter, looks and lighting plans, and the walk."""

@@ -19,12 +19,13 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..types import OBB, Mesh
+from ..core.geometry import readonly
+from ..core.types import OBB, Mesh
 from .primitives import box, box_obb, circle, cylinder, cylinder_obb, ellipsoid, place, sweep, torus
 
-AXIS_X = np.array([1.0, 0.0, 0.0])
-AXIS_Y = np.array([0.0, 1.0, 0.0])
-AXIS_Z = np.array([0.0, 0.0, 1.0])
+AXIS_X = readonly([1.0, 0.0, 0.0])
+AXIS_Y = readonly([0.0, 1.0, 0.0])
+AXIS_Z = readonly([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)

@@ -13,25 +13,17 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..classes import class_table
-from ..errors import PlacementError
-from ..geometry import Centreline
+from ..core.classes import class_table
+from ..core.errors import PlacementError
+from ..core.geometry import Centreline
+from ..core.seeds import STREAM_CLUTTER, STREAM_ROCK, STREAM_SCENE, rng_for
+from ..core.types import Scene, SceneObject
 from ..library import AssetLibrary
-from ..types import Scene, SceneObject
 from .clutter import place_clutter
 from .colliders import WALKWAY, ColliderSet
 from .placement import place_object, walkway_colliders
 from .rock import rock_meshes, shotcrete_sections
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
-
-STREAM_SCENE = 1
-STREAM_TRAJECTORY = 2
-STREAM_LOOKS = 3
-STREAM_CLUTTER = 4
-# (v, 5, 0): shotcrete sections; (v, 5, 1): the rock's noise key; (v, 5, 2, id): a sectioned surface's looks
-STREAM_ROCK = 5
-# (v, 6, 0, id): an object's paint, rust, dirt; (v, 6, 1): tones; (v, 6, 2, frame): the cap lamp; (v, 6, 3): lamps
-STREAM_RANDOMISE = 6
 
 STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
 FIRST_THING_ID = 4
@@ -57,10 +49,6 @@ def _draw_asset(rng, choice, library):
     names, p = choice
     name = names[int(rng.choice(len(names), p=p))] if len(names) > 1 else names[0]
     return None if name == "parametric" else library.assets[name]
-
-
-def rng_for(seed: int, *key: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
 
 
 def check_stations(entries, length: float) -> None:

@@ -21,12 +21,13 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..types import OBB, Mesh
+from ..core.geometry import readonly
+from ..core.types import OBB, Mesh
 from .colliders import WALKWAY
 from .placement import inside_tunnel
 from .primitives import box, box_obb, circle, cylinder, place, sweep
 
-RECT = np.array([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
+RECT = readonly([[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]])
 UNIT_BOX = box((1.0, 1.0, 1.0))
 
 
@@ -237,9 +238,9 @@ KINDS = MappingProxyType({"rails": rails, "cables": cables, "duct": duct, "rock_
 
 def place_clutter(cfg, variation: int, samples, profile, colliders, first_id: int, rng_for, stream: int) -> list:
     """Every clutter piece of ``cfg.clutter`` (entries with count 0 cost nothing), ids from ``first_id``."""
-    from ..classes import CLUTTER
-    from ..errors import PlacementError
-    from ..types import SceneObject
+    from ..core.classes import CLUTTER
+    from ..core.errors import PlacementError
+    from ..core.types import SceneObject
 
     out, next_id = [], first_id
     for i, entry in enumerate(cfg.clutter):

@@ -14,7 +14,7 @@ import itertools
 
 import numpy as np
 
-from ..types import OBB
+from ..core.types import OBB
 
 WALKWAY = -1  # owner id of the walkway colliders
 CELL_M = 2.0  # grid cell edge, metres: about a piece of equipment; a box is filed in every cell its sphere covers

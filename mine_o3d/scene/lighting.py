@@ -3,7 +3,7 @@ are, the cap lamp and the ambient light of one scene variation.
 
 Part of the scene description, renderer-agnostic (no Open3D): a plan is drawn
 from the Scene, the lighting config and a seeded stream, and a backend
-(mine_o3d.render) only draws what it is given. Intensities are in Filament's
+(mine_o3d.sensors.render) only draws what it is given. Intensities are in Filament's
 physical units, which the config states.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .build import STREAM_LOOKS, STREAM_RANDOMISE, rng_for
+from ..core.seeds import STREAM_LOOKS, STREAM_RANDOMISE, rng_for
 from .materials import Look, scene_looks
 from .randomise import randomise_looks, section_looks
 

@@ -1,6 +1,6 @@
 """Procedural looks: seeded noise textures for rock, shotcrete and mud, and
 painted or rusted metal per equipment class. Renderer-agnostic: a Look is an
-albedo image plus PBR scalars; mine_o3d.render turns it into Open3D materials.
+albedo image plus PBR scalars; mine_o3d.sensors.render turns it into Open3D materials.
 """
 
 from __future__ import annotations

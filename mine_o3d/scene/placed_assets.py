@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import Mesh
+from ..core.types import Mesh
 from .primitives import box_obb
 
 

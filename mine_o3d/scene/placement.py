@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PlacementError
-from ..geometry import FrameSamples, rotation_minimising_normals
-from ..types import OBB, Mesh
+from ..core.errors import PlacementError
+from ..core.geometry import FrameSamples, rotation_minimising_normals
+from ..core.types import OBB, Mesh
 from . import assets
 from .colliders import WALKWAY, ColliderSet, obb_overlap  # noqa: F401 - WALKWAY and obb_overlap re-exported
 from .placed_assets import asset_candidate

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import OBB, Mesh
+from ..core.types import OBB, Mesh
 
 
 def box(half: tuple[float, float, float], center=(0.0, 0.0, 0.0)) -> Mesh:

@@ -20,11 +20,12 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from .build import STREAM_RANDOMISE, STREAM_ROCK, rng_for
+from ..core.geometry import readonly
+from ..core.seeds import STREAM_RANDOMISE, STREAM_ROCK, rng_for
 from .materials import STUFF, Look, fractal_noise, rock_look, shotcrete_look
 
-RUST_RGB = np.array([0.35, 0.16, 0.06], np.float32)
-MUD_RGB = np.array([0.22, 0.18, 0.13], np.float32)
+RUST_RGB = readonly(np.array([0.35, 0.16, 0.06], np.float32))
+MUD_RGB = readonly(np.array([0.22, 0.18, 0.13], np.float32))
 WET_DARKENING = 0.35  # a fully wet surface reflects this much less light (albedo × (1 − 0.35·wetness))
 WET_SMOOTHING = 0.6  # … and is this much less rough (roughness × (1 − 0.6·wetness))
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..types import Mesh
+from ..core.types import Mesh
 from .noise import fbm
 from .tunnel import Profile
 

@@ -1,7 +1,7 @@
 """Segment plans: a scene cut into stretches of the tunnel, for culling.
 
 Part of the scene description, renderer-agnostic (no Open3D): the raycaster
-(mine_o3d.label) and the renderer (mine_o3d.render) both draw only the
+(mine_o3d.sensors.raycast) and the renderer (mine_o3d.sensors.render) both draw only the
 stretches near the camera, from the same per-object triangle sets, so the
 two backends always hold the same geometry.
 """

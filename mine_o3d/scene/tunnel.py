@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import GeometryError
-from ..geometry import FrameSamples
-from ..types import Mesh
+from ..core.errors import GeometryError
+from ..core.geometry import FrameSamples
+from ..core.types import Mesh
 from .primitives import sweep
 
 # Widest floor strip, metres. A floor swept from one straight line is a row of triangles as wide as the

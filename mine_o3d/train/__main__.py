@@ -14,8 +14,8 @@ import json
 import sys
 from pathlib import Path
 
-from ..cli import OneLineParser, fraction, one_line_errors, positive_float, positive_int, seed_int
-from ..errors import OutputError
+from ..cli.common import OneLineParser, fraction, one_line_errors, positive_float, positive_int, seed_int
+from ..core.errors import OutputError
 
 
 def build_parser() -> argparse.ArgumentParser:

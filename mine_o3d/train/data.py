@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
+from ..core.errors import OutputError
+from ..core.seeds import STREAM_TRAIN_SPLIT, run_rng
 
 VAL_FRACTION = 29 / 329  # the source's 300 / 29
 
@@ -29,7 +30,7 @@ class Split:
 
 def read_instances(root: Path) -> dict:
     """instances.json of the dataset in ``root``, checked to have RGB frames."""
-    from ..stats import read_json
+    from ..dataset.reader import read_json
 
     path = Path(root) / "annotations" / "instances.json"
     if not path.is_file():
@@ -54,7 +55,7 @@ def split_images(images: list[dict], by: str, val_fraction: float, seed: int) ->
     scenes = sorted({img.get("scene") for img in images})
     if by == "auto":
         by = "scene" if len(scenes) > 1 else "frame"
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3,)))
+    rng = run_rng(seed, STREAM_TRAIN_SPLIT)
     ids = sorted(img["id"] for img in images)
     if by == "scene":
         if len(scenes) < 2:
@@ -82,7 +83,7 @@ def target_of(anns: list[dict], hw: tuple[int, int]):
     import torch
     from pycocotools import mask as mask_utils
 
-    from ..evaluation import gt_rle
+    from ..evaluation.score import gt_rle
 
     anns = [a for a in anns if a["bbox"][2] > 0 and a["bbox"][3] > 0]
     boxes = torch.tensor([[a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]]

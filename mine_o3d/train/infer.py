@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import OutputError
+from ..core.errors import OutputError
 
 MASK_THR = 0.5  # torchvision's soft masks are binarised at 0.5, as its reference evaluation does
 MIN_SCORE = 0.05  # detections kept in the results file (torchvision's box_score_thresh default)
@@ -63,7 +63,7 @@ def overlay(img_chw, results: list[dict], score_thr: float) -> np.ndarray:
     import cv2
     from pycocotools import mask as mask_utils
 
-    from ..classes import BY_ID
+    from ..core.classes import BY_ID
 
     rgb = (img_chw.permute(1, 2, 0).cpu().numpy() * 255).round().astype(np.uint8)
     out = np.ascontiguousarray(rgb[:, :, ::-1])

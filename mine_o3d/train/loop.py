@@ -13,7 +13,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..errors import OutputError
+from ..core.errors import OutputError
 from .data import VAL_FRACTION, Frames, read_instances, read_rgb, split_images, write_ids
 
 COLUMNS = ("epoch", "iterations", "loss", "lr", "segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq",
@@ -112,7 +112,7 @@ def train_epoch(model, opt, loader, device, epoch: int, s: Settings) -> tuple[fl
 
 def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) -> dict:
     """The model on the held-out frames: DIR/epoch_NNN/predictions.json and its evaluation there."""
-    from .. import evaluate
+    from ..cli import evaluate
     from .infer import predict
 
     edir = s.out / f"epoch_{epoch:03d}"

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import OutputError
+from ..core.errors import OutputError
 
 COCO_CLASSES = 91  # torchvision's COCO checkpoints: 90 categories + background
 FORMAT = "mine_o3d-maskrcnn-1"  # the marker of our checkpoints

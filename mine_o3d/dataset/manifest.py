@@ -1,0 +1,67 @@
+"""The files a run writes once every frame is committed: the COCO files
+(merged from the frame records, ids in frame order) and ``dataset.json``."""
+
+from __future__ import annotations
+
+import platform
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..config import Config, resolved_dict
+from ..core.classes import class_table
+from .records import read_record
+from .writers.coco import CocoStreamWriter
+from .writers.files import write_json
+
+
+def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counter, set[str]]:
+    """Write ``annotations/`` from the records of every frame of ``scenes``,
+    one record at a time (memory stays flat). Returns the annotations per
+    class name and every file the records name (relative to ``tmp``)."""
+    o = cfg.outputs
+    table = class_table(cfg)
+    coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic,
+                            classes=table)
+    per_class: Counter = Counter()
+    files: set[str] = set()
+    for name in scenes:
+        for f in range(cfg.trajectory.frames):  # every walk has exactly this many
+            rec = read_record(tmp, name, f)
+            files.update(rec["sha256"])
+            if "image" in rec:
+                for a in coco.add_frame(rec):
+                    per_class[table.by_id[a["category_id"]].name] += 1
+    coco.close()
+    return per_class, files
+
+
+def versions() -> dict:
+    """The versions that decide a dataset's bytes besides mine_o3d's own."""
+    import open3d
+
+    return {"python": platform.python_version(), "numpy": np.__version__, "open3d": open3d.__version__,
+            "platform": sys.platform}
+
+
+def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict, seconds: dict,
+                   files: set[str]) -> None:
+    """``dataset.json``: what made the dataset (version, config, seed, classes),
+    its counts, the seconds per stage and every file it holds (itself
+    included: what ``--overwrite`` may replace)."""
+    manifest = {
+        "mine_o3d": __version__,
+        "config_file": config_path,
+        "config": resolved_dict(cfg),
+        "seed": cfg.seed,
+        "classes": class_table(cfg).manifest(),
+        **({"assets": cfg.library.manifest()} if cfg.library is not None and cfg.library.assets else {}),
+        "counts": counts,
+        "seconds_per_stage": seconds,
+        "versions": versions(),
+        "files": sorted(files | {"dataset.json"}),
+    }
+    write_json(tmp / "dataset.json", manifest, indent=2)

@@ -1,0 +1,129 @@
+"""run(config, out) → RunSummary: the library entry point.
+
+Data flows one way: config → scene variations → poses → labels (+ RGB) →
+annotations → files. Only the outputs the config asks for are computed and
+written. The run reads top to bottom: stage the output directory, write each
+variation's scene files, hand the frames still to make to a backend
+(:mod:`mine_o3d.run.backends`), merge the records into the COCO files, write the
+manifest, rename the staging directory into place.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import __version__
+from ..config import Config, resolved_dict
+from ..dataset.manifest import merge_annotations, versions, write_manifest
+from ..dataset.outdir import StagedDir, resolve_out
+from ..dataset.records import frame_done
+from ..products import reference
+from . import backends
+from .work import SceneWork, Timer
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    out: Path
+    frames: int
+    annotations_per_class: dict
+    instances_per_class: dict
+    seconds: dict
+    processes: int = 1  # processes that made frames (workers > 1: this one and its helpers)
+
+
+def config_key(cfg: Config) -> str:
+    """The run's identity: a hash of the resolved config (seed, frames and outputs included) and of the
+    asset files it reads (a changed file is another run)."""
+    data = resolved_dict(cfg)
+    if cfg.library is not None and cfg.library.key:
+        data = {"config": data, "assets": [list(k) for k in cfg.library.key]}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@dataclass
+class _Staged:
+    """What the run knows once every variation's scene files are written."""
+
+    names: list
+    instances: Counter
+    todo: list  # [(variation, frames still to make)]
+    files: set  # files written so far, relative to the staging directory
+    first: SceneWork | None  # variation 0, kept for a backend that makes frames in this process
+
+
+def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer,
+                      bar, extra: tuple) -> _Staged:
+    st = _Staged([], Counter(), [], set(), None)
+    for v in range(cfg.variations):
+        w = SceneWork.build(cfg, v, config_path, extra=extra)  # the raycaster starts only if frames are made
+        timer.merge(w.timer.take())
+        t0 = time.perf_counter()
+        st.files.update(w.write_scene_files(tmp))
+        timer.add("scene_files", t0)
+        st.names.append(w.scene.name)
+        st.instances.update(o.class_name for o in w.scene.objects if w.scene.classes.by_name[o.class_name].isthing)
+        frames = [f for f in range(len(w.traj.times)) if not (resume and frame_done(tmp, w.scene.name, f, key))]
+        bar.update(len(w.traj.times) - len(frames))
+        st.todo.append((v, frames))
+        if v == 0:
+            st.first = w
+    return st
+
+
+def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool = False,
+        config_path: str | None = None, workers: int | str = 1, resume: bool = False,
+        backend: str | backends.Backend = "local", products: tuple = ()) -> RunSummary:
+    """Generate the dataset described by ``cfg`` into ``out``.
+
+    The dataset is made in ``<parent>/.<name>.partial`` (locked while the run
+    lives) and renamed to ``out`` at the end. Frames are units of work
+    committed one by one (a record under ``records/``), so ``resume=True``
+    after a crash or a kill continues the same run where it stopped, skipping
+    frames whose files verify; a partial run of another config is refused.
+    ``overwrite`` replaces only a mine_o3d dataset. ``workers``: processes
+    making frames (``"auto"``: see :func:`mine_o3d.run.backends.local.create`);
+    ``backend``: a name from :func:`mine_o3d.run.backends.names` or a backend
+    object. The output is byte-identical whatever the backend and workers.
+    ``products``: product classes (mine_o3d.products.Product) to make besides
+    the built-in ones; each must be importable by name in every process.
+    """
+    from tqdm import tqdm
+
+    maker = backends.create(backend, workers, rgb=cfg.outputs.rgb) if isinstance(backend, str) else backend
+    out, key, timer = resolve_out(out), config_key(cfg), Timer()
+    marker = {"mine_o3d": __version__, "versions": versions(), "config_key": key, "config": resolved_dict(cfg)}
+    maker.check(cfg)
+    keep = (Path(config_path).resolve(),) if config_path else ()  # the trajectory file's folders are never replaced
+    stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=keep)
+    with stage as tmp:
+        bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
+        st = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products))
+        t0 = time.perf_counter()
+        job = backends.Job(cfg, resolved_dict(cfg), tmp, config_path, key, lock_fd=stage.fd,
+                           products=tuple(map(reference, products)))
+        makers = set()
+        for res in maker.make(job, [u for u in st.todo if u[1]], bar.update, first=st.first):
+            timer.merge(res["seconds"])
+            makers.update([res["pid"]] if res["frames"] else [])
+        st.first = None
+        timer.add("frame_loop", t0)
+        bar.close()
+        t0 = time.perf_counter()
+        ann_counts, frame_files = merge_annotations(tmp, cfg, st.names)
+        shutil.rmtree(tmp / "records")
+        timer.add("coco_files", t0)
+        seconds = {k: round(v, 4) for k, v in timer.seconds.items()}
+        counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
+                  "instances_per_class": dict(sorted(st.instances.items())),
+                  "annotations_per_class": dict(sorted(ann_counts.items()))}
+        files = st.files | frame_files | {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")}
+        write_manifest(tmp, cfg, config_path, counts, seconds, files)
+        stage.keep_only(files | {"dataset.json"})  # exactly the files of this run
+    return RunSummary(out, counts["frames"], dict(ann_counts), dict(st.instances), seconds, max(1, len(makers)))
