@@ -28,8 +28,8 @@ from report import publish, table
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mine_o3d.cli.evaluate import run  # noqa: E402
 from mine_o3d.core.classes import panoptic_categories  # noqa: E402
+from mine_o3d.evaluation.run import run  # noqa: E402
 
 H, W, THINGS = 480, 640, 16
 

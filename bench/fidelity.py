@@ -290,7 +290,7 @@ def write_report(rows, front, out: Path, W: int, H: int, n_poses: int) -> None:
             "Depth and normals stay those of the pixel-centre ray (docs/conventions.md)."
         ),
         "",
-        "## What the source method's 256×256 costs",
+        "## What the 256×256 of Kilian et al. (2024) costs",
         "",
         (
             f"256×256 traced (pixel-centre border following, OpenCV) and scaled to {W}×{H}: mean IoU "

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from mine_o3d.cli.evaluate import main, run
+from mine_o3d.cli.evaluate import main
+from mine_o3d.evaluation.run import run
 
 H, W = 20, 40
 FLOOR, WALL, PIPE, VALVE = 7, 8, 1, 2

@@ -144,7 +144,7 @@ import numpy as np
 from mine_o3d import build_variation, parse_config
 from mine_o3d import render
 from mine_o3d.sensors.raycast import Labeller
-from mine_o3d.cli.view import write_overview_png
+from mine_o3d.analysis.overview import write_overview_png
 
 cfg = parse_config(json.loads(sys.argv[1]))
 v = build_variation(cfg)

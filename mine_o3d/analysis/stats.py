@@ -1,7 +1,7 @@
 """Dataset statistics: what ``python -m mine_o3d.stats OUT`` writes to OUT/stats/.
 
-Per class: annotation count, total area and mean area (the source paper's
-three charts), COCO size buckets, pieces per instance and distance from the
+Per class: annotation count, total area and mean area (the three charts of
+Kilian et al. 2024), COCO size buckets, pieces per instance and distance from the
 camera; per frame: instances visible; along the tunnel: which stations the
 camera covered. Everything is read back from the dataset's own files
 (instances.json through pycocotools, label and depth PNGs, groundtruth.txt).

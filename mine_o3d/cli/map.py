@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import OutputError
+from ..mapping.export import o3d_world, write_format, write_mesh_ply
 from ..sensors.depth import PRESETS
 from .common import OneLineParser, one_line_errors, positive_int, seed_int
 
@@ -150,32 +151,6 @@ def run_map(args: argparse.Namespace) -> int:
     return _map(args, data)
 
 
-def write_format(data, fmt: str) -> None:
-    """The scene's poses (world frame) as COLMAP's text model or transforms.json, beside groundtruth.txt."""
-    from ..mapping.formats import write_colmap, write_transforms
-
-    world = data.poses.copy()
-    world[:, :3, 3] += data.origin
-    n = len(world)
-    names = [data.rgb_name(f) if data.has_rgb else f"depth/{f:06d}.png" for f in range(n)]
-    w, h = data.image_size if data.has_rgb else (data.width, data.height)
-    k = data.image_K if data.has_rgb else data.K
-    tmp = Path(tempfile.mkdtemp(dir=data.root, prefix=".formats."))
-    try:
-        if fmt == "colmap":
-            write_colmap(tmp / "colmap", k, w, h, names, world)
-            shutil.rmtree(data.root / "colmap", ignore_errors=True)
-            (tmp / "colmap").rename(data.root / "colmap")
-        else:
-            same = (w, h) == (data.width, data.height)
-            write_transforms(tmp / "transforms.json", k, w, h, names, world,
-                             [f"depth/{f:06d}.png" for f in range(n)] if same else None,
-                             data.depth_scale if same else None)
-            (tmp / "transforms.json").replace(data.root / "transforms.json")
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-
-
 def _map(args: argparse.Namespace, data) -> int:
     from ..mapping.picture import write_picture
     from ..mapping.poses import Drift, write_tum
@@ -192,7 +167,7 @@ def _map(args: argparse.Namespace, data) -> int:
     with _staged(out) as tmp:
         m = dict(res.metrics, dataset=str(Path(args.dataset).resolve().name))
         mesh = o3d_world(res.mesh, data.origin)
-        _write_ply(tmp / "fused.ply", mesh)
+        write_mesh_ply(tmp / "fused.ply", mesh)
         if res.classes is not None:
             write_semantic_ply(tmp / "semantic.ply", np.asarray(mesh.vertices), np.asarray(mesh.triangles),
                                res.classes)
@@ -236,20 +211,6 @@ def _map_lidar(args: argparse.Namespace, root: Path, name: str) -> int:
           f" m, completeness median {m['completeness_m']['median']:.4f} m, F-score {m['fscore']:.3f} at "
           f"{m['tau_m']:.3f} m" + (f", ATE {m['ate_rmse_m']:.3f} m" if "ate_rmse_m" in m else ""))
     return 0
-
-
-def o3d_world(mesh, origin: np.ndarray):
-    """A copy of the local-frame fused mesh in world coordinates."""
-    import copy
-
-    return copy.deepcopy(mesh).translate(origin)
-
-
-def _write_ply(path: Path, mesh) -> None:
-    import open3d as o3d
-
-    if not o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False, compressed=False, print_progress=False):
-        raise OutputError(f"{path}: Open3D could not write the fused mesh")
 
 
 if __name__ == "__main__":

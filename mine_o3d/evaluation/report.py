@@ -11,7 +11,7 @@ PNG_NAME = "evaluation.png"
 
 
 def pct(v) -> str:
-    """A [0, 1] figure as a percentage with two decimals (the source's tables), '–' when undefined."""
+    """A [0, 1] figure as a percentage with two decimals (the tables of Kilian et al. 2024), '–' when undefined."""
     return "–" if v is None else f"{100 * v:.2f}"
 
 
@@ -30,7 +30,7 @@ def report_md(m: dict, dataset: str, predictions: str) -> str:
         f"| instance IoU (per instance, misses 0) | {pct(m['instance_iou'])} |",
         f"| instance Dice (per instance, misses 0) | {pct(m['dice'])} |",
         f"| semantic mIoU (things) | {pct(m['semantic_miou'])} |", "",
-        "Which IoU is which: the source's \"IoU\" column is most likely the mask AP above (torchvision's",
+        "Which IoU is which: Kilian et al. (2024)'s \"IoU\" column is most likely the mask AP above (torchvision's",
         "evaluation prints it under \"IoU metric: segm\"); the other reading is the instance IoU. SQ is the mean",
         "IoU of PQ's matches and is never below PQ. See docs/evaluation.md.", "",
         f"PQ as panopticapi: instances scored >= {s['confidence_thr']} merged by score, an instance more than "

@@ -1,5 +1,5 @@
-"""Surface normals: ``normals/<frame>.npy`` (float32 unit normals in the
-camera frame, 0 where nothing is hit) at the grid's size (``outputs.normals``)."""
+"""Surface normals: ``normals/<frame>.npy`` (float32 world-frame unit face
+normals, 0 where nothing is hit) at the grid's size (``outputs.normals``)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def write_npy(path, array: np.ndarray) -> str:
 class Normals(Product):
     name = "normals"
     key = "outputs.normals"
-    doc = "`scenes/<s>/normals/<frame>.npy` unit normals (float32, camera frame)"
+    doc = "`scenes/<s>/normals/<frame>.npy` world-frame unit face normals (float32), 0 where nothing is hit"
     needs = frozenset({"normals"})
     order = 30
 

@@ -112,7 +112,7 @@ def train_epoch(model, opt, loader, device, epoch: int, s: Settings) -> tuple[fl
 
 def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) -> dict:
     """The model on the held-out frames: DIR/epoch_NNN/predictions.json and its evaluation there."""
-    from ..cli import evaluate
+    from ..evaluation.run import run
     from .infer import predict
 
     edir = s.out / f"epoch_{epoch:03d}"
@@ -121,7 +121,7 @@ def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) ->
     results = predict(model, ((i, read_rgb(s.dataset / images[i]["file_name"])) for i in split.val), device)
     (edir / "predictions.json").write_text(json.dumps(results, sort_keys=True), encoding="utf-8")
     ids = write_ids(s.out / "heldout.txt", split.val)
-    return evaluate.run(s.dataset, edir / "predictions.json", edir, images=str(ids))
+    return run(s.dataset, edir / "predictions.json", edir, images=str(ids))
 
 
 def write_tables(out: Path, rows: list[dict]) -> None:
