@@ -142,7 +142,7 @@ _OVERVIEW_THEN_FRAMES = """
 import json, sys
 import numpy as np
 from mine_o3d import build_variation, parse_config
-from mine_o3d import render
+from mine_o3d.sensors import render
 from mine_o3d.sensors.raycast import Labeller
 from mine_o3d.analysis.overview import write_overview_png
 
