@@ -3,7 +3,7 @@ bounded [min, max] ranges every size, gap and spacing uses."""
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 from typing import Annotated, Any
 
 from pydantic import (
@@ -11,7 +11,6 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    field_validator,
 )
 
 SUPPORTED_VERSION = 1
@@ -33,15 +32,32 @@ MIN_LAMP_SPACING_M = 1.0
 MAX_LENGTH_M = 1e6
 
 
-def bounded_range(lo: float, hi: float) -> Any:
-    """A [min, max] range whose two bounds must lie in [lo, hi]."""
+@dataclass(frozen=True)
+class RangeBounds:
+    """The mark every [min, max] range type carries (tests find the range keys by it): where each bound may
+    lie, in [lo, hi], or (lo, hi] when ``lo_open``."""
 
-    def within(v: list[float]) -> list[float]:
-        if not all(lo <= x <= hi for x in v):
-            raise ValueError(f"each bound must lie in [{lo:g}, {hi:g}], got {v}")
+    lo: float
+    hi: float
+    lo_open: bool = False
+
+    def holds(self, x: float) -> bool:
+        return (self.lo < x if self.lo_open else self.lo <= x) and x <= self.hi
+
+
+def bounded_range(lo: float, hi: float, lo_open: bool = False) -> Any:
+    """A [min, max] range: two numbers, min <= max, each in [lo, hi] ((lo, hi] with ``lo_open``). The one
+    type of every range key of the config and catalogue models, so each refuses a reversed range."""
+    bounds = RangeBounds(lo, hi, lo_open)
+
+    def check(v: list[float]) -> list[float]:
+        if not all(bounds.holds(x) for x in v):
+            raise ValueError(f"each bound must lie in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {v}")
+        if v[0] > v[1]:
+            raise ValueError(f"range must be [min, max] with min <= max, got {v}; swap the two values")
         return v
 
-    return Annotated[list[float], Field(min_length=2, max_length=2), AfterValidator(within)]
+    return Annotated[list[float], Field(min_length=2, max_length=2), bounds, AfterValidator(check)]
 
 
 SizeRange = bounded_range(MIN_SIZE_M, MAX_SIZE_M)
@@ -54,21 +70,3 @@ _FLANGE_RANGE = bounded_range(MIN_FLANGE_SPACING_M, MAX_LENGTH_M)
 _LAMP_RANGE = bounded_range(MIN_LAMP_SPACING_M, MAX_LENGTH_M)
 _KELVIN_RANGE = bounded_range(1000.0, 40000.0)
 
-
-def _ordered(v: list[float]) -> list[float]:
-    if not all(math.isfinite(x) for x in v):
-        raise ValueError("range bounds must be finite numbers")
-    if v[0] > v[1]:
-        raise ValueError(f"range must be [min, max] with min <= max, got {v}")
-    return v
-
-
-class _Ranged(_Strict):
-    """Models whose list-of-two fields are [min, max] ranges."""
-
-    @field_validator("*", mode="after")
-    @classmethod
-    def _check_ranges(cls, v: Any) -> Any:
-        if isinstance(v, list) and len(v) == 2 and all(isinstance(x, float) for x in v):
-            return _ordered(v)
-        return v

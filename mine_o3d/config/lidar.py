@@ -12,11 +12,12 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from .base import _Strict
+from .base import _Strict, bounded_range
 
 MAX_LIDAR_CHANNELS = 1024
 _PRESET = "; null = the preset's (mine_o3d/lidar.py)"
 Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+_FOV_RANGE = bounded_range(-90.0, 90.0)  # [lowest, highest] elevation, degrees
 
 
 class LidarConfig(_Strict):
@@ -30,8 +31,7 @@ class LidarConfig(_Strict):
                               Field(min_length=1, max_length=MAX_LIDAR_CHANNELS)] | None = Field(
         None, description="explicit channel elevations, degrees, strictly ascending (ring 0 the lowest); instead of "
                           "preset")
-    vertical_fov_deg: Annotated[list[Annotated[float, Field(ge=-90, le=90)]],
-                                Field(min_length=2, max_length=2)] | None = Field(
+    vertical_fov_deg: _FOV_RANGE | None = Field(
         None, description="[lowest, highest] elevation, degrees, with channels spread evenly over it; instead of "
                           "preset")
     channels: int | None = Field(None, ge=1, le=MAX_LIDAR_CHANNELS,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from .base import _Ranged, _Strict, bounded_range
+from .base import _Strict, bounded_range
 
 _SECTION_RANGE = bounded_range(1.0, 1e6)
 _FACTOR_RANGE = bounded_range(0.0, 4.0)
@@ -29,7 +29,7 @@ class RockFloorConfig(_Strict):
                                                                    "1 most), unitless")
 
 
-class ShotcreteConfig(_Ranged):
+class ShotcreteConfig(_Strict):
     """Stretches of the walls and roof sprayed with shotcrete: smoother and lighter than bare rock."""
 
     share: float = Field(0.0, ge=0, le=1, description="chance (0–1) that a section of the tunnel is shotcreted")
@@ -65,7 +65,7 @@ class RockConfig(_Strict):
                     or f.loose_rock_m)
 
 
-class RandomiseConfig(_Ranged):
+class RandomiseConfig(_Strict):
     """Domain randomisation of the RGB look, drawn per scene variation (per object for paint, rust and dirt; per
     frame for the cap lamp). The defaults change nothing."""
 

@@ -24,7 +24,6 @@ from .base import (
     MIN_LAMP_SPACING_M,
     SUPPORTED_VERSION,
     IntensityRange,
-    _Ranged,
     _Strict,
 )
 from .lidar import LidarConfig
@@ -204,7 +203,7 @@ class TrajectoryConfig(_Strict):
     head: HeadConfig = Field(HeadConfig(), description="random head turning (see trajectory.head)")
 
 
-class LightingConfig(_Ranged):
+class LightingConfig(_Strict):
     """Underground lighting, drawn per scene variation (Filament's physical units)."""
 
     cap_lamp_intensity: IntensityRange = Field([1.5e8, 4.0e8], description="cap lamp (spot at the camera), "

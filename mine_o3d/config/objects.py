@@ -24,7 +24,6 @@ from .base import (
     LengthRange,
     SizeRange,
     StationRange,
-    _Ranged,
     _Strict,
 )
 
@@ -32,7 +31,7 @@ from .base import (
 Side = Literal["left", "right", "either"]
 
 
-class _Placement(_Ranged):
+class _Placement(_Strict):
     """Placement distances: heights lie in [0.001, 40] m, gaps in [0, 40] m, stations are ≥ 0."""
 
     side: Side = Field("either", description="which wall, seen walking along the centreline: left, right or either "
@@ -70,7 +69,7 @@ class FloorPlacement(_Placement):
     wall_gap: GapRange = Field([0.15, 0.6], description="[min, max] gap between the wall and the equipment, metres")
 
 
-class PipeSize(_Ranged):
+class PipeSize(_Strict):
     """Pipe dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
@@ -80,14 +79,14 @@ class PipeSize(_Ranged):
                                                                     f"(≥ {MIN_FLANGE_SPACING_M:g})")
 
 
-class ValveSize(_Ranged):
+class ValveSize(_Strict):
     """Valve dimensions, drawn uniformly from [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
     handwheel_diameter: SizeRange = Field([0.25, 0.45], description="[min, max] handwheel diameter, metres")
 
 
-class LadderSize(_Ranged):
+class LadderSize(_Strict):
     """Ladder dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
@@ -97,7 +96,7 @@ class LadderSize(_Ranged):
                                                                    f"(≥ {MIN_RUNG_SPACING_M:g})")
 
 
-class MotorSize(_Ranged):
+class MotorSize(_Strict):
     """Induction motor dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
@@ -105,7 +104,7 @@ class MotorSize(_Ranged):
     diameter: SizeRange = Field([0.35, 0.6], description="[min, max] body diameter, metres")
 
 
-class ExchangerSize(_Ranged):
+class ExchangerSize(_Strict):
     """Heat exchanger dimensions, each drawn uniformly from its [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
@@ -113,7 +112,7 @@ class ExchangerSize(_Ranged):
     diameter: SizeRange = Field([0.5, 0.8], description="[min, max] shell diameter, metres")
 
 
-class PumpSize(_Ranged):
+class PumpSize(_Strict):
     """Centrifugal pump dimensions, drawn uniformly from [min, max] Every bound lies in [0.001, 40] m
     unless its key says otherwise: a zero size builds nothing."""
 
@@ -211,7 +210,7 @@ ObjectConfig = Annotated[
 ]
 
 
-class ClutterEntry(_Ranged):
+class ClutterEntry(_Strict):
     """Unlabelled clutter of one kind: in the label maps (class ``clutter``), never a COCO instance, void in
     panoptic."""
 

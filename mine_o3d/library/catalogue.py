@@ -16,6 +16,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ..config.base import bounded_range
 from ..config.objects import dotted_key
 from ..config.reading import read_yaml
 from ..errors import ConfigError
@@ -34,7 +35,7 @@ MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".gltf", ".glb")
 UNITS = MappingProxyType({"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254})
 Axis = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
 Name = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]{0,47}$")]
-Range = Annotated[list[Annotated[float, Field(gt=0, le=1e4)]], Field(min_length=2, max_length=2)]
+Range = bounded_range(0.0, 1e4, lo_open=True)  # [min, max], each above 0 and at most 10 km
 
 
 class _Strict(BaseModel):
