@@ -30,7 +30,7 @@ from typing import Callable
 
 import yaml
 
-from tests.helpers import TINY
+from tests.helpers import TINY, stl_box
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view", "map": "mine_o3d.map",
@@ -710,6 +710,7 @@ CASES += [
     C("asset-units", "asset files", asset_case(CUBE_MM), "likely in mm", "a millimetre OBJ read as metres (500 m)"),
     C("asset-size-reversed", "asset files", asset_case(CUBE_MM, units="mm", size=[0.7, 0.5]), "cat.yaml: assets[0].size: value error, range must be [min, max] with min <= max, got [0.7, 0.5]; swap the two values", "an asset `size: [0.7, 0.5]`"),
     C("asset-scale-reversed", "asset files", asset_case(CUBE_MM, units="mm", scale=[1.2, 0.8]), "cat.yaml: assets[0].scale: value error, range must be [min, max]", "an asset `scale: [1.2, 0.8]`"),
+    C("asset-units-stl", "asset files", asset_case(stl_box((82.0, 40.0, 30.0)), "thing.stl", "thing.stl", units="m", size=[0.06, 0.1]), "likely in mm (then 0.082 m, nearest its size [0.06, 0.1] m): set units: mm; also plausible: cm (0.82 m), inch (2.08 m)", "an 82 mm STL read as metres (82 m), with `size: [0.06, 0.1]`"),
     C("asset-budget", "asset files", asset_case(CUBE_MM, units="mm", max_triangles=4, over_budget="refuse"), "12 triangles exceed max_triangles = 4", "a mesh over its triangle budget with `over_budget: refuse`"),
     C("asset-unknown-name", "asset files", tiny_with(objects__5__assets={"no_such_pump": 1}), "objects[5].assets.no_such_pump: no asset 'no_such_pump'", "`assets: {no_such_pump: 1}`"),
     C("asset-catalogue-escape", "asset files", tiny_with(catalogues=["../../cat.yaml"]), "catalogues[0]: '../../cat.yaml' resolves to", "`catalogues: [../../cat.yaml]`"),

@@ -16,6 +16,7 @@ and its z-depth is X.
 from __future__ import annotations
 
 import copy
+import struct
 
 import numpy as np
 
@@ -50,6 +51,14 @@ def tiny_config(frames: int, **trajectory) -> dict:
     cfg = copy.deepcopy(TINY)
     cfg["trajectory"].update(frames=frames, **trajectory)
     return cfg
+
+
+def stl_box(size) -> bytes:
+    """A binary STL of an axis-aligned box of ``size`` (file units), standing on z = 0."""
+    m = box(tuple(s / 2 for s in size))
+    v = m.vertices + [0.0, 0.0, size[2] / 2]
+    body = b"".join(struct.pack("<12fH", 0, 0, 0, *v[a], *v[b], *v[c], 0) for a, b, c in m.triangles)
+    return b"\0" * 80 + struct.pack("<I", len(m.triangles)) + body
 
 
 # columns of the camera-to-world rotation: camera x right = world −y,

@@ -92,6 +92,16 @@ def _check_use(key: str, name: str, entry, listed: dict[str, _Listed], rule: str
                           f"takes {' or '.join(ACCEPTS[rule]) or 'no asset files (parametric only)'}")
 
 
+def class_size(entry, i: int) -> tuple[list[float], str] | None:
+    """The size range an objects[i] entry of a built-in class draws its objects from (the one of its size keys
+    that reaches furthest: a ladder's height, a motor's length) and its key; None for an added class."""
+    size = getattr(entry, "size", None)
+    if size is None:
+        return None
+    key, r = max(size.model_dump().items(), key=lambda kv: kv[1][1])
+    return r, f"the {entry.cls} size objects[{i}].size.{key} [{r[0]:g}, {r[1]:g}] m"
+
+
 def load_library(cfg, base: Path | None, cfg_path: str, table) -> AssetLibrary:
     """Load every asset that an entry with ``count > 0`` may draw; errors name the file and the key."""
     listed = _catalogues(cfg, base, cfg_path)
@@ -109,6 +119,6 @@ def load_library(cfg, base: Path | None, cfg_path: str, table) -> AssetLibrary:
                        info.builder is not None)
             if name != PARAMETRIC and name not in loaded:
                 it = listed[name]
-                loaded[name] = load_asset(it.path, it.entry, it.where)
+                loaded[name] = load_asset(it.path, it.entry, it.where, class_size(entry, i))
     key = tuple((n, a.file, a.report["sha256"]) for n, a in sorted(loaded.items()))
     return AssetLibrary(MappingProxyType(loaded), key)

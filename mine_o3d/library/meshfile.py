@@ -189,16 +189,34 @@ def frame_rotation(entry: AssetEntry, where: str) -> np.ndarray:
     return rows  # object = rows @ file
 
 
-def _plausible(extent: float, entry: AssetEntry, where: str) -> None:
+def _log_distance(size: float, lo: float, hi: float) -> tuple[float, float]:
+    """How far ``size`` lies from [lo, hi] on a log scale (0 inside), then from the range's log middle."""
+    outside = max(np.log(lo / size), np.log(size / hi), 0.0)
+    return float(outside), float(abs(np.log(size / np.sqrt(lo * hi))))
+
+
+def _plausible(extent: float, entry: AssetEntry, where: str, expect: tuple[list[float], str] | None) -> None:
+    """Refuse a size outside ``plausible``, listing every unit that would make it plausible, nearest first to the
+    entry's ``size``, else to ``expect`` (the class's size range and its key), else to the plausible range's
+    middle."""
     lo, hi = entry.plausible
     if lo <= extent <= hi:
         return
     raw = extent / UNITS[entry.units]
-    mid = np.sqrt(lo * hi)  # the likeliest unit puts the size nearest the middle of the plausible range (log scale)
+    if entry.size is not None:
+        (a, b), said = entry.size, f"its size [{entry.size[0]:g}, {entry.size[1]:g}] m"
+    elif expect is not None:
+        (a, b), said = expect
+    else:
+        (a, b), said = (lo, hi), "the middle of the plausible range"
     likely = sorted((u for u, f in UNITS.items() if u != entry.units and lo <= raw * f <= hi),
-                    key=lambda u: abs(np.log(raw * UNITS[u] / mid)))
-    hint = f"; the file is likely in {likely[0]} (then {raw * UNITS[likely[0]]:.3g} m): set units: {likely[0]}" \
-        if likely else "; fix units or the plausible range"
+                    key=lambda u: _log_distance(raw * UNITS[u], a, b))
+    if likely:
+        best, *more = likely
+        hint = f"; the file is likely in {best} (then {raw * UNITS[best]:.3g} m, nearest {said}): set units: {best}"
+        hint += f"; also plausible: {', '.join(f'{u} ({raw * UNITS[u]:.3g} m)' for u in more)}" if more else ""
+    else:
+        hint = "; fix units or the plausible range"
     raise ConfigError(f"{where}: measures {extent:.4g} m across after reading it in {entry.units}, outside the "
                       f"plausible [{lo:g}, {hi:g}] m{hint}")
 
@@ -210,8 +228,9 @@ def _anchor_shift(v: np.ndarray, anchor: str) -> np.ndarray:
             "roof": np.array([c[0], c[1], hi[2]]), "centre": c, "pipe_axis": np.zeros(3)}[anchor]
 
 
-def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
-    """Read, check, repair, convert and anchor one asset file (``where`` names the file and catalogue key)."""
+def load_asset(path: Path, entry: AssetEntry, where: str, expect: tuple[list[float], str] | None = None) -> LoadedAsset:
+    """Read, check, repair, convert and anchor one asset file (``where`` names the file and catalogue key;
+    ``expect``, the size range of the class that uses it and its key, orders the units a wrong size suggests)."""
     v, t, uv, texture = _read(path, where)
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
@@ -235,7 +254,7 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
         v, t = dv, dt
         report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
     v = v * UNITS[entry.units]
-    _plausible(float(np.ptp(v, axis=0).max()), entry, where)
+    _plausible(float(np.ptp(v, axis=0).max()), entry, where, expect)
     v = v @ frame_rotation(entry, where).T
     v = v - _anchor_shift(v, entry.anchor)
     if uv is not None:  # one vertex per corner: Mesh keeps UVs per vertex
