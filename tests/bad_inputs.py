@@ -373,6 +373,8 @@ CASES: list[Case] = [
     C("valve-without-pipe", "placement", tiny_with(objects=[{"class": "valve", "count": 1}]), "objects[0].class: valves sit on pipes", "a valve and no pipe"),
     C("walk-past-end", "placement", tiny_with(trajectory__frames=500), "trajectory.frames: 500 "
                                                                        "frames", "500 frames on a 36 m tunnel"),
+    C("walkway-too-wide", "placement", tiny_with(tunnel__centreline=[[0, 0, 0], [30, 0, 0]], trajectory__walkway_half_width_m=2.0), "objects[4] #1: could not place a heat_exchanger in 200 tries; 176 failed the rule 'no overlap with the walkway' (±2.015 m either side of the walk's line and 1.92 m high: trajectory.walkway_half_width_m 2 + step.bob_lateral_m 0.015)", "`trajectory.walkway_half_width_m: 2` in a 5 m tunnel"),
+    C("walkway-negative", "placement", tiny_with(trajectory__walkway_half_width_m=-0.1), "trajectory.walkway_half_width_m: input should be greater than or equal to 0", "`trajectory.walkway_half_width_m: -0.1`"),
     C("eye-above-roof", "placement", tiny_with(trajectory__eye_height=5.0), "trajectory.eye_height: must be below the tunnel height", "`trajectory.eye_height: 5` in a 4.5 m tunnel"),
     C("offset-outside", "placement", tiny_with(trajectory__lateral_offset=3.0), "trajectory.lateral_offset: must lie within", "`trajectory.lateral_offset: 3` in a 5 m tunnel"),
     # wrong types, ranges and keys, per section

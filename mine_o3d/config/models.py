@@ -172,6 +172,7 @@ class TunnelConfig(_Strict):
 
 
 # ---------------------------------------------------------------- walk
+WALKWAY_HALF_WIDTH_M = 0.35  # trajectory.walkway_half_width_m's default (the head sway is added to it)
 class StepConfig(_Strict):
     """The walker's steps: head bob at the step frequency."""
 
@@ -199,8 +200,20 @@ class TrajectoryConfig(_Strict):
     start_station: float = Field(2.0, ge=0, description="where the walk starts, metres along the centreline")
     eye_height: float = Field(1.65, gt=0, le=10, description="camera height above the floor, metres")
     lateral_offset: float = Field(0.0, ge=-20, le=20, description="metres left (+) of the centre line")
+    walkway_half_width_m: float = Field(
+        WALKWAY_HALF_WIDTH_M, ge=0, le=20, description="the walkway kept clear of equipment and of clutter that "
+        "stands (rails and grates may lie in it): metres either side of the walk's line (lateral_offset), to which "
+        "step.bob_lateral_m is added (±0.365 m at the defaults); it reaches eye_height + step.bob_vertical_m + "
+        "0.25 m above the floor")
     step: StepConfig = Field(StepConfig(), description="step frequency and head bob (see trajectory.step)")
     head: HeadConfig = Field(HeadConfig(), description="random head turning (see trajectory.head)")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        data = handler(self)
+        if data.get("walkway_half_width_m") == WALKWAY_HALF_WIDTH_M:  # the default: the run's identity is unchanged
+            del data["walkway_half_width_m"]
+        return data
 
 
 class LightingConfig(_Strict):

@@ -88,11 +88,13 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     table = class_table(cfg)
     colliders = ColliderSet()
     tr = cfg.trajectory
+    half, height = tr.walkway_half_width_m + tr.step.bob_lateral_m, tr.eye_height + tr.step.bob_vertical_m + 0.25
     colliders.add(
-        walkway_colliders(samples, tr.lateral_offset, 0.35 + tr.step.bob_lateral_m,
-                          tr.eye_height + tr.step.bob_vertical_m + 0.25),
+        walkway_colliders(samples, tr.lateral_offset, half, height),
         WALKWAY,
         "walkway",
+        f"±{half:g} m either side of the walk's line and {height:g} m high: trajectory.walkway_half_width_m "
+        f"{tr.walkway_half_width_m:g} + step.bob_lateral_m {tr.step.bob_lateral_m:g}",
     )
     things = _place_entries(cfg, variation, table, samples, profile, colliders)
     if any(c.count for c in cfg.clutter):

@@ -32,6 +32,7 @@ class ColliderSet:
         self._own = np.zeros(64, dtype=np.int64)
         self._grid: dict[tuple[int, int, int], list[int]] = {}
         self.labels: dict[int, str] = {WALKWAY: "walkway"}
+        self.notes: dict[int, str] = {}  # owner → what a placement that fails on it is told (the walkway's size)
 
     @property
     def owners(self) -> np.ndarray:
@@ -54,9 +55,11 @@ class ColliderSet:
         hi = np.floor((center + radius) / CELL_M).astype(np.int64)
         return itertools.product(*(range(a, b + 1) for a, b in zip(lo, hi)))
 
-    def add(self, obbs, owner: int, label: str) -> None:
+    def add(self, obbs, owner: int, label: str, note: str = "") -> None:
         if not obbs:
             return
+        if note:
+            self.notes[owner] = note
         self._grow(self.n + len(obbs))
         for o in obbs:
             k = self.n

@@ -11,8 +11,9 @@ Rules, one per class:
 * motor / pump / heat exchanger — on the floor beside a wall.
 
 Everything else must stay inside the tunnel opening, keep ``clearance`` from
-every other solid and out of the walkway (the box the walking camera sweeps).
-Candidates are drawn, tested and rejected a bounded number of times.
+every other solid and out of the walkway (the box the walking camera sweeps:
+``trajectory.walkway_half_width_m`` plus the head sway either side of the
+walk's line). Candidates are drawn, tested and rejected a bounded number of times.
 """
 
 from __future__ import annotations
@@ -287,6 +288,7 @@ def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, 
     cls, pl = entry.cls, entry.placement
     clearance = pl.clearance if asset is None else max(pl.clearance, asset.entry.clearance)
     failures: Counter = Counter()
+    notes: dict[str, str] = {}  # rule → what the solid it names says of itself
     for _ in range(pl.max_tries):
         c = _candidate(rng, entry, key, samples, profile, pipes, spacing, asset)
         if isinstance(c, str):
@@ -297,14 +299,17 @@ def place_object(rng, entry, key: str, samples: FrameSamples, profile: Profile, 
             continue
         hit = colliders.first_hit(c.obbs, clearance, c.ignore)
         if hit is not None:
-            failures[f"no overlap with the {colliders.labels[hit].split('#')[0]}"] += 1
+            rule = f"no overlap with the {colliders.labels[hit].split('#')[0]}"
+            failures[rule] += 1
+            notes[rule] = colliders.notes.get(hit, "")
             continue
         if c.run is not None:
             pipes.append(PipeRun(owner=owner, **c.run))
         return Placed(cls, c.mesh, c.obbs, c.params, None if asset is None else asset.texture)
     rule, n = failures.most_common(1)[0] if failures else ("unknown", 0)
+    note = f" ({notes[rule]})" if notes.get(rule) else ""
+    fix = ", shrink size or narrow the walkway" if rule.endswith("walkway") else " or shrink size"
     raise PlacementError(
         f"{key}: could not place a {cls}{'' if asset is None else f' ({asset.name})'} in {pl.max_tries} tries;"
-        f" {n} failed the rule '{rule}'; "
-        "lower count, widen placement.station or shrink size"
+        f" {n} failed the rule '{rule}'{note}; lower count, widen placement.station{fix}"
     )
