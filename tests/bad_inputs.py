@@ -611,6 +611,7 @@ CASES += [
     # the size budget counts what the run writes and builds
     C("huge-image-tiny-grid", "size budget", tiny_with(camera__width=8192, camera__height=8192, camera__grid=[1, 1], trajectory__frames=10_000_000), "trajectory.frames: 10000000 frames × 1 variations × 8192×8192 pixels", "an 8192² image on a 1×1 grid, 10^7 frames"),
     C("many-variations", "size budget", tiny_with(variations=100_000, trajectory__frames=1), "variations: 100000 variations", "`variations: 100000` (one scene build each)"),
+    C("clutter-over-budget", "size budget", tiny_with(clutter=[{"kind": "rock_bolts", "count": 5000}]), "clutter: the clutter would have up to 1.1e+06 parts", "5000 rock-bolt panels (over the object-parts budget)"),
     C("long-pipes", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [90_000, 0, 0]], trajectory__frames=1, objects__0__count=1000, objects__0__size__length=[10.0, 1e5]), "objects: the objects would have up to", "1000 pipes up to 100 km long in a 90 km tunnel"),
     # outputs that COCO cannot name a file for
     C("coco-without-images", "outputs", tiny_with(outputs={"rgb": False, "panoptic": False, "labels": False, "depth": False, "coco": True}), "outputs.coco: COCO images[*].file_name must name a file", "`coco: true` with rgb, panoptic, labels and depth off"),

@@ -4,6 +4,8 @@ instead of exhausting memory or disk."""
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 
 from ..errors import ConfigError
@@ -21,7 +23,8 @@ MAX_RAYS_PER_FRAME = 4096 * 4096
 # uint16 depth alone.
 MAX_RUN_PIXELS = 10**11
 # Object parts per scene variation (pipe sweep rings, flanges and brackets, ladder rungs, one per
-# other object), each tens of triangles: 10^6 parts is about the tunnel's triangle budget again.
+# other object; clutter's rings and pieces), each tens of triangles: 10^6 parts is about the tunnel's
+# triangle budget again.
 MAX_OBJECT_PARTS = 1_000_000
 # Triangles built over a whole run (variations × (tunnel + objects)), one scene build each: 10^9 is
 # hours of building and, with outputs.meshes, ~50 GB of mesh files.
@@ -216,6 +219,24 @@ def object_parts(cfg: Config, length: float) -> float:
     return parts
 
 
+# Parts of one clutter piece (mine_o3d/scene/clutter.py), as object_parts counts them: per metre of a run, its
+# sweep rings every 0.5 m (two rails; up to four cables; a duct, whose 24-sided rings are 1.2 parts of 40
+# triangles) and its sleepers every 0.7 m, hangers every 1.5 m or straps every 2 m; per piece, the rings and
+# pieces at a run's ends, the wire pieces and bolts of a rock-bolt panel (at most 3 × 2 m), a grate's frame and bars.
+CLUTTER_PARTS_PER_M = MappingProxyType({"rails": 2 / 0.5 + 1 / 0.7, "cables": 4 / 0.5 + 1 / 1.5,
+                                        "duct": 1.2 / 0.5 + 1 / 2.0})
+CLUTTER_PARTS_PER_PIECE = MappingProxyType({"rails": 6, "cables": 10, "duct": 4, "rock_bolts": 220, "grate": 45})
+
+
+def clutter_parts(cfg: Config, length: float) -> float:
+    """Upper bound of the parts one scene variation's clutter builds in a tunnel ``length`` metres long."""
+    parts = 0.0
+    for c in cfg.clutter:
+        run = min(c.length[1], length) if c.kind in CLUTTER_PARTS_PER_M else 0.0
+        parts += c.count * (CLUTTER_PARTS_PER_M.get(c.kind, 0.0) * run + CLUTTER_PARTS_PER_PIECE[c.kind])
+    return parts
+
+
 def profile_perimeter(cfg: Config) -> float:
     """Length of the profile's outline (floor, walls and the arch's polygon), metres."""
     prof = cfg.tunnel.profile
@@ -274,7 +295,13 @@ def _budget_checks(cfg: Config, path: str) -> None:
         raise config_error(path, "objects", f"the objects would have up to {parts:.3g} parts (pipe rings, flanges, "
                                             f"rungs) per variation, over the budget of {MAX_OBJECT_PARTS}; lower the "
                                             "counts, shorten size.length or raise the spacings")
-    per_scene = triangles + TRIANGLES_PER_PART * parts
+    clutter = clutter_parts(cfg, length)
+    if parts + clutter > MAX_OBJECT_PARTS:
+        raise config_error(path, "clutter", f"the clutter would have up to {clutter:.3g} parts (rails and sleepers, "
+                                            f"cables and hangers, duct rings, bolt panels, grates) per variation, the "
+                                            f"objects {parts:.3g}: together over the budget of {MAX_OBJECT_PARTS}; "
+                                            "lower the clutter counts or shorten their length")
+    per_scene = triangles + TRIANGLES_PER_PART * (parts + clutter)
     if cfg.variations * per_scene > MAX_RUN_TRIANGLES:
         raise config_error(path, "variations", f"{cfg.variations} variations × {per_scene:.3g} triangles = "
                                                f"{cfg.variations * per_scene:.3g} triangles to build, over the budget "

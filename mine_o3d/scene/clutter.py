@@ -12,7 +12,8 @@ opening, clear of every solid), under the ``clutter`` class: its own instance
 ids and meshes in the label maps, never a COCO instance, void in panoptic. A
 run (rails, cables, duct) that finds no clear stretch of its drawn length
 among the walls' equipment is tried shorter, ``RUN_SHRINKS`` times halved; its
-params then say ``shortened_from``.
+params then say ``shortened_from``. The rings and pieces each kind builds count
+against the object-parts budget (``mine_o3d.config.checks.clutter_parts``).
 """
 
 from __future__ import annotations
