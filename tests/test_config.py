@@ -106,3 +106,20 @@ def test_cli_walk_past_the_end_names_file_and_key(tmp_path):
     assert r.returncode == 2
     assert "trajectories/tunnel.yaml: trajectory.frames: 500 frames" in r.stderr and "use at most" in r.stderr
     assert not out.exists()
+
+
+def test_the_readme_and_the_default_walk_say_how_many_classes_it_has():
+    """The README's opening and the bundled walk's comment count the walk's equipment classes and name the ones it
+    adds, so neither can drift from the file."""
+    from mine_o3d.classes import BY_NAME, class_table
+
+    root = Path(__file__).resolve().parents[1]
+    walk = root / "trajectories" / "tunnel.yaml"
+    things = class_table(load_config(walk)).thing_names
+    added = [n for n in things if n not in BY_NAME]
+    said = f"{['six', 'seven', 'eight'][len(things) - 6]} equipment classes"
+    opening = (root / "README.md").read_text(encoding="utf-8").split("\n## ")[0]
+    comment = " ".join(line.lstrip("# ") for line in walk.read_text(encoding="utf-8").splitlines()
+                       if line.startswith("#"))
+    assert said in " ".join(opening.split()) and said in " ".join(comment.split()), said
+    assert added == ["transformer"] and all(f"`{n}`" in opening and n in comment for n in added)

@@ -1,7 +1,8 @@
 # mine_o3d default walk: a ~100 m arched haulage drive with a bend to the left
-# and a ramp, equipped with all six classes (pumps and valves partly from asset
-# files), a transformer class from assets/ and unlabelled clutter. Units: metres,
-# degrees, seconds.
+# and a ramp, and unlabelled clutter. Its datasets have seven equipment classes:
+# the six built-in ones (pumps and valves partly from asset files) and a seventh,
+# transformer (category id 10), added under classes: from a mesh file in assets/.
+# Units: metres, degrees, seconds.
 # Every key is documented in docs/config.md; unknown keys are errors.
 version: 1
 seed: 7
