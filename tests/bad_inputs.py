@@ -30,7 +30,7 @@ from typing import Callable
 
 import yaml
 
-from tests.helpers import TINY
+from tests.helpers import TINY, stl_box
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view", "map": "mine_o3d.map",
@@ -373,6 +373,8 @@ CASES: list[Case] = [
     C("valve-without-pipe", "placement", tiny_with(objects=[{"class": "valve", "count": 1}]), "objects[0].class: valves sit on pipes", "a valve and no pipe"),
     C("walk-past-end", "placement", tiny_with(trajectory__frames=500), "trajectory.frames: 500 "
                                                                        "frames", "500 frames on a 36 m tunnel"),
+    C("walkway-too-wide", "placement", tiny_with(tunnel__centreline=[[0, 0, 0], [30, 0, 0]], trajectory__walkway_half_width_m=2.0), "objects[4] #1: could not place a heat_exchanger in 200 tries; 176 failed the rule 'no overlap with the walkway' (±2.015 m either side of the walk's line and 1.92 m high: trajectory.walkway_half_width_m 2 + step.bob_lateral_m 0.015)", "`trajectory.walkway_half_width_m: 2` in a 5 m tunnel"),
+    C("walkway-negative", "placement", tiny_with(trajectory__walkway_half_width_m=-0.1), "trajectory.walkway_half_width_m: input should be greater than or equal to 0", "`trajectory.walkway_half_width_m: -0.1`"),
     C("eye-above-roof", "placement", tiny_with(trajectory__eye_height=5.0), "trajectory.eye_height: must be below the tunnel height", "`trajectory.eye_height: 5` in a 4.5 m tunnel"),
     C("offset-outside", "placement", tiny_with(trajectory__lateral_offset=3.0), "trajectory.lateral_offset: must lie within", "`trajectory.lateral_offset: 3` in a 5 m tunnel"),
     # wrong types, ranges and keys, per section
@@ -609,6 +611,7 @@ CASES += [
     # the size budget counts what the run writes and builds
     C("huge-image-tiny-grid", "size budget", tiny_with(camera__width=8192, camera__height=8192, camera__grid=[1, 1], trajectory__frames=10_000_000), "trajectory.frames: 10000000 frames × 1 variations × 8192×8192 pixels", "an 8192² image on a 1×1 grid, 10^7 frames"),
     C("many-variations", "size budget", tiny_with(variations=100_000, trajectory__frames=1), "variations: 100000 variations", "`variations: 100000` (one scene build each)"),
+    C("clutter-over-budget", "size budget", tiny_with(clutter=[{"kind": "rock_bolts", "count": 5000}]), "clutter: the clutter would have up to 1.1e+06 parts", "5000 rock-bolt panels (over the object-parts budget)"),
     C("long-pipes", "size budget", tiny_with(tunnel__centreline=[[0, 0, 0], [90_000, 0, 0]], trajectory__frames=1, objects__0__count=1000, objects__0__size__length=[10.0, 1e5]), "objects: the objects would have up to", "1000 pipes up to 100 km long in a 90 km tunnel"),
     # outputs that COCO cannot name a file for
     C("coco-without-images", "outputs", tiny_with(outputs={"rgb": False, "panoptic": False, "labels": False, "depth": False, "coco": True}), "outputs.coco: COCO images[*].file_name must name a file", "`coco: true` with rgb, panoptic, labels and depth off"),
@@ -708,6 +711,9 @@ CASES += [
     C("asset-not-a-mesh", "asset files", asset_case("hello\n"), "no triangles could be read", "an asset file that is not a mesh"),
     C("asset-nan", "asset files", asset_case(CUBE_MM.replace("v 0 0 0", "v nan 0 0"), units="mm"), "vertices are NaN or Inf", "an OBJ with a NaN vertex"),
     C("asset-units", "asset files", asset_case(CUBE_MM), "likely in mm", "a millimetre OBJ read as metres (500 m)"),
+    C("asset-size-reversed", "asset files", asset_case(CUBE_MM, units="mm", size=[0.7, 0.5]), "cat.yaml: assets[0].size: value error, range must be [min, max] with min <= max, got [0.7, 0.5]; swap the two values", "an asset `size: [0.7, 0.5]`"),
+    C("asset-scale-reversed", "asset files", asset_case(CUBE_MM, units="mm", scale=[1.2, 0.8]), "cat.yaml: assets[0].scale: value error, range must be [min, max]", "an asset `scale: [1.2, 0.8]`"),
+    C("asset-units-stl", "asset files", asset_case(stl_box((82.0, 40.0, 30.0)), "thing.stl", "thing.stl", units="m", size=[0.06, 0.1]), "likely in mm (then 0.082 m, nearest its size [0.06, 0.1] m): set units: mm; also plausible: cm (0.82 m), inch (2.08 m)", "an 82 mm STL read as metres (82 m), with `size: [0.06, 0.1]`"),
     C("asset-budget", "asset files", asset_case(CUBE_MM, units="mm", max_triangles=4, over_budget="refuse"), "12 triangles exceed max_triangles = 4", "a mesh over its triangle budget with `over_budget: refuse`"),
     C("asset-unknown-name", "asset files", tiny_with(objects__5__assets={"no_such_pump": 1}), "objects[5].assets.no_such_pump: no asset 'no_such_pump'", "`assets: {no_such_pump: 1}`"),
     C("asset-catalogue-escape", "asset files", tiny_with(catalogues=["../../cat.yaml"]), "catalogues[0]: '../../cat.yaml' resolves to", "`catalogues: [../../cat.yaml]`"),
@@ -773,7 +779,8 @@ CASES += [
     C("lidar-preset-unknown", "lidar", tiny_with(lidar={"preset": 48}), "lidar.preset: input should be 16, 32, 64 or 128", "`lidar.preset: 48`"),
     C("lidar-two-sources", "lidar", tiny_with(lidar={"preset": 16, "elevations_deg": [-5.0, 5.0]}), "lidar.elevations_deg: give one of preset, elevations_deg or vertical_fov_deg", "`preset` and `elevations_deg` both given"),
     C("lidar-fov-without-channels", "lidar", tiny_with(lidar={"vertical_fov_deg": [-15.0, 15.0]}), "lidar.channels: vertical_fov_deg and channels go together", "`vertical_fov_deg` without `channels`"),
-    C("lidar-fov-reversed", "lidar", tiny_with(lidar={"vertical_fov_deg": [15.0, -15.0], "channels": 16}), "lidar.vertical_fov_deg: must be [lowest, highest]", "`vertical_fov_deg: [15, -15]`"),
+    C("lidar-fov-reversed", "lidar", tiny_with(lidar={"vertical_fov_deg": [15.0, -15.0], "channels": 16}), "lidar.vertical_fov_deg: value error, range must be [min, max] with min <= max, got [15.0, -15.0]; swap the two values", "`vertical_fov_deg: [15, -15]`"),
+    C("lidar-fov-flat", "lidar", tiny_with(lidar={"vertical_fov_deg": [10.0, 10.0], "channels": 16}), "lidar.vertical_fov_deg: must be [lowest, highest] elevation with lowest < highest", "`vertical_fov_deg: [10, 10]`"),
     C("lidar-elevations-unsorted", "lidar", tiny_with(lidar={"elevations_deg": [5.0, -5.0]}), "lidar.elevations_deg: must be strictly ascending", "`elevations_deg: [5, -5]`"),
     C("lidar-elevation-out-of-range", "lidar", tiny_with(lidar={"elevations_deg": [-5.0, 95.0]}), "lidar.elevations_deg[1]: input should be less than or equal to 90", "an elevation of 95°"),
     C("lidar-ranges-crossed", "lidar", tiny_with(lidar={"min_range_m": 50.0, "max_range_m": 20.0}), "lidar.min_range_m: the nearest return (50 m) must be below the farthest", "`min_range_m: 50`, `max_range_m: 20`"),
