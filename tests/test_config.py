@@ -111,7 +111,7 @@ def test_cli_walk_past_the_end_names_file_and_key(tmp_path):
 def test_the_readme_and_the_default_walk_say_how_many_classes_it_has():
     """The README's opening and the bundled walk's comment count the walk's equipment classes and name the ones it
     adds, so neither can drift from the file."""
-    from mine_o3d.classes import BY_NAME, class_table
+    from mine_o3d.core.classes import BY_NAME, class_table
 
     root = Path(__file__).resolve().parents[1]
     walk = root / "trajectories" / "tunnel.yaml"

@@ -18,7 +18,7 @@ from pydantic.fields import FieldInfo
 from mine_o3d.config import load_config
 from mine_o3d.config.base import RangeBounds
 from mine_o3d.config.models import Config
-from mine_o3d.errors import ConfigError
+from mine_o3d.core.errors import ConfigError
 from mine_o3d.library.catalogue import AssetEntry, Catalogue
 
 from .helpers import TINY

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config, resolved_dict
-from mine_o3d.errors import PlacementError
-from mine_o3d.pipeline import config_key
+from mine_o3d.core.errors import PlacementError
+from mine_o3d.run.pipeline import config_key
 from mine_o3d.scene.build import build_scene
 
 from .helpers import TINY

@@ -19,7 +19,7 @@ from pydantic import Field
 from .base import _Strict, bounded_range
 
 MAX_LIDAR_CHANNELS = 1024
-_PRESET = "; null = the preset's (mine_o3d/sensors/lidar.py)"
+_PRESET = "; null = the preset's (mine_o3d/config/lidar.py)"
 Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
 _FOV_RANGE = bounded_range(-90.0, 90.0)  # [lowest, highest] elevation, degrees
 
@@ -29,7 +29,7 @@ class LidarConfig(_Strict):
     ``extrinsic``; its labelled returns go to ``scenes/<s>/lidar/<frame>.ply`` (docs/dataset-format.md)."""
 
     preset: Literal[16, 32, 64, 128] | None = Field(
-        None, description="16, 32, 64 or 128 channels (vertical fields of view in mine_o3d/sensors/lidar.py); null "
+        None, description="16, 32, 64 or 128 channels (vertical fields of view in mine_o3d/config/lidar.py); null "
                           "with neither elevations_deg nor vertical_fov_deg = 16")
     elevations_deg: Annotated[list[Annotated[float, Field(ge=-90, le=90)]],
                               Field(min_length=1, max_length=MAX_LIDAR_CHANNELS)] | None = Field(
