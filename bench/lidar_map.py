@@ -7,7 +7,7 @@ Makes the first ``--frames`` frames of trajectories/mapping.yaml (its
 16-channel LiDAR scans every second frame, and the meshes), then maps the
 scans (mine_o3d.mapping.lidar_map, 5 cm voxels, τ = 10 cm) under ground-truth
 poses, under three drift rates with and without scan-to-map ICP, and with ICP
-from ground-truth poses; scored by mine_o3d.mapping.evaluate. ``--quick`` (16
+from ground-truth poses; scored by mine_o3d.mapping.metrics. ``--quick`` (16
 frames) checks that the bench runs end to end.
 """
 

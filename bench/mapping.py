@@ -11,7 +11,7 @@ depth, no RGB), then:
 * the same map under ground-truth poses, three drift rates, Open3D's RGB-D
   odometry (first 40 frames), and with ground-truth poses through each
   depth-sensor preset (made from the raycast depth, ``depth_gt/``), scored by
-  ``mine_o3d.mapping.evaluate`` (Tanks-and-Temples style, τ = 2 voxels), with
+  ``mine_o3d.mapping.metrics`` (Tanks-and-Temples style, τ = 2 voxels), with
   the semantic map's accuracy and, for estimated poses, ATE and KITTI-style
   RPE over 1 m and 10 m of travel;
 * the picture (docs/images/map.png) of the map under the smallest drift,

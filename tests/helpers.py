@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import struct
+from pathlib import Path
 
 import numpy as np
 
@@ -169,3 +170,14 @@ class Interrupted:
         yield from local.create(1, rgb=self.rgb).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, first)
         raise KeyboardInterrupt
 
+
+
+def script_module(path: Path):
+    """A script of the repository (docs/gen_*.py, assets/make_assets.py) loaded as a module, to call its
+    functions."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(Path(path).stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

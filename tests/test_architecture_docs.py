@@ -3,17 +3,15 @@ docs/dataset-format.md are generated from the code and current."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
+
+from .helpers import script_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def generator():
-    spec = importlib.util.spec_from_file_location("gen_architecture_md", ROOT / "docs" / "gen_architecture_md.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return script_module(ROOT / "docs" / "gen_architecture_md.py")
 
 
 def test_the_generated_blocks_are_current():

@@ -1,12 +1,13 @@
 """docs/config.md documents every config key, and is what the generator writes."""
 
 import ast
-import importlib.util
 from pathlib import Path
 
 from pydantic import BaseModel
 
 from mine_o3d.config import CLASS_MODELS, Config
+
+from .helpers import script_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,10 +26,7 @@ def all_models():
 
 
 def generator():
-    spec = importlib.util.spec_from_file_location("gen_config_md", ROOT / "docs" / "gen_config_md.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return script_module(ROOT / "docs" / "gen_config_md.py")
 
 
 def test_every_field_has_a_description():

@@ -15,7 +15,7 @@ import yaml
 from mine_o3d.config import parse_config
 from mine_o3d.core.classes import BY_NAME
 from mine_o3d.mapping.dataset import load_scene
-from mine_o3d.mapping.evaluate import score
+from mine_o3d.mapping.metrics import score
 from mine_o3d.mapping.poses import Drift, ate_rmse, drifted, rpe, rpe_distance, rpe_table, write_tum
 from mine_o3d.mapping.run import MapOptions, map_scene
 from mine_o3d.mapping.semantic import class_colors
@@ -280,7 +280,7 @@ def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene,
 
     import cv2
 
-    from mine_o3d.mapping.evaluate import gt_scene
+    from mine_o3d.mapping.metrics import gt_scene
     from mine_o3d.mapping.picture import BARS_W, PANEL_W, VIEW_SIZE, _project, write_picture
     from mine_o3d.sensors.render import get_renderer
 
@@ -311,7 +311,7 @@ def test_the_map_picture_is_rendered_and_hot_where_the_map_is_off(gt_map, scene,
 
 def test_gt_scene_takes_the_datasets_category_ids():
     """Classes added in a YAML and clutter are scored by the ids the dataset gave them (not the built-in table)."""
-    from mine_o3d.mapping.evaluate import _semantic_per_class, gt_scene
+    from mine_o3d.mapping.metrics import _semantic_per_class, gt_scene
 
     box = o3d.geometry.TriangleMesh.create_box()
     recs = [({"class": "transformer", "category_id": 10}, box), ({"class": "clutter", "category_id": 11}, box)]

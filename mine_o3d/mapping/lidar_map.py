@@ -1,7 +1,7 @@
 """A point-cloud map from a scene's LiDAR scans (``python -m mine_o3d.map
 --source lidar``): the scans in the world frame under ground-truth or
 drifting poses, optionally registered scan to map by point-to-plane ICP,
-voxel-averaged, and scored like a fused depth map (mapping/evaluate.py).
+voxel-averaged, and scored like a fused depth map (mapping/metrics.py).
 
 - Poses are ``world_from_lidar`` (lidar_poses.txt) in the scene's local frame.
   ``noisy`` applies the drift model of mapping/poses.py to them.
@@ -28,8 +28,8 @@ from ..core.errors import OutputError
 from ..core.geometry import se3_inverse_batch
 from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
-from .evaluate import _thin, score_points
 from .fusion import to_world, voxel_key
+from .metrics import _thin, score_points
 from .poses import Drift, ate_rmse, drifted, read_tum, rpe
 
 # ICP (:func:`icp`): correspondences within 4 voxels, Tukey's robust loss at 1 voxel (returns of surfaces

@@ -41,7 +41,7 @@ def write_report(path: Path, m: dict) -> None:
               "|---|---|---|---|---|"]
     lines += [f"| {r['id']} | {r['name']} | {r['class']} | {r['area_m2']:.2f} | {r['coverage']:.3f} |"
               for r in m["instances"]]
-    lines += ["", "Definitions: mine_o3d/mapping/evaluate.py; poses and drift: mine_o3d/mapping/poses.py."]
+    lines += ["", "Definitions: mine_o3d/mapping/metrics.py; poses and drift: mine_o3d/mapping/poses.py."]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 

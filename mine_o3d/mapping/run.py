@@ -14,8 +14,8 @@ from ..core.errors import OutputError
 from ..core.seeds import STREAM_MAP_ODOMETRY, run_rng
 from ..sensors.depth import PRESETS, sense
 from .dataset import SceneData
-from .evaluate import observed_points, score
 from .fusion import ODOMETRY_METHODS, Fusion, rgbd_odometry
+from .metrics import observed_points, score
 from .poses import Drift, ate_rmse, drifted, rpe, rpe_table
 
 POSE_SOURCES = ("gt", "noisy", "odometry")

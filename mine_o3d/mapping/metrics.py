@@ -80,7 +80,7 @@ def _stats(d: np.ndarray) -> dict:
 
 def score(fused: o3d.geometry.TriangleMesh, meshes, observed: np.ndarray, tau: float, seed: int = 0,
           fused_classes: np.ndarray | None = None) -> dict:
-    """The metrics of :mod:`mine_o3d.mapping.evaluate` (distances in metres),
+    """The metrics of :mod:`mine_o3d.mapping.metrics` (distances in metres),
     and under ``_accuracy`` each fused vertex's distance to GT (n,).
     ``fused`` must hold triangles; ``observed`` at least one point."""
     fused_scene = o3d.t.geometry.RaycastingScene()
