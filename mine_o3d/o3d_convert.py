@@ -26,8 +26,11 @@ def legacy_mesh(mesh: Mesh, origin: np.ndarray | None = None, *, triangles: np.n
         over to the kept ones (normals computed on the whole mesh leave no
         shading seams between parts).
     color : (3,) float RGB in 0-1 given to every vertex, or None.
-    uvs : also give the triangles their corners' texture coordinates (when the
-        mesh has them).
+    uvs : also give the triangles their corners' texture coordinates: the
+        mesh's, or (a mesh without them) :func:`projected_uvs`. Open3D's
+        renderer reads UVs for every mesh it draws, and for a mesh without
+        them it reads memory nobody wrote: the texture is sampled at values
+        that change from process to process.
     """
     import open3d as o3d
 
@@ -46,9 +49,23 @@ def legacy_mesh(mesh: Mesh, origin: np.ndarray | None = None, *, triangles: np.n
     if color is not None:
         rgb = np.asarray(color, dtype=np.float64)
         m.vertex_colors = o3d.utility.Vector3dVector(np.tile(rgb, (len(m.vertices), 1)))
-    if uvs and mesh.uvs is not None:
-        m.triangle_uvs = o3d.utility.Vector2dVector(mesh.uvs[t].reshape(-1, 2))
+    if uvs:
+        corner_uvs = mesh.uvs[t].reshape(-1, 2) if mesh.uvs is not None else projected_uvs(mesh, t)
+        m.triangle_uvs = o3d.utility.Vector2dVector(corner_uvs)
     return m
+
+
+_PLANE = np.array([[1, 2], [2, 0], [0, 1]])  # the two axes a triangle is projected onto, by its normal's largest axis
+
+
+def projected_uvs(mesh: Mesh, triangles: np.ndarray) -> np.ndarray:
+    """(3k, 2) per-corner UVs of ``triangles`` ((k, 3) indices into ``mesh.vertices``), in metres: each
+    triangle projected onto the axis plane its normal is nearest to (a box projection), measured from the
+    corner of the whole mesh's bounding box, so that every part of a mesh gets the same UVs."""
+    p = mesh.vertices[triangles] - mesh.vertices.min(0)  # (k, 3, 3)
+    normal = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    plane = _PLANE[np.abs(normal).argmax(1)]  # (k, 2)
+    return np.take_along_axis(p, np.repeat(plane[:, None, :], 3, axis=1), axis=2).reshape(-1, 2)
 
 
 def legacy_lines(points: np.ndarray, edges: np.ndarray, color):
