@@ -177,23 +177,20 @@ class Renderer:
     def _add_object(self, obj, look: Look, pieces: dict | None) -> None:
         """One scene object with its look: whole, or (pieces: {stretch:
         triangle indices}) one hidden piece per stretch; a look with an
-        alternate (shotcrete sections) splits each part by material."""
+        alternate (shotcrete sections) or an asset file's materials splits each part by material."""
         rs = self._r.scene
-        whole = pieces is None and look.alternate is None
+        layers = look.layers()
+        whole = pieces is None and len(layers) == 1
         # unlit shows albedo × vertex colour, and a mesh without vertex colours is drawn as 0.5 grey: white
         white = (1.0, 1.0, 1.0) if self._lighting.unlit else None
         full = legacy_mesh(obj.mesh, self._scene.local_origin, uvs=whole, color=white)
         full.compute_vertex_normals()  # on the whole mesh: no shading seams between pieces
-        mat = self._material(look)
+        mats = [(self._material(lk), keep) for lk, keep in layers]
         if whole:
             name = f"obj{obj.id}"
-            rs.add_geometry(name, full, mat)
+            rs.add_geometry(name, full, mats[0][0])
             self._names.append(name)
             return
-        mats = [(mat, None)]
-        if look.alternate is not None:
-            alt = np.asarray(look.alternate_triangles, bool)
-            mats = [(mat, ~alt), (self._material(look.alternate), alt)]
         normals = np.asarray(full.vertex_normals)
         parts = pieces if pieces is not None else {None: np.arange(len(obj.mesh.triangles))}
         for k, tri_idx in parts.items():

@@ -113,7 +113,7 @@ class SceneObject:
     mesh: Mesh
     colliders: tuple[OBB, ...] = ()
     attributes: dict = field(default_factory=dict)
-    texture: np.ndarray | None = field(default=None, compare=False, repr=False)  # albedo of an asset file, uint8 RGB
+    texture: object = field(default=None, compare=False, repr=False)  # an asset file's materials (library.surface)
 
 
 @dataclass(frozen=True)

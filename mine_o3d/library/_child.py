@@ -5,11 +5,15 @@ Open3D's C++ readers can crash on a malformed file (a PLY face naming a
 vertex that does not exist is a segmentation fault), so asset files are read
 here and never in a process that holds a run. Each request is one JSON line
 on stdin, ``{"path": mesh file, "out": .npz to write}``; each reply one JSON
-line: whether triangles were read, what Open3D said, and whether this
-process stays healthy. The arrays go to ``out`` (``numpy.savez``, plain
+line: whether triangles were read, what Open3D said, which of the image
+files named by the request's ``textures`` Open3D cannot read, and whether
+this process stays healthy. The arrays go to ``out`` (``numpy.savez``, plain
 arrays, read back without pickle): vertices (n, 3) float64, triangles
-(m, 3) int64, and, when every part shares one textured material, uv
-(3m, 2) float64 per corner and texture (h, w, 3) uint8.
+(m, 3) int64; material (m,) int64, each triangle's material among those its
+parts use (in the file's order); per material base_color (k, 4), roughness
+(k,) and metallic (k,) float64, and texture<j> (h, w, 3) uint8 for material j
+when it has an albedo image; and, when some part has UVs, uv (3m, 2) float64
+per corner with uv_given (m,) bool (False: that part had none; its UVs are 0).
 """
 
 import sys
@@ -38,26 +42,49 @@ def _albedo(material):
 
 
 def read(path: str):
-    """Every mesh of the file merged (Open3D's model reader: assimp, glTF materials), or None."""
+    """Every mesh of the file merged, with its materials (Open3D's model reader: assimp, glTF materials), or
+    None."""
     import open3d as o3d
 
     model = o3d.io.read_triangle_model(path, print_progress=False)
     parts = [m for m in model.meshes if len(m.mesh.triangles) > 0]
     if not parts:
         return None
-    verts, tris, off = [], [], 0
+    used = sorted({m.material_idx for m in parts if 0 <= m.material_idx < len(model.materials)})
+    slot = {j: k for k, j in enumerate(used)}
+    verts, tris, mats, uvs, given, off = [], [], [], [], [], 0
     for m in parts:
+        n = len(m.mesh.triangles)
         verts.append(np.asarray(m.mesh.vertices, dtype=np.float64))
         tris.append(np.asarray(m.mesh.triangles, dtype=np.int64) + off)
+        mats.append(np.full(n, slot.get(m.material_idx, -1), np.int64))
+        has = m.mesh.has_triangle_uvs()
+        uvs.append(np.asarray(m.mesh.triangle_uvs, dtype=np.float64) if has else np.zeros((3 * n, 2)))
+        given.append(np.full(n, has))
         off += len(verts[-1])
-    out = {"vertices": np.concatenate(verts), "triangles": np.concatenate(tris)}
-    mats = {m.material_idx for m in parts}
-    if len(mats) == 1 and all(m.mesh.has_triangle_uvs() for m in parts) and model.materials:
-        texture = _albedo(model.materials[mats.pop()])
+    out = {"vertices": np.concatenate(verts), "triangles": np.concatenate(tris), "material": np.concatenate(mats)}
+    if (out["material"] < 0).any():  # a part without a material of the file: Open3D's default one
+        out["material"] = np.where(out["material"] < 0, len(used), out["material"])
+        used.append(None)
+    records = [model.materials[j] if j is not None else None for j in used]
+    out["base_color"] = np.array([r.base_color if r is not None else (1.0, 1.0, 1.0, 1.0) for r in records],
+                                 np.float64).reshape(-1, 4)
+    out["roughness"] = np.array([r.base_roughness if r is not None else 1.0 for r in records], np.float64)
+    out["metallic"] = np.array([r.base_metallic if r is not None else 0.0 for r in records], np.float64)
+    for k, r in enumerate(records):
+        texture = None if r is None else _albedo(r)
         if texture is not None:
-            out["texture"] = texture
-            out["uv"] = np.concatenate([np.asarray(m.mesh.triangle_uvs, dtype=np.float64) for m in parts])
+            out[f"texture{k}"] = texture
+    if any(g.any() for g in given):
+        out["uv"], out["uv_given"] = np.concatenate(uvs), np.concatenate(given)
     return out
+
+
+def unreadable(paths) -> list:
+    """The image files among ``paths`` that Open3D's image reader (the one its model reader uses) cannot read."""
+    import open3d as o3d
+
+    return [p for p in paths if not os.path.isfile(p) or o3d.io.read_image(p).is_empty()]
 
 
 def _said(text: str) -> str:
@@ -77,8 +104,9 @@ def main() -> None:
             os.dup2(chatter.fileno(), 2)
             try:
                 arrays, error = read(req["path"]), ""
+                missing = unreadable(req.get("textures", []))
             except Exception as err:  # noqa: BLE001 - reported to the parent, which names the file
-                arrays, error = None, f"{type(err).__name__}: {err}"
+                arrays, error, missing = None, f"{type(err).__name__}: {err}", []
             os.dup2(quiet, 1)
             os.dup2(quiet, 2)
             chatter.seek(0)
@@ -88,7 +116,8 @@ def main() -> None:
             t = arrays["triangles"]
             healthy = healthy and bool(t.min() >= 0 and t.max() < len(arrays["vertices"]))
             np.savez(req["out"], **arrays)
-        reply.write(json.dumps({"read": arrays is not None, "said": said, "healthy": healthy}) + "\n")
+        reply.write(json.dumps({"read": arrays is not None, "said": said, "healthy": healthy,
+                                "unreadable": missing}) + "\n")
         reply.flush()
         if not healthy:  # a reader that went wrong may have damaged its memory: a fresh process reads the next file
             return

@@ -69,8 +69,10 @@ class AssetEntry(_Strict):
     over_budget: Literal["decimate", "refuse"] = Field("decimate", description="what a mesh over max_triangles gets: "
                                                                                "quadric decimation to the budget, or "
                                                                                "an error")
-    roughness: float = Field(0.6, ge=0, le=1, description="PBR roughness (0–1) of its look")
-    metallic: float = Field(0.2, ge=0, le=1, description="PBR metalness (0–1) of its look")
+    roughness: float = Field(0.6, ge=0, le=1, description="PBR roughness (0–1) of its file's materials (a glTF "
+                                                          "or GLB keeps its own unless this is given)")
+    metallic: float = Field(0.2, ge=0, le=1, description="PBR metalness (0–1) of its file's materials (a glTF or "
+                                                         "GLB keeps its own unless this is given)")
 
 
 class Catalogue(_Strict):

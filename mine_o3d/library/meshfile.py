@@ -21,6 +21,7 @@ from ..errors import ConfigError
 from ..types import Mesh
 from .catalogue import MESH_SUFFIXES, UNITS, AssetEntry, confined
 from .reader import reader
+from .surface import Surface, complete_uvs, paints, transfer_paints, warn_unreadable
 
 _AXES = MappingProxyType({"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1),
                           "-z": (0, 0, -1)})
@@ -29,40 +30,44 @@ _AXES = MappingProxyType({"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-
 @dataclass(frozen=True)
 class LoadedAsset:
     """A catalogue entry's mesh, in metres, turned into the object frame (x along the tunnel or the pipe, +y
-    toward the wall, z up) and shifted so that its anchor is the origin; ``texture`` is its albedo image
-    (uint8 RGB) when the file has one and UVs."""
+    toward the wall, z up) and shifted so that its anchor is the origin; ``texture`` holds the file's own
+    materials (mine_o3d.library.surface), None when it has none."""
 
     name: str
     entry: AssetEntry
     file: str  # as the catalogue names it (messages, mesh attributes)
     mesh: Mesh
-    texture: np.ndarray | None = field(default=None, repr=False)
+    texture: Surface | None = field(default=None, repr=False)  # the file's own materials (library.surface)
     report: dict = field(default_factory=dict)  # repairs and decimation (its error in metres)
 
 
-def _read(path: Path, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """(vertices, triangles, per-corner UVs, albedo) of every mesh in the file, merged, read by Open3D's model
-    reader (assimp: every format, glTF materials) in the reader process (mine_o3d.library.reader); UVs and the
-    texture are kept when every part shares one textured material."""
+def _read(path: Path, where: str) -> tuple[dict, dict, bool]:
+    """(arrays, named textures, whether the file names materials): every mesh in the file merged with its
+    materials (see mine_o3d.library._child), read by Open3D's model reader (assimp: every format, glTF
+    materials) in the reader process (mine_o3d.library.reader); the image files the file names (resolved path
+    → the name as written), each checked by Open3D's image reader there."""
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise ConfigError(f"{where}: '{path.suffix}' is not a mesh format mine_o3d reads; use one of "
                           f"{', '.join(MESH_SUFFIXES)}")
     if not path.is_file():
         raise ConfigError(f"{where}: no such file; put the mesh there or fix the catalogue's file key")
+    names, own = {}, False
     if path.suffix.lower() in (".gltf", ".glb"):
-        _check_references(path, where)
+        names, own = _check_references(path, where)
     elif path.suffix.lower() == ".obj":
-        _check_obj_references(path, where)
-    arrays, said = reader().read(path, where)
+        names, own = _check_obj_references(path, where)
+    arrays, said, unreadable = reader().read(path, where, textures=list(names))
     if arrays is None:
         raise ConfigError(f"{where}: no triangles could be read (an empty or unreadable file"
                           f"{': ' + said if said else ''}); export it again as a triangle mesh")
-    return arrays["vertices"], arrays["triangles"], arrays.get("uv"), arrays.get("texture")
+    arrays["unreadable"] = warn_unreadable(where, names, unreadable)
+    return arrays, names, own
 
 
-def _check_references(path: Path, where: str) -> None:
+def _check_references(path: Path, where: str) -> tuple[dict, bool]:
     """A glTF's buffers and images are embedded (``data:``) or files in the glTF's own folder: no absolute
-    path, no ``..`` out of it, no symlink out of it."""
+    path, no ``..`` out of it, no symlink out of it. Returns (its image files: resolved path → URI, whether
+    a primitive names a material)."""
     import json
     import struct
     from urllib.parse import unquote
@@ -74,12 +79,19 @@ def _check_references(path: Path, where: str) -> None:
             raw = raw[20:20 + length] if kind == 0x4E4F534A else b"{}"
         doc = json.loads(raw.decode("utf-8"))
     except (struct.error, UnicodeDecodeError, ValueError):
-        return  # not readable as glTF: the reader says so
-    refs = [x.get("uri") for key in ("buffers", "images") for x in (doc.get(key) or []) if isinstance(x, dict)] \
-        if isinstance(doc, dict) else []
-    for uri in refs:
-        if isinstance(uri, str) and not uri.startswith("data:"):
-            confined(unquote(uri), (path.parent,), f"{where}: uri {uri!r}")
+        return {}, False  # not readable as glTF: the reader says so
+    if not isinstance(doc, dict):
+        return {}, False
+    images = {}
+    for key in ("buffers", "images"):
+        for x in doc.get(key) or []:
+            uri = x.get("uri") if isinstance(x, dict) else None
+            if isinstance(uri, str) and not uri.startswith("data:"):
+                resolved = confined(unquote(uri), (path.parent,), f"{where}: uri {uri!r}")
+                if key == "images":
+                    images[str(resolved)] = uri
+    prims = [q for m in doc.get("meshes") or [] if isinstance(m, dict) for q in m.get("primitives") or []]
+    return images, any(isinstance(q, dict) and "material" in q for q in prims)
 
 
 # MTL statements naming an image file (the file name is the statement's last word, after its options)
@@ -98,23 +110,28 @@ def _statements(path: Path, keys: frozenset) -> list[tuple[str, list[str]]]:
     return out
 
 
-def _check_obj_references(path: Path, where: str) -> None:
+def _check_obj_references(path: Path, where: str) -> tuple[dict, bool]:
     """An OBJ's material libraries (``mtllib``) and their image maps (``map_Kd`` and the like) are files in
-    the OBJ's own folder or below it: no absolute path, no ``..`` out of it, no symlink out of it."""
+    the OBJ's own folder or below it: no absolute path, no ``..`` out of it, no symlink out of it. Returns
+    (its image maps: resolved path → the name as written, whether a library defines a material)."""
+    images, own = {}, False
     for _, names in _statements(path, frozenset({"mtllib"})):
         for name in names:
             mtl = confined(name, (path.parent,), f"{where}: mtllib {name!r}")
             if not mtl.is_file():
                 continue  # assimp reads the mesh without it: no material, no texture
-            for key, words in _statements(mtl, _MTL_MAPS):
-                if words:
-                    confined(words[-1], (path.parent,), f"{where}: {mtl.name}: {key} {words[-1]!r}")
+            for key, words in _statements(mtl, _MTL_MAPS | {"newmtl"}):
+                own = own or key == "newmtl"
+                if words and key != "newmtl":
+                    images[str(confined(words[-1], (path.parent,), f"{where}: {mtl.name}: {key} {words[-1]!r}"))] \
+                        = words[-1]
+    return images, own
 
 
-def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
-                                                                          dict]:
+def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None, paint: np.ndarray | None = None):
     """Drop degenerate (repeated corner or zero area) and duplicate triangles, then unreferenced vertices;
-    per-corner UVs follow their triangles. Returns (vertices, triangles, uvs, counts removed)."""
+    per-corner UVs and per-triangle paint indices follow their triangles. Returns (vertices, triangles, uvs,
+    paint indices, counts removed)."""
     area2 = np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
     scale = max(float(np.ptp(v, axis=0).max()), 1e-300)
     good = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 1e-12 * scale * scale)
@@ -125,10 +142,11 @@ def repair(v: np.ndarray, t: np.ndarray, uv: np.ndarray | None) -> tuple[np.ndar
     duplicate = len(keep) - len(unique)
     t = t[unique]
     uv = None if uv is None else uv.reshape(-1, 3, 2)[unique].reshape(-1, 2)
+    paint = None if paint is None else paint[unique]
     used, inverse = np.unique(t, return_inverse=True)
     counts = {"degenerate_triangles": degenerate, "duplicate_triangles": duplicate,
               "unreferenced_vertices": int(len(v) - len(used))}
-    return v[used], inverse.reshape(-1, 3).astype(np.int64), uv, counts
+    return v[used], inverse.reshape(-1, 3).astype(np.int64), uv, paint, counts
 
 
 def decimate(v: np.ndarray, t: np.ndarray, budget: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -212,14 +230,17 @@ def _anchor_shift(v: np.ndarray, anchor: str) -> np.ndarray:
 
 def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
     """Read, check, repair, convert and anchor one asset file (``where`` names the file and catalogue key)."""
-    v, t, uv, texture = _read(path, where)
+    arrays, names, own = _read(path, where)
+    v, t, paint = arrays["vertices"], arrays["triangles"], arrays["material"]
+    own = own or any(k.startswith("texture") for k in arrays)  # a texture makes the file's materials its look
+    uv = complete_uvs(arrays, UNITS[entry.units]) if own else None
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
         raise ConfigError(f"{where}: {int(bad.sum())} vertices are NaN or Inf (first: vertex {int(np.argmax(bad))}); "
                           "fix the export")
     if t.min() < 0 or t.max() >= len(v):
         raise ConfigError(f"{where}: triangles index vertices that do not exist; export it again")
-    v, t, uv, report = repair(v, t, uv)
+    v, t, uv, paint, report = repair(v, t, uv, paint)
     if len(t) == 0:
         raise ConfigError(f"{where}: every triangle is degenerate (zero area); the mesh is empty")
     if len(t) > entry.max_triangles:
@@ -232,6 +253,7 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
             raise ConfigError(f"{where}: quadric decimation to {entry.max_triangles} triangles left no surface; "
                               "raise max_triangles or set over_budget: refuse and simplify it yourself")
         uv = None if uv is None else transfer_uvs(v, t, uv, dv, dt)  # Open3D's decimation drops UVs
+        paint = transfer_paints(v, t, paint, dv, dt)
         v, t = dv, dt
         report.update(decimated_from=n0, decimated_to=int(len(t)), decimation_error_m=err * UNITS[entry.units])
     v = v * UNITS[entry.units]
@@ -242,4 +264,7 @@ def load_asset(path: Path, entry: AssetEntry, where: str) -> LoadedAsset:
         v, t = v[t].reshape(-1, 3), np.arange(3 * len(t), dtype=np.int64).reshape(-1, 3)
     report["triangles"] = int(len(t))
     report["sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()  # the run's identity includes the file
-    return LoadedAsset(entry.name, entry, entry.file, Mesh(v, t, uv), texture, report)
+    if arrays["unreadable"]:
+        report["unreadable_textures"] = arrays["unreadable"]
+    surface = Surface(paints(arrays, entry, path.suffix), paint) if own else None
+    return LoadedAsset(entry.name, entry, entry.file, Mesh(v, t, uv), surface, report)

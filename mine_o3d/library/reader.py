@@ -47,15 +47,18 @@ class ReaderProcess:
             import open3d  # noqa: F401 - a run needs it here too: imported while the reader imports its own
         return self._proc
 
-    def read(self, path: Path, where: str, timeout_s: float = READ_TIMEOUT_S) -> tuple[dict | None, str]:
+    def read(self, path: Path, where: str, textures=(), timeout_s: float = READ_TIMEOUT_S) -> tuple[dict | None, str,
+                                                                                                   list[str]]:
         """(the file's arrays (see _child.py) or None when it holds no triangles Open3D can read, what Open3D
-        said). Raises ConfigError naming ``where`` when the reader crashes or hangs on the file."""
+        said, the image files among ``textures`` (paths the file names) that Open3D cannot read). Raises
+        ConfigError naming ``where`` when the reader crashes or hangs on the file."""
         proc = self._started()
         with tempfile.TemporaryDirectory(prefix="mine_o3d-asset-") as folder:
             out = os.path.join(folder, "mesh.npz")
             answered, line = True, ""
             try:
-                proc.stdin.write(json.dumps({"path": str(path), "out": out}) + "\n")
+                proc.stdin.write(json.dumps({"path": str(path), "out": out, "textures": [str(t) for t in textures]})
+                                 + "\n")
                 proc.stdin.flush()
                 answered = bool(select.select([proc.stdout], [], [], timeout_s)[0])
                 line = proc.stdout.readline() if answered else ""
@@ -68,9 +71,9 @@ class ReaderProcess:
             if not reply["healthy"]:
                 self.close()
             if not reply["read"]:
-                return None, reply["said"]
+                return None, reply["said"], reply["unreadable"]
             with np.load(out, allow_pickle=False) as z:
-                return {k: z[k] for k in z.files}, reply["said"]
+                return {k: z[k] for k in z.files}, reply["said"], reply["unreadable"]
 
     def _failed(self, answered: bool, timeout_s: float) -> str:
         """What happened to a reader that gave no reply (it is gone afterwards)."""

@@ -17,12 +17,25 @@ STUFF = frozenset({"floor", "wall", "roof"})  # the tunnel surfaces (their own l
 
 @dataclass(frozen=True)
 class Look:
-    albedo: np.ndarray  # (TEXTURE_SIZE, TEXTURE_SIZE, 3) uint8 sRGB
+    albedo: np.ndarray  # (h, w, 3) uint8 sRGB: TEXTURE_SIZE² when drawn here, an asset file's texture, or 1×1
     roughness: float
     metallic: float
     # a second look for some of the object's triangles (shotcrete sections of the rock): (m,) bool per triangle
     alternate: Look | None = None
     alternate_triangles: np.ndarray | None = None
+    # an asset file's materials, one look each (this look is the first), and each triangle's index into them
+    materials: tuple[Look, ...] = ()
+    material_triangles: np.ndarray | None = None
+
+    def layers(self) -> list[tuple[Look, np.ndarray | None]]:
+        """(look, (m,) bool mask of the triangles it covers, None = all) of each look the object is drawn in."""
+        if self.alternate is not None:
+            alt = np.asarray(self.alternate_triangles, bool)
+            return [(self, ~alt), (self.alternate, alt)]
+        if len(self.materials) > 1:
+            idx = np.asarray(self.material_triangles)
+            return [(m, idx == j) for j, m in enumerate(self.materials)]
+        return [(self, None)]
 
 
 def fractal_noise(rng: np.random.Generator, size: int = TEXTURE_SIZE, octaves: int = 5) -> np.ndarray:
@@ -86,13 +99,23 @@ def thing_look(rng: np.random.Generator, paints) -> Look:
 def scene_looks(rng: np.random.Generator, scene) -> dict[int, Look]:
     """A look per object of ``scene`` (instance id → Look): the tunnel surfaces
     and every piece of equipment get their own texture draw; an asset file's
-    own texture is its look."""
+    own materials are its look."""
     return {o.id: _look(rng, scene, o) for o in scene.objects}
 
 
 def _look(rng: np.random.Generator, scene, o) -> Look:
     if o.texture is not None:
-        return Look(o.texture, float(o.attributes.get("roughness", 0.6)), float(o.attributes.get("metallic", 0.2)))
+        return file_look(o.texture)
     if o.class_name in STUFF:
         return stuff_look(rng, o.class_name)
     return thing_look(rng, scene.classes.by_name[o.class_name].paints)
+
+
+def file_look(surface) -> Look:
+    """The look of an asset file's own materials (a mine_o3d.library.surface.Surface): one material, or
+    the first with every material and each triangle's among them."""
+    looks = tuple(Look(p.albedo, p.roughness, p.metallic) for p in surface.paints)
+    if len(looks) == 1:
+        return looks[0]
+    return Look(looks[0].albedo, looks[0].roughness, looks[0].metallic, materials=looks,
+                material_triangles=np.asarray(surface.triangle_paint))

@@ -166,7 +166,7 @@ class Placed:
     mesh: Mesh
     colliders: tuple[OBB, ...]
     params: dict
-    texture: np.ndarray | None = None
+    texture: object = None  # an asset file's own materials (mine_o3d.library.surface.Surface)
 
 
 def _frame_on_wall(samples, s, side):

@@ -66,10 +66,17 @@ def _thing(rnd, seed: int, variation: int, obj_id: int, look: Look, wetness: flo
     rng = rng_for(seed, variation, STREAM_RANDOMISE, 0, obj_id)
     hue = float(rng.uniform(-rnd.paint_hue_deg, rnd.paint_hue_deg))
     sat, val, rust, dirt = _u(rng, rnd.paint_saturation), _u(rng, rnd.paint_value), _u(rng, rnd.rust), _u(rng, rnd.dirt)
-    albedo = shift_hsv(look.albedo, hue, sat, val)
-    if rust or dirt:
-        albedo = _weathered(rng, albedo, rust, dirt)
-    return _wet(replace(look, albedo=albedo), wetness)
+
+    def repainted(one: Look) -> Look:
+        albedo = shift_hsv(one.albedo, hue, sat, val)
+        if rust or dirt:
+            albedo = _weathered(rng, albedo, rust, dirt)
+        return _wet(replace(one, albedo=albedo), wetness)
+
+    if not look.materials:
+        return repainted(look)
+    each = tuple(repainted(m) for m in look.materials)  # an asset file's materials: every one repainted alike
+    return replace(each[0], materials=each, material_triangles=look.material_triangles)
 
 
 def _stuff(look: Look, name: str, hue: float, rock_value: float, floor_value: float, wetness: float) -> Look:
