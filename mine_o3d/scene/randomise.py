@@ -53,6 +53,8 @@ def _weathered(rng: np.random.Generator, albedo: np.ndarray, rust: float, dirt: 
     """Rust patches (where a noise texture exceeds 1 − rust) and a mud film (dirt × a noise texture)."""
     rgb = albedo.astype(np.float32) / 255.0
     n1, n2 = fractal_noise(rng), fractal_noise(rng)
+    if rgb.shape[:2] not in (n1.shape, (1, 1)):  # an asset file's texture of its own size
+        n1, n2 = (cv2.resize(n, rgb.shape[1::-1], interpolation=cv2.INTER_LINEAR) for n in (n1, n2))
     if rust:
         cover = np.clip((n1 - (1.0 - rust)) * 4.0, 0.0, 1.0)[..., None]
         rgb = rgb * (1.0 - cover) + RUST_RGB * cover * (0.6 + 0.4 * n2[..., None])
