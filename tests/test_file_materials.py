@@ -66,7 +66,7 @@ def test_each_material_of_a_gltf_renders_in_its_own_colour_and_a_missing_texture
               [{"class": "crate", "count": 1, "placement": {"station": [6, 7]}}], [CRATE_CLASS])
     capfd.readouterr()
     cfg = load_config(p)
-    load_config(p)  # loaded again (a helper process, a second run): said once all the same
+    load_config(p)  # loaded again (a worker process, a second run): said once all the same
     var = build_variation(cfg)
     said = [s for s in capfd.readouterr().err.splitlines() if s.strip()]
     assert len(said) == 1 and said[0].startswith("warning: ") and "crate.gltf" in said[0] \

@@ -4,7 +4,8 @@ script: it imports nothing of mine_o3d).
 Open3D's C++ readers can crash on a malformed file (a PLY face naming a
 vertex that does not exist is a segmentation fault), so asset files are read
 here and never in a process that holds a run. Each request is one JSON line
-on stdin, ``{"path": mesh file, "out": .npz to write}``; each reply one JSON
+on stdin, ``{"path": mesh file, "out": .npz to write, "textures": [image
+files the mesh file names]}``; each reply one JSON
 line: whether triangles were read, what Open3D said, which of the image
 files named by the request's ``textures`` Open3D cannot read, and whether
 this process stays healthy. The arrays go to ``out`` (``numpy.savez``, plain
