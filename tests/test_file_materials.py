@@ -5,10 +5,14 @@ cannot be read is said once, in one line naming the file and the texture."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 import yaml
 
 from mine_o3d import build_variation
@@ -16,6 +20,8 @@ from mine_o3d.config import load_config
 from mine_o3d.scene.primitives import box
 
 from .test_assets import CRATE_CLASS, crate_entry, setup
+
+ROOT = Path(__file__).resolve().parents[1]
 
 RED = {"baseColorFactor": [0.8, 0.04, 0.03, 1.0], "roughnessFactor": 0.9, "metallicFactor": 0.0}
 BLUE = {"baseColorFactor": [0.03, 0.08, 0.8, 1.0], "roughnessFactor": 0.3, "metallicFactor": 0.6,
@@ -134,3 +140,29 @@ def test_randomise_repaints_every_material_and_keeps_a_texture_of_its_own_size(t
     assert red_r.albedo.shape == (256, 256, 3)  # rust and dirt patterns on the plain colour
     for before, after in ((red, red_r), (blue, blue_r)):
         assert np.abs(after.albedo.astype(int).mean((0, 1)) - before.albedo.astype(int).mean((0, 1))).max() > 5
+
+
+TWO_PROCESSES = """
+import sys
+from mine_o3d.backends import local
+from mine_o3d.config import load_config
+from tests.helpers import run
+cfg = load_config(sys.argv[1])
+run(cfg, sys.argv[2], backend=local.create(2, rgb=False, wait_for_helpers=True), config_path=sys.argv[1])
+"""
+
+
+@pytest.mark.slow  # a run with a second process (each imports Open3D): ~10-20 s
+def test_a_missing_texture_is_said_once_by_a_run_of_two_processes(tmp_path):
+    """The worker process reads the assets again; the run still says the missing texture once."""
+    write_two_material_gltf(tmp_path / "crate.gltf")
+    p = setup(tmp_path, [crate_entry(file="crate.gltf", units="m")],
+              [{"class": "crate", "count": 1, "placement": {"station": [6, 7]}}], [CRATE_CLASS])
+    data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    data["trajectory"]["frames"], data["outputs"] = 8, {"rgb": False}
+    p.write_text(yaml.safe_dump(data), encoding="utf-8")
+    out = subprocess.run([sys.executable, "-c", TWO_PROCESSES, str(p), str(tmp_path / "out")], capture_output=True,
+                         text=True, cwd=ROOT, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    said = [s for s in out.stderr.splitlines() if s.startswith("warning: ")]
+    assert len(said) == 1 and "'paint_missing.png'" in said[0], out.stderr[-2000:]
