@@ -54,6 +54,8 @@ def _weathered(rng: np.random.Generator, albedo: np.ndarray, rust: float, dirt: 
     """Rust patches (where a noise texture exceeds 1 − rust) and a mud film (dirt × a noise texture)."""
     rgb = albedo.astype(np.float32) / 255.0
     n1, n2 = fractal_noise(rng), fractal_noise(rng)
+    if rgb.shape[:2] not in (n1.shape, (1, 1)):  # an asset file's texture of its own size
+        n1, n2 = (cv2.resize(n, rgb.shape[1::-1], interpolation=cv2.INTER_LINEAR) for n in (n1, n2))
     if rust:
         cover = np.clip((n1 - (1.0 - rust)) * 4.0, 0.0, 1.0)[..., None]
         rgb = rgb * (1.0 - cover) + RUST_RGB * cover * (0.6 + 0.4 * n2[..., None])
@@ -67,10 +69,17 @@ def _thing(rnd, seed: int, variation: int, obj_id: int, look: Look, wetness: flo
     rng = rng_for(seed, variation, STREAM_RANDOMISE, 0, obj_id)
     hue = float(rng.uniform(-rnd.paint_hue_deg, rnd.paint_hue_deg))
     sat, val, rust, dirt = _u(rng, rnd.paint_saturation), _u(rng, rnd.paint_value), _u(rng, rnd.rust), _u(rng, rnd.dirt)
-    albedo = shift_hsv(look.albedo, hue, sat, val)
-    if rust or dirt:
-        albedo = _weathered(rng, albedo, rust, dirt)
-    return _wet(replace(look, albedo=albedo), wetness)
+
+    def repainted(one: Look) -> Look:
+        albedo = shift_hsv(one.albedo, hue, sat, val)
+        if rust or dirt:
+            albedo = _weathered(rng, albedo, rust, dirt)
+        return _wet(replace(one, albedo=albedo), wetness)
+
+    if not look.materials:
+        return repainted(look)
+    each = tuple(repainted(m) for m in look.materials)  # an asset file's materials: every one repainted alike
+    return replace(each[0], materials=each, material_triangles=look.material_triangles)
 
 
 def _stuff(look: Look, name: str, hue: float, rock_value: float, floor_value: float, wetness: float) -> Look:
