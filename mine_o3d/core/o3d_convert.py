@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import readonly
 from .types import Intrinsics, Mesh
 
 
@@ -55,7 +56,7 @@ def legacy_mesh(mesh: Mesh, origin: np.ndarray | None = None, *, triangles: np.n
     return m
 
 
-_PLANE = np.array([[1, 2], [2, 0], [0, 1]])  # the two axes a triangle is projected onto, by its normal's largest axis
+_PLANE = readonly([[1, 2], [2, 0], [0, 1]])  # the two axes a triangle is projected onto, by its normal's largest axis
 
 
 def projected_uvs(mesh: Mesh, triangles: np.ndarray) -> np.ndarray:
