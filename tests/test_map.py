@@ -97,7 +97,7 @@ def test_coverage_is_a_share_of_each_instance_surface(gt_map, scene):
 def test_drift_lowers_the_fscore_monotonically(scene):
     every_2nd = dict(voxel=0.05, sensor="ideal", stride=2)  # 20 frames over the same 2.4 m
     scores = [map_scene(scene, MapOptions(**every_2nd)).metrics["fscore"]]
-    for k in (3, 6, 12):
+    for k in (6, 12, 24):  # from a drift the 5 cm voxels resolve (k = 3 moves the F-score by less than 0.005)
         drift = Drift(position_m_per_sqrt_s=0.01 * k, heading_deg_per_sqrt_s=0.3 * k, seed=5)
         m = map_scene(scene, MapOptions(poses="noisy", drift=drift, **every_2nd)).metrics
         assert m["ate_rmse_m"] > 0 and m["rpe"]["trans_rmse_m"] > 0
