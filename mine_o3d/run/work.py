@@ -63,7 +63,7 @@ class SceneWork:
         self.needs = needs_of(self.products)
         self.labeller: Labeller | None = None
         self.renderer = None
-        self.camera = None  # a camera_model.CameraFx when an effect of camera.sensor or camera.haze is on
+        self.camera = None  # a sensors.camera.CameraFx when an effect of camera.sensor or camera.haze is on
 
     @classmethod
     def build(cls, cfg: Config, v: int, config_path: str | None = None, *, threads: int = 0,
@@ -85,11 +85,12 @@ class SceneWork:
             void_ids=tuple(o.id for o in self.scene.objects if not by_name[o.class_name].labelled),
             grid_k=tuple(map(tuple, self.intr.scaled(*self.cfg.grid).matrix.tolist())))
 
-    def staged_in(self, tmp: Path) -> None:
-        """Point every product at the staging directory ``tmp``."""
+    def staged_in(self, tmp: Path) -> SceneInfo:
+        """Point every product at the staging directory ``tmp``; returns what they now share."""
         info = self.info(tmp)
         for p in self.products:
             p.info = info
+        return info
 
     def write_scene_files(self, tmp: Path) -> list[str]:
         """The scene's files (each product's) under ``tmp`` and its per-frame folders; returns the files written,
@@ -206,9 +207,8 @@ class SceneWork:
         Returns ``{"frames", "seconds", "pid"}``: the result of a unit of work."""
         if frames:
             self.prepare(frames[0])  # starts the raycaster (and renderer) on first use
-        self.staged_in(tmp)
+        info, times = self.staged_in(tmp), self.traj.times
         record_path(tmp, self.scene.name, 0).parent.mkdir(parents=True, exist_ok=True)
-        info, times = self.products[0].info, self.traj.times
         for f in frames:
             finish_frame(self.products, key, Frame(f, float(times[f]), self.maps(f), info), self.timer)
             if on_frame is not None:
