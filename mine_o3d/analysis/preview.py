@@ -9,6 +9,8 @@ import cv2
 import numpy as np
 
 from ..core.classes import BUILTIN, ClassTable, table_from_manifest
+from ..core.errors import OutputError
+from ..dataset.writers.png import write_bytes
 
 
 def palette(classes: ClassTable) -> np.ndarray:
@@ -116,5 +118,8 @@ def contact_sheet(out: Path, frames: int = 12, columns: int = 4, tile_width: int
     sheet = np.vstack([np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)])
     path = out / "previews" / "contact_sheet.png"
     path.parent.mkdir(exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))  # the bytes cv2.imwrite writes
+    if not ok:
+        raise OutputError(f"{path}: OpenCV could not encode the contact sheet")
+    write_bytes(path, buf.tobytes())  # a full disk is an OSError naming the file, never a silent short file
     return path

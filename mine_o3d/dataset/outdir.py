@@ -207,12 +207,23 @@ def run_differences(old: dict, new: dict, limit: int = 4) -> str:
     return ", ".join(shown) + (f" and {len(keys) - limit} more" if len(keys) > limit else "")
 
 
+def stopped(err: OSError, staging: Path) -> RunStopped:
+    """A write that failed in the staging directory, as one line that says how to resume."""
+    where = err.filename if err.filename else staging
+    why = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
+           errno.EFBIG: "file too large for this file system or process"}.get(err.errno, err.strerror or str(err))
+    free = "free some space, then " if err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG) else ""
+    return RunStopped(f"{where}: {why}; the frames made so far are kept in {staging.name}: {free}"
+                      "run again with --resume")
+
+
 class StagedDir:
     """Context manager: yields the locked staging directory beside ``out``
     (resolved by :func:`resolve_out`); on success it replaces ``out``. When
-    the input is at fault (a MineO3DError) it is removed; when the run is
-    stopped otherwise (Ctrl-C, a kill, a helper that died, a full disk) it
-    stays, for ``resume``.
+    the input is at fault (a MineO3DError but RunStopped) it is removed; when
+    the run is stopped otherwise (Ctrl-C, a kill, a helper that died, any
+    OSError such as a full disk) it stays, for ``resume``, and an OSError
+    becomes a RunStopped that says so.
 
     run : the run's marker (versions and resolved config); ``resume``
     continues a staging directory only if its marker is the same. keep :
@@ -329,7 +340,9 @@ class StagedDir:
         try:
             if exc_type is not None:
                 if issubclass(exc_type, MineO3DError) and not issubclass(exc_type, RunStopped):
-                    shutil.rmtree(self.path, ignore_errors=True)
+                    shutil.rmtree(self.path, ignore_errors=True)  # the input's fault: nothing to resume
+                elif issubclass(exc_type, OSError):
+                    raise stopped(exc, self.path) from exc
                 return False
             try:
                 self._swap()

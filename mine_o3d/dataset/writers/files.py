@@ -11,4 +11,9 @@ def write_json(path: Path, obj, *, indent: int | None = None) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     seps = (",", ":") if indent is None else None
     text = json.dumps(obj, sort_keys=True, indent=indent, allow_nan=False, separators=seps)
-    path.write_text(text + "\n", encoding="utf-8")
+    try:
+        path.write_text(text + "\n", encoding="utf-8")
+    except OSError as e:  # a full disk fails in write or close, which name no file
+        if e.filename is not None:
+            raise
+        raise OSError(e.errno, e.strerror, str(path)) from None

@@ -62,8 +62,5 @@ def write_jpeg(path, rgb: np.ndarray, quality: int) -> str:
     if not ok:
         raise OutputError(f"{path}: OpenCV could not encode the JPEG")
     data = buf.tobytes()
-    try:
-        write_bytes(path, data)
-    except OSError as e:
-        raise OutputError(f"{path}: could not write the JPEG ({e.strerror})") from e
+    write_bytes(path, data)  # an OSError is the machine's, not the input's: the run keeps its frames
     return hashlib.sha256(data).hexdigest()

@@ -5,23 +5,33 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import open3d as o3d
+import numpy as np
 
-from ...core.errors import OutputError
-from ...core.o3d_convert import legacy_mesh
-from ...core.types import Scene
+from ...core.types import Mesh, Scene
+from .png import write_bytes
+
+_FACE = np.dtype([("n", "u1"), ("i", "<u4", (3,))])
+
+
+def ply_bytes(mesh: Mesh) -> bytes:
+    """The binary PLY of ``mesh`` exactly as Open3D's ``write_triangle_mesh`` lays it out (without normals,
+    colours or texture coordinates; its header comment included), made here so that a write that fails (a
+    full disk) is an OSError naming the file: Open3D reports success and leaves a short file."""
+    v = np.ascontiguousarray(mesh.vertices, dtype="<f8")
+    faces = np.empty(len(mesh.triangles), _FACE)
+    faces["n"], faces["i"] = 3, mesh.triangles
+    header = ("ply\nformat binary_little_endian 1.0\ncomment Created by Open3D\n"
+              f"element vertex {len(v)}\nproperty double x\nproperty double y\nproperty double z\n"
+              f"element face {len(faces)}\nproperty list uchar uint vertex_indices\nend_header\n")
+    return header.encode("ascii") + v.tobytes() + faces.tobytes()
 
 
 def write_meshes(folder: Path, scene: Scene) -> list[dict]:
     folder.mkdir(parents=True, exist_ok=True)
     index = []
     for obj in scene.objects:
-        m = legacy_mesh(obj.mesh)  # world coordinates: exports are not shifted
         name = f"{obj.id:04d}_{obj.name}.ply"
-        if not o3d.io.write_triangle_mesh(str(folder / name), m, write_ascii=False, compressed=False,
-                                          write_vertex_normals=False, write_vertex_colors=False,
-                                          write_triangle_uvs=False, print_progress=False):
-            raise OutputError(f"{folder / name}: Open3D could not write the mesh")
+        write_bytes(folder / name, ply_bytes(obj.mesh))  # world coordinates: exports are not shifted
         info = scene.classes.by_name[obj.class_name]
         index.append({
             "id": obj.id,

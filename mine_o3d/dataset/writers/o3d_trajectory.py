@@ -9,12 +9,13 @@ camera_from_world (world → camera), Open3D's convention for this file.
 
 from __future__ import annotations
 
+import errno
+import json
 from pathlib import Path
 
 import numpy as np
 import open3d as o3d
 
-from ...core.errors import OutputError
 from ...core.geometry import se3_inverse_batch
 from ...core.o3d_convert import pinhole_intrinsic
 from ...core.types import Intrinsics
@@ -30,5 +31,10 @@ def write_open3d_trajectory(path: Path, intr: Intrinsics, world_from_camera: np.
         p.extrinsic = extrinsic
         params.append(p)
     traj.parameters = params
-    if not o3d.io.write_pinhole_camera_trajectory(str(path), traj):
-        raise OutputError(f"{path}: Open3D could not write the camera trajectory")
+    ok = o3d.io.write_pinhole_camera_trajectory(str(path), traj)
+    try:  # Open3D reports success even when the disk filled up part-way
+        ok = ok and len(json.loads(Path(path).read_text(encoding="utf-8"))["parameters"]) == len(params)
+    except (OSError, ValueError, KeyError, TypeError):
+        ok = False
+    if not ok:  # the machine's fault, not the input's: the run keeps its frames
+        raise OSError(errno.EIO, "Open3D could not write the whole camera trajectory (is the disk full?)", str(path))

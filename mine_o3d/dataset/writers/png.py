@@ -85,20 +85,23 @@ def write_png(path: Path, image: np.ndarray, level: int = 1) -> str:
     """Encode and write ``image`` to ``path`` (its folder exists); returns the
     file's sha256 (hex), computed from the bytes written, not re-read."""
     data = encode_png(image, level)
-    try:
-        write_bytes(path, data)
-    except OSError as e:
-        raise OutputError(f"{path}: could not write the PNG ({e.strerror})") from e
+    write_bytes(path, data)  # an OSError is the machine's, not the input's: the run keeps its frames
     return hashlib.sha256(data).hexdigest()
 
 
 def write_bytes(path, data: bytes) -> None:
     """``data`` to a new file at ``path``: open, write, close, without the
-    buffered-file layers of ``Path.write_bytes`` (five files a frame)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    buffered-file layers of ``Path.write_bytes`` (five files a frame). A
+    failed write or close (a full disk) is an OSError that names ``path``."""
     try:
-        view = memoryview(data)
-        while view:
-            view = view[os.write(fd, view):]
-    finally:
-        os.close(fd)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+        finally:
+            os.close(fd)
+    except OSError as e:
+        if e.filename is not None:
+            raise
+        raise OSError(e.errno, e.strerror, os.fspath(path)) from None
