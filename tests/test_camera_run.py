@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mine_o3d.config import parse_config
+from mine_o3d.dataset.records import read_file_list
 from mine_o3d.run.backends import local
 
 from .helpers import Interrupted, run, tiny_config
@@ -69,7 +70,7 @@ def test_jpeg_frames_are_named_everywhere_a_loader_looks(clean_and_camera):
     lines = [ln.split()[1] for ln in (cam / "scenes/scene_000/rgb.txt").read_text().splitlines()
              if not ln.startswith("#")]
     assert lines == [f"rgb/{f:06d}.jpg" for f in range(4)]
-    files = json.loads((cam / "dataset.json").read_text())["files"]
+    files = read_file_list(cam)
     assert set(names) <= set(files) and not any(f.startswith("scenes/scene_000/rgb/") and f.endswith(".png")
                                                  for f in files)  # the files the dataset holds
 

@@ -13,6 +13,7 @@ import pytest
 
 from mine_o3d.config import parse_config, resolved_dict
 from mine_o3d.config.lidar import HELMET
+from mine_o3d.dataset.records import read_file_list
 from mine_o3d.dataset.writers.lidar import scan_ply
 from mine_o3d.mapping.poses import read_tum
 from mine_o3d.run.pipeline import config_key
@@ -75,9 +76,9 @@ def test_scans_are_plys_on_the_meshes_with_their_labels(lidar_dataset):
 
 
 def test_the_manifest_lists_every_lidar_file(lidar_dataset):
-    files = set(json.loads((lidar_dataset / "dataset.json").read_text())["files"])
+    files = set(read_file_list(lidar_dataset))
     on_disk = {p.relative_to(lidar_dataset).as_posix() for p in lidar_dataset.rglob("*") if p.is_file()}
-    assert on_disk == files
+    assert on_disk == files | {"dataset.json", "files.sha256"}
     lidar = {f for f in files if "lidar" in f}
     assert lidar == {f"scenes/scene_000/{n}" for n in ("lidar.json", "lidar_poses.txt", "lidar.txt",
                                                         "lidar/000000.ply", "lidar/000002.ply", "lidar/000004.ply")}
@@ -91,11 +92,12 @@ def test_without_lidar_nothing_changes(tmp_path):
     run(parse_config(base), tmp_path / "a")
     run(parse_config(off), tmp_path / "b")
     man = [json.loads((tmp_path / d / "dataset.json").read_text()) for d in "ab"]
-    assert "lidar" not in man[0]["config"] and man[0]["files"] == man[1]["files"]
-    assert not [f for f in man[0]["files"] if "lidar" in f]
-    for rel in man[0]["files"]:
-        if rel != "dataset.json":  # it holds the seconds per stage
-            assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
+    listed = [read_file_list(tmp_path / d) for d in "ab"]
+    assert "lidar" not in man[0]["config"] and listed[0] == listed[1]  # every file but dataset.json, byte for byte
+    assert not [f for f in listed[0] if "lidar" in f]
+    assert (tmp_path / "a" / "files.sha256").read_bytes() == (tmp_path / "b" / "files.sha256").read_bytes()
+    for rel in listed[0]:
+        assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
 
 def test_a_configured_extrinsic_moves_the_scans(tmp_path):

@@ -96,6 +96,29 @@ def test_overwrite_refuses_a_manifest_mine_o3d_did_not_write(manifest, traj, tmp
     assert snapshot(out) == before
 
 
+def test_overwrite_reads_the_list_in_files_sha256(traj, tmp_path, capsys):
+    """What --overwrite may replace is what files.sha256 lists: a file dropped from the list is the user's,
+    a dataset.json that names a missing list is not a dataset, and an older dataset (its list in
+    dataset.json) is replaced."""
+    out = tmp_path / "ds"
+    assert cli(["--trajectory", str(traj), "--out", str(out)], capsys)[0] == 0
+    listed = (out / "files.sha256").read_text().splitlines()
+    (out / "files.sha256").write_text("".join(ln + "\n" for ln in listed if "depth/000001.png" not in ln))
+    before = snapshot(out)
+    code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+    assert code == 2 and "scenes/scene_000/depth/000001.png" in err and "did not write" in err, err
+    (out / "files.sha256").unlink()
+    code, err = cli(["--trajectory", str(traj), "--out", str(out), "--overwrite"], capsys)
+    assert code == 2 and "not a mine_o3d dataset" in err and "files.sha256 is missing" in err, err
+    assert snapshot(out) == {k: v for k, v in before.items() if k != "files.sha256"}
+    manifest = json.loads((out / "dataset.json").read_text())  # as an older mine_o3d wrote it
+    manifest["files"] = sorted([ln[66:] for ln in listed] + ["dataset.json"])
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    assert cli(["--trajectory", str(traj), "--out", str(out), "--overwrite", "--frames", "1"], capsys)[0] == 0
+    assert [ln[66:] for ln in (out / "files.sha256").read_text().splitlines() if "/labels/" in ln] == [
+        "scenes/scene_000/labels/000000.png"]  # the new dataset's list
+
+
 def test_a_dataset_with_its_stats_can_be_replaced(traj, tmp_path, capsys):
     out = tmp_path / "ds"
     assert walk.main(["--trajectory", str(traj), "--out", str(out), "--no-progress"]) == 0  # stats and previews too

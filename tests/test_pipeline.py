@@ -233,3 +233,46 @@ def test_every_coco_file_name_is_a_file_the_dataset_has(tmp_path, outputs, expec
     for im in inst["images"]:
         for key in ("label_file", "depth_file"):
             assert im[key] is None or (out / im[key]).is_file()
+
+
+def test_files_sha256_lists_every_file_and_sha256sum_checks_it(dataset, tiny_dataset_copy):
+    """files.sha256 is what `sha256sum -c` reads: every file but itself and dataset.json, sorted by path;
+    dataset.json only names it. A damaged file fails the real tool's check."""
+    text = (dataset / "files.sha256").read_text(encoding="utf-8")
+    lines = text.splitlines()
+    paths = [ln[66:] for ln in lines]
+    assert all(len(ln) > 66 and ln[64:66] == "  " and set(ln[:64]) <= set("0123456789abcdef") for ln in lines)
+    assert paths == sorted(paths) and text.endswith("\n")
+    on_disk = sorted(p.relative_to(dataset).as_posix() for p in dataset.rglob("*") if p.is_file())
+    assert sorted({*paths, "dataset.json", "files.sha256"}) == on_disk
+    check = ["sha256sum", "--check", "--strict", "--quiet", "files.sha256"]
+    r = subprocess.run(check, cwd=dataset, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout == "", r.stdout + r.stderr
+    raw = (dataset / "dataset.json").read_text()
+    assert json.loads(raw)["files"] == "files.sha256" and "labels/000000.png" not in raw
+    label = tiny_dataset_copy / "scenes/scene_000/labels/000003.png"
+    label.write_bytes(label.read_bytes()[:-1] + b"\0")
+    r = subprocess.run(check, cwd=tiny_dataset_copy, capture_output=True, text=True)
+    assert r.returncode == 1 and "scenes/scene_000/labels/000003.png: FAILED" in r.stdout, r.stdout
+
+
+def test_stats_are_in_the_dataset_listed_and_the_same_bytes_however_made(tmp_path):
+    """The walk writes OUT/stats/ and OUT/previews/ before the rename and lists them; two runs give the same
+    bytes, and `mine_o3d.stats` on a --no-stats dataset makes the same files and the same list."""
+    from mine_o3d.cli import stats as stats_cli
+    from mine_o3d.dataset.records import read_file_list
+
+    cfg = parse_config(tiny_config(3))
+    run(cfg, tmp_path / "a", stats=True)
+    run(cfg, tmp_path / "b", stats=True)
+    run(cfg, tmp_path / "c")
+    derived = {"stats/stats.json", "stats/summary.md", "stats/per_class.png", "stats/distributions.png",
+               "previews/contact_sheet.png"}
+    listed = read_file_list(tmp_path / "a")
+    assert derived <= set(listed) and not derived & set(read_file_list(tmp_path / "c"))
+    assert (tmp_path / "a" / "files.sha256").read_bytes() == (tmp_path / "b" / "files.sha256").read_bytes()
+    assert all((tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes() for f in derived)
+    assert stats_cli.main([str(tmp_path / "c")]) == 0
+    assert (tmp_path / "c" / "files.sha256").read_bytes() == (tmp_path / "a" / "files.sha256").read_bytes()
+    r = subprocess.run(["sha256sum", "--check", "--strict", "--quiet", "files.sha256"], cwd=tmp_path / "c")
+    assert r.returncode == 0

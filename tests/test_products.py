@@ -7,12 +7,12 @@ contract their docs promise."""
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
 
 from mine_o3d.config import Config, parse_config
+from mine_o3d.dataset.records import read_file_list
 from mine_o3d.products import SHARED_MAPS, Frame, Product, builtin, needs_of, products_for
 from mine_o3d.run.backends import local
 
@@ -57,7 +57,7 @@ def test_a_product_defined_outside_the_package_lands_in_the_dataset(tmp_path):
     for f in range(3):
         counts = [int(c) for c in (scene / "histograms" / f"{f:06d}.txt").read_text().split()]
         assert sum(counts) == int((depth[f] > 0).sum())  # every hit within max_depth_m, in one bin
-    listed = set(json.loads((tmp_path / "a" / "dataset.json").read_text())["files"])
+    listed = set(read_file_list(tmp_path / "a"))
     assert {f"scenes/scene_000/histograms/{f:06d}.txt" for f in range(3)} <= listed
     assert "scenes/scene_000/histograms.txt" in listed
     # without it, the same run writes exactly the other files, byte for byte
@@ -66,7 +66,9 @@ def test_a_product_defined_outside_the_package_lands_in_the_dataset(tmp_path):
     b = {p.relative_to(tmp_path / "b"): p.read_bytes() for p in (tmp_path / "b").rglob("*") if p.is_file()}
     own = {k for k in a if "histogram" in k.as_posix()}
     assert set(a) - own == set(b)
-    assert all(a[k] == b[k] for k in b if k.name != "dataset.json")
+    assert all(a[k] == b[k] for k in b if k.name not in ("dataset.json", "files.sha256"))
+    assert {k: v for k, v in read_file_list(tmp_path / "a").items() if "histogram" not in k} == read_file_list(
+        tmp_path / "b")  # its list is the other's and its own files'
 
 
 def test_a_helper_process_makes_the_same_bytes_of_an_outside_product(tmp_path):

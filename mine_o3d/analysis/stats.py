@@ -17,6 +17,7 @@ import numpy as np
 from ..core.errors import OutputError
 from ..dataset.reader import class_table, fail, grid_of, read_json, read_map
 from ..dataset.writers.files import write_json
+from ..dataset.writers.png import write_bytes
 
 SIZE_BUCKETS = (("small", 0, 32**2), ("medium", 32**2, 96**2), ("large", 96**2, float("inf")))  # COCO's
 
@@ -134,6 +135,15 @@ def compute(out: Path) -> dict:
     }
 
 
+def _save(fig, path: Path) -> None:
+    """The figure as PNG bytes, written in one go (a full disk is an OSError that names ``path``)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    write_bytes(path, buf.getvalue())
+
+
 def _charts(sdir: Path, stats: dict) -> None:
     """per_class.png and distributions.png."""
     import matplotlib
@@ -156,7 +166,7 @@ def _charts(sdir: Path, stats: dict) -> None:
             ax.text(i, v, f"{v:,.0f}", ha="center", va="bottom", fontsize=7)
     fig.suptitle("Per class: count, total area, mean area")
     fig.tight_layout()
-    fig.savefig(sdir / "per_class.png")
+    _save(fig, sdir / "per_class.png")
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=100)
@@ -175,7 +185,7 @@ def _charts(sdir: Path, stats: dict) -> None:
     axes[2].set_title("instances visible per frame")
     axes[2].set_xlabel("image")
     fig.tight_layout()
-    fig.savefig(sdir / "distributions.png")
+    _save(fig, sdir / "distributions.png")
     plt.close(fig)
 
 
@@ -200,20 +210,27 @@ def _summary_md(stats: dict) -> str:
     return "\n".join(lines)
 
 
+STATS_FILES = ("stats/per_class.png", "stats/distributions.png", "stats/stats.json", "stats/summary.md")
+SHEET_FILE = "previews/contact_sheet.png"
+
+
 def write(out: Path, stats: dict) -> Path:
-    """OUT/stats/: the charts, stats.json and summary.md."""
+    """OUT/stats/: the charts, stats.json and summary.md (the same bytes for the same dataset)."""
     sdir = out / "stats"
     sdir.mkdir(exist_ok=True)
     _charts(sdir, stats)
     write_json(sdir / "stats.json", stats, indent=2)
-    (sdir / "summary.md").write_text(_summary_md(stats), encoding="utf-8")
+    write_bytes(sdir / "summary.md", _summary_md(stats).encode("utf-8"))
     return sdir
 
 
-def write_derived(out: Path, coco: bool = True) -> Path | None:
-    """OUT/stats/ (when the dataset has COCO annotations) and OUT/previews/."""
+def write_derived(out: Path, coco: bool = True) -> list[str]:
+    """OUT/stats/ (when the dataset has COCO annotations) and OUT/previews/; returns the files written,
+    relative to ``out``. The walk writes them into its staging directory before the rename, so that a
+    finished dataset always has them; a failed write is an OSError naming the file."""
     from .preview import contact_sheet
 
-    sdir = write(out, compute(out)) if coco else None
-    contact_sheet(out)
-    return sdir
+    written = list(STATS_FILES) if coco and write(out, compute(out)) else []
+    if contact_sheet(out) is not None:
+        written.append(SHEET_FILE)
+    return written

@@ -1,7 +1,9 @@
 """CLI: ``python -m mine_o3d.walk --trajectory FILE [--out DIR] [--frames N] [--seed S]``.
 
 Parses arguments, runs the pipeline, prints a summary. Exit status: 0 on
-success, 2 on bad input (config, output directory, impossible geometry).
+success, 2 on bad input (config, output directory, impossible geometry) and
+on a run the machine stopped (a full disk, a helper that died: the frames made
+so far are kept, and the line says to run again with --resume).
 """
 
 from __future__ import annotations
@@ -54,18 +56,14 @@ def walk(args: argparse.Namespace) -> int:
     cfg = load_config(args.trajectory, overrides)  # bad input: one line, exit 2 (one_line_errors)
     try:
         summary = run(cfg, out, overwrite=args.overwrite, progress=not args.no_progress, config_path=args.trajectory,
-                      workers=args.workers, resume=args.resume, backend=args.backend)
-    except OSError as err:  # the machine, not the input: a full disk, a vanished mount
+                      workers=args.workers, resume=args.resume, backend=args.backend, stats=not args.no_stats)
+    except OSError as err:  # the machine, not the input, outside the staged writes (those stop as RunStopped)
         where = f"{err.filename}: " if err.filename else ""
         print(f"error: {where}{err.strerror or err}{_kept(out)}", file=sys.stderr)
-        return 1
+        return 2
     except KeyboardInterrupt:
         print(f"interrupted{_kept(out) or ': nothing was written'}", file=sys.stderr)
         return 130
-    if not args.no_stats:
-        from ..analysis.stats import write_derived
-
-        write_derived(summary.out, coco=cfg.outputs.coco)
     print(f"wrote {summary.frames} frames to {summary.out}")
     print("instances (scene) / annotations (frames) per class:")
     for name in sorted(set(summary.instances_per_class) | set(summary.annotations_per_class)):

@@ -1,5 +1,8 @@
 """The files a run writes once every frame is committed: the COCO files
-(merged from the frame records, ids in frame order) and ``dataset.json``."""
+(merged from the frame records, ids in frame order) and ``dataset.json``.
+
+``dataset.json`` stays small whatever the frame count: it names its list of
+files, ``files.sha256`` (mine_o3d.dataset.records), instead of holding it."""
 
 from __future__ import annotations
 
@@ -13,25 +16,25 @@ import numpy as np
 from .. import __version__
 from ..config import Config, resolved_dict
 from ..core.classes import class_table
-from .records import read_record
+from .records import FILE_LIST, read_record
 from .writers.coco import CocoStreamWriter
 from .writers.files import write_json
 
 
-def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counter, set[str]]:
+def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counter, dict[str, str]]:
     """Write ``annotations/`` from the records of every frame of ``scenes``,
     one record at a time (memory stays flat). Returns the annotations per
-    class name and every file the records name (relative to ``tmp``)."""
+    class name and every file the records name (relative to ``tmp``) with its sha256."""
     o = cfg.outputs
     table = class_table(cfg)
     coco = CocoStreamWriter(tmp / "annotations", __version__, cfg.seed, instances=o.coco, panoptic=o.panoptic,
                             classes=table)
     per_class: Counter = Counter()
-    files: set[str] = set()
+    files: dict[str, str] = {}
     for name in scenes:
         for f in range(cfg.trajectory.frames):  # every walk has exactly this many
             rec = read_record(tmp, name, f)
-            files.update(rec["sha256"])
+            files.update(rec["sha256"])  # of the bytes written (or verified on --resume)
             if "image" in rec:
                 for a in coco.add_frame(rec):
                     per_class[table.by_id[a["category_id"]].name] += 1
@@ -47,11 +50,10 @@ def versions() -> dict:
             "platform": sys.platform}
 
 
-def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict, seconds: dict,
-                   files: set[str]) -> None:
+def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict, seconds: dict) -> None:
     """``dataset.json``: what made the dataset (version, config, seed, classes),
-    its counts, the seconds per stage and every file it holds (itself
-    included: what ``--overwrite`` may replace)."""
+    its counts, the seconds per stage and the name of the list of every
+    other file it holds (``files.sha256``: what ``--overwrite`` may replace)."""
     manifest = {
         "mine_o3d": __version__,
         "config_file": config_path,
@@ -62,6 +64,6 @@ def write_manifest(tmp: Path, cfg: Config, config_path: str | None, counts: dict
         "counts": counts,
         "seconds_per_stage": seconds,
         "versions": versions(),
-        "files": sorted(files | {"dataset.json"}),
+        "files": FILE_LIST,
     }
     write_json(tmp / "dataset.json", manifest, indent=2)

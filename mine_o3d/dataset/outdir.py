@@ -8,8 +8,14 @@ and marked with the run it belongs to (``run.json``), so a second run on the
 same OUT refuses at once and ``--resume`` continues only the same run.
 
 ``--overwrite`` replaces only a mine_o3d dataset: a directory whose
-``dataset.json`` mine_o3d wrote and that holds nothing but the files that
-manifest lists (and what ``mine_o3d.stats`` adds). Nothing else is ever deleted.
+``dataset.json`` mine_o3d wrote and that holds nothing but the files its
+``files.sha256`` lists (older datasets: the list in ``dataset.json``) and what
+``mine_o3d.stats`` and ``mine_o3d.map --formats`` add. Nothing else is ever deleted.
+
+One rule decides what happens to the staging directory when a run fails: bad
+input (a MineO3DError that is not RunStopped) removes it; anything else, above
+all an OSError while writing (a full disk, a quota, an I/O error), keeps it and
+the run ends with one line that says how to resume.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import shutil
 from pathlib import Path
 
 from ..core.errors import MineO3DError, OutputError, RunStopped
+from .records import FILE_LIST, read_file_list
 
 RUN_FILE = "run.json"  # in the staging directory only: which run it belongs to
 # what `python -m mine_o3d.stats` (and the walk, unless --no-stats) adds to a dataset
@@ -48,15 +55,21 @@ def _old_path(out: Path) -> Path:
 
 
 def read_manifest(out: Path) -> dict | None:
-    """``out/dataset.json`` if mine_o3d wrote it (a mapping with its version, config, counts and file list)."""
+    """``out/dataset.json`` if mine_o3d wrote it (a mapping with its version, config, counts and the name of
+    its file list), with ``files`` every file it holds: those ``files.sha256`` lists, itself and the list
+    (an older dataset's list in ``dataset.json`` as it is)."""
     try:
         m = json.loads((out / "dataset.json").read_text(encoding="utf-8"))
     except (OSError, ValueError, UnicodeDecodeError):
         return None
-    ok = (isinstance(m, dict) and isinstance(m.get("mine_o3d"), str) and isinstance(m.get("config"), dict)
-          and isinstance(m.get("counts"), dict) and isinstance(m.get("files"), list)
-          and all(isinstance(f, str) for f in m["files"]))
-    return m if ok else None
+    if not (isinstance(m, dict) and isinstance(m.get("mine_o3d"), str) and isinstance(m.get("config"), dict)
+            and isinstance(m.get("counts"), dict)):
+        return None
+    files = m.get("files")
+    if files == FILE_LIST:
+        listed = read_file_list(out)
+        return None if listed is None else dict(m, files=sorted(listed) + ["dataset.json", FILE_LIST])
+    return m if isinstance(files, list) and all(isinstance(f, str) for f in files) else None
 
 
 def is_dataset(out: Path) -> bool:
@@ -106,7 +119,9 @@ def replaceable(out: Path, what: str = "") -> None:
         try:
             m = json.loads((out / "dataset.json").read_text(encoding="utf-8"))
             if isinstance(m, dict) and isinstance(m.get("mine_o3d"), str):
-                older = " (made by an older mine_o3d that did not list its files: remove it yourself)"
+                older = (f" (its {FILE_LIST} is missing or is not a sha256sum list: remove it yourself)"
+                         if m.get("files") == FILE_LIST else
+                         " (made by an older mine_o3d that did not list its files: remove it yourself)")
         except (OSError, ValueError, UnicodeDecodeError):
             pass
         raise OutputError(f"{out}: not replaced: {what}it is not a mine_o3d dataset (no dataset.json written by "

@@ -5,7 +5,8 @@ annotations → files. Only the outputs the config asks for are computed and
 written. The run reads top to bottom: stage the output directory, write each
 variation's scene files, hand the frames still to make to a backend
 (:mod:`mine_o3d.run.backends`), merge the records into the COCO files, write the
-manifest, rename the staging directory into place.
+manifest (and the statistics and previews), list every file in files.sha256,
+rename the staging directory into place.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from .. import __version__
 from ..config import Config, resolved_dict
 from ..dataset.manifest import merge_annotations, versions, write_manifest
 from ..dataset.outdir import StagedDir, resolve_out
-from ..dataset.records import frame_done
+from ..dataset.records import FILE_LIST, file_digest, frame_done, write_file_list
 from ..products import reference
 from . import backends
 from .work import SceneWork, Timer
@@ -77,9 +78,32 @@ def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str,
     return st
 
 
+def _finish(tmp: Path, cfg: Config, config_path: str | None, st: _Staged, timer: Timer, stats: bool) -> tuple:
+    """Merge the records into the COCO files, write dataset.json, the statistics and previews (``stats``)
+    and files.sha256, all in the staging directory. Returns (annotations per class, counts, the listed files)."""
+    t0 = time.perf_counter()
+    ann_counts, frame_files = merge_annotations(tmp, cfg, st.names)
+    shutil.rmtree(tmp / "records")
+    timer.add("coco_files", t0)
+    counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
+              "instances_per_class": dict(sorted(st.instances.items())),
+              "annotations_per_class": dict(sorted(ann_counts.items()))}
+    write_manifest(tmp, cfg, config_path, counts, {k: round(v, 4) for k, v in timer.seconds.items()})
+    written = dict.fromkeys(st.files | {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")})
+    if stats:  # they read the dataset's files, dataset.json's classes included
+        from ..analysis.stats import write_derived
+
+        t0 = time.perf_counter()
+        written.update(dict.fromkeys(write_derived(tmp, coco=cfg.outputs.coco)))
+        timer.add("stats", t0)
+    digests = {**frame_files, **{rel: file_digest(tmp / rel) for rel in written}}
+    write_file_list(tmp, digests)
+    return ann_counts, counts, set(digests) | {"dataset.json", FILE_LIST}
+
+
 def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool = False,
         config_path: str | None = None, workers: int | str = 1, resume: bool = False,
-        backend: str | backends.Backend = "local", products: tuple = ()) -> RunSummary:
+        backend: str | backends.Backend = "local", products: tuple = (), stats: bool = False) -> RunSummary:
     """Generate the dataset described by ``cfg`` into ``out``.
 
     The dataset is made in ``<parent>/.<name>.partial`` (locked while the run
@@ -93,6 +117,8 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     object. The output is byte-identical whatever the backend and workers.
     ``products``: product classes (mine_o3d.products.Product) to make besides
     the built-in ones; each must be importable by name in every process.
+    ``stats``: also write OUT/stats/ and OUT/previews/ (mine_o3d.analysis.stats),
+    before the rename, so that a dataset in place always has them.
     """
     from tqdm import tqdm
 
@@ -115,15 +141,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         st.first = None
         timer.add("frame_loop", t0)
         bar.close()
-        t0 = time.perf_counter()
-        ann_counts, frame_files = merge_annotations(tmp, cfg, st.names)
-        shutil.rmtree(tmp / "records")
-        timer.add("coco_files", t0)
-        seconds = {k: round(v, 4) for k, v in timer.seconds.items()}
-        counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
-                  "instances_per_class": dict(sorted(st.instances.items())),
-                  "annotations_per_class": dict(sorted(ann_counts.items()))}
-        files = st.files | frame_files | {p.relative_to(tmp).as_posix() for p in (tmp / "annotations").glob("*.json")}
-        write_manifest(tmp, cfg, config_path, counts, seconds, files)
-        stage.keep_only(files | {"dataset.json"})  # exactly the files of this run
+        ann_counts, counts, files = _finish(tmp, cfg, config_path, st, timer, stats)
+        stage.keep_only(files)  # exactly the files of this run
+    seconds = {k: round(v, 4) for k, v in timer.seconds.items()}
     return RunSummary(out, counts["frames"], dict(ann_counts), dict(st.instances), seconds, max(1, len(makers)))
