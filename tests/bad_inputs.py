@@ -740,6 +740,20 @@ def earlier_map(tmp: Path) -> list[str]:
     return argv
 
 
+def map_into_dataset(where: str, link: bool = False) -> Callable[[Path], list[str]]:
+    """Setup: a copy of the template dataset in tmp/data, mapped into tmp/data/<where> (through a link to the
+    dataset, tmp/link, if ``link``)."""
+
+    def setup(tmp: Path) -> list[str]:
+        argv = dataset_with(lambda d: None)(tmp)
+        if link:
+            (tmp / "link").symlink_to(tmp / "data", target_is_directory=True)
+        out = (tmp / "link" if link else tmp / "data") / where if where else tmp / "data"
+        return argv + ["--out", str(out), "--no-progress"]
+
+    return setup
+
+
 def user_folder(tmp: Path) -> list[str]:
     argv = map_case(None)(tmp)
     (tmp / "map").mkdir()
@@ -755,6 +769,9 @@ CASES += [
     C("map-no-meshes", "map", map_case(lambda d: shutil.rmtree(first(d, "scenes/*/meshes"))), "mapping needs outputs.meshes: true", "a dataset without meshes", cli="map"),
     C("map-corrupt-groundtruth", "map", map_case(lambda d: first(d, "scenes/*/groundtruth.txt").write_text("1 2 x\n")), "expected 'timestamp tx ty tz qx qy qz qw'", "a corrupt groundtruth.txt", cli="map"),
     C("map-out-user-folder", "map", user_folder, "holds files that are not a map's (thesis.tex)", "`--out` a folder of the user's", cli="map"),
+    C("map-out-is-dataset", "map", map_into_dataset(""), "is the dataset (", "`--out` the dataset itself", cli="map"),
+    C("map-out-inside-dataset", "map", map_into_dataset("map"), "is inside the dataset (", "`--out` a new folder inside the dataset", cli="map"),
+    C("map-out-in-a-scene-through-a-link", "map", map_into_dataset("scenes/scene_000/stats", link=True), "which the map never writes into; choose an --out outside it", "`--out` a folder in a scene, through a link to the dataset", cli="map"),
     C("map-out-earlier-map", "map", earlier_map, "holds an earlier map; pass --overwrite", "`--out` an earlier map without `--overwrite`", cli="map"),
     C("map-voxel-negative", "map", map_case(None, "--voxel", "-0.05"), "argument --voxel: expected a finite number > 0", "`--voxel -0.05`", cli="map"),
     C("map-voxel-nan", "map", map_case(None, "--voxel", "nan"), "argument --voxel: expected a finite number > 0", "`--voxel nan`", cli="map"),

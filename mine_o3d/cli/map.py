@@ -6,8 +6,8 @@ with its voted classes, where the walk wrote class maps; metrics.json, report.md
 map.png); ``--source lidar`` maps its LiDAR scans instead (a point cloud,
 ``--icp`` to register them: mine_o3d/mapping/lidar_map.py); ``--formats
 colmap,transforms`` writes the scene's poses for COLMAP and
-nerfstudio/instant-ngp beside its groundtruth.txt. Exit status 2 on bad
-input, with nothing written.
+nerfstudio/instant-ngp beside its groundtruth.txt. DIR is never the dataset
+or inside it. Exit status 2 on bad input, with nothing written.
 """
 
 from __future__ import annotations
@@ -125,6 +125,16 @@ def _check_out(out: Path, overwrite: bool) -> None:
             raise OutputError(f"{out}: holds an earlier map; pass --overwrite to replace it")
 
 
+def _check_outside(root: Path, out: Path) -> None:
+    """Refuse an --out that is the dataset or a folder inside it (links followed): the map is written beside
+    a dataset, never into it (only ``--formats`` writes into its scenes, on purpose)."""
+    data, target = root.resolve(), out.resolve()
+    if target == data or data in target.parents:
+        where = "is the dataset" if target == data else "is inside the dataset"
+        raise OutputError(f"{out}: {where} ({root}), which the map never writes into; choose an --out outside "
+                          f"it, such as {data.parent / (data.name + '_map')}")
+
+
 def run_map(args: argparse.Namespace) -> int:
     """Load the scene, write the formats asked for, map and write the map (bad input raises a MineO3DError)."""
     from ..mapping.dataset import load_scene, scene_names
@@ -134,6 +144,8 @@ def run_map(args: argparse.Namespace) -> int:
         raise OutputError(f"{root}: not a mine_o3d dataset (no dataset.json); pass the --out of a walk")
     if args.out is None and not args.formats:
         raise OutputError("nothing to do: pass --out DIR to map, or --formats to write poses")
+    if args.out is not None:
+        _check_outside(root, Path(args.out))
     names = scene_names(root)
     name = args.scene or (names[0] if names else "scene_000")
     if args.source == "lidar":
