@@ -48,7 +48,8 @@ def clean_and_camera(tmp_path_factory):
 def test_effects_change_the_rgb_and_no_label(clean_and_camera):
     clean, cam = clean_and_camera
     a, b = tree_bytes(clean), tree_bytes(cam)
-    labels = [k for k in a if "/rgb" not in k and not k.startswith("annotations/") and k != "records"]
+    labels = [k for k in a if "/rgb" not in k and not k.startswith("annotations/") and k not in ("records",
+                                                                                                  "files.sha256")]
     assert labels and all(k in b and a[k] == b[k] for k in labels if not k.startswith("records/"))
     ca = json.loads((clean / "annotations" / "instances.json").read_text())
     cb = json.loads((cam / "annotations" / "instances.json").read_text())
