@@ -75,6 +75,8 @@ def test_a_write_past_the_file_size_limit_keeps_the_frames_for_resume(case, fram
     assert lines[0].endswith(f"free some space, then {RESUME}"), lines[0]
     staging = tmp_path / ".out.partial"
     assert staging.is_dir() and (staging / "run.json").is_file() and not out.exists()  # nothing looks finished
+    if stats:  # every frame was made and stays committed: the resume only writes the stats and the list
+        assert len(list((staging / "records").rglob("*.json"))) == frames
     r = subprocess.run(cmd + ["--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     ref = tmp_path / "ref"

@@ -83,7 +83,6 @@ def _finish(tmp: Path, cfg: Config, config_path: str | None, st: _Staged, timer:
     and files.sha256, all in the staging directory. Returns (annotations per class, counts, the listed files)."""
     t0 = time.perf_counter()
     ann_counts, frame_files = merge_annotations(tmp, cfg, st.names)
-    shutil.rmtree(tmp / "records")
     timer.add("coco_files", t0)
     counts = {"scenes": cfg.variations, "frames": cfg.variations * cfg.trajectory.frames,
               "instances_per_class": dict(sorted(st.instances.items())),
@@ -98,6 +97,7 @@ def _finish(tmp: Path, cfg: Config, config_path: str | None, st: _Staged, timer:
         timer.add("stats", t0)
     digests = {**frame_files, **{rel: file_digest(tmp / rel) for rel in written}}
     write_file_list(tmp, digests)
+    shutil.rmtree(tmp / "records")  # last: until here a stopped run resumes without making a frame again
     return ann_counts, counts, set(digests) | {"dataset.json", FILE_LIST}
 
 
