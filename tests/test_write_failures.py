@@ -146,3 +146,26 @@ def test_a_full_disk_keeps_the_frames_for_resume(case, frames, meshes, size, fai
     ref = tmp_path / "ref"
     run(parse_config(cfg), ref)
     assert (tmp_path / "resumed.sha256").read_bytes() == (ref / "files.sha256").read_bytes()
+
+
+def test_the_mesh_files_are_the_bytes_open3d_writes(tmp_path):
+    """Meshes are written by mine_o3d (so that a short write is an OSError), in Open3D's own layout: the same
+    bytes as open3d.io.write_triangle_mesh, and read back by it to the same vertices and triangles."""
+    import numpy as np
+    import open3d as o3d
+
+    from mine_o3d.core.o3d_convert import legacy_mesh
+    from mine_o3d.dataset.writers.meshes import ply_bytes
+    from mine_o3d.scene.primitives import box
+
+    mesh = box((0.5, 0.25, 1.5))
+    mesh = type(mesh)(mesh.vertices + [1e4 + 0.1, -3.3, 2.0], mesh.triangles)  # far from 0: float64 kept
+    path = tmp_path / "o3d.ply"
+    assert o3d.io.write_triangle_mesh(str(path), legacy_mesh(mesh), write_ascii=False, compressed=False,
+                                      write_vertex_normals=False, write_vertex_colors=False,
+                                      write_triangle_uvs=False, print_progress=False)
+    assert ply_bytes(mesh) == path.read_bytes()
+    (tmp_path / "ours.ply").write_bytes(ply_bytes(mesh))
+    back = o3d.io.read_triangle_mesh(str(tmp_path / "ours.ply"))
+    assert np.array_equal(np.asarray(back.vertices), mesh.vertices)
+    assert np.array_equal(np.asarray(back.triangles), mesh.triangles)
