@@ -14,6 +14,7 @@ from pydantic import (
     PrivateAttr,
     field_validator,
     model_serializer,
+    model_validator,
 )
 
 from ..core.classes import THING_NAMES
@@ -229,6 +230,10 @@ class LightingConfig(_Strict):
     dim_factor: float = Field(0.35, gt=0, le=1, description="multiplier (0–1] of every light in a dim variation")
 
 
+# outputs left out of the resolved config at their defaults, so that a run without them keeps its identity
+OUTPUT_DEFAULTS_LEFT_OUT = {"amodal": False, "flow": False, "flow_format": "kitti"}
+
+
 class OutputsConfig(_Strict):
     """Which files a run writes."""
 
@@ -249,6 +254,27 @@ class OutputsConfig(_Strict):
                                                             "level")
     jpeg_quality: int = Field(0, ge=0, le=100, description="0 = RGB frames as PNG; 1–100 = as JPEG files (.jpg) "
                                                            "of this quality (nothing to do with outputs.rgb off)")
+    amodal: bool = Field(False, description="amodal masks and visibility: COCO annotations gain "
+                                            "amodal_segmentation, amodal_bbox, amodal_area and visible_fraction, and "
+                                            "instances.json lists the hidden ones apart (needs outputs.coco)")
+    flow: bool = Field(False, description="forward optical flow from each frame to the next, at grid resolution, "
+                                          "with its valid mask (true/false)")
+    flow_format: Literal["kitti", "flo"] = Field("kitti", description="flow files: kitti = KITTI's 16-bit PNG (u, v "
+                                                                      "· 64 + 2^15, valid), flo = Middlebury .flo")
+
+    @model_validator(mode="after")
+    def _amodal_needs_coco(self):
+        if self.amodal and not self.coco:
+            raise ValueError("outputs.amodal adds its fields to the COCO annotations: turn on outputs.coco")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        data = handler(self)
+        for key, default in OUTPUT_DEFAULTS_LEFT_OUT.items():  # at their defaults: the run's identity is unchanged
+            if data.get(key) == default:
+                del data[key]
+        return data
 
 
 class Config(_Strict):

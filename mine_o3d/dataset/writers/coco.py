@@ -9,6 +9,11 @@ Frames arrive one record at a time, in frame order; annotations are written
 as they come, so memory does not grow with the dataset (only the small image
 entries wait for the end). The text is exactly ``json.dumps(whole,
 sort_keys=True, separators=(",", ":"))`` of the finished dict.
+
+With ``outputs.amodal`` the records also hold ``hidden_annotations`` (things in
+view with too few visible pixels to be annotated): they are streamed to a side
+file and copied into ``instances.json`` under that key at the end, with ids
+that go on from the last annotation's, so one id space holds both lists.
 """
 
 from __future__ import annotations
@@ -45,13 +50,42 @@ class _JsonArrayFile:
         self.f.write(("," if self.n else "") + _dumps(item))
         self.n += 1
 
-    def close(self, rest: dict) -> None:
-        # keys after "annotations" in sorted order, as sort_keys would write them
-        assert all(k > "annotations" for k in rest)
-        tail = "".join(f",{_dumps(k)}:{_dumps(rest[k])}" for k in sorted(rest))
-        self.f.write("]" + tail + "}\n")
+    def close(self, rest: dict, streamed: dict | None = None) -> None:
+        """Write the keys of ``rest`` and the arrays of ``streamed`` (key → a :class:`_JsonLines` of its items)
+        after "annotations", in sorted order, as sort_keys would write them."""
+        streamed = streamed or {}
+        assert all(k > "annotations" for k in (*rest, *streamed))
+        self.f.write("]")
+        for k in sorted((*rest, *streamed)):
+            if k in streamed:
+                self.f.write(f",{_dumps(k)}:[")
+                streamed[k].copy_to(self.f)
+                self.f.write("]")
+            else:
+                self.f.write(f",{_dumps(k)}:{_dumps(rest[k])}")
+        self.f.write("}\n")
         self.f.close()
         os.replace(self.part, self.path)
+
+
+class _JsonLines:
+    """Items of an array written before their ids are known: one JSON object a line in a side file, given
+    ``id`` = ``first_id`` + their place when copied into the array (memory stays flat)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.f = open(path, "w", encoding="utf-8")
+        self.first_id = 1
+
+    def add(self, item: dict) -> None:
+        self.f.write(_dumps(item) + "\n")
+
+    def copy_to(self, out) -> None:
+        self.f.close()
+        with open(self.path, encoding="utf-8") as f:
+            for n, line in enumerate(f):
+                out.write(("," if n else "") + _dumps(dict(json.loads(line), id=self.first_id + n)))
+        os.unlink(self.path)
 
 
 class CocoStreamWriter:
@@ -62,6 +96,7 @@ class CocoStreamWriter:
         self.panoptic = _JsonArrayFile(folder / "panoptic.json") if panoptic else None
         self.images: list[dict] = []
         self.n_annotations = 0
+        self.hidden = None  # hidden_annotations (outputs.amodal), streamed to a side file from the first record
 
     def add_frame(self, record: dict) -> list[dict]:
         """Give the frame its image id and its annotations theirs; write them.
@@ -75,6 +110,11 @@ class CocoStreamWriter:
             anns.append(ann)
             if self.instances:
                 self.instances.add(ann)
+        if self.instances and "hidden_annotations" in record:
+            if self.hidden is None:
+                self.hidden = _JsonLines(self.instances.path.with_suffix(".hidden.part"))
+            for a in record["hidden_annotations"]:
+                self.hidden.add(dict(a, image_id=image_id))
         if self.panoptic and "panoptic" in record:
             p = record["panoptic"]
             self.panoptic.add({"image_id": image_id, "file_name": p["file_name"], "segments_info": p["segments_info"]})
@@ -82,9 +122,13 @@ class CocoStreamWriter:
 
     def close(self) -> None:
         if self.instances:
-            self.instances.close(
-                {"categories": self.classes.coco_categories(), "images": self.images, "info": self.info, "licenses": []}
-            )
+            streamed = {}
+            if self.hidden is not None:  # their ids follow the annotations': one id space for both
+                self.hidden.first_id = self.n_annotations + 1
+                streamed["hidden_annotations"] = self.hidden
+            rest = {"categories": self.classes.coco_categories(), "images": self.images, "info": self.info,
+                    "licenses": []}
+            self.instances.close(rest, streamed)
         if self.panoptic:
             images = [{k: im[k] for k in ("file_name", "height", "id", "width")} for im in self.images]
             self.panoptic.close(
