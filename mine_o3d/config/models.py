@@ -7,6 +7,7 @@ non-finite numbers are refused, so a validated Config never carries NaN/Inf.
 
 from __future__ import annotations
 
+from types import MappingProxyType
 from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (
@@ -231,7 +232,7 @@ class LightingConfig(_Strict):
 
 
 # outputs left out of the resolved config at their defaults, so that a run without them keeps its identity
-OUTPUT_DEFAULTS_LEFT_OUT = {"amodal": False, "flow": False, "flow_format": "kitti"}
+OUTPUT_DEFAULTS_LEFT_OUT = MappingProxyType({"amodal": False, "flow": False, "flow_format": "kitti"})
 
 
 class OutputsConfig(_Strict):
