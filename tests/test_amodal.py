@@ -166,3 +166,12 @@ def test_bounds_hold_every_point_of_a_polytope_through_the_camera_plane():
         lo, hi = b
         xy = front[:, :2] / front[:, 2:]
         assert (xy >= lo).all() and (xy <= hi).all()
+
+
+def test_amodal_needs_the_coco_annotations():
+    from mine_o3d.core.errors import ConfigError
+
+    c = amodal_config()
+    c["outputs"]["coco"] = False
+    with pytest.raises(ConfigError, match="outputs.amodal: .*turn on outputs.coco"):
+        parse_config(c)

@@ -45,7 +45,8 @@ def flow_of(scene, pose0, pose1, lens=None):
     lab = Labeller(scene, INTR, (INTR.width, INTR.height), max_range=60.0, lens=lens)
     depth = lab.cast(pose0).depth
     rays = grid_directions(INTR, INTR.width, INTR.height, lens)
-    return depth, forward_flow(depth, rays, INTR.matrix, 60.0, lab, pose0, pose1, lens and lens.coeffs, 0)
+    return depth, forward_flow(depth, rays[..., 0], rays[..., 1], INTR.matrix, 60.0, lab, pose0, pose1,
+                               lens and lens.coeffs, 0)
 
 
 def by_hand(depth, c1):

@@ -13,9 +13,9 @@ from typing import Annotated, Any, Literal, get_args
 from pydantic import (
     Field,
     PrivateAttr,
+    ValidationInfo,
     field_validator,
     model_serializer,
-    model_validator,
 )
 
 from ..core.classes import THING_NAMES
@@ -263,11 +263,12 @@ class OutputsConfig(_Strict):
     flow_format: Literal["kitti", "flo"] = Field("kitti", description="flow files: kitti = KITTI's 16-bit PNG (u, v "
                                                                       "· 64 + 2^15, valid), flo = Middlebury .flo")
 
-    @model_validator(mode="after")
-    def _amodal_needs_coco(self):
-        if self.amodal and not self.coco:
-            raise ValueError("outputs.amodal adds its fields to the COCO annotations: turn on outputs.coco")
-        return self
+    @field_validator("amodal")
+    @classmethod
+    def _amodal_needs_coco(cls, v: bool, info: ValidationInfo) -> bool:
+        if v and not info.data.get("coco", True):  # coco is validated before amodal
+            raise ValueError("the amodal masks go into the COCO annotations: turn on outputs.coco")
+        return v
 
     @model_serializer(mode="wrap")
     def _dump(self, handler):

@@ -45,7 +45,7 @@ class Flow(Product):
     def __init__(self, cfg, info):
         super().__init__(cfg, info)
         self._labeller = None  # the next pose's culled raycasting scene (None: the camera's, not culled)
-        self._rays = None  # (rows, cols, 3) float64 cell-centre rays (z = 1)
+        self._rays = None  # (x, y) of the cells' centre rays (x, y, 1), (rows, cols) float64 each
         self.frames = cfg.trajectory.frames
 
     @classmethod
@@ -80,7 +80,8 @@ class Flow(Product):
         if self._rays is None:
             from ..sensors.raycast import grid_directions
 
-            self._rays = grid_directions(work.intr, *self.cfg.grid, work.lens)
+            rays = grid_directions(work.intr, *self.cfg.grid, work.lens)
+            self._rays = (np.ascontiguousarray(rays[..., 0]), np.ascontiguousarray(rays[..., 1]))
         lab, poses = self.labeller(work), work.traj.world_from_camera
         if lab is not work.labeller:
             lab.prepare(poses[f + 1], float(work.traj.stations[f + 1]))
@@ -90,7 +91,7 @@ class Flow(Product):
     def write(self, frame: Frame) -> dict[str, str]:
         if "flow_next" not in frame.maps:
             return {}
-        flow, valid = forward_flow(frame.maps["depth"], self._rays, np.array(self.info.grid_k),
+        flow, valid = forward_flow(frame.maps["depth"], *self._rays, np.array(self.info.grid_k),
                                    self.cfg.camera.max_depth_m, *frame.maps["flow_next"])
         s, level = self.info.scene_dir(), self.cfg.outputs.png_compression
         if self.cfg.outputs.flow_format == "flo":
@@ -120,22 +121,23 @@ def widest_ray(intr, lens) -> tuple[float, float]:
     return float(x[k]), float(y[k])
 
 
-def forward_flow(depth, rays, k, max_range, lab, pose0, pose1, coeffs, threads):
+def forward_flow(depth, rx, ry, k, max_range, lab, pose0, pose1, coeffs, threads):
     """(flow (rows, cols, 2) float64 in grid pixels, valid (rows, cols) bool) of the cells with a depth, from
-    the camera at ``pose0`` to the one at ``pose1`` (grid intrinsics ``k``, lens ``coeffs`` or None), the
-    occlusion cast in ``lab``'s scene."""
+    the camera at ``pose0`` to the one at ``pose1``; ``(rx, ry, 1)`` the cells' centre rays ((rows, cols)
+    each), ``k`` the grid's intrinsics, ``coeffs`` the lens (None: a pinhole); the occlusion cast in ``lab``'s
+    scene. Whole-image passes throughout: no index arrays but those of the cast."""
     import open3d as o3d
 
     rows, cols = depth.shape
-    d = depth.ravel().astype(np.float64)
+    rx, ry = rx.ravel(), ry.ravel()
+    d = depth.astype(np.float64).ravel()
     hit = np.isfinite(d) & (d <= max_range)
-    d[~hit] = 0.0
-    ray = rays.reshape(-1, 3)
+    np.copyto(d, 0.0, where=~hit)
     rel = np.linalg.solve(pose1, pose0)  # camera 1 from camera 0
-    qx, qy, z = (d * turned(ray, rel[i]) + rel[i, 3] for i in range(3))  # the points in the next camera's frame
-    ok = hit & (z > 0) & (z <= max_range)
-    zs = np.where(ok, z, 1.0)
-    x, y = qx / zs, qy / zs
+    qx, qy, z = (d * (rx * rel[i, 0] + ry * rel[i, 1] + rel[i, 2]) + rel[i, 3] for i in range(3))
+    ok = hit & (z > 0) & (z <= max_range)  # the points in the next camera's frame: in front, within range
+    np.copyto(z, 1.0, where=~ok)
+    x, y = qx / z, qy / z
     if coeffs is not None:
         from ..sensors.lens import distort, undistort
 
@@ -146,26 +148,22 @@ def forward_flow(depth, rays, k, max_range, lab, pose0, pose1, coeffs, threads):
     u, v = k[0, 0] * x + k[0, 2], k[1, 1] * y + k[1, 2]
     ok &= (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
     idx = np.flatnonzero(ok)
+    ds, xs, ys = d[idx], rx[idx], ry[idx]
     o32 = (pose1[:3, 3] - lab.origin).astype(np.float32)
     cast = np.empty((len(idx), 6), np.float32)
     cast[:, :3] = o32
     for i in range(3):  # from the next camera to the point (world, less the local origin): the point at t = 1
-        end = (d[idx] * turned(ray[idx], pose0[i]) + (pose0[i, 3] - lab.origin[i])).astype(np.float32)
-        cast[:, 3 + i] = end - o32[i]
+        end = (ds * (xs * pose0[i, 0] + ys * pose0[i, 1] + pose0[i, 2]) + (pose0[i, 3] - lab.origin[i]))
+        cast[:, 3 + i] = end.astype(np.float32) - o32[i]
     t_hit = lab.cast_raw(o3d.core.Tensor(cast), threads)["t_hit"].numpy()
     reach = np.sqrt(np.einsum("ij,ij->i", cast[:, 3:], cast[:, 3:], dtype=np.float64))
     ok[idx] = (1.0 - t_hit) * reach <= TOLERANCE_M + TOLERANCE_REL * reach
     ok = ok.reshape(rows, cols)
-    flow = np.zeros((rows, cols, 2))
-    flow[..., 0] = np.where(ok, u.reshape(rows, cols) - (np.arange(cols) + 0.5), 0.0)
-    flow[..., 1] = np.where(ok, v.reshape(rows, cols) - (np.arange(rows)[:, None] + 0.5), 0.0)
+    flow = np.empty((rows, cols, 2))
+    flow[..., 0] = u.reshape(rows, cols) - (np.arange(cols) + 0.5)
+    flow[..., 1] = v.reshape(rows, cols) - (np.arange(rows)[:, None] + 0.5)
+    np.copyto(flow, 0.0, where=~ok[..., None])  # nothing of an invalid cell is kept
     return flow, ok
-
-
-def turned(ray: np.ndarray, row: np.ndarray) -> np.ndarray:
-    """``row[:3] · (x, y, 1)`` for every ray (n, 3) with z = 1: one row of a rotation, without BLAS threads
-    spinning against the raycast's."""
-    return ray[:, 0] * row[0] + ray[:, 1] * row[1] + row[2]
 
 
 def encode_kitti(flow: np.ndarray, valid: np.ndarray, level: int) -> bytes:
@@ -175,11 +173,16 @@ def encode_kitti(flow: np.ndarray, valid: np.ndarray, level: int) -> bytes:
 
     from ..dataset.writers.png import LIBDEFLATE_LEVEL, SIGNATURE, filtered_rows
 
-    ok = valid & (np.abs(flow) <= KITTI_MAX).all(axis=-1)
-    img = np.zeros((*valid.shape, 3), np.uint16)
-    img[ok, :2] = np.rint(flow[ok] * KITTI_SCALE + KITTI_ZERO).astype(np.uint16)
-    img[ok, 2] = 1
     h, w = valid.shape
+    img = np.empty((h, w, 3), np.uint16)
+    ok = valid & (np.abs(flow[..., 0]) <= KITTI_MAX) & (np.abs(flow[..., 1]) <= KITTI_MAX)
+    for k in range(2):  # whole-image passes: no index arrays
+        c = flow[..., k] * KITTI_SCALE
+        c += KITTI_ZERO
+        np.rint(c, out=c)
+        np.copyto(c, 0.0, where=~ok)
+        img[..., k] = np.clip(c, 0.0, 65535.0, out=c)
+    img[..., 2] = ok
     header = struct.pack(">IIBBBBB", w, h, 16, 2, 0, 0, 0)  # 16 bits per sample, colour type 2 (RGB)
     idat = deflate.zlib_compress(filtered_rows(img), LIBDEFLATE_LEVEL[level])
     return SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")
