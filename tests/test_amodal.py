@@ -175,3 +175,22 @@ def test_amodal_needs_the_coco_annotations():
     c["outputs"]["coco"] = False
     with pytest.raises(ConfigError, match="outputs.amodal: .*turn on outputs.coco"):
         parse_config(c)
+
+
+@pytest.mark.parametrize("camera", [{}, {"supersample": 2}, {"distortion": LENS}], ids=["pinhole", "ss2", "lens"])
+def test_the_rays_of_any_samples_are_the_labels_rays_bit_for_bit(camera):
+    from mine_o3d.products.amodal import pose_matrix, rays_of
+    from mine_o3d.sensors.raycast import grid_directions
+
+    cfg = parse_config(amodal_config(3, **camera))
+    work = SceneWork.build(cfg, 0)
+    work.start()
+    lab = work.labeller
+    dirs = grid_directions(work.intr, lab.cols, lab.rows, work.lens).astype(np.float32)[..., :2]
+    rng = np.random.default_rng(1)
+    for f in range(3):
+        pose = work.traj.world_from_camera[f]
+        full = lab.rays(pose).numpy().reshape(lab.rows, lab.cols, 6)  # one band at this size: the whole grid
+        for _ in range(10):
+            pick = rng.random((lab.rows, lab.cols)) < rng.uniform(0.001, 0.5)
+            assert np.array_equal(rays_of(dirs[pick], pose_matrix(pose, lab.origin)).numpy(), full[pick])

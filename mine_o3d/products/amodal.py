@@ -7,13 +7,14 @@ An instance's amodal mask is what it would label with nothing else in the
 scene: the frame's own sample rays (every supersample, through the lens where
 one is set) cast against the instance alone, one small raycasting scene per
 instance, made on its first frame in view and kept for the variation. Only the
-rays that can reach it are cast: those whose direction lies inside the
-bounds of its convex hull seen from the camera (exact, also for a hull that
-reaches behind the camera). A cell is in the mask when the instance is the
-majority of its samples there (ties to the miss, as the labels' rule gives),
-or when it is the cell's visible label: with supersampling a label can win a
-cell with half of its samples or fewer when the others split among several
-instances, and the amodal mask always contains the visible one.
+rays that can reach it are cast: those whose direction lies inside the bounds
+seen from the camera of one of its pieces' convex hulls (slabs of PIECE_M
+along its longest axis; exact, also for a hull reaching behind the camera).
+A cell is in the mask when the instance is the majority of its samples there
+(ties to the miss, as the labels' rule gives), or when it is the cell's
+visible label: with supersampling a label can win a cell with half of its
+samples or fewer when the others split among several instances, and the
+amodal mask always contains the visible one.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from .base import Frame, Product
 from .coco import runs
 
+PIECE_M = 2.0  # an object's pieces along its longest axis, metres: the rays cast are those the pieces may reach
 MARGIN = 1e-5  # normalised units (≈ 0.01 px at f = 1000): float32 rays against float64 bounds
 ONE_RAY = (1, 1, 1.0, 1.0, 0.5, 0.5)  # the per-instance scenes cast given rays only: their own grid is one ray
 
@@ -46,6 +48,17 @@ def hull_of(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         corners = np.array([[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)])
         edges = np.array([(i, i | 1 << k) for i in range(8) for k in range(3) if not i >> k & 1])
         return corners, edges
+
+
+def pieces_of(vertices: np.ndarray, triangles: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The polytopes (:func:`hull_of`) of an object cut into slabs of PIECE_M along its longest axis, each
+    holding the triangles whose centroid lies in it (so their union holds every triangle): a long pipe's pieces
+    cover a band of the image where its one hull would cover a rectangle."""
+    centre = vertices.mean(axis=0)
+    axis = np.linalg.eigh(np.cov((vertices - centre).T))[1][:, -1]
+    along = (vertices[triangles].mean(axis=1) - centre) @ axis
+    slab = ((along - along.min()) // PIECE_M).astype(np.int64)
+    return [hull_of(vertices[np.unique(triangles[slab == k])]) for k in np.unique(slab)]
 
 
 def normalised_bounds(q: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -70,10 +83,26 @@ def normalised_bounds(q: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.
     return lo - MARGIN * (1 + np.abs(lo)), hi + MARGIN * (1 + np.abs(hi))
 
 
-def frame_rays(lab, pose: np.ndarray) -> np.ndarray:
-    """(rows, cols, 6) float32: the rays the labels of this pose were cast with (every sample)."""
-    bands = [lab.rays(pose, r0, min(lab.band_rows, lab.rows - r0)).numpy() for r0 in range(0, lab.rows, lab.band_rows)]
-    return (bands[0] if len(bands) == 1 else np.concatenate(bands)).reshape(lab.rows, lab.cols, 6)
+def pose_matrix(pose: np.ndarray, origin: np.ndarray):
+    """M = [[0, Rᵀ], [o, 0]] (4, 6) float32 as an Open3D tensor: [x, y, 1, 1] · M is the ray (origin o, relative
+    to ``origin``, and direction R·(x, y, 1)), as the labels' rays are made (mine_o3d/sensors/raycast.py)."""
+    import open3d as o3d
+
+    m = np.zeros((4, 6), np.float32)
+    m[3, :3] = pose[:3, 3] - origin  # float64 difference, then float32
+    m[:3, 3:] = pose[:3, :3].T
+    return o3d.core.Tensor(m)
+
+
+def rays_of(xy: np.ndarray, m):
+    """(n, 6) rays of float32 directions ``xy`` (n, 2) (z = 1) for the pose matrix ``m`` (:func:`pose_matrix`):
+    one Open3D matmul, whose every row is the labels' ray for the same direction bit for bit, whatever rows
+    are cast together (tests/test_amodal.py checks it)."""
+    import open3d as o3d
+
+    h = np.ones((len(xy), 4), np.float32)
+    h[:, :2] = xy
+    return o3d.core.Tensor(h).matmul(m)
 
 
 class Amodal(Product):
@@ -99,8 +128,9 @@ class Amodal(Product):
         from ..sensors.raycast import grid_directions
 
         lab, things = work.labeller, set(self.info.thing_ids)
-        self._shapes = {o.id: hull_of((o.mesh.vertices - lab.origin).astype(np.float32).astype(np.float64))
-                        for o in work.scene.objects if o.id in things and len(o.mesh.vertices)}
+        self._shapes = {o.id: pieces_of((o.mesh.vertices - lab.origin).astype(np.float32).astype(np.float64),
+                                        o.mesh.triangles)
+                        for o in work.scene.objects if o.id in things and len(o.mesh.triangles)}
         d = grid_directions(work.intr, lab.cols, lab.rows, work.lens).astype(np.float32)[..., :2]
         self._dirs = (d, d[..., 0].min(axis=0), d[..., 0].max(axis=0), d[..., 1].min(axis=1), d[..., 1].max(axis=1))
 
@@ -130,41 +160,51 @@ class Amodal(Product):
         lab, pose, s = work.labeller, work.traj.world_from_camera[f], work.labeller.supersample
         rot, o32 = pose[:3, :3], (pose[:3, 3] - lab.origin).astype(np.float32).astype(np.float64)
         far = np.inf if lab.max_range is None else lab.max_range
-        rays, out = None, {}
-        for i, (pts, edges) in self._shapes.items():
-            q = (pts - o32) @ rot
-            bounds = normalised_bounds(q, edges) if q[:, 2].min() <= far else None
-            block = None if bounds is None else self._block(*bounds, s)
-            if block is None:
+        m, out = pose_matrix(pose, lab.origin), {}
+        for i, pieces in self._shapes.items():
+            wanted = self._wanted(pieces, rot, o32, far, s, work.lens is not None)
+            if wanted is None:
                 continue
-            rays = frame_rays(lab, pose) if rays is None else rays
-            hit = self._cast(work, i, rays, block, bounds, far)
-            if hit is None:
-                continue
-            r0, r1, c0, c1 = block
+            (r0, r1, c0, c1), mask = wanted
+            hit = self._cast(work, i, self._dirs[0][r0:r1, c0:c1], mask, m, far)
             count = hit if s == 1 else hit.reshape((r1 - r0) // s, s, (c1 - c0) // s, s).sum(axis=(1, 3))
             out[i] = (r0 // s, c0 // s, 2 * count > s * s)  # the majority of the s² samples; a tie is a miss
         return {"amodal": out}
 
-    def _cast(self, work, i: int, rays: np.ndarray, block, bounds, far: float) -> np.ndarray | None:
-        """Which samples of ``block`` hit instance ``i`` alone within the view range (None: no ray can)."""
-        import open3d as o3d
+    def _wanted(self, pieces, rot, o32, far: float, s: int, lens: bool):
+        """((r0, r1, c0, c1), mask): the samples (whole cells) whose rays may reach one of ``pieces`` seen from
+        the camera at ``o32`` turned by ``rot``, and which of them to cast (None: none may)."""
+        found = []
+        for pts, edges in pieces:
+            q = (pts - o32) @ rot
+            bounds = normalised_bounds(q, edges) if q[:, 2].min() <= far else None
+            block = None if bounds is None else self._block(*bounds, s)
+            if block is not None:
+                found.append((bounds, block))
+        if not found:
+            return None
+        r0, c0 = min(b[0] for _, b in found), min(b[2] for _, b in found)
+        r1, c1 = max(b[1] for _, b in found), max(b[3] for _, b in found)
+        mask = np.zeros((r1 - r0, c1 - c0), bool)
+        for (lo, hi), (a0, a1, b0, b1) in found:
+            if lens:  # distorted directions are not separable: the rays inside the bounds
+                d = self._dirs[0][a0:a1, b0:b1]
+                mask[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] |= ((d[..., 0] >= lo[0]) & (d[..., 0] <= hi[0])
+                                                               & (d[..., 1] >= lo[1]) & (d[..., 1] <= hi[1]))
+            else:
+                mask[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] = True
+        return ((r0, r1, c0, c1), mask) if mask.any() else None
 
-        r0, r1, c0, c1 = block
-        sub = rays[r0:r1, c0:c1]
-        inside = None
-        if work.lens is not None:  # distorted directions are not separable: the rays inside the bounds
-            (lo, hi), d = bounds, self._dirs[0][r0:r1, c0:c1]
-            inside = (d[..., 0] >= lo[0]) & (d[..., 0] <= hi[0]) & (d[..., 1] >= lo[1]) & (d[..., 1] <= hi[1])
-            if not inside.any():
-                return None
-            sub = sub[inside]
-        t_hit = self._alone(work, i).cast_raw(o3d.core.Tensor(np.ascontiguousarray(sub).reshape(-1, 6)),
-                                              work.threads)["t_hit"].numpy()
-        if inside is None:
-            return (t_hit <= far).reshape(r1 - r0, c1 - c0)
-        hit = np.zeros(inside.shape, bool)
-        hit[inside] = t_hit <= far
+    def _cast(self, work, i: int, dirs: np.ndarray, mask: np.ndarray, m, far: float) -> np.ndarray:
+        """Which samples of a block (their directions ``dirs``) hit instance ``i`` alone within the view range;
+        only those of ``mask`` are cast, with the labels' rays (pose matrix ``m``)."""
+        whole = bool(mask.all())
+        xy = (dirs if whole else dirs[mask]).reshape(-1, 2)
+        t_hit = self._alone(work, i).cast_raw(rays_of(xy, m), work.threads)["t_hit"].numpy()
+        if whole:
+            return (t_hit <= far).reshape(mask.shape)
+        hit = np.zeros(mask.shape, bool)
+        hit[mask] = t_hit <= far
         return hit
 
     def write(self, frame: Frame) -> dict[str, str]:
