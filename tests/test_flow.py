@@ -8,6 +8,7 @@ import struct
 
 import cv2
 import numpy as np
+import pytest
 
 from mine_o3d.config import parse_config
 from mine_o3d.core.types import Intrinsics
@@ -166,6 +167,7 @@ def test_warping_the_next_labels_back_gives_this_frames_labels(tmp_path):
         assert every >= 0.98  # at edges the landing point may fall in a neighbouring cell
 
 
+@pytest.mark.slow
 def test_culled_unculled_and_two_workers_give_the_same_bytes(tmp_path):
     from .test_scale import tree_bytes
 
