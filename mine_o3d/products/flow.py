@@ -8,7 +8,8 @@ frame's camera (the walk's next pose; through the lens); the flow is that
 image point less the cell's centre ``(c + 0.5, r + 0.5)``. It is valid where
 the point lands inside the image, in front of the camera and within the view
 range, and where nothing hides it: a ray cast from the next camera towards
-the point meets no surface more than ``TOLERANCE`` before it. The scene is
+the point meets no surface more than ``TOLERANCE_M`` plus ``TOLERANCE_REL``
+of the distance before it. The scene is
 static: this is the flow of the head's motion. The walk's last frame has no
 next frame and no flow file.
 
@@ -110,10 +111,9 @@ def widest_ray(intr, lens) -> tuple[float, float]:
     """(x, y) of the camera-frame ray (z = 1) farthest from the axis among those through the image's outline."""
     from ..sensors.lens import undistort
 
-    u = np.concatenate([np.linspace(0, intr.width, 65), np.linspace(0, intr.width, 65), np.zeros(65),
-                        np.full(65, float(intr.width))])
-    v = np.concatenate([np.zeros(65), np.full(65, float(intr.height)), np.linspace(0, intr.height, 65),
-                        np.linspace(0, intr.height, 65)])
+    us, vs = np.linspace(0.0, intr.width, 2 * intr.width + 1), np.linspace(0.0, intr.height, 2 * intr.height + 1)
+    u = np.concatenate([us, us, np.zeros_like(vs), np.full_like(vs, intr.width)])  # every half pixel
+    v = np.concatenate([np.zeros_like(us), np.full_like(us, intr.height), vs, vs])
     x, y = (u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy
     if lens is not None:
         x, y, _ = undistort(lens.coeffs, x, y)
