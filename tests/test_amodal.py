@@ -194,3 +194,20 @@ def test_the_rays_of_any_samples_are_the_labels_rays_bit_for_bit(camera):
         for _ in range(10):
             pick = rng.random((lab.rows, lab.cols)) < rng.uniform(0.001, 0.5)
             assert np.array_equal(rays_of(dirs[pick], pose_matrix(pose, lab.origin)).numpy(), full[pick])
+
+
+def test_stats_count_the_visible_fractions_per_class(tmp_path):
+    from mine_o3d.analysis.stats import compute
+
+    d = made(tmp_path, amodal_config(4))
+    stats = compute(tmp_path / "out")
+    seen = stats["visible_fraction"]
+    for name, c in seen.items():
+        assert sum(c["bands"].values()) == sum(c["histogram"]) == stats["per_class"][name]["count"]
+    assert sum(c["hidden"] for c in seen.values()) == len(d["hidden_annotations"]) > 0
+    low = sum(a["visible_fraction"] < 0.25 for a in d["annotations"])
+    assert sum(c["bands"]["0–0.25"] for c in seen.values()) == low
+    c = amodal_config(2)
+    c["outputs"]["amodal"] = False
+    run(parse_config(c), tmp_path / "off")
+    assert "visible_fraction" not in compute(tmp_path / "off")  # without amodal masks, stats are as they were

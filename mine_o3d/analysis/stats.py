@@ -3,7 +3,8 @@
 Per class: annotation count, total area and mean area (the three charts of
 Kilian et al. 2024), COCO size buckets, pieces per instance and distance from the
 camera; per frame: instances visible; along the tunnel: which stations the
-camera covered. Everything is read back from the dataset's own files
+camera covered; with amodal masks (outputs.amodal), the visible fractions per
+class and the hidden instances. Everything is read back from the dataset's own files
 (instances.json through pycocotools, label and depth PNGs, groundtruth.txt).
 """
 
@@ -72,6 +73,30 @@ def class_summary(areas: list, pieces: list, distances: list) -> dict:
     }
 
 
+VISIBILITY_BANDS = (("0.75–1", 0.75, 1.01), ("0.25–0.75", 0.25, 0.75), ("0–0.25", 0.0, 0.25))  # [lo, hi)
+
+
+def visibility(data: dict, table) -> dict | None:
+    """Per class, with amodal masks (outputs.amodal): annotations per visible-fraction band, a 10-bin histogram
+    of their visible fractions (0–0.1 … 0.9–1) and the hidden instances (``hidden_annotations``); None
+    without amodal masks."""
+    if "hidden_annotations" not in data:
+        return None
+    frac: dict[str, list] = defaultdict(list)
+    for a in data["annotations"]:
+        frac[table.by_id[a["category_id"]].name].append(float(a["visible_fraction"]))
+    hidden: dict[str, int] = defaultdict(int)
+    for a in data["hidden_annotations"]:
+        hidden[table.by_id[a["category_id"]].name] += 1
+    out = {}
+    for name in table.thing_names:
+        v = np.array(frac.get(name, []))
+        out[name] = {"bands": {b: int(((v >= lo) & (v < hi)).sum()) for b, lo, hi in VISIBILITY_BANDS},
+                     "histogram": np.histogram(v, bins=10, range=(0.0, 1.0))[0].tolist(),
+                     "mean": float(v.mean()) if len(v) else None, "hidden": hidden.get(name, 0)}
+    return out
+
+
 def frame_maps(out: Path, img: dict, cameras: dict) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The label map and depth (metres) of COCO image ``img``, or (None, None) where it has not both."""
     dpath, lpath, scene = img.get("depth_file"), img.get("label_file"), img.get("scene")
@@ -122,7 +147,9 @@ def compute(out: Path) -> dict:
                  for name in table.thing_names}
     coverage = trajectory_coverage(out)
     vis = np.array([f["instances"] for f in per_frame]) if per_frame else np.zeros(1)
+    seen = visibility(data, table)
     return {
+        **({"visible_fraction": seen} if seen is not None else {}),
         "images": len(per_frame),
         "annotations": int(sum(c["count"] for c in per_class.values())),
         "per_class": per_class,
@@ -196,8 +223,22 @@ def _summary_md(stats: dict) -> str:
     for t in stats["trajectory"]:
         lines.append(f"Trajectory {t['scene']}: {t['frames']} frames over {t['path_length_m']:.1f} m "
                      f"({t['mean_step_m']:.2f} m per frame).")
+    lines += _visibility_md(stats.get("visible_fraction"))
     lines += ["", "![per class](per_class.png)", "", "![distributions](distributions.png)", ""]
     return "\n".join(lines)
+
+
+def _visibility_md(seen: dict | None) -> list[str]:
+    """The visible-fraction table of summary.md (datasets with amodal masks)."""
+    if seen is None:
+        return []
+    bands = [b for b, _, _ in VISIBILITY_BANDS]
+    lines = ["", "Visible fraction (visible / amodal pixels) of the annotations, and the hidden instances:", "",
+             "| class | " + " | ".join(bands) + " | mean | hidden |", "|---|" + "---|" * (len(bands) + 2)]
+    for n, c in seen.items():
+        mean = "–" if c["mean"] is None else f"{c['mean']:.2f}"
+        lines.append(f"| {n} | " + " | ".join(str(c["bands"][b]) for b in bands) + f" | {mean} | {c['hidden']} |")
+    return lines
 
 
 def write(out: Path, stats: dict) -> Path:
