@@ -7,11 +7,13 @@ non-finite numbers are refused, so a validated Config never carries NaN/Inf.
 
 from __future__ import annotations
 
+from types import MappingProxyType
 from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (
     Field,
     PrivateAttr,
+    ValidationInfo,
     field_validator,
     model_serializer,
 )
@@ -229,6 +231,10 @@ class LightingConfig(_Strict):
     dim_factor: float = Field(0.35, gt=0, le=1, description="multiplier (0–1] of every light in a dim variation")
 
 
+# outputs left out of the resolved config at their defaults, so that a run without them keeps its identity
+OUTPUT_DEFAULTS_LEFT_OUT = MappingProxyType({"amodal": False, "flow": False, "flow_format": "kitti"})
+
+
 class OutputsConfig(_Strict):
     """Which files a run writes."""
 
@@ -249,6 +255,28 @@ class OutputsConfig(_Strict):
                                                             "level")
     jpeg_quality: int = Field(0, ge=0, le=100, description="0 = RGB frames as PNG; 1–100 = as JPEG files (.jpg) "
                                                            "of this quality (nothing to do with outputs.rgb off)")
+    amodal: bool = Field(False, description="amodal masks and visibility: COCO annotations gain "
+                                            "amodal_segmentation, amodal_bbox, amodal_area and visible_fraction, and "
+                                            "instances.json lists the hidden ones apart (needs outputs.coco)")
+    flow: bool = Field(False, description="forward optical flow from each frame to the next, at grid resolution, "
+                                          "with its valid mask (true/false)")
+    flow_format: Literal["kitti", "flo"] = Field("kitti", description="flow files: kitti = KITTI's 16-bit PNG (u, v "
+                                                                      "· 64 + 2^15, valid), flo = Middlebury .flo")
+
+    @field_validator("amodal")
+    @classmethod
+    def _amodal_needs_coco(cls, v: bool, info: ValidationInfo) -> bool:
+        if v and not info.data.get("coco", True):  # coco is validated before amodal
+            raise ValueError("the amodal masks go into the COCO annotations: turn on outputs.coco")
+        return v
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler):
+        data = handler(self)
+        for key, default in OUTPUT_DEFAULTS_LEFT_OUT.items():  # at their defaults: the run's identity is unchanged
+            if data.get(key) == default:
+                del data[key]
+        return data
 
 
 class Config(_Strict):
