@@ -72,7 +72,7 @@ def test_amodal_off_changes_nothing_and_on_only_adds(tmp_path):
     files = sorted(p.relative_to(tmp_path / "off") for p in (tmp_path / "off").rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(tmp_path / "out") for p in (tmp_path / "out").rglob("*") if p.is_file())
     for rel in files:
-        if rel.name not in ("instances.json", "dataset.json"):  # dataset.json holds the config and the seconds
+        if rel.name not in ("instances.json", "dataset.json", "files.sha256"):  # the config and seconds; the list
             assert (tmp_path / "out" / rel).read_bytes() == (tmp_path / "off" / rel).read_bytes(), rel
 
 

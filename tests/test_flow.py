@@ -3,7 +3,6 @@ scenes and through OpenCV's lens model, read back from KITTI PNG and
 Middlebury .flo with readers written here from the formats' descriptions, and
 checked by warping the next frame's labels back."""
 
-import json
 import struct
 
 import cv2
@@ -12,6 +11,7 @@ import pytest
 
 from mine_o3d.config import parse_config
 from mine_o3d.core.types import Intrinsics
+from mine_o3d.dataset.records import read_file_list
 from mine_o3d.products.flow import forward_flow
 from mine_o3d.run.backends import local
 from mine_o3d.sensors.lens import Lens
@@ -124,7 +124,7 @@ def flow_walk(frames: int, **outputs) -> dict:
 def test_flow_files_read_back_and_agree(tmp_path):
     run(parse_config(flow_walk(4)), tmp_path / "kitti")
     run(parse_config(flow_walk(4, flow_format="flo")), tmp_path / "flo")
-    listed = set(json.loads((tmp_path / "kitti/dataset.json").read_text())["files"])
+    listed = set(read_file_list(tmp_path / "kitti"))
     for f in range(3):
         rel = f"scenes/scene_000/flow/{f:06d}"
         assert f"{rel}.png" in listed

@@ -1,6 +1,6 @@
 """The frame-product registry: a product defined here, outside the package,
 is made by the run like a built-in one — its folders, scene file and per-frame
-files land in the dataset, are listed in dataset.json, verified on resume and
+files land in the dataset, are listed in files.sha256, verified on resume and
 made the same by helper processes; and the built-in products keep the
 contract their docs promise."""
 
