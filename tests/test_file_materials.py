@@ -19,7 +19,7 @@ from mine_o3d import build_variation
 from mine_o3d.config import load_config
 from mine_o3d.scene.primitives import box
 
-from .test_assets import CRATE_CLASS, crate_entry, setup
+from .asset_files import CRATE_CLASS, crate_entry, setup
 
 ROOT = Path(__file__).resolve().parents[1]
 
