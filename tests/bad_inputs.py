@@ -894,3 +894,11 @@ CASES += [
     C("randomise-rust-over-one", "sizes", tiny_with(randomise={"rust": [0.0, 1.5]}), "randomise.rust: " + EACH_BOUND, "`randomise.rust: [0, 1.5]`"),
     C("randomise-unknown-key", "config keys", tiny_with(randomise={"exposure": [0.5, 2.0]}), "randomise.exposure", "`randomise.exposure` (not a key: exposure belongs to the camera)"),
 ]
+
+# the IMU: its rate against the frames', its noise and its mount
+CASES += [
+    C("imu-slower-than-frames", "imu", tiny_with(imu={"rate_hz": 0.5}), "imu.rate_hz: 0.5 Hz is below the frame rate (trajectory.fps 1)", "`imu.rate_hz: 0.5` with `trajectory.fps: 1`"),
+    C("imu-negative-density", "imu", tiny_with(imu={"accelerometer_noise_density": -0.01}), "imu.accelerometer_noise_density: input should be greater than or equal to 0", "`imu.accelerometer_noise_density: -0.01`"),
+    C("imu-negative-random-walk", "imu", tiny_with(imu={"gyroscope_random_walk": -1e-5}), "imu.gyroscope_random_walk: input should be greater than or equal to 0", "`imu.gyroscope_random_walk: -1e-5`"),
+    C("imu-mount-not-rigid", "imu", tiny_with(imu={"extrinsic": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}), "imu.extrinsic: the upper-left 3×3 must be a rotation", "`imu.extrinsic` scaling x by 2"),
+]

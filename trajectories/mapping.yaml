@@ -53,6 +53,9 @@ lidar:                  # a 16-channel spinning LiDAR on the helmet; python -m m
   preset: 16
   every: 2              # a scan every 2nd frame: 10 Hz at 20 fps
 
+imu:                    # accelerometer and gyroscope at 200 Hz in the camera frame (scenes/<s>/imu.csv, imu.yaml)
+  rate_hz: 200          # Kalibr's example noise (ADIS16448) by default: docs/config.md
+
 outputs:
   rgb: true             # odometry's photometric term uses it
   labels: true          # class votes of the semantic map

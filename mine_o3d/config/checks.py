@@ -9,6 +9,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..core.errors import ConfigError
+from .imu import imu_checks
 from .models import Config
 
 # Sweep rings per tunnel: 400k rings is 100 km at the default 0.25 m spacing.
@@ -49,6 +50,7 @@ def cross_checks(cfg: Config, path: str) -> None:
     _lighting_checks(cfg, path)
     _output_checks(cfg, path)
     _lidar_checks(cfg, path)
+    imu_checks(cfg, path)
     _budget_checks(cfg, path)
 
 

@@ -135,9 +135,10 @@ def load_config(path: str | Path, overrides: dict | None = None) -> Config:
 
 
 def resolved_dict(cfg: Config) -> dict:
-    """The config with every default filled in, as written to the manifest (``lidar`` only when set: a
-    config without one keeps the identity and the manifest it had before the key existed)."""
+    """The config with every default filled in, as written to the manifest (``lidar`` and ``imu`` only when
+    set: a config without them keeps the identity and the manifest it had before the keys existed)."""
     data = cfg.model_dump(mode="json", by_alias=True)
-    if data.get("lidar") is None:
-        data.pop("lidar", None)
+    for key in ("lidar", "imu"):
+        if data.get(key) is None:
+            data.pop(key, None)
     return data

@@ -26,6 +26,7 @@ from .base import (
     IntensityRange,
     _Strict,
 )
+from .imu import ImuConfig
 from .lidar import LidarConfig
 from .looks import RandomiseConfig, RockConfig
 from .objects import ClassEntry, ClutterEntry, ObjectConfig
@@ -276,6 +277,8 @@ class Config(_Strict):
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
     lidar: LidarConfig | None = Field(None, description="a spinning LiDAR on the head (see lidar); absent or null = "
                                                         "none, nothing cast")
+    imu: ImuConfig | None = Field(None, description="an IMU on the head (see imu); absent or null = none, nothing "
+                                                    "simulated")
 
     @field_validator("builtin_classes", mode="before")
     @classmethod

@@ -1,0 +1,142 @@
+"""The IMU (``imu:``): integrating its clean readings from the true initial state gives back the walk, its
+noise has the densities and random walks of its Kalibr file, and a config without it writes what it wrote
+before the key existed."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from mine_o3d.config import parse_config
+from mine_o3d.dataset.reader import read_json
+from mine_o3d.mapping.poses import read_tum
+from tests.helpers import run, tiny_config
+
+G = np.array([0.0, 0.0, -9.81])
+FPS, SECONDS = 20.0, 10.0
+
+
+def _imu_walk(tmp_path_factory, imu: dict, frames: int = int(SECONDS * FPS) + 1):
+    cfg = tiny_config(frames, fps=FPS)
+    cfg["imu"] = imu
+    cfg["outputs"] = {"labels": True, "depth": False, "coco": False, "panoptic": False, "meshes": False}
+    out = tmp_path_factory.mktemp("imu") / "out"
+    run(parse_config(cfg, "tiny"), out)
+    return out / "scenes" / "scene_000"
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    return _imu_walk(tmp_path_factory, {})
+
+
+def read_imu_csv(path):
+    lines = path.read_text(encoding="ascii").splitlines()
+    return lines[0].split(","), np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]])
+
+
+def _quat_mul(a, b):  # Hamilton product, (w, x, y, z)
+    return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]], a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+
+def _matrix(q):  # (w, x, y, z) → rotation
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def integrate_rk4(accel, gyro, dt, q, v, p):
+    """Strapdown integration, classical RK4 on the state (q, v, p) with q' = ½ q ⊗ (0, ω), v' = R(q) f + g,
+    p' = v; one step spans two samples (k, k + 1 as the midpoint, k + 2), so every stage reads a sample.
+    Returns the positions at samples 0, 2, 4, …"""
+
+    def f(state, a, w):
+        q, v, _ = state
+        return 0.5 * _quat_mul(q, np.concatenate([[0.0], w])), _matrix(q) @ a + G, v
+
+    out, state, h = [p.copy()], (q, v, p), 2 * dt
+    for k in range(0, len(accel) - 2, 2):
+        k1 = f(state, accel[k], gyro[k])
+        k2 = f(tuple(s + h / 2 * d for s, d in zip(state, k1)), accel[k + 1], gyro[k + 1])
+        k3 = f(tuple(s + h / 2 * d for s, d in zip(state, k2)), accel[k + 1], gyro[k + 1])
+        k4 = f(tuple(s + h * d for s, d in zip(state, k3)), accel[k + 2], gyro[k + 2])
+        state = tuple(s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+        state = (state[0] / np.linalg.norm(state[0]), state[1], state[2])
+        out.append(state[2].copy())
+    return np.array(out)
+
+
+def test_integrating_clean_readings_gives_back_the_walk(scene):
+    """10 s at 200 Hz, RK4 from imu.json's initial state: every frame position of groundtruth.txt within 1 mm."""
+    names, rows = read_imu_csv(scene / "imu.csv")
+    rec = read_json(scene / "imu.json")
+    assert rec["samples"] == len(rows) == int(SECONDS * 200) + 1 and names == rec["columns"]
+    t, accel, gyro = rows[:, 0], rows[:, 1:4], rows[:, 4:7]
+    init = rec["initial_state"]
+    qx, qy, qz, qw = init["quaternion_xyzw"]
+    pos = integrate_rk4(accel, gyro, 1 / 200, np.array([qw, qx, qy, qz]), np.array(init["velocity_world_mps"]),
+                        np.array(init["world_from_imu"])[:3, 3])
+    times, poses = read_tum(scene / "groundtruth.txt")
+    assert times[-1] == pytest.approx(SECONDS)
+    at = np.searchsorted(t[::2], times - 1e-9)
+    assert np.allclose(t[::2][at], times, atol=1e-9)
+    err = np.linalg.norm(pos[at] - poses[:, :3, 3], axis=1)  # identity mount: the IMU is at the camera
+    print(f"RK4 at 200 Hz over {SECONDS:g} s: max position error {err.max() * 1e3:.3f} mm")
+    assert err.max() < 1e-3, err.max()
+    assert err.max() > 0  # the files are rounded: exact agreement would mean the comparison is empty
+
+
+def test_noise_matches_the_kalibr_file(scene):
+    """White noise (overlapping Allan deviation at τ = Δt, on measured − clean − bias) and bias random walk (the
+    bias increments) within 10 % of imu.yaml's densities."""
+    kal = yaml.safe_load((scene / "imu.yaml").read_text(encoding="ascii"))
+    assert set(kal) == {"accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+                        "gyroscope_random_walk", "rostopic", "update_rate"}
+    _, rows = read_imu_csv(scene / "imu.csv")
+    dt = 1 / kal["update_rate"]
+    for sensor, clean, meas, bias in (("accelerometer", 1, 7, 13), ("gyroscope", 4, 10, 16)):
+        white = rows[:, meas:meas + 3] - rows[:, clean:clean + 3] - rows[:, bias:bias + 3]
+        allan = np.sqrt(0.5 * np.mean(np.diff(white, axis=0) ** 2, axis=0))  # cluster of one sample
+        assert np.allclose(allan * np.sqrt(dt), kal[f"{sensor}_noise_density"], rtol=0.1), (sensor, allan)
+        total = rows[:, meas:meas + 3] - rows[:, clean:clean + 3]
+        assert np.allclose(np.std(total, axis=0) * np.sqrt(dt), kal[f"{sensor}_noise_density"], rtol=0.1)
+        steps = np.diff(rows[:, bias:bias + 3], axis=0)
+        assert np.all(rows[0, bias:bias + 3] == 0)
+        assert np.allclose(np.std(steps, axis=0) / np.sqrt(dt), kal[f"{sensor}_random_walk"], rtol=0.1)
+
+
+def test_at_rest_the_accelerometer_reads_gravity_upwards(tmp_path_factory):
+    """Standing still in a level drive with a level head and a rotated, offset mount: the accelerometer reads
+    9.81 m/s² along the IMU's z (up), the gyroscope nothing."""
+    mount = np.eye(4)
+    mount[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]  # IMU x forward, y left, z up
+    mount[:3, 3] = [0.0, -0.1, 0.05]
+    cfg = tiny_config(3, fps=FPS, speed_mps=0.0, head={"yaw_deg": 0, "pitch_deg": 0, "roll_deg": 0},
+                      step={"bob_vertical_m": 0.0, "bob_lateral_m": 0.0})
+    cfg["tunnel"]["centreline"] = [[0, 0, 0], [20, 0, 0], [40, 0, 0]]
+    cfg["imu"] = {"extrinsic": mount.tolist(), "accelerometer_noise_density": 0.0, "accelerometer_random_walk": 0.0}
+    cfg["outputs"] = {"labels": True, "depth": False, "coco": False, "panoptic": False, "meshes": False}
+    out = tmp_path_factory.mktemp("rest") / "out"
+    run(parse_config(cfg, "tiny"), out)
+    _, rows = read_imu_csv(out / "scenes/scene_000/imu.csv")
+    assert len(rows) == 21  # 0.1 s at 200 Hz, both ends
+    assert np.allclose(rows[:, 1:4], [0.0, 0.0, 9.81], atol=1e-9)  # the IMU's z is up
+    assert np.allclose(rows[:, 4:7], 0.0, atol=1e-12)
+    assert np.array_equal(rows[:, 7:10], rows[:, 1:4])  # no accelerometer noise asked for
+    assert not np.array_equal(rows[:, 10:13], rows[:, 4:7])
+
+
+def test_without_imu_nothing_changes(tmp_path_factory, scene):
+    """The same walk without imu: exactly the other files, each with the same bytes, and no imu key."""
+    plain = _imu_walk(tmp_path_factory, None)
+    with_imu, without = (json.loads((s.parents[1] / "dataset.json").read_text()) for s in (scene, plain))
+    assert "imu" not in without["config"] and with_imu["config"]["imu"]["rate_hz"] == 200.0
+    others = [f for f in with_imu["files"] if not f.split("/")[-1].startswith("imu.")]
+    assert others == without["files"] and len(with_imu["files"]) == len(others) + 3
+    for f in others:
+        if f != "dataset.json":
+            assert (scene.parents[1] / f).read_bytes() == (plain.parents[1] / f).read_bytes(), f
