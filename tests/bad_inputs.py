@@ -34,7 +34,7 @@ from tests.helpers import TINY, stl_box
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI_MODULES = {"walk": "mine_o3d.walk", "stats": "mine_o3d.stats", "view": "mine_o3d.view", "map": "mine_o3d.map",
-               "evaluate": "mine_o3d.evaluate", "train": "mine_o3d.train.__main__"}
+               "evaluate": "mine_o3d.evaluate", "train": "mine_o3d.train.__main__", "export": "mine_o3d.export"}
 
 
 @dataclass(frozen=True)
@@ -901,4 +901,29 @@ CASES += [
     C("imu-negative-density", "imu", tiny_with(imu={"accelerometer_noise_density": -0.01}), "imu.accelerometer_noise_density: input should be greater than or equal to 0", "`imu.accelerometer_noise_density: -0.01`"),
     C("imu-negative-random-walk", "imu", tiny_with(imu={"gyroscope_random_walk": -1e-5}), "imu.gyroscope_random_walk: input should be greater than or equal to 0", "`imu.gyroscope_random_walk: -1e-5`"),
     C("imu-mount-not-rigid", "imu", tiny_with(imu={"extrinsic": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}), "imu.extrinsic: the upper-left 3×3 must be a rotation", "`imu.extrinsic` scaling x by 2"),
+]
+
+
+def export_case(fmt: str, out: str, prepare: Callable[[Path], None] | None = None) -> Callable[[Path], list[str]]:
+    """Setup: a copy of the template dataset in tmp/data, exported as ``fmt`` into ``out`` ({tmp} and {data}
+    replaced), after ``prepare(tmp)``."""
+
+    def setup(tmp: Path) -> list[str]:
+        data = dataset_with(lambda d: None)(tmp)[0]
+        if prepare is not None:
+            prepare(tmp)
+        return [fmt, data, "--out", out.replace("{tmp}", str(tmp)).replace("{data}", data)]
+
+    return setup
+
+
+# exports: never into the dataset, never over what is not an export
+CASES += [
+    C("export-into-dataset", "export", export_case("kitti", "{data}/scenes/kitti"), "inside the dataset", "`export kitti OUT --out OUT/scenes/kitti`", cli="export"),
+    C("export-is-dataset", "export", export_case("rosbag", "{data}"), "inside the dataset", "`export rosbag OUT --out OUT`", cli="export"),
+    C("export-above-dataset", "export", export_case("colmap", "{tmp}"), "holds the dataset", "`--out` a folder that holds the dataset", cli="export"),
+    C("export-over-user-files", "export", export_case("kitti", "{tmp}/notes", lambda t: (t / "notes").mkdir() or (t / "notes" / "a.txt").write_text("mine")), "holds files that are not an export of mine_o3d", "`--out` a folder of someone's files", cli="export"),
+    C("export-not-a-dataset", "export", lambda tmp: ["kitti", str(tmp), "--out", str(tmp / "k")], "not a mine_o3d dataset (no dataset.json)", "`export kitti` of a folder that is no dataset", cli="export"),
+    C("export-unknown-format", "export", export_case("bop", "{tmp}/x"), "argument format: invalid choice: 'bop'", "`export bop` (not a format)", cli="export"),
+    C("export-no-scene", "export", lambda tmp: dataset_with(lambda d: None)(tmp) and ["kitti", str(tmp / "data"), "--out", str(tmp / "k"), "--scene", "scene_007"], "no such scene in the dataset", "`--scene scene_007` of a one-scene dataset", cli="export"),
 ]
