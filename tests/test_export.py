@@ -5,6 +5,8 @@ description reads poses, times, calib and velodyne back."""
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 import yaml
@@ -218,3 +220,24 @@ def test_an_earlier_export_is_replaced_only_when_asked(data, tmp_path, capsys):
     assert "holds an earlier export; pass --overwrite" in capsys.readouterr().err
     export("transforms", data, out, "--overwrite")
     assert (out / "transforms.json").is_file() and not (out / "poses.txt").exists()
+
+
+def test_a_lens_goes_into_camera_info(tmp_path):
+    """camera.distortion → CameraInfo's plumb_bob D, in OpenCV's order, beside the integer-centre K."""
+    cfg = tiny_config(2)
+    cfg["camera"]["distortion"] = [-0.1, 0.02, 0.001, -0.002, 0.0]
+    cfg["outputs"] = {"coco": False, "panoptic": False, "meshes": False}
+    run(parse_config(cfg, "tiny"), tmp_path / "data")
+    msgs = read_bag(export("rosbag", tmp_path / "data", tmp_path / "bag"))
+    (_, info), _ = msgs["/camera/depth/camera_info"]
+    assert info.distortion_model == "plumb_bob" and list(info.d) == cfg["camera"]["distortion"]
+    assert "/camera/color/image_raw" not in msgs and "/lidar/points" not in msgs  # what the walk did not write
+    assert (info.width, info.height) == (128, 96)
+
+
+def test_without_rosbags_the_bag_export_says_what_to_install(data, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "rosbags.rosbag2", None)  # an interpreter without rosbags
+    assert main(["rosbag", str(data), "--out", str(tmp_path / "bag")]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "pip install 'mine_o3d[export]'" in line
+    assert list(tmp_path.iterdir()) == []
