@@ -5,17 +5,20 @@ before the key existed."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
 from mine_o3d.config import parse_config
+from mine_o3d.core.geometry import quat_from_matrix
 from mine_o3d.dataset.reader import read_json
 from mine_o3d.mapping.poses import read_tum
 from tests.helpers import run, tiny_config
 
 G = np.array([0.0, 0.0, -9.81])
+ROOT = Path(__file__).resolve().parents[1]
 FPS, SECONDS = 20.0, 10.0
 
 
@@ -49,29 +52,40 @@ def _matrix(q):  # (w, x, y, z) → rotation
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+def midpoints(x):
+    """``x`` at the times between samples (k + ½): 4-point Lagrange (cubic) interpolation, one-sided at the ends."""
+    m = np.empty((len(x) - 1,) + x.shape[1:])
+    m[1:-1] = (-x[:-3] + 9 * x[1:-2] + 9 * x[2:-1] - x[3:]) / 16
+    m[0] = (5 * x[0] + 15 * x[1] - 5 * x[2] + x[3]) / 16
+    m[-1] = (5 * x[-1] + 15 * x[-2] - 5 * x[-3] + x[-4]) / 16
+    return m
+
+
 def integrate_rk4(accel, gyro, dt, q, v, p):
-    """Strapdown integration, classical RK4 on the state (q, v, p) with q' = ½ q ⊗ (0, ω), v' = R(q) f + g,
-    p' = v; one step spans two samples (k, k + 1 as the midpoint, k + 2), so every stage reads a sample.
-    Returns the positions at samples 0, 2, 4, …"""
+    """Strapdown integration at the IMU rate: classical RK4 with step Δt on the state (q, v, p), q' = ½ q ⊗ (0, ω),
+    v' = R(q) f + g, p' = v; the midpoint stages read the readings interpolated by :func:`midpoints`.
+    Returns the position at every sample."""
 
     def f(state, a, w):
         q, v, _ = state
         return 0.5 * _quat_mul(q, np.concatenate([[0.0], w])), _matrix(q) @ a + G, v
 
-    out, state, h = [p.copy()], (q, v, p), 2 * dt
-    for k in range(0, len(accel) - 2, 2):
+    out, state = [p.copy()], (q, v, p)
+    a_mid, w_mid = midpoints(accel), midpoints(gyro)
+    for k in range(len(accel) - 1):
         k1 = f(state, accel[k], gyro[k])
-        k2 = f(tuple(s + h / 2 * d for s, d in zip(state, k1)), accel[k + 1], gyro[k + 1])
-        k3 = f(tuple(s + h / 2 * d for s, d in zip(state, k2)), accel[k + 1], gyro[k + 1])
-        k4 = f(tuple(s + h * d for s, d in zip(state, k3)), accel[k + 2], gyro[k + 2])
-        state = tuple(s + h / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+        k2 = f(tuple(s + dt / 2 * d for s, d in zip(state, k1)), a_mid[k], w_mid[k])
+        k3 = f(tuple(s + dt / 2 * d for s, d in zip(state, k2)), a_mid[k], w_mid[k])
+        k4 = f(tuple(s + dt * d for s, d in zip(state, k3)), accel[k + 1], gyro[k + 1])
+        state = tuple(s + dt / 6 * (a + 2 * b + 2 * c + d) for s, a, b, c, d in zip(state, k1, k2, k3, k4))
         state = (state[0] / np.linalg.norm(state[0]), state[1], state[2])
         out.append(state[2].copy())
     return np.array(out)
 
 
 def test_integrating_clean_readings_gives_back_the_walk(scene):
-    """10 s at 200 Hz, RK4 from imu.json's initial state: every frame position of groundtruth.txt within 1 mm."""
+    """10 s at 200 Hz, RK4 from imu.json's initial state: every frame position of groundtruth.txt within 1 mm
+    (0.30 mm measured)."""
     names, rows = read_imu_csv(scene / "imu.csv")
     rec = read_json(scene / "imu.json")
     assert rec["samples"] == len(rows) == int(SECONDS * 200) + 1 and names == rec["columns"]
@@ -82,12 +96,35 @@ def test_integrating_clean_readings_gives_back_the_walk(scene):
                         np.array(init["world_from_imu"])[:3, 3])
     times, poses = read_tum(scene / "groundtruth.txt")
     assert times[-1] == pytest.approx(SECONDS)
-    at = np.searchsorted(t[::2], times - 1e-9)
-    assert np.allclose(t[::2][at], times, atol=1e-9)
+    at = np.searchsorted(t, times - 1e-9)
+    assert np.allclose(t[at], times, atol=1e-9)
     err = np.linalg.norm(pos[at] - poses[:, :3, 3], axis=1)  # identity mount: the IMU is at the camera
-    print(f"RK4 at 200 Hz over {SECONDS:g} s: max position error {err.max() * 1e3:.3f} mm")
     assert err.max() < 1e-3, err.max()
     assert err.max() > 0  # the files are rounded: exact agreement would mean the comparison is empty
+
+
+def test_the_mapping_walk_integrates_too():
+    """trajectories/mapping.yaml's IMU (its walk, clean readings at 200 Hz, identity mount) over its first 10 s,
+    from the library: within 1 mm of every frame position (0.67 mm measured)."""
+    from mine_o3d.config import load_config
+    from mine_o3d.core.seeds import STREAM_TRAJECTORY
+    from mine_o3d.scene.motion import motion
+    from mine_o3d.scene.trajectory import HeadNoise
+    from mine_o3d.scene.variation import build_variation
+    from mine_o3d.sensors.imu import clean_readings, imu_times
+
+    cfg = load_config(ROOT / "trajectories" / "mapping.yaml")
+    assert cfg.imu is not None and cfg.imu.rate_hz == 200
+    var = build_variation(cfg)
+    t = imu_times(cfg.imu.rate_hz, SECONDS)
+    mo = motion(cfg.trajectory, var.scene.samples, HeadNoise(cfg.seed, 0, STREAM_TRAJECTORY), t)
+    accel, gyro = clean_readings(mo, np.eye(4))
+    qx, qy, qz, qw = quat_from_matrix(mo.world_from_camera[0, :3, :3])
+    start = mo.world_from_camera[0, :3, 3]
+    pos = integrate_rk4(accel, gyro, 1 / 200, np.array([qw, qx, qy, qz]), mo.velocity[0], start)
+    frames = var.walk.times <= SECONDS + 1e-9
+    err = np.linalg.norm(pos[::10] - var.walk.world_from_camera[frames, :3, 3], axis=1)  # 20 fps: every 10th sample
+    assert err.max() < 1e-3, err.max()
 
 
 def test_noise_matches_the_kalibr_file(scene):
