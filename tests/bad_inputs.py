@@ -920,7 +920,7 @@ def export_case(fmt: str, out: str, prepare: Callable[[Path], None] | None = Non
 # exports: never into the dataset, never over what is not an export
 CASES += [
     C("export-into-dataset", "export", export_case("kitti", "{data}/scenes/kitti"), "inside the dataset", "`export kitti OUT --out OUT/scenes/kitti`", cli="export"),
-    C("export-is-dataset", "export", export_case("rosbag", "{data}"), "inside the dataset", "`export rosbag OUT --out OUT`", cli="export"),
+    C("export-is-dataset", "export", export_case("rosbag", "{data}"), "is the dataset itself; choose an --out outside it", "`export rosbag OUT --out OUT`", cli="export"),
     C("export-above-dataset", "export", export_case("colmap", "{tmp}"), "holds the dataset", "`--out` a folder that holds the dataset", cli="export"),
     C("export-over-user-files", "export", export_case("kitti", "{tmp}/notes", lambda t: (t / "notes").mkdir() or (t / "notes" / "a.txt").write_text("mine")), "holds files that are not an export of mine_o3d", "`--out` a folder of someone's files", cli="export"),
     C("export-not-a-dataset", "export", lambda tmp: ["kitti", str(tmp), "--out", str(tmp / "k")], "not a mine_o3d dataset (no dataset.json)", "`export kitti` of a folder that is no dataset", cli="export"),

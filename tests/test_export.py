@@ -161,7 +161,7 @@ def test_rosbags_reads_every_message_back(data, tmp_path):
 
 
 def test_pycolmap_reads_the_colmap_export(data, tmp_path):
-    pycolmap = pytest.importorskip("pycolmap")
+    import pycolmap
     out = export("colmap", data, tmp_path / "colmap")
     rec = pycolmap.Reconstruction(str(out / "colmap"))
     times, gt = read_tum(data / "scenes/scene_000/groundtruth.txt")

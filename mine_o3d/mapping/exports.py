@@ -29,7 +29,9 @@ def check_out(dataset: Path, out: Path, overwrite: bool) -> None:
     """Refuse an --out inside the dataset or holding it, one that is not a folder, or one that holds anything but
     an earlier export (that one only with ``overwrite``)."""
     data, target = dataset.resolve(), out.resolve()
-    if target == data or data in target.parents:
+    if target == data:
+        raise OutputError(f"{out}: is the dataset itself; choose an --out outside it")
+    if data in target.parents:
         raise OutputError(f"{out}: inside the dataset {dataset}; choose an --out outside it")
     if target in data.parents:
         raise OutputError(f"{out}: holds the dataset {dataset}; choose an --out beside it, not above it")

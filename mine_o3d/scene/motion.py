@@ -7,7 +7,7 @@ smooth continuation here that agrees with the walk where the walk is defined:
 * the head angles are a damped oscillator stepped at the frame times, with state (θ, θ'): between frames
   t_i and t_i+1 each angle is the quintic in t that takes the state at both ends and the oscillator's
   mean acceleration there, θ'' = −ω²θ − 2ζωθ' (C², so angular acceleration is continuous). At frame
-  times angles and rates are the walk's, bit for bit;
+  times angles and rates are the walk's (to rounding);
 * the centreline's frame is sampled every ``tunnel.sample_spacing`` and linearly interpolated by the walk:
   here position and normal are cubic Hermite in the station, through the samples with their exact
   derivatives (dp/ds = T, and dN/ds = −(κ·N) T of a rotation-minimising frame), then T = p'/|p'| and N is
