@@ -70,6 +70,8 @@ def read_bag(path):
     meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["storage_identifier"] == "mcap"
     with Reader(path) as reader:
+        (static,) = [c for c in reader.connections if c.topic == "/tf_static"]
+        assert static.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
         for conn, t, raw in reader.messages():
             out.setdefault(conn.topic, []).append((t, ts.deserialize_cdr(raw, conn.msgtype)))
         assert sum(len(v) for v in out.values()) == reader.message_count

@@ -180,6 +180,16 @@ def static_transforms(scene) -> list[tuple[str, np.ndarray]]:
     return out
 
 
+def latched_qos():
+    """/tf_static's QoS as tf2 offers it: reliable, transient local, keep last 1 (a player re-offers it to late
+    subscribers)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    never = QosTime(9223372036, 854775807)  # rmw's "infinite"
+    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, never, never,
+               QosLiveliness.AUTOMATIC, never, False)
+
+
 def write_bag(scene, path: Path) -> dict[str, int]:
     """Scene ``scene`` (mine_o3d.mapping.scene_files.ExportScene) as a ROS 2 bag at ``path`` (a new folder);
     returns the messages written per topic."""
@@ -196,7 +206,8 @@ def write_bag(scene, path: Path) -> dict[str, int]:
 
         def put(topic: str, msg, ns: int) -> None:
             if topic not in conns:
-                conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=m.ts)
+                qos = (latched_qos(),) if topic == "/tf_static" else ()
+                conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=m.ts, offered_qos_profiles=qos)
             w.write(conns[topic], ns, m.ts.serialize_cdr(msg, msg.__msgtype__))
             counts[topic] = counts.get(topic, 0) + 1
 
