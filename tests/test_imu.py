@@ -103,9 +103,14 @@ def test_integrating_clean_readings_gives_back_the_walk(scene):
     assert err.max() > 0  # the files are rounded: exact agreement would mean the comparison is empty
 
 
-def test_the_mapping_walk_integrates_too():
-    """trajectories/mapping.yaml's IMU (its walk, clean readings at 200 Hz, identity mount) over its first 10 s,
-    from the library: within 1 mm of every frame position (0.67 mm measured)."""
+HELMET_IMU = np.array([[0.0, -1.0, 0.0, 0.03], [0.0, 0.0, -1.0, -0.12], [1.0, 0.0, 0.0, -0.05], [0, 0, 0, 1.0]])
+
+
+@pytest.mark.parametrize("mount", [np.eye(4), HELMET_IMU], ids=["at-the-camera", "helmet"])
+def test_the_mapping_walk_integrates_too(mount):
+    """trajectories/mapping.yaml's IMU (clean readings at 200 Hz) over its first 10 s, from the library, at the
+    camera and on a helmet mount (rotated, 13 cm off: the lever arm's ω × (ω × t) + α × t): the IMU's
+    positions within 1 mm of groundtruth's poses moved by the mount (0.65 and 0.62 mm measured)."""
     from mine_o3d.config import load_config
     from mine_o3d.core.seeds import STREAM_TRAJECTORY
     from mine_o3d.scene.motion import motion
@@ -118,12 +123,14 @@ def test_the_mapping_walk_integrates_too():
     var = build_variation(cfg)
     t = imu_times(cfg.imu.rate_hz, SECONDS)
     mo = motion(cfg.trajectory, var.scene.samples, HeadNoise(cfg.seed, 0, STREAM_TRAJECTORY), t)
-    accel, gyro = clean_readings(mo, np.eye(4))
-    qx, qy, qz, qw = quat_from_matrix(mo.world_from_camera[0, :3, :3])
-    start = mo.world_from_camera[0, :3, 3]
-    pos = integrate_rk4(accel, gyro, 1 / 200, np.array([qw, qx, qy, qz]), mo.velocity[0], start)
+    accel, gyro = clean_readings(mo, mount)
+    start = mo.world_from_camera[0] @ mount
+    qx, qy, qz, qw = quat_from_matrix(start[:3, :3])
+    v0 = mo.velocity[0] + mo.world_from_camera[0, :3, :3] @ np.cross(mo.angular_velocity[0], mount[:3, 3])
+    pos = integrate_rk4(accel, gyro, 1 / 200, np.array([qw, qx, qy, qz]), v0, start[:3, 3])
     frames = var.walk.times <= SECONDS + 1e-9
-    err = np.linalg.norm(pos[::10] - var.walk.world_from_camera[frames, :3, 3], axis=1)  # 20 fps: every 10th sample
+    truth = (var.walk.world_from_camera[frames] @ mount)[:, :3, 3]
+    err = np.linalg.norm(pos[::10] - truth, axis=1)  # 20 fps: every 10th sample
     assert err.max() < 1e-3, err.max()
 
 

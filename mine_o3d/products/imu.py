@@ -64,8 +64,8 @@ def imu_record(ic, mount: np.ndarray, n: int, world_from_imu0: np.ndarray, veloc
                        "b[k+1] = b[k] + random_walk · sqrt(1 / rate) · N(0, 1)",
         "initial_state": {"world_from_imu": world_from_imu0.tolist(), "quaternion_xyzw": q.tolist(),
                           "velocity_world_mps": velocity0.tolist()},
-        "motion": "the walk's closed form differentiated exactly; between frames the head angles are quintic and "
-                  "the centreline cubic Hermite (mine_o3d/scene/motion.py)",
+        "motion": "the walk's closed form differentiated exactly; between frames the head angles are a C3 quintic "
+                  "spline and the centreline cubic Hermite (mine_o3d/scene/motion.py)",
     }
 
 

@@ -5,9 +5,11 @@ The walk (mine_o3d/scene/trajectory.py) is a closed form of time except in two p
 smooth continuation here that agrees with the walk where the walk is defined:
 
 * the head angles are a damped oscillator stepped at the frame times, with state (θ, θ'): between frames
-  t_i and t_i+1 each angle is the quintic in t that takes the state at both ends and the oscillator's
-  mean acceleration there, θ'' = −ω²θ − 2ζωθ' (C², so angular acceleration is continuous). At frame
-  times angles and rates are the walk's (to rounding);
+  t_i and t_i+1 each angle is the quintic in t that takes the state at both ends, with second derivatives
+  at the frames chosen so that the pieces join C³ (angular acceleration and its rate are continuous; at
+  the first and last frame the oscillator's mean acceleration −ω²θ − 2ζωθ'). At frame times angles and
+  rates are the walk's (to rounding). The spline is solved over the whole walk at once: an angle between
+  two frames depends, ever less, on frames farther away;
 * the centreline's frame is sampled every ``tunnel.sample_spacing`` and linearly interpolated by the walk:
   here position and normal are cubic Hermite in the station, through the samples with their exact
   derivatives (dp/ds = T, and dN/ds = −(κ·N) T of a rotation-minimising frame), then T = p'/|p'| and N is
@@ -145,13 +147,36 @@ def _centreline(samples: FrameSamples, s: np.ndarray, speed: float):
     return pos, tan, nrm, _cross(tan, nrm)
 
 
+def _knot_accelerations(st: np.ndarray, dt: float, ends: np.ndarray) -> np.ndarray:
+    """(n, k) second derivatives at the knots that make the quintic pieces through the states ``st`` (n, k, 2)
+    C³ (third derivatives equal on both sides of every inner knot), the first and last given (``ends``, (2, k)).
+    With s = Δt²·θ'', continuity at knot i reads −s[i−1] + 6 s[i] − s[i+1] = 20 (θ[i−1] − 2θ[i] + θ[i+1])
+    + 8 Δt (θ'[i−1] − θ'[i+1]): tridiagonal and diagonally dominant."""
+    from scipy.linalg import solve_banded
+
+    f, d = st[..., 0], dt * st[..., 1]
+    n = len(st)
+    s = np.empty(f.shape)
+    s[0], s[-1] = dt * dt * ends[0], dt * dt * ends[1]
+    if n > 2:
+        rhs = 20 * (f[:-2] - 2 * f[1:-1] + f[2:]) + 8 * (d[:-2] - d[2:])
+        rhs[0] += s[0]
+        rhs[-1] += s[-1]
+        bands = np.zeros((3, n - 2))
+        bands[0, 1:], bands[1], bands[2, :-1] = -1.0, 6.0, -1.0
+        s[1:-1] = solve_banded((1, 1), bands, rhs)
+    return s / (dt * dt)
+
+
 def _head_angles(tr, noise: HeadNoise, t: np.ndarray):
-    """Jets (yaw, pitch, roll) at times ``t``: the quintic between the oscillator's states at frame times."""
+    """Jets (yaw, pitch, roll) at times ``t``: the C³ quintic spline through the oscillator's states at frame
+    times, its second derivative at the first and last knot the oscillator's mean acceleration."""
     h, dt = tr.head, 1.0 / tr.fps
     omega, zeta = 2 * np.pi * h.natural_frequency_hz, h.damping
     n = tr.frames + 1  # one state past the last frame: row i depends on steps before i only
     st = head_states(noise, n, dt, np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg]), omega, zeta)
-    acc = -omega * omega * st[..., 0] - 2 * zeta * omega * st[..., 1]
+    drift = -omega * omega * st[..., 0] - 2 * zeta * omega * st[..., 1]
+    acc = _knot_accelerations(st, dt, drift[[0, -1]])
     i, w = _segment(np.arange(n) * dt, t)
     ends = np.stack([st[i, :, 0], dt * st[i, :, 1], dt * dt * acc[i], st[i + 1, :, 0], dt * st[i + 1, :, 1],
                      dt * dt * acc[i + 1]], axis=1)  # (m, 6, 3)
