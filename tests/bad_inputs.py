@@ -900,6 +900,7 @@ CASES += [
     C("imu-slower-than-frames", "imu", tiny_with(imu={"rate_hz": 0.5}), "imu.rate_hz: 0.5 Hz is below the frame rate (trajectory.fps 1)", "`imu.rate_hz: 0.5` with `trajectory.fps: 1`"),
     C("imu-negative-density", "imu", tiny_with(imu={"accelerometer_noise_density": -0.01}), "imu.accelerometer_noise_density: input should be greater than or equal to 0", "`imu.accelerometer_noise_density: -0.01`"),
     C("imu-negative-random-walk", "imu", tiny_with(imu={"gyroscope_random_walk": -1e-5}), "imu.gyroscope_random_walk: input should be greater than or equal to 0", "`imu.gyroscope_random_walk: -1e-5`"),
+    C("imu-too-many-samples", "size budget", tiny_with(trajectory__frames=200000, imu={"rate_hz": 1000}), "imu.rate_hz: 2e+08 IMU samples over the walk's frames and variations, over the budget of 1e+07", "`imu.rate_hz: 1000` over 200000 frames at 1 fps"),
     C("imu-mount-not-rigid", "imu", tiny_with(imu={"extrinsic": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}), "imu.extrinsic: the upper-left 3×3 must be a rotation", "`imu.extrinsic` scaling x by 2"),
 ]
 

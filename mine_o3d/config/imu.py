@@ -17,6 +17,8 @@ from ..core.errors import ConfigError
 from .base import _Strict
 
 Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
+# IMU samples a run writes (variations × samples): 10^7 rows are about 2.3 GB of imu.csv, 14 hours of walk at 200 Hz
+MAX_IMU_SAMPLES = 10**7
 
 
 class ImuConfig(_Strict):
@@ -57,6 +59,10 @@ def imu_checks(cfg, path: str) -> None:
     if ic.rate_hz < cfg.trajectory.fps:
         raise ConfigError(f"{path}: imu.rate_hz: {ic.rate_hz:g} Hz is below the frame rate (trajectory.fps "
                           f"{cfg.trajectory.fps:g}); use an IMU rate of at least {cfg.trajectory.fps:g} Hz")
+    samples = (int(np.floor((cfg.trajectory.frames - 1) / cfg.trajectory.fps * ic.rate_hz + 1e-9)) + 1) * cfg.variations
+    if samples > MAX_IMU_SAMPLES:
+        raise ConfigError(f"{path}: imu.rate_hz: {samples:.3g} IMU samples over the walk's frames and variations, over "
+                          f"the budget of {MAX_IMU_SAMPLES:.0e}; lower imu.rate_hz, trajectory.frames or variations")
     if ic.extrinsic is None:
         return
     m = np.array(ic.extrinsic, dtype=np.float64)

@@ -22,13 +22,20 @@ CSV_COLUMNS = ("t_s", "accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro
                "accel_bias_x", "accel_bias_y", "accel_bias_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
 
 
-def imu_csv(samples) -> str:
-    """imu.csv's text: a header of column names, then one row per sample (time 9 decimals, readings 12
-    significant digits)."""
+CHUNK = 100_000  # samples computed and written at a time
+
+
+def write_imu_csv(path: Path, samples) -> None:
+    """imu.csv: a header of column names, then one row per sample (time 9 decimals, readings 12 significant
+    digits)."""
     cols = np.hstack([samples.accel, samples.gyro, samples.accel_measured, samples.gyro_measured,
                       samples.accel_bias, samples.gyro_bias])
-    rows = [f"{t:.9f}," + ",".join(f"{v:.12g}" for v in r) for t, r in zip(samples.times, cols)]
-    return "\n".join([",".join(CSV_COLUMNS), *rows]) + "\n"
+    with open(path, "w", encoding="ascii", newline="\n") as fh:
+        fh.write(",".join(CSV_COLUMNS) + "\n")
+        for a in range(0, len(cols), CHUNK):
+            rows = [f"{t:.9f}," + ",".join(f"{v:.12g}" for v in r)
+                    for t, r in zip(samples.times[a:a + CHUNK], cols[a:a + CHUNK])]
+            fh.write("\n".join(rows) + "\n")
 
 
 def kalibr_yaml(ic) -> str:
@@ -88,14 +95,17 @@ class Imu(Product):
         ic, mount = self.cfg.imu, camera_from_imu(self.cfg.imu)
         times = imu_times(ic.rate_hz, float(variation.walk.times[-1]))
         noise = HeadNoise(self.cfg.seed, variation.index, STREAM_TRAJECTORY)
-        mo = motion(self.cfg.trajectory, variation.scene.samples, noise, times)
-        accel, gyro = clean_readings(mo, mount)
+        accel, gyro = np.empty((len(times), 3)), np.empty((len(times), 3))
+        for a in range(0, len(times), CHUNK):
+            mo = motion(self.cfg.trajectory, variation.scene.samples, noise, times[a:a + CHUNK])
+            accel[a:a + CHUNK], gyro[a:a + CHUNK] = clean_readings(mo, mount)
+            if a == 0:
+                pose0 = mo.world_from_camera[0] @ mount
+                v0 = mo.velocity[0] + mo.world_from_camera[0, :3, :3] @ np.cross(mo.angular_velocity[0], mount[:3, 3])
         samples = noisy_readings(times, accel, gyro, ic, rng_for(self.cfg.seed, variation.index, STREAM_IMU))
-        pose0 = mo.world_from_camera[0] @ mount
-        v0 = mo.velocity[0] + mo.world_from_camera[0, :3, :3] @ np.cross(mo.angular_velocity[0], mount[:3, 3])
         s = self.info.scene_dir()
         sdir = Path(tmp) / s
-        (sdir / "imu.csv").write_text(imu_csv(samples), encoding="ascii")
+        write_imu_csv(sdir / "imu.csv", samples)
         (sdir / "imu.yaml").write_text(kalibr_yaml(ic), encoding="ascii")
         write_json(sdir / "imu.json", imu_record(ic, mount, len(times), pose0, v0), indent=2)
         return [f"{s}/imu.csv", f"{s}/imu.yaml", f"{s}/imu.json"]
