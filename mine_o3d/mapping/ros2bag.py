@@ -160,13 +160,12 @@ def _frame_messages(scene, m: _Msgs, f: int):
     return out
 
 
-def _events(scene) -> list[tuple[int, int, str, int]]:
+def _events(scene, imu_rows) -> list[tuple[int, int, str, int]]:
     """(stamp, order, kind, index) of every message group, in time order."""
     ev = [(stamp_ns(t), 1, "frame", f) for f, t in enumerate(scene.times)]
     ev += [(stamp_ns(t), 2, "scan", i) for i, t in enumerate(scene.scan_times)]
-    if scene.imu is not None:
-        _, rows = scene.imu_samples()
-        ev += [(stamp_ns(t), 3, "imu", k) for k, t in enumerate(rows[:, 0])]
+    if imu_rows is not None:
+        ev += [(stamp_ns(t), 3, "imu", k) for k, t in enumerate(imu_rows[:, 0])]
     return sorted(ev)
 
 
@@ -214,7 +213,7 @@ def write_bag(scene, path: Path) -> dict[str, int]:
         ns0 = stamp_ns(scene.times[0])
         put("/tf_static", m.tfs([m.transform(ns0, "base_link", c, t) for c, t in static_transforms(scene)]), ns0)
         imu = _imu_source(scene)
-        for ns, _, kind, i in _events(scene):
+        for ns, _, kind, i in _events(scene, imu[0]):
             if kind == "frame":
                 for topic, msg in _frame_messages(scene, m, i):
                     put(topic, msg, ns)
