@@ -89,7 +89,7 @@ def test_jpeg_frames_are_read_by_the_preview_and_the_mapping_loader(clean_and_ca
     rgb = data.rgb(1)
     jpg = cv2.cvtColor(cv2.imread(str(cam / "scenes/scene_000/rgb/000001.jpg")), cv2.COLOR_BGR2RGB)
     assert data.has_rgb and np.array_equal(rgb, jpg)
-    from mine_o3d.mapping.export import write_format
+    from mine_o3d.mapping.map_files import write_format
 
     write_format(data, "colmap")  # COLMAP's images name the frames as written
     assert "rgb/000003.jpg" in (out / "scenes/scene_000/colmap/images.txt").read_text()

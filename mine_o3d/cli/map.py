@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import OutputError
-from ..mapping.export import o3d_world, write_format, write_mesh_ply
+from ..mapping.map_files import o3d_world, write_format, write_mesh_ply
 from ..sensors.depth import PRESETS
 from .common import OneLineParser, one_line_errors, positive_int, seed_int
 

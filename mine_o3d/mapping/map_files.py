@@ -1,6 +1,8 @@
-"""A mapped scene's files in other tools' formats: its poses as COLMAP's
-text model or transforms.json beside groundtruth.txt, and the fused mesh in
-world coordinates as PLY."""
+"""The files ``python -m mine_o3d.map`` writes beside a map or a scene: the
+fused mesh in world coordinates as PLY, and (``--formats``) the scene's poses
+as COLMAP's text model or transforms.json beside its groundtruth.txt
+(``python -m mine_o3d.export`` writes them into a folder of their own:
+mapping/exports.py)."""
 
 from __future__ import annotations
 
