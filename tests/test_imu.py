@@ -14,8 +14,10 @@ import yaml
 from mine_o3d.config import parse_config
 from mine_o3d.core.geometry import quat_from_matrix
 from mine_o3d.dataset.reader import read_json
+from mine_o3d.dataset.records import read_file_list
 from mine_o3d.mapping.poses import read_tum
-from tests.helpers import run, tiny_config
+
+from .helpers import run, tiny_config
 
 G = np.array([0.0, 0.0, -9.81])
 ROOT = Path(__file__).resolve().parents[1]
@@ -179,8 +181,8 @@ def test_without_imu_nothing_changes(tmp_path_factory, scene):
     plain = _imu_walk(tmp_path_factory, None)
     with_imu, without = (json.loads((s.parents[1] / "dataset.json").read_text()) for s in (scene, plain))
     assert "imu" not in without["config"] and with_imu["config"]["imu"]["rate_hz"] == 200.0
-    others = [f for f in with_imu["files"] if not f.split("/")[-1].startswith("imu.")]
-    assert others == without["files"] and len(with_imu["files"]) == len(others) + 3
+    listed = {d: read_file_list(d) for d in (scene.parents[1], plain.parents[1])}
+    others = [f for f in listed[scene.parents[1]] if not f.split("/")[-1].startswith("imu.")]
+    assert others == list(listed[plain.parents[1]]) and len(listed[scene.parents[1]]) == len(others) + 3
     for f in others:
-        if f != "dataset.json":
-            assert (scene.parents[1] / f).read_bytes() == (plain.parents[1] / f).read_bytes(), f
+        assert (scene.parents[1] / f).read_bytes() == (plain.parents[1] / f).read_bytes(), f

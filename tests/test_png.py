@@ -65,7 +65,7 @@ def test_refuses_unknown_level():
 
 
 def test_write_error_names_the_file(tmp_path):
-    with pytest.raises(OutputError, match="missing"):
+    with pytest.raises(OSError, match="missing"):  # an OS failure, not bad input: the run keeps its frames
         write_png(tmp_path / "missing" / "x.png", CASES["grey8"])
 
 
