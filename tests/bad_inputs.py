@@ -790,6 +790,10 @@ CASES += [
     C("lidar-extrinsic-shape", "lidar", tiny_with(lidar={"extrinsic": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}), "lidar.extrinsic", "a 3×3 `extrinsic`"),
     C("lidar-every-zero", "lidar", tiny_with(lidar={"every": 0}), "lidar.every: input should be greater than or equal to 1", "`lidar.every: 0`"),
     C("lidar-unknown-key", "lidar", tiny_with(lidar={"beams": 16}), "lidar.beams: unknown key; expected one of", "`lidar.beams: 16`"),
+    C("lidar-sweep-longer-than-walk", "lidar", tiny_with(lidar={"preset": 16, "rate_hz": 0.1}), "lidar.rate_hz: a sweep at 0.1 Hz lasts 10 s, longer than the walk (5 s: 6 frames at 1 fps): no scan fits", "a 0.1 Hz sweeping LiDAR on a 5 s walk (no whole sweep fits)"),
+    C("lidar-sweep-too-many-scans", "size budget", tiny_with(trajectory__frames=1_000_000, trajectory__fps=1000.0, lidar={"preset": 128, "rate_hz": 1000.0}), "lidar.rate_hz: 999999 scans × 131712 rays", "a 1000 Hz 128-channel LiDAR sweeping a 1000 s walk (1.3e11 returns)"),
+    C("lidar-rate-zero", "lidar", tiny_with(lidar={"rate_hz": 0}), "lidar.rate_hz: input should be greater than 0", "`lidar.rate_hz: 0`"),
+    C("lidar-motion-distortion-not-bool", "lidar", tiny_with(lidar={"motion_distortion": "sometimes"}), "lidar.motion_distortion: input should be a valid boolean", "`lidar.motion_distortion: sometimes`"),
 ]
 
 

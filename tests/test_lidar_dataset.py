@@ -19,7 +19,8 @@ from mine_o3d.run.pipeline import config_key
 
 from .helpers import run, tiny_config
 
-LIDAR = {"preset": 16, "azimuth_step_deg": 2.0, "every": 2}
+LIDAR = {"preset": 16, "azimuth_step_deg": 2.0, "every": 2, "motion_distortion": False}  # one-pose scans
+# (sweeping scans: tests/test_lidar_sweep.py)
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +128,7 @@ def test_an_empty_scan_is_a_ply_open3d_reads(tmp_path):
 def test_the_channels_come_from_one_source(lidar, n_channels, elevations):
     from mine_o3d.config.lidar import sensor_of
 
-    c = tiny_config(1)
+    c = tiny_config(2)  # a sweep (the default) needs a walk at least as long as itself
     c["lidar"] = lidar
     s = sensor_of(parse_config(c).lidar)
     assert s.channels == n_channels and (s.elevations_deg[0], s.elevations_deg[-1]) == elevations

@@ -24,10 +24,11 @@ STRONG_DRIFT = Drift(0.2, 4.0, 0)  # m/√s and deg/√s: 0.10 m ATE over these 
 
 @pytest.fixture(scope="module")
 def lidar_walk(tmp_path_factory):
-    """The first 12 frames of trajectories/mapping.yaml (6 scans of its 16-channel LiDAR), meshes only."""
+    """The first 12 frames of trajectories/mapping.yaml (6 one-pose scans of its 16-channel LiDAR), meshes only."""
     data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
     assert data["lidar"]["preset"] == 16
     data["trajectory"]["frames"] = 12
+    data["lidar"]["motion_distortion"] = False  # one-pose scans: the map takes each scan's points at one pose
     data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
     out = tmp_path_factory.mktemp("lidar_map") / "out"
     run(parse_config(data), out)

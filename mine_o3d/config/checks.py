@@ -88,7 +88,7 @@ def _lidar_extrinsic(lc, path: str) -> None:
 def _lidar_checks(cfg: Config, path: str) -> None:
     if cfg.lidar is None:
         return
-    from .lidar import sensor_of
+    from .lidar import sensor_of, sweep_count
 
     _lidar_channels(cfg.lidar, path)
     _lidar_extrinsic(cfg.lidar, path)
@@ -101,11 +101,19 @@ def _lidar_checks(cfg: Config, path: str) -> None:
         raise config_error(path, "lidar.azimuth_step_deg",
                            f"{lidar.channels} channels × {lidar.azimuths} azimuths = {rays} rays per scan exceeds "
                            f"the limit of {MAX_RAYS_PER_FRAME}; raise azimuth_step_deg or use fewer channels")
-    scans = -(-cfg.trajectory.frames // cfg.lidar.every) * cfg.variations
+    sweep, tr = cfg.lidar.motion_distortion, cfg.trajectory
+    scans = sweep_count(lidar.rate_hz, tr.frames, tr.fps) if sweep else -(-tr.frames // cfg.lidar.every)
+    if sweep and scans == 0:
+        raise config_error(path, "lidar.rate_hz", f"a sweep at {lidar.rate_hz:g} Hz lasts {1 / lidar.rate_hz:g} s, "
+                                                  f"longer than the walk ({(tr.frames - 1) / tr.fps:g} s: {tr.frames} "
+                                                  f"frames at {tr.fps:g} fps): no scan fits; raise lidar.rate_hz or "
+                                                  "trajectory.frames, or set lidar.motion_distortion: false")
+    scans *= cfg.variations
     if scans * rays > MAX_RUN_PIXELS:
-        raise config_error(path, "lidar.every", f"{scans} scans × {rays} rays = {scans * rays:.3g} returns at most, "
-                                                f"over the budget of {MAX_RUN_PIXELS:.0e}; raise lidar.every or "
-                                                "azimuth_step_deg, or lower trajectory.frames")
+        key, fix = (("lidar.rate_hz", "lower lidar.rate_hz, raise azimuth_step_deg") if sweep else
+                    ("lidar.every", "raise lidar.every or azimuth_step_deg"))
+        raise config_error(path, key, f"{scans} scans × {rays} rays = {scans * rays:.3g} returns at most, over the "
+                                      f"budget of {MAX_RUN_PIXELS:.0e}; {fix}, or lower trajectory.frames")
 
 
 def _camera_checks(cfg: Config, path: str) -> None:

@@ -25,8 +25,10 @@ _FOV_RANGE = bounded_range(-90.0, 90.0)  # [lowest, highest] elevation, degrees
 
 
 class LidarConfig(_Strict):
-    """A spinning LiDAR mounted on the head: one revolution cast at every ``every``-th frame's pose, through
-    ``extrinsic``; its labelled returns go to ``scenes/<s>/lidar/<frame>.ply`` (docs/dataset-format.md)."""
+    """A spinning LiDAR mounted on the head, through ``extrinsic``: by default it sweeps on its own clock at
+    ``rate_hz``, each firing column cast from the head's pose at its own time, and its labelled, timed returns
+    go to ``scenes/<s>/lidar/<scan>.ply``; with ``motion_distortion: false`` one revolution is cast at once at
+    every ``every``-th frame's pose, into ``scenes/<s>/lidar/<frame>.ply`` (docs/dataset-format.md)."""
 
     preset: Literal[16, 32, 64, 128] | None = Field(
         None, description="16, 32, 64 or 128 channels (vertical fields of view in mine_o3d/config/lidar.py); null "
@@ -44,14 +46,20 @@ class LidarConfig(_Strict):
                                                                               "between rays of a channel" + _PRESET)
     min_range_m: float | None = Field(None, ge=0, le=1e4, description="nearest return, metres" + _PRESET)
     max_range_m: float | None = Field(None, gt=0, le=1e4, description="farthest return, metres" + _PRESET)
-    rate_hz: float | None = Field(None, gt=0, le=1000, description="revolutions per second, Hz, recorded in "
-                                                                   "lidar.json (a scan is cast at once from one "
-                                                                   "pose: no motion distortion)" + _PRESET)
+    rate_hz: float | None = Field(None, gt=0, le=1000, description="revolutions per second, Hz: scan k starts "
+                                                                   "k / rate_hz s into the walk (with "
+                                                                   "motion_distortion: false only recorded in "
+                                                                   "lidar.json)" + _PRESET)
     extrinsic: Annotated[list[Row4], Field(min_length=4, max_length=4)] | None = Field(
         None, description="camera_from_lidar 4×4 (LiDAR frame x forward, y left, z up), rows; null = the helmet "
                           "mount, 12 cm above the camera and level with it")
-    every: int = Field(1, ge=1, le=10_000_000, description="a scan at every N-th frame (count), at the frame's pose "
-                                                           "and timestamp; 1 = every frame")
+    every: int = Field(1, ge=1, le=10_000_000, description="with motion_distortion: false, a scan at every N-th "
+                                                           "frame (count), at the frame's pose and timestamp; 1 = "
+                                                           "every frame (a sweeping LiDAR scans at rate_hz)")
+    motion_distortion: bool = Field(True, description="true: a scan sweeps for 1 / rate_hz s, each azimuth column "
+                                                      "cast from the head's pose at its own time along the walk, "
+                                                      "every return timed; false: one revolution cast at once from "
+                                                      "one frame's pose (untimed)")
 
 
 @dataclass(frozen=True)
@@ -109,6 +117,23 @@ def sensor_of(lc: LidarConfig) -> Lidar:
     return Lidar(name, elevations, pick(lc.azimuth_step_deg, base.azimuth_step_deg),
                  pick(lc.min_range_m, base.min_range_m), pick(lc.max_range_m, base.max_range_m),
                  pick(lc.rate_hz, base.rate_hz))
+
+
+def sweep_count(rate_hz: float, frames: int, fps: float) -> int:
+    """How many scans a sweeping LiDAR casts: every scan whose sweep (1 / ``rate_hz`` s from its start,
+    k / ``rate_hz``) ends within the walk of ``frames`` frames at ``fps`` ((frames − 1) / fps s)."""
+    return int(np.floor((frames - 1) / fps * rate_hz + 1e-9))
+
+
+def sweep_starts(rate_hz: float, frames: int, fps: float) -> np.ndarray:
+    """(k,) float64 start times (s) of a sweeping LiDAR's scans, k / ``rate_hz`` (:func:`sweep_count` of them)."""
+    return np.arange(sweep_count(rate_hz, frames, fps)) / rate_hz
+
+
+def scan_frame(starts: np.ndarray, fps: float) -> np.ndarray:
+    """(k,) int64 frame during which each scan starts: frame f spans [f / fps, (f + 1) / fps) (to 1e-9 of a
+    frame, so that a scan starting at a frame's time belongs to that frame)."""
+    return np.floor(np.asarray(starts) * fps + 1e-9).astype(np.int64)
 
 
 def camera_from_lidar(lc: LidarConfig) -> np.ndarray:

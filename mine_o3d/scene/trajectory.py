@@ -23,6 +23,12 @@ Angles act in the camera frame (OpenCV: x right, y down, z forward):
 positive yaw turns left, positive pitch looks up, positive roll turns the
 image clockwise. Poses are world_from_camera.
 
+Between frames (:class:`WalkClock`, the pose at any time, for a sweeping
+LiDAR): the eye position and the tunnel frame are the same functions of time,
+and the head angles follow the cubic Hermite curve through the oscillators'
+states (θ, θ') at the frames either side, so the pose is C¹ in time and is the
+walk's at every frame time.
+
 Velocities (``walk(..., velocities=True)``, for motion blur): the camera's
 linear velocity (world, m/s) and angular velocity (camera frame, rad/s) at
 each frame time, by central differences over ±1 ms of the walk itself: the
@@ -186,3 +192,63 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
         return Trajectory(times=t, stations=s, world_from_camera=poses)
     v, w = _velocities(tr, samples, t, states)
     return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)
+
+
+def _rotations_batch(tan: np.ndarray, bin_: np.ndarray, ang: np.ndarray) -> np.ndarray:
+    """:func:`_rotations` for many times at once (numpy over the batch; equal to it to ~1e-16)."""
+    z = tan / np.linalg.norm(tan, axis=1, keepdims=True)
+    y = -bin_
+    y = y - np.sum(y * z, axis=1, keepdims=True) * z
+    y = y / np.linalg.norm(y, axis=1, keepdims=True)
+    out = np.stack([np.cross(y, z), y, z], axis=-1)
+    for axis, a in ((1, -ang[:, 0]), (0, ang[:, 1]), (2, ang[:, 2])):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
+        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+        i, j = [k for k in range(3) if k != axis]
+        sign = -1.0 if axis == 1 else 1.0  # rot_y's sine sits the other way round
+        ci, cj = out[:, :, i].copy(), out[:, :, j].copy()
+        out[:, :, i] = ci * c + cj * (s * sign)
+        out[:, :, j] = cj * c - ci * (s * sign)
+    return out
+
+
+class WalkClock:
+    """The walk as a function of time: ``world_from_camera(t)`` at any times within its frames' span.
+
+    The eye position and the tunnel frame are those of :func:`walk` at time t (they are functions of time);
+    the head angles, which the oscillators define at frame times, follow between frames i and i + 1 the cubic
+    Hermite curve through the angle and angular rate (θ, θ') of both: C¹, the walk's own pose at every frame
+    time (to ~1e-16) and its rates there."""
+
+    def __init__(self, cfg_traj, samples: FrameSamples, noise: HeadNoise, frames: int | None = None):
+        tr = self.tr = cfg_traj
+        self.samples, self.dt = samples, 1.0 / tr.fps
+        self.frames = tr.frames if frames is None else frames
+        h = tr.head
+        std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
+        self.states = head_states(noise, self.frames, self.dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
+
+    def stations(self, t: np.ndarray) -> np.ndarray:
+        """Stations (m) of the walker at times ``t`` (s)."""
+        return self.tr.start_station + self.tr.speed_mps * np.asarray(t, dtype=np.float64)
+
+    def head_angles(self, t: np.ndarray) -> np.ndarray:
+        """(m, 3) yaw, pitch, roll (radians) at times ``t`` (s), Hermite between the frames either side."""
+        t = np.asarray(t, dtype=np.float64)
+        if self.frames == 1:
+            return np.repeat(self.states[:1, :, 0], len(t), axis=0)
+        i = np.clip(np.floor(t / self.dt).astype(np.int64), 0, self.frames - 2)
+        u = ((t - i * self.dt) / self.dt)[:, None]
+        a, b = self.states[i], self.states[i + 1]
+        u2, u3 = u * u, u * u * u
+        return ((2 * u3 - 3 * u2 + 1) * a[..., 0] + (u3 - 2 * u2 + u) * self.dt * a[..., 1]
+                + (3 * u2 - 2 * u3) * b[..., 0] + (u3 - u2) * self.dt * b[..., 1])
+
+    def world_from_camera(self, t: np.ndarray) -> np.ndarray:
+        """(m, 4, 4) world_from_camera at times ``t`` (s) within [0, (frames − 1) / fps]."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        centre, tan, bin_, _, _ = _head_centres(self.tr, self.samples, t)
+        poses = np.zeros((len(t), 4, 4))
+        poses[:, :3, :3] = _rotations_batch(tan, bin_, self.head_angles(t))
+        poses[:, :3, 3] = centre
+        poses[:, 3, 3] = 1.0
+        return poses
