@@ -121,3 +121,39 @@ def test_a_walk_with_a_sensor_keeps_the_raycast_depth_in_depth_gt(tmp_path):
 
     cam = json.loads((a / "camera.json").read_text())
     assert cam["depth_sensor"]["model"] == "active_stereo" and cam["depth_sensor"]["dropout"] == 0.1
+
+
+def facing_reference(z: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """|cos| between each pixel's ray and the normal of the depth map, in float64 from its (rows, cols, 3)
+    back-projected points (np.gradient, np.cross): what the sensor's grazing rule is defined by."""
+    rows, cols = np.indices(z.shape, dtype=np.float64)
+    ray = np.stack([(cols + 0.5 - K[0, 2]) / K[0, 0], (rows + 0.5 - K[1, 2]) / K[1, 1], np.ones_like(rows)], -1)
+    n = np.cross(np.gradient(ray * z[..., None], axis=1), np.gradient(ray * z[..., None], axis=0))
+    norm = np.linalg.norm(n, axis=-1) * np.linalg.norm(ray, axis=-1)
+    return np.abs(np.einsum("ijk,ijk->ij", n, ray)) / np.maximum(norm, 1e-300)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 40.0, 70.0, 85.0])
+def test_the_grazing_rule_is_the_depth_maps_normal(tilt):
+    from mine_o3d.sensors.depth import _facing
+
+    d = wall_depth(3.0, tilt_deg=tilt).astype(np.float64)
+    d[100:140, 50:120] = 1.5  # a box in front: steps and edges
+    cos_ref = facing_reference(d, INTR.matrix)
+    for grazing in (60.0, 75.0, 80.0):
+        c = np.cos(np.radians(grazing))
+        got = _facing(d.astype(np.float32), INTR.matrix, c)
+        clear = np.abs(cos_ref - c) > 1e-4  # float32 may tip a pixel within 1e-4 of the threshold
+        assert np.array_equal(got[clear], cos_ref[clear] >= c), (tilt, grazing)
+        assert np.mean(got != (cos_ref >= c)) < 1e-3
+
+
+def test_each_loss_drops_its_share():
+    d = wall_depth(2.0)
+    m = sensor("time_of_flight", dropout=0.2, edge_dropout=0.0, flying=0.0)
+    kept = sense(m, d, INTR.matrix, np.random.default_rng(3)) > 0
+    share, n = kept[d > 0].mean(), (d > 0).sum()
+    assert abs(share - 0.8) < 4 * np.sqrt(0.16 / n)  # a Bernoulli(0.8) per pixel
+    dark = sense(sensor("time_of_flight", dropout=0.0, dark_dropout=0.3), d, INTR.matrix, np.random.default_rng(4),
+                 np.zeros((*d.shape, 3), np.uint8)) > 0
+    assert abs(dark[d > 0].mean() - 0.7) < 4 * np.sqrt(0.21 / n)

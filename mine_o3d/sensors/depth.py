@@ -24,6 +24,7 @@ generator passed in (seeded per frame by the caller).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 from types import MappingProxyType
 
@@ -99,65 +100,139 @@ def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.G
           rgb: np.ndarray | None = None) -> np.ndarray:
     """The depth ``model`` reports for ideal z-depth ``depth`` (rows, cols)
     float32 metres, 0 = none; ``K`` the depth grid's (3, 3); ``rgb`` (rows,
-    cols, 3) uint8 or None. Returns float32 metres, 0 = no return; finite."""
-    z = np.asarray(depth, dtype=np.float64)
+    cols, 3) uint8 or None. Returns float32 metres, 0 = no return; finite.
+
+    Float32 throughout (the depth is float32; the noise is centimetres). A
+    pixel's draws are independent of every other's, and each rule draws only
+    for the pixels it can change, in this order (float32, from ``rng``): the
+    range noise of the hits within range, the dark-surface loss of the dark
+    ones still kept (with RGB), the dropout of those still kept, the edge draw
+    of the edge pixels (lost or flying) and the flying pixels' mix."""
+    z = np.asarray(depth, dtype=np.float32)
     if model.kind == "ideal":
-        return z.astype(np.float32)
+        return z.copy()
     hit = (z > 0) & np.isfinite(z)
-    out = _noisy(model, np.where(hit, z, 1.0), K[0, 0], rng)
-    seen = hit & (z >= model.min_range_m) & (z <= model.max_range_m) & (out > 0)
-    keep = seen & (_facing(z, K) >= np.cos(np.radians(model.grazing_deg)))
+    seen = hit & (z >= model.min_range_m) & (z <= model.max_range_m)
+    out = np.zeros(z.shape, np.float32)
+    out[seen] = _noisy(model, z[seen], K[0, 0], rng)
+    seen &= out > 0
+    keep = seen & _facing(z, K, np.cos(np.radians(model.grazing_deg)))
     if rgb is not None and model.dark_dropout > 0:
-        dark = rgb.mean(axis=2) < 255.0 * model.dark_level
-        keep &= ~(dark & (rng.random(z.shape) < model.dark_dropout))
-    keep &= rng.random(z.shape) >= model.dropout
-    edge = _edges(z, hit, model.edge_jump, model.edge_px)
-    u = rng.random(z.shape)
-    keep &= ~(edge & (u < model.edge_dropout))
-    # a flying pixel mixes the two sides of an edge, whatever the normal there (a depth map's is meaningless)
-    fly = edge & (u >= model.edge_dropout) & (u < model.edge_dropout + model.flying) & seen
-    if fly.any():
-        lo = cv2.erode(np.where(hit, z, np.inf).astype(np.float32), np.ones((3, 3), np.uint8))
-        hi = cv2.dilate(np.where(hit, z, 0.0).astype(np.float32), np.ones((3, 3), np.uint8))
-        t = rng.random(z.shape)
-        out = out.copy()
-        out[fly] = lo[fly] + t[fly] * (hi[fly] - lo[fly])  # fly pixels are hits: both bounds are finite there
+        dark = np.add.reduce(rgb, axis=2, dtype=np.uint16) < 3 * 255.0 * model.dark_level  # mean of R, G, B
+        _lose(keep, keep & dark, model.dark_dropout, rng)
+    _lose(keep, keep, model.dropout, rng)
+    edge = _edges(z, hit, model.edge_jump, model.edge_px) & seen
+    u = _uniform(rng, int(np.count_nonzero(edge)))  # an edge pixel is lost, flies or stays
+    lost, flies = u < model.edge_dropout, (u >= model.edge_dropout) & (u < model.edge_dropout + model.flying)
+    keep[edge] &= ~lost
+    if flies.any():
+        # a flying pixel mixes the two sides of an edge, whatever the normal there (a depth map's is meaningless)
+        fly = np.zeros(z.shape, bool)
+        fly[edge] = flies
+        kernel = np.ones((3, 3), np.uint8)
+        lo = cv2.erode(np.where(hit, z, np.float32(np.inf)), kernel)[fly]
+        hi = cv2.dilate(np.where(hit, z, np.float32(0.0)), kernel)[fly]
+        out[fly] = lo + _uniform(rng, len(lo)) * (hi - lo)  # fly pixels are hits: both bounds are finite there
         keep |= fly
-    out = np.where(keep & np.isfinite(out), out, 0.0)
-    return out.astype(np.float32)
+    keep &= np.isfinite(out)
+    return np.where(keep, out, np.float32(0.0))
+
+
+def _uniform(rng: np.random.Generator, shape) -> np.ndarray:
+    return rng.random(shape, dtype=np.float32)
+
+
+def _lose(keep: np.ndarray, where: np.ndarray, p: float, rng: np.random.Generator) -> None:
+    """Drop each pixel of ``where`` from ``keep`` (in place) with probability ``p``, one draw each."""
+    if p > 0:
+        keep[where] = _uniform(rng, int(np.count_nonzero(where))) >= p
 
 
 def _noisy(model: DepthSensor, z: np.ndarray, focal_px: float, rng: np.random.Generator) -> np.ndarray:
-    """Range noise of the model's kind on a (rows, cols) z-depth without misses."""
-    n = rng.standard_normal(z.shape)
+    """Range noise of the model's kind on float32 z-depths (hits), float32; 0 where the disparity is ≤ 0."""
+    n = rng.standard_normal(z.shape, dtype=np.float32)
     if model.kind == "tof":
-        return z + (model.range_std_m + model.range_std_per_m * z) * n
-    fb = focal_px * model.baseline_m
-    d = fb / z + model.disparity_std_px * n
+        n *= np.float32(model.range_std_per_m) * z + np.float32(model.range_std_m)
+        return n + z
+    fb = np.float32(focal_px * model.baseline_m)
+    d = n * np.float32(model.disparity_std_px)
+    d += fb / z
     if model.disparity_step_px > 0:
-        d = np.round(d / model.disparity_step_px) * model.disparity_step_px
-    return np.where(d > 0, fb / np.maximum(d, 1e-12), 0.0)
+        step = np.float32(model.disparity_step_px)
+        d /= step
+        np.round(d, out=d)
+        d *= step
+    return np.divide(fb, d, out=np.zeros_like(d), where=d > 0)
 
 
-def _facing(z: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """|cos| of the angle between each pixel's ray and the surface normal estimated from the depth map."""
-    rows, cols = np.indices(z.shape, dtype=np.float64)
-    ray = np.stack([(cols + 0.5 - K[0, 2]) / K[0, 0], (rows + 0.5 - K[1, 2]) / K[1, 1], np.ones_like(z)], -1)
-    p = ray * z[..., None]
-    du, dv = np.gradient(p, axis=1), np.gradient(p, axis=0)
-    n = np.cross(du, dv)
-    norm = np.linalg.norm(n, axis=-1) * np.linalg.norm(ray, axis=-1)
-    return np.abs(np.einsum("ijk,ijk->ij", n, ray)) / np.maximum(norm, 1e-300)
+@functools.lru_cache(maxsize=8)
+def _rays(shape: tuple[int, int], k: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The depth grid's ray table: (1, cols) x and (rows, 1) y of the z = 1 rays through the pixel centres,
+    and (rows, cols) their squared length, float32."""
+    rows, cols = shape
+    fx, cx, fy, cy = k
+    x = ((np.arange(cols) + 0.5 - cx) / fx).astype(np.float32)[None, :]
+    y = ((np.arange(rows) + 0.5 - cy) / fy).astype(np.float32)[:, None]
+    r2 = x * x + y * y + np.float32(1.0)
+    for a in (x, y, r2):
+        a.flags.writeable = False
+    return x, y, r2
+
+
+def _differences(a: np.ndarray, axis: int) -> np.ndarray:
+    """np.gradient of a 2-D float32 array along ``axis`` times 2 inside (a[i + 1] − a[i − 1]) and times 1 at
+    the two ends (one-sided): :func:`_facing`'s test is homogeneous in each pixel's differences, so the factor
+    never shows."""
+    g = np.empty_like(a)
+    a_, g_ = (a, g) if axis == 1 else (a.T, g.T)
+    if a_.shape[1] < 2:
+        g_[:] = 0.0
+        return g
+    np.subtract(a_[:, 2:], a_[:, :-2], out=g_[:, 1:-1])
+    np.subtract(a_[:, 1], a_[:, 0], out=g_[:, 0])
+    np.subtract(a_[:, -1], a_[:, -2], out=g_[:, -1])
+    return g
+
+
+def _facing(z: np.ndarray, K: np.ndarray, cos_min: float) -> np.ndarray:
+    """Whether the angle between each pixel's ray r and the surface normal n estimated from the depth map (the
+    cross product of the back-projected points' gradients along the grid, as np.gradient gives them) is within
+    arccos(``cos_min``): |n · r| ≥ cos_min · |n| |r|, with n ≠ 0.
+
+    With p = (x z, y z, z) for the z = 1 ray r = (x, y, 1) (x a function of the column, y of the row), the
+    gradients along the columns and the rows are (∂(xz), y ∂z, ∂z) and (x ∂'z, ∂'(yz), ∂'z). With
+    A = ∂(xz) − x ∂z and B = ∂'(yz) − y ∂'z their cross product is n = (−∂z B, −∂'z A, AB + A y ∂'z + B x ∂z)
+    and n · r = AB: four 2-D differences instead of two gradients of the (rows, cols, 3) points, tested
+    squared (no square roots)."""
+    x, y, r2 = _rays(z.shape, (float(K[0, 0]), float(K[0, 2]), float(K[1, 1]), float(K[1, 2])))
+    gz_c, gz_r = _differences(z, 1), _differences(z, 0)
+    p, q = x * gz_c, y * gz_r
+    a = _differences(x * z, 1)
+    a -= p
+    b = _differences(y * z, 0)
+    b -= q
+    ab = a * b
+    nz = ab + a * q
+    nz += b * p
+    gz_c *= b
+    gz_r *= a
+    nn = gz_c * gz_c
+    nn += gz_r * gz_r
+    nn += nz * nz
+    r2nn = r2 * nn
+    r2nn *= np.float32(cos_min * cos_min)
+    return (ab * ab >= r2nn) & (nn > 0)
 
 
 def _edges(z: np.ndarray, hit: np.ndarray, jump: float, width: int) -> np.ndarray:
     """Pixels within ``width`` of a depth discontinuity (a jump over ``jump`` × z, or a hit beside a miss)."""
-    zz = np.where(hit, z, 0.0)
+    zz = np.where(hit, z, np.float32(0.0))
     e = np.zeros(z.shape, bool)
+    j = np.float32(jump)
     for a, b, ea, eb in ((zz[:-1], zz[1:], e[:-1], e[1:]), (zz[:, :-1], zz[:, 1:], e[:, :-1], e[:, 1:])):
-        big = np.abs(a - b) > jump * np.maximum(np.minimum(a, b), 1e-6)
+        big = np.abs(a - b) > j * np.maximum(np.minimum(a, b), np.float32(1e-6))
         ea |= big  # views of e: both sides of the jump
         eb |= big
     if width > 1:
-        e = cv2.dilate(e.astype(np.uint8), np.ones((2 * width - 1, 2 * width - 1), np.uint8)) > 0
+        e = cv2.dilate(e.view(np.uint8), np.ones((2 * width - 1, 2 * width - 1), np.uint8)).view(bool)
     return e & hit
