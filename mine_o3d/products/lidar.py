@@ -114,7 +114,7 @@ class LidarScans(Product):
         sdir = Path(tmp) / s
         if self.sweeping:
             times, names = self.starts, [f"lidar/{k:06d}.ply" for k in range(len(self.starts))]
-            poses = self.clock(variation).world_from_camera(times) @ self.mount
+            poses = self.clock(variation).world_from_camera(times, self.mount)
         else:
             frames = scan_frames(self.cfg.lidar, len(variation.walk.times))
             times, poses = variation.walk.times[frames], variation.walk.world_from_camera[frames] @ self.mount
@@ -146,7 +146,7 @@ class LidarScans(Product):
         """(azimuths, 4, 4) world_from_lidar of scan ``k``'s columns, at their firing times."""
         from ..sensors.lidar import column_times
 
-        return self.clock(work.variation).world_from_camera(self.starts[k] + column_times(self.sensor)[0]) @ self.mount
+        return self.clock(work.variation).world_from_camera(self.starts[k] + column_times(self.sensor)[0], self.mount)
 
     def prepare(self, work, f: int) -> None:
         if self.cfg.tunnel.cull_segment_m is None:
@@ -155,7 +155,7 @@ class LidarScans(Product):
             self.labeller(work).prepare(work.traj.world_from_camera[f] @ self.mount, float(work.traj.stations[f]))
         elif f in self._scans_of:
             k = self._scans_of[f][0]
-            pose = self.clock(work.variation).world_from_camera(self.starts[k : k + 1])[0] @ self.mount
+            pose = self.clock(work.variation).world_from_camera(self.starts[k : k + 1], self.mount)[0]
             self.labeller(work).prepare(pose, float(self._clock.stations(self.starts[k])))
 
     def capture(self, work, f: int) -> dict:

@@ -194,20 +194,66 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
     return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)
 
 
-def _rotations_batch(tan: np.ndarray, bin_: np.ndarray, ang: np.ndarray) -> np.ndarray:
-    """:func:`_rotations` for many times at once (numpy over the batch; equal to it to ~1e-16)."""
-    z = tan / np.linalg.norm(tan, axis=1, keepdims=True)
-    y = -bin_
-    y = y - np.sum(y * z, axis=1, keepdims=True) * z
-    y = y / np.linalg.norm(y, axis=1, keepdims=True)
-    out = np.stack([np.cross(y, z), y, z], axis=-1)
-    for axis, a in ((1, -ang[:, 0]), (0, ang[:, 1]), (2, ang[:, 2])):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
-        c, s = np.cos(a)[:, None], np.sin(a)[:, None]
-        i, j = [k for k in range(3) if k != axis]
-        sign = -1.0 if axis == 1 else 1.0  # rot_y's sine sits the other way round
-        ci, cj = out[:, :, i].copy(), out[:, :, j].copy()
-        out[:, :, i] = ci * c + cj * (s * sign)
-        out[:, :, j] = cj * c - ci * (s * sign)
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """(3, m) columns scaled to unit length (rows x, y, z: numpy runs over contiguous rows of m)."""
+    return v / np.sqrt(np.einsum("im,im->m", v, v))
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.empty_like(a)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.subtract(a[j] * b[k], a[k] * b[j], out=out[i])
+    return out
+
+
+def _times_rigid(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """(4, 4, n) rows of poses · ``m`` (4, 4, rigid), skipping m's zeros (a mount is mostly zeros and ones)."""
+    out = np.zeros_like(rows)
+    out[3, 3] = 1.0
+    for k in range(4):
+        for j in range(3):
+            if m[j, k] != 0.0:
+                out[:3, k] += rows[:3, j] * m[j, k]
+    out[:3, 3] += rows[:3, 3]
+    return out
+
+
+def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
+    """The runs of equal values of ``index`` (m,): (slice, value) each."""
+    cuts = [0, *(np.flatnonzero(np.diff(index)) + 1).tolist(), len(index)]
+    return [(slice(a, b), int(index[a])) for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray) -> np.ndarray:
+    """(4, 4, m) world_from_camera at times ``t`` (m,) with head angles ``ang`` (3, m), each entry a row over
+    the times: the eye position and tunnel frame of :func:`_head_centres` (FrameSamples.frame_at's
+    interpolation) and the rotation of :func:`_rotations` (equal to them to ~1e-15)."""
+    s = np.minimum(np.maximum(tr.start_station + tr.speed_mps * t, 0.0), samples.length)
+    i = np.searchsorted(samples.s, s, side="right") - 1
+    np.minimum(np.maximum(i, 0, out=i), len(samples.s) - 2, out=i)
+    f = np.empty((9, len(t)))
+    for run, k in _runs(i):  # a few stretches between centreline samples: scalar ends, one lerp each
+        lo = np.concatenate([samples.position[k], samples.tangent[k], samples.normal[k]])[:, None]
+        hi = np.concatenate([samples.position[k + 1], samples.tangent[k + 1], samples.normal[k + 1]])[:, None]
+        w = (s[run] - samples.s[k]) / (samples.s[k + 1] - samples.s[k])
+        f[:, run] = (1 - w) * lo + w * hi
+    tan, nrm = _unit_rows(f[3:6]), f[6:9]
+    nrm = _unit_rows(nrm - np.einsum("im,im->m", nrm, tan) * tan)
+    bin_ = _cross_rows(tan, nrm)
+    phase = 2 * np.pi * tr.step.frequency_hz * t
+    lateral = tr.lateral_offset + tr.step.bob_lateral_m * np.sin(phase / 2)
+    up = tr.eye_height + tr.step.bob_vertical_m * np.cos(phase)
+    out = np.zeros((4, 4, len(t)))
+    out[:3, 3] = f[0:3] + lateral * nrm + up * bin_
+    out[3, 3] = 1.0
+    y = _unit_rows(np.einsum("im,im->m", bin_, tan) * tan - bin_)  # camera_rotation(tan, bin_): columns x, y, z
+    cols = [_cross_rows(y, tan), y, tan]
+    cos, sin = np.cos(ang), np.sin(ang)
+    for k, (i0, i1) in enumerate(((0, 2), (1, 2), (0, 1))):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
+        c, sn = cos[k], sin[k]  # (rot_y(−yaw) puts −sin(−yaw) = sin(yaw) where rot_x and rot_z put −sin)
+        cols[i0], cols[i1] = cols[i0] * c + cols[i1] * sn, cols[i1] * c - cols[i0] * sn
+    for j in range(3):
+        out[:3, j] = cols[j]
     return out
 
 
@@ -217,7 +263,7 @@ class WalkClock:
     The eye position and the tunnel frame are those of :func:`walk` at time t (they are functions of time);
     the head angles, which the oscillators define at frame times, follow between frames i and i + 1 the cubic
     Hermite curve through the angle and angular rate (θ, θ') of both: C¹, the walk's own pose at every frame
-    time (to ~1e-16) and its rates there."""
+    time (to ~1e-15) and its rates there."""
 
     def __init__(self, cfg_traj, samples: FrameSamples, noise: HeadNoise, frames: int | None = None):
         tr = self.tr = cfg_traj
@@ -226,29 +272,34 @@ class WalkClock:
         h = tr.head
         std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
         self.states = head_states(noise, self.frames, self.dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
+        a, b = self.states[:-1], self.states[1:]  # (frames − 1, 3, 2): each interval's two ends
+        da, db = self.dt * a[..., 1], self.dt * b[..., 1]
+        # angle = c0 + c1 u + c2 u² + c3 u³ on u = (t − t_i) / dt ∈ [0, 1]: the Hermite curve, in powers of u
+        self._coeffs = np.stack([a[..., 0], da, 3 * (b[..., 0] - a[..., 0]) - 2 * da - db,
+                                 2 * (a[..., 0] - b[..., 0]) + da + db], -1)
 
     def stations(self, t: np.ndarray) -> np.ndarray:
         """Stations (m) of the walker at times ``t`` (s)."""
         return self.tr.start_station + self.tr.speed_mps * np.asarray(t, dtype=np.float64)
 
     def head_angles(self, t: np.ndarray) -> np.ndarray:
-        """(m, 3) yaw, pitch, roll (radians) at times ``t`` (s), Hermite between the frames either side."""
-        t = np.asarray(t, dtype=np.float64)
-        if self.frames == 1:
-            return np.repeat(self.states[:1, :, 0], len(t), axis=0)
-        i = np.clip(np.floor(t / self.dt).astype(np.int64), 0, self.frames - 2)
-        u = ((t - i * self.dt) / self.dt)[:, None]
-        a, b = self.states[i], self.states[i + 1]
-        u2, u3 = u * u, u * u * u
-        return ((2 * u3 - 3 * u2 + 1) * a[..., 0] + (u3 - 2 * u2 + u) * self.dt * a[..., 1]
-                + (3 * u2 - 2 * u3) * b[..., 0] + (u3 - u2) * self.dt * b[..., 1])
-
-    def world_from_camera(self, t: np.ndarray) -> np.ndarray:
-        """(m, 4, 4) world_from_camera at times ``t`` (s) within [0, (frames − 1) / fps]."""
+        """(3, m) yaw, pitch, roll (radians) at times ``t`` (m,) s, Hermite between the frames either side."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        centre, tan, bin_, _, _ = _head_centres(self.tr, self.samples, t)
-        poses = np.zeros((len(t), 4, 4))
-        poses[:, :3, :3] = _rotations_batch(tan, bin_, self.head_angles(t))
-        poses[:, :3, 3] = centre
-        poses[:, 3, 3] = 1.0
-        return poses
+        if self.frames == 1:
+            return np.repeat(self.states[0, :, :1], len(t), axis=1)
+        i = np.minimum(np.maximum(np.floor(t / self.dt).astype(np.int64), 0), self.frames - 2)
+        out = np.empty((3, len(t)))
+        for run, k in _runs(i):  # the frame intervals the times fall in: scalar coefficients, Horner's rule
+            u, c = (t[run] - k * self.dt) / self.dt, self._coeffs[k][:, :, None]
+            out[:, run] = ((c[:, 3] * u + c[:, 2]) * u + c[:, 1]) * u + c[:, 0]
+        return out
+
+    def world_from_camera(self, t: np.ndarray, camera_from: np.ndarray | None = None) -> np.ndarray:
+        """(m, 4, 4) world_from_camera at times ``t`` (s) within [0, (frames − 1) / fps]; with ``camera_from``
+        (4, 4), world_from_camera · camera_from (e.g. a LiDAR's mount). A view of a (4, 4, m) array: each
+        entry's m values are contiguous."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        rows = _poses_rows(self.tr, self.samples, t, self.head_angles(t))
+        if camera_from is not None:
+            rows = _times_rigid(rows, camera_from)
+        return rows.transpose(2, 0, 1)
