@@ -13,7 +13,8 @@ Two measures, in one run:
   ``camera.depth_sensor`` (structured light) and once with the ideal sensor;
   the ``write_maps`` stage (every per-frame file: label and depth PNGs, and
   the sensor) per frame for both, and their difference: what the sensor costs
-  a frame.
+  a frame (its model and the extra ``depth_gt/`` PNG). ``--rounds`` // 2
+  rounds alternate the two walks; medians.
 
 The block records the load average (both runs under the same moment's load).
 Target: at most 15 ms a 640×480 frame.
@@ -77,18 +78,22 @@ def sense_ms(frames: int, rounds: int) -> list[list[str]]:
     return rows
 
 
-def walk_ms(frames: int) -> list[list[str]]:
-    """write_maps ms per frame of the walk with and without its depth sensor."""
-    out = {}
+def walk_ms(frames: int, rounds: int) -> list[list[str]]:
+    """write_maps ms per frame of the walk with and without its depth sensor, medians of ``rounds`` rounds that
+    alternate the two (both under the same moment's load)."""
+    out: dict[bool, list[float]] = {True: [], False: []}
     with tempfile.TemporaryDirectory() as tmp:
-        for sensor in (True, False):
-            s = run(parse_config(walk_config(frames, sensor)), Path(tmp) / f"s{int(sensor)}")
-            out[sensor] = 1e3 * s.seconds["write_maps"] / frames
-    rows = [[f"walk, write_maps stage, {frames} frames, structured light", "640×480", f"{out[True]:.1f}"],
-            [f"walk, write_maps stage, {frames} frames, ideal (no sensor)", "640×480", f"{out[False]:.1f}"],
-            ["walk: the sensor's share (difference)", "640×480", f"{out[True] - out[False]:.1f}"]]
-    for r in rows:
-        print(" | ".join(r), flush=True)
+        for r in range(rounds):
+            for sensor in (True, False):
+                s = run(parse_config(walk_config(frames, sensor)), Path(tmp) / f"r{r}s{int(sensor)}")
+                out[sensor].append(1e3 * s.seconds["write_maps"] / frames)
+    on, off = (float(np.median(out[k])) for k in (True, False))
+    share = float(np.median(np.subtract(out[True], out[False])))
+    rows = [[f"walk, write_maps stage, {frames} frames, structured light", "640×480", f"{on:.1f}"],
+            [f"walk, write_maps stage, {frames} frames, ideal (no sensor)", "640×480", f"{off:.1f}"],
+            ["walk: the sensor's share (median of the rounds' differences)", "640×480", f"{share:.1f}"]]
+    for row in rows:
+        print(" | ".join(row), flush=True)
     return rows
 
 
@@ -100,7 +105,7 @@ def main() -> None:
     args = ap.parse_args()
     frames, rounds = (10, 2) if args.quick else (args.frames, args.rounds)
     load = os.getloadavg()[0]
-    rows = sense_ms(frames, rounds) + walk_ms(frames)
+    rows = sense_ms(frames, rounds) + walk_ms(frames, max(rounds // 2, 1))
     load = max(load, os.getloadavg()[0])
     publish("depth-sensor", f"### Depth-sensor model (trajectories/mapping.yaml, labels and depth only; load average "
                             f"up to {load:.1f} on {os.cpu_count()} cores)",

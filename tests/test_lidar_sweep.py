@@ -168,6 +168,20 @@ def test_sweeps_are_timed_plys_on_the_meshes(sweep_dataset):
         assert np.percentile(gap0, 99) > 10 * np.percentile(gap, 99)  # at the start's pose alone: distorted
 
 
+
+def test_a_walk_at_rest_sweeps_the_one_pose_scan(tmp_path):
+    c = tiny_config(3, fps=4.0, speed_mps=0.0, step={"bob_vertical_m": 0.0, "bob_lateral_m": 0.0},
+                    head={"yaw_deg": 0.0, "pitch_deg": 0.0, "roll_deg": 0.0})
+    c["lidar"] = dict(SWEEP)
+    run(parse_config(c), tmp_path / "sweep")
+    c["lidar"] = dict(SWEEP, motion_distortion=False)
+    run(parse_config(c), tmp_path / "once")
+    read = [o3d.t.io.read_point_cloud(str(tmp_path / d / "scenes/scene_000/lidar/000000.ply"))
+            for d in ("sweep", "once")]
+    assert "time" in read[0].point and "time" not in read[1].point
+    for key in ("positions", "range", "ring", "instance", "class_id"):
+        assert np.array_equal(read[0].point[key].numpy(), read[1].point[key].numpy()), key
+
 def test_two_workers_give_the_same_sweeps(tmp_path):
     cfg = parse_config(sweep_config(9))  # 2 s: 20 sweeps over several units of work
     run(cfg, tmp_path / "one", workers=1)

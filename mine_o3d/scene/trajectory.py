@@ -236,13 +236,13 @@ def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray) -> np
         lo = np.concatenate([samples.position[k], samples.tangent[k], samples.normal[k]])[:, None]
         hi = np.concatenate([samples.position[k + 1], samples.tangent[k + 1], samples.normal[k + 1]])[:, None]
         w = (s[run] - samples.s[k]) / (samples.s[k + 1] - samples.s[k])
-        f[:, run] = (1 - w) * lo + w * hi
+        f[:, run] = lo + (hi - lo) * w
     tan, nrm = _unit_rows(f[3:6]), f[6:9]
     nrm = _unit_rows(nrm - np.einsum("im,im->m", nrm, tan) * tan)
     bin_ = _cross_rows(tan, nrm)
-    phase = 2 * np.pi * tr.step.frequency_hz * t
-    lateral = tr.lateral_offset + tr.step.bob_lateral_m * np.sin(phase / 2)
-    up = tr.eye_height + tr.step.bob_vertical_m * np.cos(phase)
+    half = np.sin(np.pi * tr.step.frequency_hz * t)  # sin(phase / 2); cos(phase) = 1 − 2 sin²(phase / 2)
+    lateral = tr.lateral_offset + tr.step.bob_lateral_m * half
+    up = tr.eye_height + tr.step.bob_vertical_m * (1.0 - 2.0 * half * half)
     out = np.zeros((4, 4, len(t)))
     out[:3, 3] = f[0:3] + lateral * nrm + up * bin_
     out[3, 3] = 1.0
