@@ -157,3 +157,29 @@ def test_each_loss_drops_its_share():
     dark = sense(sensor("time_of_flight", dropout=0.0, dark_dropout=0.3), d, INTR.matrix, np.random.default_rng(4),
                  np.zeros((*d.shape, 3), np.uint8)) > 0
     assert abs(dark[d > 0].mean() - 0.7) < 4 * np.sqrt(0.21 / n)
+
+
+def test_a_rare_loss_drops_its_share_too():
+    d = wall_depth(2.0)
+    n = (d > 0).sum()
+    for p in (0.002, 0.02, 0.049):  # below 5 %: a binomial count of pixels, then which
+        m = sensor("time_of_flight", dropout=p, edge_dropout=0.0, flying=0.0)
+        lost = np.mean(sense(m, d, INTR.matrix, np.random.default_rng(5))[d > 0] == 0)
+        assert abs(lost - p) < 4 * np.sqrt(p * (1 - p) / n), p
+
+
+def test_the_flying_pixels_bounds_are_the_hits_around_them():
+    import cv2
+
+    from mine_o3d.sensors.depth import _sides
+
+    rng = np.random.default_rng(2)
+    z = rng.uniform(1.0, 5.0, (60, 80)).astype(np.float32)
+    hit = rng.random(z.shape) > 0.2
+    z[~hit] = 0.0
+    at = rng.random(z.shape) > 0.7
+    at[0, :] = at[-1, :] = at[:, 0] = at[:, -1] = True  # the borders too
+    lo, hi = _sides(z, hit, at)
+    kernel = np.ones((3, 3), np.uint8)
+    np.testing.assert_array_equal(lo, cv2.erode(np.where(hit, z, np.float32(np.inf)), kernel)[at])
+    np.testing.assert_array_equal(hi, cv2.dilate(np.where(hit, z, np.float32(0.0)), kernel)[at])

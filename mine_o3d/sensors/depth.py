@@ -104,7 +104,7 @@ def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.G
 
     Float32 throughout (the depth is float32; the noise is centimetres). A
     pixel's draws are independent of every other's, and each rule draws only
-    for the pixels it can change, in this order (float32, from ``rng``): the
+    for the pixels it can change, in this order (from ``rng``): the
     range noise of the hits within range, the dark-surface loss of the dark
     ones still kept (with RGB), the dropout of those still kept, the edge draw
     of the edge pixels (lost or flying) and the flying pixels' mix."""
@@ -129,9 +129,7 @@ def sense(model: DepthSensor, depth: np.ndarray, K: np.ndarray, rng: np.random.G
         # a flying pixel mixes the two sides of an edge, whatever the normal there (a depth map's is meaningless)
         fly = np.zeros(z.shape, bool)
         fly[edge] = flies
-        kernel = np.ones((3, 3), np.uint8)
-        lo = cv2.erode(np.where(hit, z, np.float32(np.inf)), kernel)[fly]
-        hi = cv2.dilate(np.where(hit, z, np.float32(0.0)), kernel)[fly]
+        lo, hi = _sides(z, hit, fly)
         out[fly] = lo + _uniform(rng, len(lo)) * (hi - lo)  # fly pixels are hits: both bounds are finite there
         keep |= fly
     keep &= np.isfinite(out)
@@ -143,9 +141,33 @@ def _uniform(rng: np.random.Generator, shape) -> np.ndarray:
 
 
 def _lose(keep: np.ndarray, where: np.ndarray, p: float, rng: np.random.Generator) -> None:
-    """Drop each pixel of ``where`` from ``keep`` (in place) with probability ``p``, one draw each."""
-    if p > 0:
+    """Drop each pixel of ``where`` from ``keep`` (in place) independently with probability ``p``.
+    A rare loss (p < 5 %) draws how many (binomial) and then which (a uniform subset, without replacement):
+    the same law as one draw per pixel, for a fraction of the draws."""
+    if p <= 0:
+        return
+    if p >= 0.05:
         keep[where] = _uniform(rng, int(np.count_nonzero(where))) >= p
+        return
+    idx = np.flatnonzero(where)
+    np.put(keep, idx[rng.choice(len(idx), rng.binomial(len(idx), p), replace=False)], False)
+
+
+def _sides(z: np.ndarray, hit: np.ndarray, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest and farthest hit among each pixel of ``at``'s 3×3 neighbours and itself (a grey erosion and
+    dilation of the hits, at those pixels only)."""
+    r, c = np.nonzero(at)
+    lo, hi = np.full(len(r), np.inf, np.float32), np.zeros(len(r), np.float32)
+    rows, cols = z.shape
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            rr, cc = r + dr, c + dc
+            inside = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+            rr, cc = np.clip(rr, 0, rows - 1), np.clip(cc, 0, cols - 1)
+            v, on = z[rr, cc], hit[rr, cc] & inside
+            np.minimum(lo, np.where(on, v, np.float32(np.inf)), out=lo)
+            np.maximum(hi, np.where(on, v, np.float32(0.0)), out=hi)
+    return lo, hi
 
 
 def _noisy(model: DepthSensor, z: np.ndarray, focal_px: float, rng: np.random.Generator) -> np.ndarray:
@@ -158,10 +180,9 @@ def _noisy(model: DepthSensor, z: np.ndarray, focal_px: float, rng: np.random.Ge
     d = n * np.float32(model.disparity_std_px)
     d += fb / z
     if model.disparity_step_px > 0:
-        step = np.float32(model.disparity_step_px)
-        d /= step
+        d *= np.float32(1.0 / model.disparity_step_px)
         np.round(d, out=d)
-        d *= step
+        d *= np.float32(model.disparity_step_px)
     return np.divide(fb, d, out=np.zeros_like(d), where=d > 0)
 
 
