@@ -227,7 +227,7 @@ def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
 def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray) -> np.ndarray:
     """(4, 4, m) world_from_camera at times ``t`` (m,) with head angles ``ang`` (3, m), each entry a row over
     the times: the eye position and tunnel frame of :func:`_head_centres` (FrameSamples.frame_at's
-    interpolation) and the rotation of :func:`_rotations` (equal to them to ~1e-15)."""
+    interpolation) and the rotation of :func:`_rotations` (equal to them to ~1e-14)."""
     s = np.minimum(np.maximum(tr.start_station + tr.speed_mps * t, 0.0), samples.length)
     i = np.searchsorted(samples.s, s, side="right") - 1
     np.minimum(np.maximum(i, 0, out=i), len(samples.s) - 2, out=i)
@@ -263,7 +263,7 @@ class WalkClock:
     The eye position and the tunnel frame are those of :func:`walk` at time t (they are functions of time);
     the head angles, which the oscillators define at frame times, follow between frames i and i + 1 the cubic
     Hermite curve through the angle and angular rate (θ, θ') of both: C¹, the walk's own pose at every frame
-    time (to ~1e-15) and its rates there."""
+    time (to ~1e-14) and its rates there."""
 
     def __init__(self, cfg_traj, samples: FrameSamples, noise: HeadNoise, frames: int | None = None):
         tr = self.tr = cfg_traj
