@@ -206,16 +206,14 @@ def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def _times_rigid(rows: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """(4, 4, n) rows of poses · ``m`` (4, 4, rigid), skipping m's zeros (a mount is mostly zeros and ones)."""
-    out = np.zeros_like(rows)
-    out[3, 3] = 1.0
-    for k in range(4):
-        for j in range(3):
-            if m[j, k] != 0.0:
-                out[:3, k] += rows[:3, j] * m[j, k]
-    out[:3, 3] += rows[:3, 3]
-    return out
+def _combine(cols: list, m: np.ndarray, k: int) -> np.ndarray | float:
+    """Σ_j cols[j] · m[j, k] over m's non-zero entries (a mount is mostly zeros and ones): (3, n) rows, or 0."""
+    acc = 0.0
+    for j in range(3):
+        if m[j, k] != 0.0:
+            term = cols[j] if m[j, k] == 1.0 else -cols[j] if m[j, k] == -1.0 else cols[j] * m[j, k]
+            acc = term if isinstance(acc, float) else acc + term
+    return acc
 
 
 def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
@@ -224,10 +222,12 @@ def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
     return [(slice(a, b), int(index[a])) for a, b in zip(cuts[:-1], cuts[1:])]
 
 
-def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray) -> np.ndarray:
-    """(4, 4, m) world_from_camera at times ``t`` (m,) with head angles ``ang`` (3, m), each entry a row over
-    the times: the eye position and tunnel frame of :func:`_head_centres` (FrameSamples.frame_at's
-    interpolation) and the rotation of :func:`_rotations` (equal to them to ~1e-14)."""
+def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray,
+                camera_from: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4, m) world_from_camera (· ``camera_from``, a rigid (4, 4), when given) at times ``t`` (m,) with head
+    angles ``ang`` (3, m), each entry a row over the times: the eye position and tunnel frame of
+    :func:`_head_centres` (FrameSamples.frame_at's interpolation) and the rotation of :func:`_rotations`
+    (equal to them to ~1e-14)."""
     s = np.minimum(np.maximum(tr.start_station + tr.speed_mps * t, 0.0), samples.length)
     i = np.searchsorted(samples.s, s, side="right") - 1
     np.minimum(np.maximum(i, 0, out=i), len(samples.s) - 2, out=i)
@@ -243,17 +243,18 @@ def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray) -> np
     half = np.sin(np.pi * tr.step.frequency_hz * t)  # sin(phase / 2); cos(phase) = 1 − 2 sin²(phase / 2)
     lateral = tr.lateral_offset + tr.step.bob_lateral_m * half
     up = tr.eye_height + tr.step.bob_vertical_m * (1.0 - 2.0 * half * half)
-    out = np.zeros((4, 4, len(t)))
-    out[:3, 3] = f[0:3] + lateral * nrm + up * bin_
-    out[3, 3] = 1.0
-    y = _unit_rows(np.einsum("im,im->m", bin_, tan) * tan - bin_)  # camera_rotation(tan, bin_): columns x, y, z
-    cols = [_cross_rows(y, tan), y, tan]
+    position = f[0:3] + lateral * nrm + up * bin_
+    cols = [-nrm, -bin_, tan]  # camera_rotation(tan, bin_): x = −N, y = −B, z = T (T, N, B orthonormal)
     cos, sin = np.cos(ang), np.sin(ang)
     for k, (i0, i1) in enumerate(((0, 2), (1, 2), (0, 1))):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
         c, sn = cos[k], sin[k]  # (rot_y(−yaw) puts −sin(−yaw) = sin(yaw) where rot_x and rot_z put −sin)
         cols[i0], cols[i1] = cols[i0] * c + cols[i1] * sn, cols[i1] * c - cols[i0] * sn
-    for j in range(3):
-        out[:3, j] = cols[j]
+    m = np.eye(4) if camera_from is None else camera_from
+    out = np.zeros((4, 4, len(t)))
+    for k in range(3):
+        out[:3, k] = _combine(cols, m, k)
+    out[:3, 3] = position + _combine(cols, m, 3)
+    out[3, 3] = 1.0
     return out
 
 
@@ -299,7 +300,4 @@ class WalkClock:
         (4, 4), world_from_camera · camera_from (e.g. a LiDAR's mount). A view of a (4, 4, m) array: each
         entry's m values are contiguous."""
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        rows = _poses_rows(self.tr, self.samples, t, self.head_angles(t))
-        if camera_from is not None:
-            rows = _times_rigid(rows, camera_from)
-        return rows.transpose(2, 0, 1)
+        return _poses_rows(self.tr, self.samples, t, self.head_angles(t), camera_from).transpose(2, 0, 1)
