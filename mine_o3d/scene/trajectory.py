@@ -23,6 +23,12 @@ Angles act in the camera frame (OpenCV: x right, y down, z forward):
 positive yaw turns left, positive pitch looks up, positive roll turns the
 image clockwise. Poses are world_from_camera.
 
+Between frames (:class:`WalkClock`, the pose at any time, for a sweeping
+LiDAR): the eye position and the tunnel frame are the same functions of time,
+and the head angles follow the cubic Hermite curve through the oscillators'
+states (θ, θ') at the frames either side, so the pose is C¹ in time and is the
+walk's at every frame time.
+
 Velocities (``walk(..., velocities=True)``, for motion blur): the camera's
 linear velocity (world, m/s) and angular velocity (camera frame, rad/s) at
 each frame time, by central differences over ±1 ms of the walk itself: the
@@ -186,3 +192,112 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
         return Trajectory(times=t, stations=s, world_from_camera=poses)
     v, w = _velocities(tr, samples, t, states)
     return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    """(3, m) columns scaled to unit length (rows x, y, z: numpy runs over contiguous rows of m)."""
+    return v / np.sqrt(np.einsum("im,im->m", v, v))
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.empty_like(a)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.subtract(a[j] * b[k], a[k] * b[j], out=out[i])
+    return out
+
+
+def _combine(cols: list, m: np.ndarray, k: int) -> np.ndarray | float:
+    """Σ_j cols[j] · m[j, k] over m's non-zero entries (a mount is mostly zeros and ones): (3, n) rows, or 0."""
+    acc = 0.0
+    for j in range(3):
+        if m[j, k] != 0.0:
+            term = cols[j] if m[j, k] == 1.0 else -cols[j] if m[j, k] == -1.0 else cols[j] * m[j, k]
+            acc = term if isinstance(acc, float) else acc + term
+    return acc
+
+
+def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
+    """The runs of equal values of ``index`` (m,): (slice, value) each."""
+    cuts = [0, *(np.flatnonzero(np.diff(index)) + 1).tolist(), len(index)]
+    return [(slice(a, b), int(index[a])) for a, b in zip(cuts[:-1], cuts[1:])]
+
+
+def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray,
+                camera_from: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4, m) world_from_camera (· ``camera_from``, a rigid (4, 4), when given) at times ``t`` (m,) with head
+    angles ``ang`` (3, m), each entry a row over the times: the eye position and tunnel frame of
+    :func:`_head_centres` (FrameSamples.frame_at's interpolation) and the rotation of :func:`_rotations`
+    (equal to them to ~1e-14)."""
+    s = np.minimum(np.maximum(tr.start_station + tr.speed_mps * t, 0.0), samples.length)
+    i = np.searchsorted(samples.s, s, side="right") - 1
+    np.minimum(np.maximum(i, 0, out=i), len(samples.s) - 2, out=i)
+    f = np.empty((9, len(t)))
+    for run, k in _runs(i):  # a few stretches between centreline samples: scalar ends, one lerp each
+        lo = np.concatenate([samples.position[k], samples.tangent[k], samples.normal[k]])[:, None]
+        hi = np.concatenate([samples.position[k + 1], samples.tangent[k + 1], samples.normal[k + 1]])[:, None]
+        w = (s[run] - samples.s[k]) / (samples.s[k + 1] - samples.s[k])
+        f[:, run] = lo + (hi - lo) * w
+    tan, nrm = _unit_rows(f[3:6]), f[6:9]
+    nrm = _unit_rows(nrm - np.einsum("im,im->m", nrm, tan) * tan)
+    bin_ = _cross_rows(tan, nrm)
+    half = np.sin(np.pi * tr.step.frequency_hz * t)  # sin(phase / 2); cos(phase) = 1 − 2 sin²(phase / 2)
+    lateral = tr.lateral_offset + tr.step.bob_lateral_m * half
+    up = tr.eye_height + tr.step.bob_vertical_m * (1.0 - 2.0 * half * half)
+    position = f[0:3] + lateral * nrm + up * bin_
+    cols = [-nrm, -bin_, tan]  # camera_rotation(tan, bin_): x = −N, y = −B, z = T (T, N, B orthonormal)
+    cos, sin = np.cos(ang), np.sin(ang)
+    for k, (i0, i1) in enumerate(((0, 2), (1, 2), (0, 1))):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
+        c, sn = cos[k], sin[k]  # (rot_y(−yaw) puts −sin(−yaw) = sin(yaw) where rot_x and rot_z put −sin)
+        cols[i0], cols[i1] = cols[i0] * c + cols[i1] * sn, cols[i1] * c - cols[i0] * sn
+    m = np.eye(4) if camera_from is None else camera_from
+    out = np.zeros((4, 4, len(t)))
+    for k in range(3):
+        out[:3, k] = _combine(cols, m, k)
+    out[:3, 3] = position + _combine(cols, m, 3)
+    out[3, 3] = 1.0
+    return out
+
+
+class WalkClock:
+    """The walk as a function of time: ``world_from_camera(t)`` at any times within its frames' span.
+
+    The eye position and the tunnel frame are those of :func:`walk` at time t (they are functions of time);
+    the head angles, which the oscillators define at frame times, follow between frames i and i + 1 the cubic
+    Hermite curve through the angle and angular rate (θ, θ') of both: C¹, the walk's own pose at every frame
+    time (to ~1e-14) and its rates there."""
+
+    def __init__(self, cfg_traj, samples: FrameSamples, noise: HeadNoise, frames: int | None = None):
+        tr = self.tr = cfg_traj
+        self.samples, self.dt = samples, 1.0 / tr.fps
+        self.frames = tr.frames if frames is None else frames
+        h = tr.head
+        std = np.radians([h.yaw_deg, h.pitch_deg, h.roll_deg])
+        self.states = head_states(noise, self.frames, self.dt, std, 2 * np.pi * h.natural_frequency_hz, h.damping)
+        a, b = self.states[:-1], self.states[1:]  # (frames − 1, 3, 2): each interval's two ends
+        da, db = self.dt * a[..., 1], self.dt * b[..., 1]
+        # angle = c0 + c1 u + c2 u² + c3 u³ on u = (t − t_i) / dt ∈ [0, 1]: the Hermite curve, in powers of u
+        self._coeffs = np.stack([a[..., 0], da, 3 * (b[..., 0] - a[..., 0]) - 2 * da - db,
+                                 2 * (a[..., 0] - b[..., 0]) + da + db], -1)
+
+    def stations(self, t: np.ndarray) -> np.ndarray:
+        """Stations (m) of the walker at times ``t`` (s)."""
+        return self.tr.start_station + self.tr.speed_mps * np.asarray(t, dtype=np.float64)
+
+    def head_angles(self, t: np.ndarray) -> np.ndarray:
+        """(3, m) yaw, pitch, roll (radians) at times ``t`` (m,) s, Hermite between the frames either side."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        if self.frames == 1:
+            return np.repeat(self.states[0, :, :1], len(t), axis=1)
+        i = np.minimum(np.maximum(np.floor(t / self.dt).astype(np.int64), 0), self.frames - 2)
+        out = np.empty((3, len(t)))
+        for run, k in _runs(i):  # the frame intervals the times fall in: scalar coefficients, Horner's rule
+            u, c = (t[run] - k * self.dt) / self.dt, self._coeffs[k][:, :, None]
+            out[:, run] = ((c[:, 3] * u + c[:, 2]) * u + c[:, 1]) * u + c[:, 0]
+        return out
+
+    def world_from_camera(self, t: np.ndarray, camera_from: np.ndarray | None = None) -> np.ndarray:
+        """(m, 4, 4) world_from_camera at times ``t`` (s) within [0, (frames − 1) / fps]; with ``camera_from``
+        (4, 4), world_from_camera · camera_from (e.g. a LiDAR's mount). A view of a (4, 4, m) array: each
+        entry's m values are contiguous."""
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        return _poses_rows(self.tr, self.samples, t, self.head_angles(t), camera_from).transpose(2, 0, 1)
