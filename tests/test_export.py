@@ -27,7 +27,8 @@ FRAMES = 9
 def data(tmp_path_factory):
     cfg = tiny_config(FRAMES, fps=20.0)
     cfg["imu"] = {"rate_hz": 100}
-    cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 3.0, "every": 2, "max_range_m": 30}
+    # one-pose scans at every 2nd frame: KITTI pairs one scan with each image (sweeping scans: the bag only)
+    cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 3.0, "every": 2, "max_range_m": 30, "motion_distortion": False}
     cfg["outputs"] = {"rgb": True, "coco": False, "panoptic": False, "meshes": False}
     out = tmp_path_factory.mktemp("export") / "data"
     run(parse_config(cfg, "tiny"), out)
@@ -243,3 +244,16 @@ def test_without_rosbags_the_bag_export_says_what_to_install(data, tmp_path, mon
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "pip install 'mine_o3d[export]'" in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_kitti_refuses_a_lidar_that_sweeps_on_its_own_clock(tmp_path, capsys):
+    cfg = tiny_config(6, fps=20.0)
+    cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 6.0, "max_range_m": 30, "rate_hz": 20}  # sweeps: the default
+    cfg["outputs"] = {"rgb": True, "coco": False, "panoptic": False, "meshes": False}
+    run(parse_config(cfg, "tiny"), tmp_path / "data")
+    assert main(["kitti", str(tmp_path / "data"), "--out", str(tmp_path / "k")]) == 2
+    assert "pairs one scan with each image" in capsys.readouterr().err
+    assert not (tmp_path / "k").exists()
+    bag = export("rosbag", tmp_path / "data", tmp_path / "bag")  # the bag takes it, each point timed
+    clouds = read_bag(bag)["/lidar/points"]
+    assert clouds and len(clouds) == len(read_tum(tmp_path / "data/scenes/scene_000/lidar_poses.txt")[0])

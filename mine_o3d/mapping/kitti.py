@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.errors import OutputError
 from ..core.geometry import se3_inverse_batch
 from ..dataset.reader import read_png
 from ..dataset.writers.png import encode_png
@@ -43,7 +44,11 @@ def _row(m: np.ndarray) -> str:
 
 
 def kitti_frames(scene) -> list[int]:
-    """The dataset frames the sequence holds, in order."""
+    """The dataset frames the sequence holds, in order. KITTI pairs each scan with the image of its index, so
+    scans on the LiDAR's own clock (``lidar.motion_distortion``) are refused."""
+    if scene.lidar is not None and scene.lidar.get("motion_distortion", False):
+        raise OutputError(f"{scene.root}: its LiDAR sweeps on its own clock, but KITTI's layout pairs one scan with "
+                          "each image; export it as rosbag, or walk with lidar.motion_distortion: false")
     return list(scene.scan_frames) if scene.lidar is not None else list(range(len(scene.times)))
 
 
