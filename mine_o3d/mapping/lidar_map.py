@@ -30,7 +30,7 @@ from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
 from .fusion import to_world, voxel_key
 from .metrics import _thin, score_points
-from .poses import Drift, ate_rmse, drifted, read_tum, rpe
+from .poses import Drift, ate_rmse, drifted, read_lidar_list, rpe
 
 # ICP (:func:`icp`): correspondences within 4 voxels, Tukey's robust loss at 1 voxel (returns of surfaces
 # the map has not seen yet are outliers, not constraints), at most 50 Gauss-Newton steps. With Open3D's
@@ -89,20 +89,10 @@ def load_lidar_scene(out: Path, name: str) -> LidarScene:
         if not (root / need).is_file():
             raise OutputError(f"{root / need}: missing; LiDAR mapping needs {key} in the walk's YAML")
     origin = np.array(read_json(root / "camera.json")["local_origin"], dtype=np.float64)
-    times, poses = read_tum(root / "lidar_poses.txt")
+    times, poses, frames = read_lidar_list(root)
     poses = poses.copy()
     poses[:, :3, 3] -= origin
-    frames = []
-    for n, line in enumerate((root / "lidar.txt").read_text(encoding="ascii").splitlines(), 1):
-        if line.strip() and not line.startswith("#"):
-            stem = line.split()[-1].rsplit("/", 1)[-1].removesuffix(".ply")
-            if not stem.isdigit():
-                raise OutputError(f"{root / 'lidar.txt'}:{n}: expected 'timestamp lidar/<frame>.ply'")
-            frames.append(int(stem))
-    if len(frames) != len(times):
-        raise OutputError(f"{root}: lidar.txt lists {len(frames)} scans but lidar_poses.txt {len(times)}; "
-                          "re-run the walk")
-    return LidarScene(root, name, origin, times, poses, frames, read_json(root / "lidar.json"))
+    return LidarScene(root, name, origin, times, poses, list(frames), read_json(root / "lidar.json"))
 
 
 @dataclass(frozen=True)

@@ -160,3 +160,20 @@ def rpe_table(gt: np.ndarray, est: np.ndarray) -> dict:
     """RPE at every delta of RPE_FRAMES shorter than the run and RPE_METRES the GT path holds."""
     by_m = [rpe_distance(gt, est, d) for d in RPE_METRES]
     return {"frames": [rpe(gt, est, d) for d in RPE_FRAMES if d < len(gt)], "metres": [r for r in by_m if r]}
+
+
+def read_lidar_list(root: Path) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """A scene's LiDAR scans: (n,) start times and (n, 4, 4) world_from_lidar of lidar_poses.txt, and the
+    number of each scan's file in lidar.txt (lidar/<number>.ply), checked to agree."""
+    times, poses = read_tum(root / "lidar_poses.txt")
+    numbers = []
+    for n, line in enumerate((root / "lidar.txt").read_text(encoding="ascii").splitlines(), 1):
+        if line.strip() and not line.startswith("#"):
+            stem = line.split()[-1].rsplit("/", 1)[-1].removesuffix(".ply")
+            if not stem.isdigit():
+                raise OutputError(f"{root / 'lidar.txt'}:{n}: expected 'timestamp lidar/<number>.ply'")
+            numbers.append(int(stem))
+    if len(numbers) != len(times):
+        raise OutputError(f"{root}: lidar.txt lists {len(numbers)} scans but lidar_poses.txt {len(times)}; re-run "
+                          "the walk")
+    return times, poses, tuple(numbers)

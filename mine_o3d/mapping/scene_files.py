@@ -12,7 +12,7 @@ import numpy as np
 
 from ..core.errors import OutputError
 from ..dataset.reader import read_json
-from .poses import read_tum
+from .poses import read_lidar_list, read_tum
 
 _PLY_TYPES = MappingProxyType({"float": "<f4", "double": "<f8", "int": "<i4", "uint": "<u4", "short": "<i2",
                                "ushort": "<u2", "uchar": "u1", "char": "i1"})
@@ -92,18 +92,8 @@ def read_ply(path: Path) -> np.ndarray:
 def _scans(root: Path) -> tuple[dict | None, np.ndarray, np.ndarray, tuple]:
     if not (root / "lidar.json").is_file():
         return None, np.zeros(0), np.zeros((0, 4, 4)), ()
-    times, poses = read_tum(root / "lidar_poses.txt")
-    frames = []
-    for n, line in enumerate((root / "lidar.txt").read_text(encoding="ascii").splitlines(), 1):
-        if line.strip() and not line.startswith("#"):
-            stem = line.split()[-1].rsplit("/", 1)[-1].removesuffix(".ply")
-            if not stem.isdigit():
-                raise OutputError(f"{root / 'lidar.txt'}:{n}: expected 'timestamp lidar/<frame>.ply'")
-            frames.append(int(stem))
-    if len(frames) != len(times):
-        raise OutputError(f"{root}: lidar.txt lists {len(frames)} scans but lidar_poses.txt {len(times)}; re-run "
-                          "the walk")
-    return read_json(root / "lidar.json"), times, poses, tuple(frames)
+    times, poses, frames = read_lidar_list(root)
+    return read_json(root / "lidar.json"), times, poses, frames
 
 
 def load_export_scene(out: Path, name: str | None) -> ExportScene:
