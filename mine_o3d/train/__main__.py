@@ -3,7 +3,9 @@ torchvision's Mask R-CNN R50-FPN on a mine_o3d dataset (by default the source's
 recipe: COCO weights from --weights, backbone frozen, SGD lr 0.004 lowered each
 epoch, weight decay 0.0002, 5 epochs, about 300/29 images held out by scene),
 scoring the held-out images after every epoch into DIR/epochs.md and
-DIR/epochs.csv; ``--predict IMAGES --weights CKPT --out DIR2`` runs a trained
+DIR/epochs.csv; ``--arch r18 --schedule scratch --time-budget MIN`` trains the
+light model from scratch by iterations (warm-up, cosine decay, augmentation),
+scored ``--evaluations`` times; ``--predict IMAGES --weights CKPT --out DIR2`` runs a trained
 model on any folder of images. Bad input: one line, exit status 2.
 """
 
@@ -16,6 +18,7 @@ from pathlib import Path
 
 from ..cli import OneLineParser, fraction, one_line_errors, positive_float, positive_int, seed_int
 from ..errors import OutputError
+from .model import ARCHS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,14 +31,28 @@ def build_parser() -> argparse.ArgumentParser:
     a("--weights", type=Path, default=None,
       help="local weights file: torchvision's maskrcnn_resnet50_fpn[_v2]_coco-*.pth (heads replaced for our classes) "
            "or a checkpoint of ours; never downloaded. Without it the model trains from scratch")
-    a("--arch", choices=("v1", "v2"), default="v1", help="Mask R-CNN R50-FPN v1, or v2 (torchvision's 'improved')")
+    a("--arch", choices=ARCHS, default="v1",
+      help="Mask R-CNN R50-FPN v1, or v2 (torchvision's 'improved'), or r18: the light ResNet-18 one for training "
+           "from scratch on a CPU (docs/training.md)")
     a("--backbone", choices=("auto", "frozen", "trainable"), default="auto",
       help="the ResNet body: frozen (no gradients, frozen BatchNorm) or trainable; auto: frozen with --weights, "
            "trainable from scratch")
-    a("--epochs", type=positive_int, default=5, help="epochs")
+    a("--schedule", choices=("paper", "scratch"), default="paper",
+      help="paper: the source's fine-tuning schedule by epochs (--lr lowered by --lr-gamma after each); scratch: "
+           "by iterations, linear warm-up then cosine decay over --iterations and/or --time-budget, augmentation")
+    a("--epochs", type=positive_int, default=5, help="epochs (paper schedule)")
+    a("--iterations", type=positive_int, default=None, help="scratch schedule: iterations of the run")
+    a("--time-budget", type=positive_float, default=None,
+      help="scratch schedule: minutes of training (evaluation not counted); with --iterations, whichever ends first")
+    a("--warmup", type=positive_int, default=100, help="scratch schedule: iterations of the linear warm-up")
+    a("--evaluations", type=positive_int, default=5,
+      help="scratch schedule: times the held-out images are scored, at even steps of the run (the learning curve)")
+    a("--no-augment", action="store_true",
+      help="scratch schedule: no augmentation (default: horizontal flips and a 0.8-1.25 zoom, training images only)")
     a("--batch-size", type=positive_int, default=2, help="images per iteration")
-    a("--lr", type=positive_float, default=0.004, help="SGD learning rate of the first epoch")
-    a("--lr-gamma", type=fraction, default=0.5, help="factor applied to the learning rate after every epoch")
+    a("--lr", type=positive_float, default=None,
+      help="SGD base learning rate (default: 0.004 for the paper schedule, 0.01 for scratch)")
+    a("--lr-gamma", type=fraction, default=0.5, help="paper schedule: factor applied to the rate after every epoch")
     a("--momentum", type=float, default=0.9, help="SGD momentum")
     a("--weight-decay", type=float, default=0.0002, help="SGD weight decay")
     a("--split", choices=("auto", "scene", "frame"), default="auto",
@@ -86,19 +103,46 @@ def run_predict(args) -> int:
     return 0
 
 
+def check_schedule_flags(args) -> None:
+    """Flags that belong to the other schedule, or a scratch run with no end, are one line."""
+    given = {f: getattr(args, f.lstrip("-").replace("-", "_")) for f in
+             ("--iterations", "--time-budget", "--max-iters")}
+    if args.schedule == "paper":
+        for flag in ("--iterations", "--time-budget"):
+            if given[flag] is not None:
+                raise OutputError(f"{flag}: only with --schedule scratch (the paper schedule runs --epochs)")
+        if args.no_augment:
+            raise OutputError("--no-augment: only with --schedule scratch (the paper schedule has no augmentation)")
+        return
+    if given["--max-iters"] is not None:
+        raise OutputError("--max-iters: only with --schedule paper; a scratch run ends at --iterations")
+    if given["--iterations"] is None and given["--time-budget"] is None:
+        raise OutputError("--schedule scratch needs --iterations N or --time-budget MINUTES (or both)")
+    if args.iterations is not None and args.warmup >= args.iterations:
+        raise OutputError(f"--warmup {args.warmup}: must be fewer than --iterations {args.iterations}")
+
+
 def run_train(args) -> int:
     from .loop import Settings, train
 
     if args.dataset is None:
         raise OutputError("--dataset is required to train (or pass --predict IMAGES)")
+    check_schedule_flags(args)
+    from .augment import FLIP, SCALE
+
     frozen = args.backbone == "frozen" or (args.backbone == "auto" and args.weights is not None)
+    scratch = args.schedule == "scratch"
+    lr = args.lr if args.lr is not None else 0.01 if scratch else 0.004
     s = Settings(dataset=Path(args.dataset), out=Path(args.out), weights=args.weights, arch=args.arch, frozen=frozen,
-                 epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, lr_gamma=args.lr_gamma,
+                 schedule=args.schedule, iterations=args.iterations, time_budget=args.time_budget,
+                 warmup=args.warmup, evaluations=args.evaluations,
+                 augment=None if args.no_augment or not scratch else (FLIP, *SCALE),
+                 epochs=args.epochs, batch_size=args.batch_size, lr=lr, lr_gamma=args.lr_gamma,
                  momentum=args.momentum, weight_decay=args.weight_decay, split=args.split,
                  val_fraction=args.val_fraction, seed=args.seed, device=args.device, max_iters=args.max_iters,
                  light=args.light, resume=args.resume, progress=not args.no_progress)
     m = train(s)
-    print(f"wrote {s.out / 'epochs.md'}; last epoch: mask AP {m.get('segm_ap')}, PQ {m.get('pq')}")
+    print(f"wrote {s.out / 'epochs.md'}; last evaluation: mask AP {m.get('segm_ap')}, PQ {m.get('pq')}")
     return 0
 
 

@@ -1,7 +1,8 @@
 """The training run: SGD over the training frames for a number of epochs, a
 checkpoint after each, then the model on the held-out frames scored by
 ``mine_o3d.evaluate`` and one row added to DIR/epochs.csv and DIR/epochs.md
-(the source's Table 2: epoch, loss, AP, PQ and the IoUs)."""
+(the source's Table 2: epoch, loss, AP, PQ and the IoUs). ``--schedule
+scratch`` runs by iterations instead (scratch.py)."""
 
 from __future__ import annotations
 
@@ -15,9 +16,10 @@ from pathlib import Path
 
 from ..errors import OutputError
 from .data import VAL_FRACTION, Frames, read_instances, read_rgb, split_images, write_ids
+from .schedule import compact, describe
 
-COLUMNS = ("epoch", "iterations", "loss", "lr", "segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq",
-           "instance_iou", "dice", "semantic_miou", "seconds")
+METRICS = ("segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq", "instance_iou", "dice", "semantic_miou")
+COLUMNS = ("epoch", "iterations", "loss", "lr", *METRICS, "seconds", "schedule")
 
 
 @dataclass(frozen=True)
@@ -29,7 +31,13 @@ class Settings:
     weights: Path | None = None
     arch: str = "v1"
     frozen: bool = True
+    schedule: str = "paper"
     epochs: int = 5
+    iterations: int | None = None
+    time_budget: float | None = None  # minutes of training (evaluation not counted)
+    warmup: int = 100
+    evaluations: int = 5
+    augment: tuple[float, float, float] | None = None  # (flip chance, lowest zoom, highest zoom)
     batch_size: int = 2
     lr: float = 0.004
     lr_gamma: float = 0.5
@@ -67,7 +75,7 @@ def resolve_device(name: str):
 
 
 def last_checkpoint(out: Path) -> Path | None:
-    found = sorted((out / "checkpoints").glob("epoch_*.pt"))
+    found = sorted((out / "checkpoints").glob("epoch_*.pt")) + sorted((out / "checkpoints").glob("iter_*.pt"))
     return found[-1] if found else None
 
 
@@ -78,7 +86,7 @@ def check_out(s: Settings) -> None:
     if not s.resume and s.out.is_dir() and any(s.out.iterdir()):
         raise OutputError(f"{s.out}: --out is not empty; pass --resume to continue a run there, or another --out")
     if s.resume and last_checkpoint(s.out) is None:
-        raise OutputError(f"{s.out}: --resume: no checkpoints/epoch_*.pt there; start without --resume")
+        raise OutputError(f"{s.out}: --resume: no checkpoints/epoch_*.pt or iter_*.pt there; start without --resume")
 
 
 def collate(batch):
@@ -110,12 +118,13 @@ def train_epoch(model, opt, loader, device, epoch: int, s: Settings) -> tuple[fl
     return (total / n if n else float("nan")), n
 
 
-def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) -> dict:
-    """The model on the held-out frames: DIR/epoch_NNN/predictions.json and its evaluation there."""
+def evaluate_epoch(model, device, data: dict, split, name: str, s: Settings) -> dict:
+    """The model on the held-out frames: DIR/NAME/predictions.json (NAME: epoch_NNN or iter_NNNNNN) and its
+    evaluation there."""
     from .. import evaluate
     from .infer import predict
 
-    edir = s.out / f"epoch_{epoch:03d}"
+    edir = s.out / name
     edir.mkdir(parents=True, exist_ok=True)
     images = {img["id"]: img for img in data["images"]}
     results = predict(model, ((i, read_rgb(s.dataset / images[i]["file_name"])) for i in split.val), device)
@@ -124,24 +133,25 @@ def evaluate_epoch(model, device, data: dict, split, epoch: int, s: Settings) ->
     return evaluate.run(s.dataset, edir / "predictions.json", edir, images=str(ids))
 
 
-def write_tables(out: Path, rows: list[dict]) -> None:
-    """epochs.csv and epochs.md from all rows so far."""
+def write_tables(out: Path, rows: list[dict], columns: tuple[str, ...] = COLUMNS, per: str = "epoch") -> None:
+    """epochs.csv and epochs.md from all rows so far (one per epoch, or per evaluation of a scratch run);
+    the schedule of the last row heads epochs.md."""
     with open(out / "epochs.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w = csv.DictWriter(f, fieldnames=columns)
         w.writeheader()
         w.writerows(rows)
-    pct = ("segm_ap", "segm_ap50", "segm_ap75", "bbox_ap", "pq", "sq", "rq", "instance_iou", "dice", "semantic_miou")
+    shown = [k for k in columns if k != "schedule"]
 
     def cell(k, v):
         if v in (None, ""):
             return "–"
-        return f"{100 * float(v):.2f}" if k in pct else f"{float(v):.4g}" if k in ("loss", "lr", "seconds") else v
+        return f"{100 * float(v):.2f}" if k in METRICS else f"{float(v):.4g}" if k in ("loss", "lr", "seconds") else v
 
-    lines = ["# Training: one row per epoch", "",
+    lines = [f"# Training: one row per {per}", "", f"Schedule: `{rows[-1]['schedule']}`." if rows else "", "",
              "Figures on the held-out images, in %: mask AP is COCO AP@[.5:.95] (the source's \"IoU\" column, "
              "docs/evaluation.md), instance IoU the per-instance reading.", "",
-             "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(str(cell(k, r.get(k))) for k in COLUMNS) + " |" for r in rows]
+             "| " + " | ".join(shown) + " |", "|" + "---|" * len(shown)]
+    lines += ["| " + " | ".join(str(cell(k, r.get(k))) for k in shown) + " |" for r in rows]
     (out / "epochs.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
@@ -164,18 +174,18 @@ def set_up(s: Settings):
     torch.manual_seed(s.seed)
     ckpt = last_checkpoint(s.out) if s.resume else None
     model, meta = model_from(s.arch, ckpt or s.weights, num_classes, size, s.light, s.frozen)
+    meta = {**meta, "schedule": describe(s)}
     opt = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=s.lr, momentum=s.momentum,
                           weight_decay=s.weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=1, gamma=s.lr_gamma)  # lowered after every epoch
-    first = 1
+    state = {}
     if ckpt is not None:
         state = torch.load(ckpt, map_location="cpu", weights_only=True)
         if state.get("settings") != s.key():
             raise OutputError(f"{ckpt}: --resume: that run had other settings; use the same flags or another --out")
         opt.load_state_dict(state["optimizer"])
         sched.load_state_dict(state["scheduler"])
-        first = state["epoch"] + 1
-    return data, model, meta, opt, sched, first
+    return data, model, meta, opt, sched, state
 
 
 def train(s: Settings) -> dict:
@@ -185,9 +195,14 @@ def train(s: Settings) -> dict:
 
     from .model import save_checkpoint
 
+    if s.schedule == "scratch":
+        from .scratch import train_scratch
+
+        return train_scratch(s)
     check_out(s)
     device = resolve_device(s.device)
-    data, model, meta, opt, sched, first = set_up(s)
+    data, model, meta, opt, sched, state = set_up(s)
+    first = state.get("epoch", 0) + 1
     split = split_images(data["images"], s.split, s.val_fraction, s.seed)
     model.to(device)
     (s.out / "checkpoints").mkdir(parents=True, exist_ok=True)
@@ -203,9 +218,10 @@ def train(s: Settings) -> dict:
         save_checkpoint(s.out / "checkpoints" / f"epoch_{epoch:03d}.pt", model, meta,
                         {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch,
                          "settings": s.key()})
-        metrics = evaluate_epoch(model, device, data, split, epoch, s)
+        metrics = evaluate_epoch(model, device, data, split, f"epoch_{epoch:03d}", s)
         rows.append({"epoch": epoch, "iterations": iters, "loss": loss, "lr": lr,
-                     **{k: metrics[k] for k in COLUMNS if k in metrics}, "seconds": time.perf_counter() - t0})
+                     **{k: metrics[k] for k in METRICS}, "seconds": time.perf_counter() - t0,
+                     "schedule": compact(meta["schedule"])})
         write_tables(s.out, rows)
         shutil.copyfile(s.out / f"epoch_{epoch:03d}" / "predictions.json", s.out / "predictions.json")
     return metrics

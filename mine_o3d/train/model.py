@@ -1,4 +1,5 @@
-"""torchvision's Mask R-CNN R50-FPN (v1, or the "improved" v2) for our classes:
+"""torchvision's Mask R-CNN R50-FPN (v1, or the "improved" v2), or the light
+ResNet-18 one for training from scratch on a CPU (r18, light.py), for our classes:
 built without any download, COCO weights read from a file the user supplies,
 the class-size-dependent heads replaced, the ResNet body frozen on request,
 and our own checkpoints written and read back.
@@ -12,6 +13,7 @@ from ..errors import OutputError
 
 COCO_CLASSES = 91  # torchvision's COCO checkpoints: 90 categories + background
 FORMAT = "mine_o3d-maskrcnn-1"  # the marker of our checkpoints
+ARCHS = ("v1", "v2", "r18")
 
 
 def _builder(arch: str):
@@ -26,8 +28,13 @@ def build(arch: str, num_classes: int, size: tuple[int, int], light: bool = Fals
 
     ``weights_backbone=None`` always: its default would download ImageNet weights. Without
     weights torchvision builds the body with trainable BatchNorm (frozen BatchNorm with random
-    statistics diverges to NaN within a few iterations).
+    statistics diverges to NaN within a few iterations). ``r18`` has its own proposal counts
+    (``light`` plays no part in it).
     """
+    if arch == "r18":
+        from .light import build_r18
+
+        return build_r18(num_classes, size)
     kw = {"min_size": min(size), "max_size": max(size)}
     if light:
         kw |= {"rpn_pre_nms_top_n_train": 200, "rpn_post_nms_top_n_train": 200, "rpn_pre_nms_top_n_test": 200,
@@ -98,6 +105,9 @@ def load_weights(model, state: dict, path: Path, arch: str) -> None:
         what = (f"{len(missing)} keys missing (e.g. {missing[0]})" if missing
                 else f"{len(result.unexpected_keys)} unexpected keys (e.g. {result.unexpected_keys[0]})"
                 if result.unexpected_keys else f"{len(shapes)} tensors of another shape (e.g. {shapes[0]})")
+        if arch == "r18":
+            raise OutputError(f"--weights {path}: not a checkpoint of the r18 model: {what}; pass one of ours "
+                              "(no COCO weights exist for it), or change --arch")
         raise OutputError(f"--weights {path}: not a Mask R-CNN R50-FPN {arch} checkpoint: {what}; pass "
                           f"maskrcnn_resnet50_fpn{'_v2' if arch == 'v2' else ''}_coco-*.pth or one of ours, or "
                           "change --arch")
