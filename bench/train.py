@@ -1,13 +1,18 @@
 """Seconds per training iteration of mine_o3d.train's models on this machine.
 
-    python bench/train.py [--iters 3] [--quick]
+    python bench/train.py [--iters 3] [--models v1,v2,r18] [--sizes 256x256,640x480] [--profile] [--quick]
 
-For Mask R-CNN R50-FPN v1 and v2, backbone frozen and trainable, at 256×256
-and 640×480 (batch 2, random initialisation, the images' own size — no
-upsampling to 800 —, torchvision's default proposal counts), it times
-``--iters`` iterations after one warm-up and estimates the source's full run
-(300 images, 5 epochs, batch 2: 750 iterations). Writes the ``train`` block of
-docs/performance.md. ``--quick``: v1 at 256×256 only, 2 iterations.
+For Mask R-CNN R50-FPN v1 and v2 (batch 2, backbone frozen and trainable) and
+the light r18 model (batch 4, trainable, the from-scratch target: ≤ 1.0 s per
+iteration at 256×256), random initialisation, the images' own size — no
+upsampling to 800 —, it times ``--iters`` iterations after one warm-up
+(median and fastest) on 2 torch threads and estimates the source's full run
+(300 images, 5 epochs, batch 2: 750 iterations). ``--profile`` splits the r18
+iteration at 256×256 into its parts: forward GFLOP per module (torch's
+FlopCounterMode: the same on any machine) and seconds of the body + FPN alone,
++ RPN, + box head, + mask head (each part the difference of two fastest
+iterations). Writes the ``train`` block of docs/performance.md. ``--quick``:
+v1 frozen and r18 at 256×256, 2 iterations.
 """
 
 from __future__ import annotations
@@ -28,13 +33,13 @@ SOURCE_ITERATIONS = 300 * 5 // 2  # 300 training images, 5 epochs, batch 2
 README = ROOT / "README.md"
 
 
-def batch(h: int, w: int, seed: int):
-    """Two random images with three box-and-mask targets each."""
+def batch(h: int, w: int, seed: int, n: int = 2):
+    """``n`` random images with three box-and-mask targets each."""
     import torch
 
     g = torch.Generator().manual_seed(seed)
     images, targets = [], []
-    for _ in range(2):
+    for _ in range(n):
         images.append(torch.rand(3, h, w, generator=g))
         boxes = torch.tensor([[10, 10, 60, 50], [w // 2, h // 3, w // 2 + 70, h // 3 + 40], [5, h - 40, 90, h - 5]],
                              dtype=torch.float32)
@@ -45,7 +50,23 @@ def batch(h: int, w: int, seed: int):
     return images, targets
 
 
-def seconds_per_iteration(arch: str, frozen: bool, h: int, w: int, iters: int) -> float:
+BATCH = {"v1": 2, "v2": 2, "r18": 4}
+
+
+def timed(step, iters: int) -> list[float]:
+    """Seconds of ``iters`` calls of ``step`` after one warm-up call."""
+    spent = []
+    for k in range(iters + 1):
+        t0 = time.perf_counter()
+        step()
+        if k:  # the first iteration warms up
+            spent.append(time.perf_counter() - t0)
+    return spent
+
+
+def trainer(arch: str, frozen: bool, h: int, w: int, part: str = "all"):
+    """(model, one SGD step) for ``arch``; ``part``: all, or the loss of 'body' (body + FPN), 'rpn' (+ RPN) or
+    'box' (+ box head, no mask head) alone."""
     import torch
 
     torch.manual_seed(0)
@@ -55,45 +76,100 @@ def seconds_per_iteration(arch: str, frozen: bool, h: int, w: int, iters: int) -
     model.train()
     opt = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=0.004, momentum=0.9,
                           weight_decay=0.0002)
-    images, targets = batch(h, w, 0)
-    spent = []
-    for k in range(iters + 1):
-        t0 = time.perf_counter()
-        loss = sum(model(images, targets).values())
+    images, targets = batch(h, w, 0, BATCH[arch])
+    if part == "box":
+        model.roi_heads.mask_roi_pool = None  # torchvision then skips the mask branch
+
+    def loss():
+        if part in ("all", "box"):
+            return sum(model(images, targets).values())
+        il, tg = model.transform(images, targets)
+        feats = model.backbone(il.tensors)
+        if part == "body":
+            return sum(f.mean() for f in feats.values())
+        return sum(model.rpn(il, feats, tg)[1].values())
+
+    def step():
+        value = loss()
         opt.zero_grad()
-        loss.backward()
+        value.backward()
         opt.step()
-        if k:  # the first iteration warms up
-            spent.append(time.perf_counter() - t0)
-    return sorted(spent)[len(spent) // 2]
+
+    return model, step
+
+
+def flops(arch: str, h: int, w: int) -> dict[str, float]:
+    """Forward GFLOP of one training iteration per part (FlopCounterMode; torchvision's RoIAlign and NMS
+    are not counted)."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    model, _ = trainer(arch, False, h, w)
+    images, targets = batch(h, w, 0, BATCH[arch])
+    counter = FlopCounterMode(display=False, depth=4)
+    with counter, torch.no_grad():
+        model(images, targets)
+    counts = {k: sum(v.values()) / 1e9 for k, v in counter.get_flop_counts().items()}
+    parts = {"body": ("backbone.body",), "FPN": ("backbone.fpn",), "RPN": ("rpn",),
+             "box head": ("roi_heads.box_head", "roi_heads.box_predictor"),
+             "mask head": ("roi_heads.mask_head", "roi_heads.mask_predictor")}
+    return {name: sum(counts.get(f"MaskRCNN.{m}", 0.0) for m in mods) for name, mods in parts.items()}
+
+
+def profile(iters: int) -> str:
+    """The r18 iteration at 256×256 split into its parts: GFLOP and fastest seconds."""
+    g = flops("r18", 256, 256)
+    fastest = {part: min(timed(trainer("r18", False, 256, 256, part)[1], iters)) for part in ("body", "rpn", "box",
+                                                                                              "all")}
+    secs = {"body + FPN": fastest["body"], "RPN": fastest["rpn"] - fastest["body"],
+            "box head": fastest["box"] - fastest["rpn"], "mask head": fastest["all"] - fastest["box"]}
+    total_g = sum(g.values())
+    rows = [["body + FPN", f"{g['body'] + g['FPN']:.1f}", f"{100 * (g['body'] + g['FPN']) / total_g:.0f}",
+             f"{secs['body + FPN']:.2f}"]]
+    rows += [[k, f"{g[k]:.1f}", f"{100 * g[k] / total_g:.0f}", f"{secs[k]:.2f}"] for k in ("RPN", "box head",
+                                                                                            "mask head")]
+    rows.append(["whole iteration", f"{total_g:.1f}", "100", f"{fastest['all']:.2f}"])
+    return table(["r18 part (batch 4, 256×256)", "forward GFLOP", "% of GFLOP", "fastest s (difference)"], rows)
 
 
 def main(argv: list[str] | None = None) -> int:
     import torch
 
+    torch.set_num_threads(2)
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--iters", type=int, default=3)
+    p.add_argument("--models", default="v1,v2,r18")
+    p.add_argument("--sizes", default="256x256,640x480")
+    p.add_argument("--profile", action="store_true")
     p.add_argument("--quick", action="store_true")
     args = p.parse_args(argv)
-    runs = [(a, f, s) for a in ("v1", "v2") for f in (True, False) for s in ((256, 256), (480, 640))]
+    sizes = [tuple(int(v) for v in s.split("x"))[::-1] for s in args.sizes.split(",")]
+    runs = [(a, f, hw) for a in args.models.split(",") for f in ((False,) if a == "r18" else (True, False))
+            for hw in sizes]
     if args.quick:
-        runs, args.iters = [("v1", True, (256, 256))], 2
+        runs, args.iters = [("v1", True, (256, 256)), ("r18", False, (256, 256))], 2
     rows, load = [], [os.getloadavg()[0]]
     for arch, frozen, (h, w) in runs:
-        t = seconds_per_iteration(arch, frozen, h, w, args.iters)
-        rows.append([arch, "frozen" if frozen else "trainable", f"{w}×{h}", f"{t:.1f}",
-                     f"{t * SOURCE_ITERATIONS / 60:.0f}"])
+        spent = timed(trainer(arch, frozen, h, w)[1], args.iters)
+        t = sorted(spent)[len(spent) // 2]
+        rows.append([arch, BATCH[arch], "frozen" if frozen else "trainable", f"{w}×{h}", f"{t:.2f}",
+                     f"{min(spent):.2f}", f"{t / BATCH[arch]:.2f}",
+                     f"{t * SOURCE_ITERATIONS * 2 / BATCH[arch] / 60:.0f}"])
         print(rows[-1], flush=True)
         load.append(os.getloadavg()[0])
-    body = (f"Batch 2, random initialisation, median of {args.iters} iterations after a warm-up, "
+    parts = profile(args.iters) if args.profile else ""
+    load.append(os.getloadavg()[0])
+    body = (f"Random initialisation, median and fastest of {args.iters} iterations after a warm-up, "
             f"{torch.get_num_threads()} torch threads on the CPU (torch {torch.__version__}). The source's full "
-            f"run is {SOURCE_ITERATIONS} iterations (300 images, 5 epochs, batch 2); evaluation after each "
-            f"epoch is not included. The machine was shared: its 1-minute load average ranged from "
-            f"{min(load):.1f} to {max(load):.1f} during the run, so idle figures are lower.\n\n"
-            + table(["model", "backbone", "image", "s / iteration", "source's run, min"], rows))
+            f"run is {SOURCE_ITERATIONS} iterations (300 images, 5 epochs, batch 2; the r18 column counts the same "
+            f"600 images' passes at batch 4); evaluation is not included. The machine was shared: its 1-minute load "
+            f"average ranged from {min(load):.1f} to {max(load):.1f} during the run (on "
+            f"{os.cpu_count()} cores), so idle figures are lower.\n\n"
+            + table(["model", "batch", "backbone", "image", "s / iteration", "fastest s", "s / image",
+                     "source's run, min"], rows) + (f"\n\n{parts}" if parts else ""))
     publish("train", "## Training speed (`bench/train.py`)", body)
-    if not args.quick:
-        short = "; ".join(f"{r[0]} {r[1]} {r[2]}: {r[3]} s" for r in rows if r[1] == "frozen")
+    if not args.quick and args.models == "v1,v2,r18":
+        short = "; ".join(f"{r[0]} {r[2]} {r[3]}: {r[4]} s" for r in rows if r[2] == "frozen" or r[0] == "r18")
         update_section("train-readme", f"{short} on {torch.get_num_threads()} CPU threads, load average up to "
                        f"{max(load):.1f} (the full table: docs/performance.md).", README)
     return 0

@@ -244,10 +244,13 @@ def copy_overlays(run_dir: Path, name: str, n: int = 2) -> list[str]:
 
 
 def unseen(args, load: Load) -> None:
+    tests = {name: test_set(args, name, changes) for name, changes in test_sets(preset()).items()}
+    if args.data_only:
+        return
     _, r = reproduce_run(args)
     parts, images = [], []
-    for name, changes in test_sets(preset()).items():
-        m = score_unseen(r, test_set(args, name, changes), name)
+    for name, data in tests.items():
+        m = score_unseen(r, data, name)
         parts.append(f"**{name}** ({m['images']} images):\n\n" + class_table(m, name))
         images += copy_overlays(r, name)
     body = (f"The `reproduce` model ({run_facts(r, args.budget_min)}) on four test sets made from "
@@ -265,11 +268,13 @@ def pair_table(models: dict, tests: dict, keys=("pq", "segm_ap")) -> str:
 
 
 def ablation(args, load: Load) -> None:
-    _, on = reproduce_run(args)
     plain_data = dataset(args.work, "kilian2024-plain", variant(preset(), PLAIN))
-    off = train(args.work, "plain", plain_data, args.budget_min, "frame", args.evaluations)
     tests = {"randomised images": test_set(args, "other seed", {"seed": 9001}),
              "plain images": test_set(args, "plain", {"seed": 9005}, variant(preset(), PLAIN))}
+    if args.data_only:
+        return
+    off = train(args.work, "plain", plain_data, args.budget_min, "frame", args.evaluations)
+    _, on = reproduce_run(args)
     models = {"features on (kilian2024)": on, "features off (plain)": off}
     scores = {t: {m: score_unseen(r, d, f"ablation {t}") for m, r in models.items()} for t, d in tests.items()}
     body = (f"Two models, each {run_facts(off, args.budget_min)}: one on `kilian2024.yaml` (rock, randomised "
@@ -302,10 +307,12 @@ def on_clutter(scores_dir: Path, data: Path, thr: float = 0.5) -> tuple[int, int
 
 
 def clutter(args, load: Load) -> None:
-    _, on = reproduce_run(args)
-    bare = train(args.work, "noclutter", dataset(args.work, "kilian2024-noclutter", variant(preset(), {"clutter": []})),
-                 args.budget_min, "frame", args.evaluations)
+    bare_data = dataset(args.work, "kilian2024-noclutter", variant(preset(), {"clutter": []}))
     data = test_set(args, "other seed", {"seed": 9001})
+    if args.data_only:
+        return
+    bare = train(args.work, "noclutter", bare_data, args.budget_min, "frame", args.evaluations)
+    _, on = reproduce_run(args)
     body = []
     for label, r in (("with clutter (kilian2024)", on), ("without clutter", bare)):
         m = score_unseen(r, data, "clutter")
@@ -323,10 +330,12 @@ def clutter(args, load: Load) -> None:
 
 
 def scale(args, load: Load) -> None:
-    _, small = reproduce_run(args)
     big_data = dataset(args.work, "kilian2024-x10", variant(preset(), {"variations": 70}))
-    big = train(args.work, "scale", big_data, args.budget_min, "frame", args.evaluations)
     data = test_set(args, "other seed", {"seed": 9001})
+    if args.data_only:
+        return
+    big = train(args.work, "scale", big_data, args.budget_min, "frame", args.evaluations)
+    _, small = reproduce_run(args)
     scores = {"unseen (other seed)": {"329 images": score_unseen(small, data, "scale"),
                                       "3,290 images": score_unseen(big, data, "scale")}}
     body = (f"The same budget ({run_facts(big, args.budget_min)} on 3,290 images) on 10× the images (70 variations "
@@ -344,6 +353,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--budget-min", type=float, default=35.0, help="minutes of training per model")
     p.add_argument("--evaluations", type=int, default=4, help="held-out scorings per training run")
     p.add_argument("--work", type=Path, default=Path("/work/val"), help="datasets, runs and scores (outside the repo)")
+    p.add_argument("--data-only", action="store_true", help="make the experiment's datasets and stop")
     args = p.parse_args(argv)
     load = Load()
     t0 = time.perf_counter()

@@ -158,3 +158,123 @@ def check_coco_layout(tmp: str) -> None:
     assert isinstance(model.backbone.body.bn1, FrozenBatchNorm2d)
     assert torch.equal(model.backbone.body.bn1.running_var, coco["backbone.body.bn1.running_var"])
     print("checked")
+
+
+def test_scratch_learning_rate_warms_up_then_follows_a_cosine():
+    from mine_o3d.train.schedule import lr_factor, progress
+
+    assert lr_factor(0, 0.0, 100) == pytest.approx(0.001)  # the warm-up starts at 0.001 of the rate
+    assert lr_factor(50, 0.0, 100) == pytest.approx(0.001 + 0.999 * 0.5)  # half-way up: 0.5005
+    assert lr_factor(100, 0.0, 100) == pytest.approx(1.0)
+    assert lr_factor(500, 0.5, 100) == pytest.approx(0.5)  # cos(π/2): half the rate at half the run
+    assert lr_factor(750, 0.75, 100) == pytest.approx(0.5 * (1 + math.cos(0.75 * math.pi)))  # 0.1464
+    assert lr_factor(999, 1.0, 100) == pytest.approx(0.0)
+    assert lr_factor(10, 0.5, 100) == pytest.approx((0.001 + 0.999 * 0.1) * 0.5)  # both at once
+    assert progress(30, 60.0, 100, None) == pytest.approx(0.3)
+    assert progress(30, 60.0, None, 120.0) == pytest.approx(0.5)
+    assert progress(30, 60.0, 100, 120.0) == pytest.approx(0.5)  # whichever ends first
+
+
+def test_scratch_batches_are_seeded_epochs_of_full_batches():
+    from mine_o3d.train.schedule import batch_ids, epoch_of
+
+    ids = tuple(range(10, 20))  # 10 images, batch 3: 3 full batches per epoch, one image left out each epoch
+    epoch0 = [batch_ids(ids, 3, 7, k) for k in range(3)]
+    assert all(len(b) == 3 for b in epoch0) and len({i for b in epoch0 for i in b}) == 9
+    assert batch_ids(ids, 3, 7, 3) != epoch0[0] or batch_ids(ids, 3, 7, 4) != epoch0[1]  # epoch 1 reshuffles
+    assert epoch0 == [batch_ids(ids, 3, 7, k) for k in range(3)]  # the same seed draws the same batches
+    assert [epoch_of(k, 10, 3) for k in (0, 2, 3, 5, 6)] == [0, 0, 1, 1, 2]
+
+
+@pytest.mark.parametrize("check", ["check_augment", "check_light_arch"])
+def test_in_a_torch_process(check):
+    r = in_subprocess("-c", f"from tests.test_train import {check}; {check}()")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert r.stdout.strip().endswith("checked")
+
+
+def check_augment() -> None:
+    """A flip mirrors a hand-made mask and its box; a zoom by 2 crops a window; a zoom by 0.5 pads."""
+    import numpy as np
+    import torch
+
+    from mine_o3d.train.augment import augment, boxes_of
+
+    img = torch.zeros(3, 8, 10)
+    masks = torch.zeros(2, 8, 10, dtype=torch.uint8)
+    masks[0, 2:5, 1:4] = 1  # x 1-3, y 2-4: box [1, 2, 4, 5]
+    masks[1, 0, 9] = 1  # one pixel: dropped (fewer than 4)
+    target = {"boxes": boxes_of(masks), "labels": torch.tensor([3, 5]), "masks": masks}
+    assert target["boxes"].tolist() == [[1, 2, 4, 5], [9, 0, 10, 1]]
+    img2, t2 = augment(img, target, np.random.default_rng(0), flip=1.0, scale=None)
+    assert t2["labels"].tolist() == [3] and t2["boxes"].tolist() == [[6, 2, 9, 5]]  # x → 9 - x
+    big = torch.zeros(1, 8, 10, dtype=torch.uint8)
+    big[0, 2:6, 2:8] = 1
+    _, t3 = augment(img, {"boxes": boxes_of(big), "labels": torch.tensor([1]), "masks": big},
+                    np.random.default_rng(1), flip=0.0, scale=(0.5, 0.5))
+    assert t3["masks"].shape == (1, 8, 10) and int(t3["masks"].sum()) == 2 * 3  # the 4 × 6 box at half size
+    x0, y0, x1, y1 = t3["boxes"][0].tolist()
+    assert (x1 - x0, y1 - y0) == (3, 2)
+    _, t4 = augment(img, {"boxes": boxes_of(big), "labels": torch.tensor([1]), "masks": big},
+                    np.random.default_rng(1), flip=0.0, scale=(2.0, 2.0))
+    assert t4["masks"].shape == (1, 8, 10) and int(t4["masks"].sum()) == int(t4["masks"][0].any(1).sum()) * int(
+        t4["masks"][0].any(0).sum())  # the zoomed box, cropped to the window, is still a full rectangle
+    print("checked")
+
+
+def check_light_arch() -> None:
+    """The r18 model builds with trainable BatchNorm, takes one SGD step at batch 2 with finite losses, and its
+    checkpoint reads back with the arch and the schedule recorded."""
+    import tempfile
+
+    import torch
+
+    from mine_o3d.train.loop import Settings
+    from mine_o3d.train.model import build, model_from, save_checkpoint
+    from mine_o3d.train.schedule import describe
+
+    torch.manual_seed(0)
+    model = build("r18", 7, (128, 160))
+    assert isinstance(model.backbone.body.bn1, torch.nn.BatchNorm2d)
+    assert all(p.requires_grad for p in model.parameters())
+    images = [torch.rand(3, 128, 160) for _ in range(2)]
+    masks = torch.zeros(1, 128, 160, dtype=torch.uint8)
+    masks[0, 20:60, 30:90] = 1
+    targets = [{"boxes": torch.tensor([[30.0, 20.0, 90.0, 60.0]]), "labels": torch.tensor([2]), "masks": masks}] * 2
+    model.train()
+    losses = model(images, targets)
+    assert set(losses) >= {"loss_classifier", "loss_mask", "loss_objectness"}
+    assert all(math.isfinite(float(v)) for v in losses.values())
+    sum(losses.values()).backward()
+    torch.optim.SGD(model.parameters(), lr=0.01).step()
+    s = Settings(dataset=Path("d"), out=Path("o"), arch="r18", schedule="scratch", iterations=50, warmup=5,
+                 lr=0.01, batch_size=2, augment=(0.5, 0.8, 1.25))
+    meta = {"arch": "r18", "num_classes": 7, "frozen": False, "frozen_bn": False, "schedule": describe(s)}
+    with tempfile.TemporaryDirectory() as tmp:
+        save_checkpoint(Path(tmp) / "c.pt", model, meta, {})
+        back, back_meta = model_from("v1", Path(tmp) / "c.pt", 7, (128, 160), light=False, frozen=False)
+    assert back_meta["arch"] == "r18" and back_meta["schedule"]["name"] == "scratch"
+    assert back_meta["schedule"]["iterations"] == 50 and back_meta["schedule"]["warmup"] == 5
+    assert torch.equal(back.backbone.body.conv1.weight, model.backbone.body.conv1.weight)
+    print("checked")
+
+
+@pytest.mark.slow
+def test_scratch_run_and_its_flag_errors(rgb_dataset, tmp_path):
+    out = tmp_path / "scratch"
+    assert train_main("--dataset", str(rgb_dataset), "--out", str(out), "--arch", "r18", "--schedule", "scratch",
+                      "--iterations", "3", "--warmup", "1", "--evaluations", "2", "--batch-size", "2", "--split",
+                      "frame", "--val-fraction", "0.2", "--no-progress") == 0
+    rows = list(csv.DictReader(open(out / "epochs.csv", encoding="utf-8")))
+    assert [r["iteration"] for r in rows] == ["2", "3"] and all(math.isfinite(float(r["loss"])) for r in rows)
+    assert rows[0]["schedule"].startswith("scratch lr=0.01 warmup=1") and "iterations=3" in rows[0]["schedule"]
+    assert [p.name for p in (out / "checkpoints").iterdir()] == ["iter_000003.pt"]
+    assert "Schedule: `scratch" in (out / "epochs.md").read_text()
+    for argv, flag in ((["--iterations", "5"], "--iterations"), (["--schedule", "scratch"], "--schedule scratch"),
+                       (["--schedule", "scratch", "--iterations", "5", "--max-iters", "2"], "--max-iters"),
+                       (["--schedule", "scratch", "--iterations", "5", "--warmup", "5"], "--warmup"),
+                       (["--schedule", "scratch", "--time-budget", "-1"], "--time-budget")):
+        r = in_subprocess("-m", "mine_o3d.train", "--dataset", str(rgb_dataset), "--out", str(tmp_path / "bad"),
+                          *argv)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and flag in r.stderr, (argv, r.stderr)
+    assert not (tmp_path / "bad").exists()

@@ -23,7 +23,7 @@ def boxes_of(masks):
 
     if len(masks) == 0:
         return torch.zeros((0, 4), dtype=torch.float32)
-    rows, cols = masks.any(dim=2), masks.any(dim=1)
+    rows, cols = masks.bool().any(dim=2), masks.bool().any(dim=1)
     h, w = masks.shape[1:]
     ar_h, ar_w = torch.arange(h), torch.arange(w)
     y0 = torch.where(rows, ar_h, h).min(dim=1).values
