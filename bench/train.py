@@ -98,14 +98,26 @@ def trainer(arch: str, frozen: bool, h: int, w: int, part: str = "all"):
     return model, step
 
 
-def flops(arch: str, h: int, w: int) -> dict[str, float]:
+VARIANTS = {  # what was tried on the way to r18's defaults (mine_o3d/train/light.py), batch 4 at 256×256
+    "R50-FPN v1 (FPN 256, box head 1024, mask head 4 × 256)": None,
+    "ResNet-18, FPN 128, mask head 2 × 128": {"fpn": 128, "mask": (128, 128)},
+    "ResNet-18, FPN 64, mask head 2 × 64 (r18)": {},
+    "ResNet-10 (1 block a stage), FPN 64, mask head 2 × 64": {"blocks": (1, 1, 1, 1)},
+}
+
+
+def flops(arch: str, h: int, w: int, variant: dict | None = None, n: int | None = None) -> dict[str, float]:
     """Forward GFLOP of one training iteration per part (FlopCounterMode; torchvision's RoIAlign and NMS
-    are not counted)."""
+    are not counted); ``variant``: keyword arguments of light.build_r18 instead of ``arch``."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode
 
-    model, _ = trainer(arch, False, h, w)
-    images, targets = batch(h, w, 0, BATCH[arch])
+    from mine_o3d.train.light import build_r18
+
+    torch.manual_seed(0)
+    model = build_r18(7, (h, w), **variant) if variant is not None else trainer(arch, False, h, w)[0]
+    model.train()
+    images, targets = batch(h, w, 0, n or BATCH[arch])
     counter = FlopCounterMode(display=False, depth=4)
     with counter, torch.no_grad():
         model(images, targets)
@@ -129,7 +141,14 @@ def profile(iters: int) -> str:
     rows += [[k, f"{g[k]:.1f}", f"{100 * g[k] / total_g:.0f}", f"{secs[k]:.2f}"] for k in ("RPN", "box head",
                                                                                             "mask head")]
     rows.append(["whole iteration", f"{total_g:.1f}", "100", f"{fastest['all']:.2f}"])
-    return table(["r18 part (batch 4, 256×256)", "forward GFLOP", "% of GFLOP", "fastest s (difference)"], rows)
+    tried = []
+    for name, kw in VARIANTS.items():
+        v = flops("v1", 256, 256, n=4) if kw is None else flops("r18", 256, 256, kw)
+        tried.append([name, *(f"{v[k]:.1f}" for k in ("body", "FPN", "RPN", "box head", "mask head")),
+                      f"{sum(v.values()):.1f}"])
+    return (table(["r18 part (batch 4, 256×256)", "forward GFLOP", "% of GFLOP", "fastest s (difference)"], rows)
+            + "\n\nForward GFLOP of one training iteration (batch 4, 256×256) of the models tried:\n\n"
+            + table(["model", "body", "FPN", "RPN", "box head", "mask head", "all"], tried))
 
 
 def main(argv: list[str] | None = None) -> int:
