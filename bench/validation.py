@@ -52,8 +52,15 @@ class Load:
             self.samples.append(os.getloadavg()[0])
 
     def summary(self) -> str:
-        s = self.samples
-        return f"1-minute load average {min(s):.1f}–{max(s):.1f} (mean {sum(s) / len(s):.1f}) on {os.cpu_count()} cores"
+        return summary(self.samples)
+
+    def stop(self) -> list[float]:
+        self._stop.set()
+        return self.samples
+
+
+def summary(s: list[float]) -> str:
+    return f"1-minute load average {min(s):.1f}–{max(s):.1f} (mean {sum(s) / len(s):.1f}) on {os.cpu_count()} cores"
 
 
 def run(*argv: str) -> None:
@@ -109,7 +116,9 @@ def train(work: Path, name: str, data: Path, budget_min: float, split: str, eval
         import shutil
 
         shutil.rmtree(out)
+    load = Load()
     run(*argv)
+    (out / "load.json").write_text(json.dumps(load.stop()), encoding="utf-8")
     stamp.write_text(json.dumps(argv), encoding="utf-8")
     return out
 
@@ -161,26 +170,29 @@ def pct(v) -> str:
 
 def class_table(metrics: dict, label: str) -> str:
     """Per class and overall: mask AP (the source's "IoU"), instance IoU, PQ, SQ, RQ; the source's rows below."""
-    keys = ("segm_ap", "instance_iou", "pq", "sq", "rq")
+    keys = ("segm_ap", "segm_ap50", "instance_iou", "pq", "sq", "rq")
     body = [[f"{label}: {c}", *(pct(metrics["per_class"].get(c, {}).get(k)) for k in keys),
              str(metrics["per_class"].get(c, {}).get("gt_instances", 0))] for c in CLASSES]
     body.append([f"**{label}: all**", *(f"**{pct(metrics[k])}**" for k in keys), str(metrics["gt_instances"])])
     for kind, fig in PAPER.items():
-        body.append([f"source, {kind} held-out (all)", f"{fig['segm_ap']:.2f}", "—", f"{fig['pq']:.2f}", "—", "—",
-                     "—"])
-    return table(["images: class", "mask AP (source's IoU)", "instance IoU", "PQ", "SQ", "RQ", "instances"], body)
+        body.append([f"source, {kind} held-out (all)", f"{fig['segm_ap']:.2f}", "—", "—", f"{fig['pq']:.2f}", "—",
+                     "—", "—"])
+    return table(["images: class", "mask AP (source's IoU)", "mask AP50", "instance IoU", "PQ", "SQ", "RQ",
+                  "instances"], body)
 
 
 def curve_table(run_dir: Path) -> str:
     body = [[r["iteration"], r["epochs"], f"{float(r['seconds']) / 60:.1f}", f"{float(r['loss']):.3f}",
-             pct(r["segm_ap"]), pct(r["pq"]), pct(r["instance_iou"])] for r in rows(run_dir)]
-    return table(["iteration", "epochs", "training min", "loss", "mask AP", "PQ", "instance IoU"], body)
+             pct(r["segm_ap"]), pct(r["segm_ap50"]), pct(r["pq"]), pct(r["instance_iou"])] for r in rows(run_dir)]
+    return table(["iteration", "epochs", "training min", "loss", "mask AP", "mask AP50", "PQ", "instance IoU"], body)
 
 
 def run_facts(run_dir: Path, budget_min: float) -> str:
     last = rows(run_dir)[-1]
+    load = run_dir / "load.json"
+    during = f", {summary(json.loads(load.read_text()))} while it trained" if load.is_file() else ""
     return (f"budget {budget_min:g} min of training, {last['iteration']} iterations of batch 4 reached "
-            f"({last['epochs']} epochs, {float(last['seconds']) / 60:.1f} min)")
+            f"({last['epochs']} epochs, {float(last['seconds']) / 60:.1f} min){during}")
 
 
 def write(name: str, title: str, body: str) -> None:
