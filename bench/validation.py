@@ -165,7 +165,7 @@ def score_unseen(run_dir: Path, data: Path, name: str) -> dict:
 
 
 def pct(v) -> str:
-    return "–" if v is None else f"{100 * float(v):.2f}"
+    return "–" if v in (None, "") else f"{100 * float(v):.2f}"
 
 
 def class_table(metrics: dict, label: str) -> str:
