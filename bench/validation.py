@@ -224,13 +224,18 @@ def test_set(args, name: str, changes: dict, base: dict | None = None) -> Path:
     return dataset(args.work, f"test-{slug}", variant(base or preset(), {**TEST_FRAMES, **changes}))
 
 
-def reproduce_run(args) -> tuple[Path, Path]:
+def reproduce_run(args, wait: bool = True) -> tuple[Path, Path]:
+    """The reproduce dataset and model; another experiment waits for a reproduce run still training."""
     data = dataset(args.work, "kilian2024", preset())
+    out = args.work / "runs" / "reproduce"
+    while wait and out.is_dir() and not (out / "command.json").is_file():
+        print(f"waiting for the reproduce run in {out} to finish", flush=True)
+        time.sleep(60)
     return data, train(args.work, "reproduce", data, args.budget_min, "frame", args.evaluations)
 
 
 def reproduce(args, load: Load) -> None:
-    data, r = reproduce_run(args)
+    data, r = reproduce_run(args, wait=False)
     m = score_heldout(r, data, "heldout")
     body = (f"`trajectories/kilian2024.yaml` (329 frames of 256×256, 7 variations × 47), 300 training / "
             f"{m['images']} held-out images split by frame as the source did (neighbouring frames of one walk "
