@@ -102,15 +102,16 @@ def dataset(work: Path, name: str, cfg: dict) -> Path:
     return out
 
 
-def train(work: Path, name: str, data: Path, budget_min: float, split: str, evaluations: int) -> Path:
+def train(work: Path, name: str, data: Path, budget_min: float, split: str, evaluations: int,
+          reuse_any: bool = False) -> Path:
     """WORK/runs/NAME: the light model trained from scratch for ``budget_min`` minutes (reused when that run
-    finished with the same command)."""
+    finished with the same command, or with any command when ``reuse_any``)."""
     out = work / "runs" / name
     argv = ["-m", "mine_o3d.train", "--dataset", str(data), "--out", str(out), "--arch", "r18", "--schedule",
             "scratch", "--time-budget", f"{budget_min:g}", "--batch-size", "4", "--evaluations", str(evaluations),
             "--split", split, "--no-progress"]
     stamp = out / "command.json"
-    if stamp.is_file() and json.loads(stamp.read_text()) == argv and len(rows(out)) == evaluations:
+    if stamp.is_file() and (reuse_any or json.loads(stamp.read_text()) == argv and len(rows(out)) == evaluations):
         return out
     if out.exists():
         import shutil
@@ -187,7 +188,10 @@ def curve_table(run_dir: Path) -> str:
     return table(["iteration", "epochs", "training min", "loss", "mask AP", "mask AP50", "PQ", "instance IoU"], body)
 
 
-def run_facts(run_dir: Path, budget_min: float) -> str:
+def run_facts(run_dir: Path) -> str:
+    """The run's budget (from its command), iterations reached and the load while it trained."""
+    argv = json.loads((run_dir / "command.json").read_text())
+    budget_min = float(argv[argv.index("--time-budget") + 1])
     last = rows(run_dir)[-1]
     load = run_dir / "load.json"
     during = f", {summary(json.loads(load.read_text()))} while it trained" if load.is_file() else ""
@@ -231,7 +235,7 @@ def reproduce_run(args, wait: bool = True) -> tuple[Path, Path]:
     while wait and out.is_dir() and not (out / "command.json").is_file():
         print(f"waiting for the reproduce run in {out} to finish", flush=True)
         time.sleep(60)
-    return data, train(args.work, "reproduce", data, args.budget_min, "frame", args.evaluations)
+    return data, train(args.work, "reproduce", data, args.budget_min, "frame", args.evaluations, reuse_any=wait)
 
 
 def reproduce(args, load: Load) -> None:
@@ -239,7 +243,7 @@ def reproduce(args, load: Load) -> None:
     m = score_heldout(r, data, "heldout")
     body = (f"`trajectories/kilian2024.yaml` (329 frames of 256×256, 7 variations × 47), 300 training / "
             f"{m['images']} held-out images split by frame as the source did (neighbouring frames of one walk "
-            f"fall on both sides, so this is the easy split: `unseen` is the hard one). {run_facts(r, args.budget_min)}"
+            f"fall on both sides, so this is the easy split: `unseen` is the hard one). {run_facts(r)}"
             f"; {load.summary()}.\n\n" + class_table(m, f"held-out {m['images']}") +
             "\n\nThe learning curve on the held-out images (`epochs.csv` of the run):\n\n" + curve_table(r) +
             "\n\n" + DIFFERS)
@@ -270,7 +274,7 @@ def unseen(args, load: Load) -> None:
         m = score_unseen(r, data, name)
         parts.append(f"**{name}** ({m['images']} images):\n\n" + class_table(m, name))
         images += copy_overlays(r, name)
-    body = (f"The `reproduce` model ({run_facts(r, args.budget_min)}) on four test sets made from "
+    body = (f"The `reproduce` model ({run_facts(r)}) on four test sets made from "
             "`kilian2024.yaml` with seeds no training set uses, 2 variations × 24 frames each: the same walk "
             "description, and the rectangular profile, every variation dim (lights × 0.35), another count of each "
             f"class. {load.summary()}.\n\n" + "\n\n".join(parts) + "\n\n" + DIFFERS +
@@ -294,7 +298,7 @@ def ablation(args, load: Load) -> None:
     _, on = reproduce_run(args)
     models = {"features on (kilian2024)": on, "features off (plain)": off}
     scores = {t: {m: score_unseen(r, d, f"ablation {t}") for m, r in models.items()} for t, d in tests.items()}
-    body = (f"Two models, each {run_facts(off, args.budget_min)}: one on `kilian2024.yaml` (rock, randomised "
+    body = (f"Two models, each {run_facts(off)}: one on `kilian2024.yaml` (rock, randomised "
             "paint and lights, the camera model with blur, noise, vignetting and haze, clutter), one on its plain "
             "copy (smooth design profile, fixed looks and lights, a clean pinhole camera, no clutter). Each is "
             f"scored on 48 unseen images of either kind. {load.summary()}.\n\n" + pair_table(models, scores) +
@@ -337,7 +341,7 @@ def clutter(args, load: Load) -> None:
         pipe = m["per_class"]["pipe"]
         body.append([label, str(n), str(hits), f"{100 * hits / max(n, 1):.1f}", str(pipe["fp"]), pct(pipe["pq"]),
                      pct(m["pq"])])
-    text = (f"Two models, each {run_facts(bare, args.budget_min)}, trained with and without clutter (rails, "
+    text = (f"Two models, each {run_facts(bare)}, trained with and without clutter (rails, "
             "cables, duct, rock bolts, grates: unlabelled, void in panoptic), on the 48 unseen images of the other "
             "seed (with clutter). A confident mask (score ≥ 0.5) lies on clutter when more than half of its pixels "
             f"are clutter in the class maps. {load.summary()}.\n\n"
@@ -355,7 +359,7 @@ def scale(args, load: Load) -> None:
     _, small = reproduce_run(args)
     scores = {"unseen (other seed)": {"329 images": score_unseen(small, data, "scale"),
                                       "3,290 images": score_unseen(big, data, "scale")}}
-    body = (f"The same budget ({run_facts(big, args.budget_min)} on 3,290 images) on 10× the images (70 variations "
+    body = (f"The same budget ({run_facts(big)} on 3,290 images) on 10× the images (70 variations "
             f"× 47 frames) against the `reproduce` model, on the 48 unseen images of the other seed. "
             f"{load.summary()}.\n\n" + pair_table({"329 images": 0, "3,290 images": 0}, scores) + "\n\n" + DIFFERS)
     write("scale", "## scale: does more data buy PQ?", body)
