@@ -298,10 +298,11 @@ def ablation(args, load: Load) -> None:
     _, on = reproduce_run(args)
     models = {"features on (kilian2024)": on, "features off (plain)": off}
     scores = {t: {m: score_unseen(r, d, f"ablation {t}") for m, r in models.items()} for t, d in tests.items()}
-    body = (f"Two models, each {run_facts(off)}: one on `kilian2024.yaml` (rock, randomised "
-            "paint and lights, the camera model with blur, noise, vignetting and haze, clutter), one on its plain "
-            "copy (smooth design profile, fixed looks and lights, a clean pinhole camera, no clutter). Each is "
-            f"scored on 48 unseen images of either kind. {load.summary()}.\n\n" + pair_table(models, scores) +
+    body = ("Two models: the `reproduce` one on `kilian2024.yaml` (rock, randomised paint and lights, the camera "
+            "model with blur, noise, vignetting and haze, clutter) and one on its plain copy (smooth design "
+            "profile, fixed looks and lights, a clean pinhole camera, no clutter). Each is scored on 48 unseen "
+            f"images of either kind. Features on: {run_facts(on)}. Features off: {run_facts(off)}. "
+            f"{load.summary()} over the whole experiment.\n\n" + pair_table(models, scores) +
             "\n\n" + DIFFERS)
     write("ablation", "## ablation: what the reality-gap features are worth", body)
 
@@ -341,10 +342,11 @@ def clutter(args, load: Load) -> None:
         pipe = m["per_class"]["pipe"]
         body.append([label, str(n), str(hits), f"{100 * hits / max(n, 1):.1f}", str(pipe["fp"]), pct(pipe["pq"]),
                      pct(m["pq"])])
-    text = (f"Two models, each {run_facts(bare)}, trained with and without clutter (rails, "
-            "cables, duct, rock bolts, grates: unlabelled, void in panoptic), on the 48 unseen images of the other "
-            "seed (with clutter). A confident mask (score ≥ 0.5) lies on clutter when more than half of its pixels "
-            f"are clutter in the class maps. {load.summary()}.\n\n"
+    text = ("Two models trained with clutter (the `reproduce` one) and without (rails, cables, duct, rock bolts, "
+            "grates: unlabelled, void in panoptic), on the 48 unseen images of the other seed (with clutter). A "
+            "confident mask (score ≥ 0.5) lies on clutter when more than half of its pixels are clutter in the "
+            f"class maps. With clutter: {run_facts(on)}. Without: {run_facts(bare)}. {load.summary()} over the "
+            "whole experiment.\n\n"
             + table(["trained", "confident masks", "on clutter", "% on clutter", "pipe FP (PQ)", "pipe PQ", "PQ"],
                     body) + "\n\n" + DIFFERS)
     write("clutter", "## clutter: false positives on look-alikes", text)
