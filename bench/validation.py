@@ -207,7 +207,7 @@ DIFFERS = ("The source fine-tuned COCO-pretrained R50-FPN weights (5 epochs, 16 
            "starts from random weights, is the light ResNet-18 one (`--arch r18`) and trained for the budget above "
            "on a shared 2-core CPU.")
 TEST_FRAMES = {"variations": 2, "trajectory.frames": 24}  # 48 images per unseen test set
-MIX = {"pipe": 8, "valve": 2, "ladder": 1, "induction_motor": 6, "heat_exchanger": 4, "centrifugal_pump": 2}
+MIX = {"pipe": 2, "valve": 10, "ladder": 2, "induction_motor": 6, "heat_exchanger": 4, "centrifugal_pump": 6}
 PLAIN = {"tunnel.rock": None, "randomise": None, "camera.sensor": None, "camera.haze": None, "clutter": [],
          "lighting": {"cap_lamp_intensity": [2.5e8, 2.5e8], "lamp_spacing_m": [20.0, 20.0],
                       "lamp_intensity": [2.0e7, 2.0e7], "lamp_kelvin": [4000.0, 4000.0], "ambient": [2.5e4, 2.5e4],
