@@ -9,20 +9,21 @@ seeds, the rectangular profile, dim lighting, another equipment mix), ablation
 (a model trained with rock, randomised looks, the camera model and clutter off,
 both models on both kinds of unseen images), scale (10× the images, the same
 budget), clutter (a model trained without clutter: how many of its confident
-masks lie on rails, cables, ducts and grates). Datasets are made with
-``python -m mine_o3d.walk`` (their YAML written next to them in --work, reused
-when unchanged), models trained with ``python -m mine_o3d.train --arch r18
---schedule scratch --time-budget``, scored with ``python -m mine_o3d.evaluate``
-on images the model was not trained on. Each writes its block of
-docs/validation.md.
-"""
+masks lie on rails, cables, ducts and grates), summary (every finished run).
+Datasets come from ``python -m mine_o3d.walk`` (their YAML beside them in
+--work, reused when unchanged), models from ``python -m mine_o3d.train --arch
+r18 --schedule scratch --time-budget``, scores from ``python -m
+mine_o3d.evaluate`` on images the model was not trained on. Each writes its
+block of docs/validation.md."""
 
 from __future__ import annotations
 
 import argparse
 import copy
+import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -114,8 +115,6 @@ def train(work: Path, name: str, data: Path, budget_min: float, split: str, eval
     if stamp.is_file() and (reuse_any or json.loads(stamp.read_text()) == argv and len(rows(out)) == evaluations):
         return out
     if out.exists():
-        import shutil
-
         shutil.rmtree(out)
     load = Load()
     run(*argv)
@@ -125,14 +124,8 @@ def train(work: Path, name: str, data: Path, budget_min: float, split: str, eval
 
 
 def rows(run_dir: Path) -> list[dict]:
-    import csv
-
     f = run_dir / "epochs.csv"
     return list(csv.DictReader(open(f, encoding="utf-8"))) if f.is_file() else []
-
-
-def checkpoint(run_dir: Path) -> Path:
-    return sorted((run_dir / "checkpoints").glob("iter_*.pt"))[-1]
 
 
 def score_heldout(run_dir: Path, data: Path, name: str) -> dict:
@@ -148,13 +141,12 @@ def score_unseen(run_dir: Path, data: Path, name: str) -> dict:
     mapped back), scored by mine_o3d.evaluate."""
     base = run_dir / "scores" / name
     links, pred = base / "images", base / "predict"
-    import shutil
-
     shutil.rmtree(base, ignore_errors=True)
     links.mkdir(parents=True)
     for img in json.loads((data / "annotations" / "instances.json").read_text())["images"]:
         (links / f"{img['id']:06d}{Path(img['file_name']).suffix}").symlink_to(data / img["file_name"])
-    run("-m", "mine_o3d.train", "--predict", str(links), "--weights", str(checkpoint(run_dir)), "--out", str(pred))
+    ckpt = sorted((run_dir / "checkpoints").glob("iter_*.pt"))[-1]
+    run("-m", "mine_o3d.train", "--predict", str(links), "--weights", str(ckpt), "--out", str(pred))
     ids = {e["id"]: int(Path(e["file_name"]).stem) for e in json.loads((pred / "images.json").read_text())}
     results = json.loads((pred / "predictions.json").read_text())
     for r in results:
@@ -251,8 +243,6 @@ def reproduce(args, load: Load) -> None:
 
 
 def copy_overlays(run_dir: Path, name: str, n: int = 2) -> list[str]:
-    import shutil
-
     src = sorted((run_dir / "scores" / name / "predict" / "overlays").glob("*.png"))
     picked = [src[len(src) * k // n + len(src) // (2 * n)] for k in range(n)]
     (ROOT / "docs" / "images").mkdir(parents=True, exist_ok=True)
@@ -367,7 +357,28 @@ def scale(args, load: Load) -> None:
     write("scale", "## scale: does more data buy PQ?", body)
 
 
-EXPERIMENTS = {"reproduce": reproduce, "unseen": unseen, "ablation": ablation, "clutter": clutter, "scale": scale}
+def summary_of_runs(args, load: Load) -> None:
+    """Every finished run in WORK/runs: budget, iterations, seconds per iteration, image passes, last figures."""
+    body = []
+    for run_dir in sorted((args.work / "runs").iterdir()):
+        if not (run_dir / "command.json").is_file():
+            continue
+        argv = json.loads((run_dir / "command.json").read_text())
+        last = rows(run_dir)[-1]
+        it, secs = int(last["iteration"]), float(last["seconds"])
+        body.append([run_dir.name, Path(argv[argv.index("--dataset") + 1]).name, argv[argv.index("--time-budget") + 1],
+                     str(it), f"{secs / it:.1f}", str(it * 4), last["epochs"], pct(last["segm_ap50"]),
+                     pct(last["segm_ap"]), pct(last["pq"])])
+    text = ("Every model trained above, from its run folder (the source's schedule: 750 iterations of batch 2, "
+            "1,500 image passes, from COCO weights). The last three columns are on the run's own held-out "
+            "images.\n\n"
+            + table(["run", "trained on", "budget, min", "iterations", "s / iteration", "image passes", "epochs",
+                     "mask AP50", "mask AP", "PQ"], body))
+    write("summary", "## What the budget bought", text)
+
+
+EXPERIMENTS = {"reproduce": reproduce, "unseen": unseen, "ablation": ablation, "clutter": clutter, "scale": scale,
+               "summary": summary_of_runs}
 
 
 def main(argv: list[str] | None = None) -> int:
