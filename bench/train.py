@@ -9,10 +9,11 @@ upsampling to 800 —, it times ``--iters`` iterations after one warm-up
 (median and fastest) on 2 torch threads and estimates the source's full run
 (300 images, 5 epochs, batch 2: 750 iterations). ``--profile`` splits the r18
 iteration at 256×256 into its parts: forward GFLOP per module (torch's
-FlopCounterMode: the same on any machine) and seconds of the body + FPN alone,
-+ RPN, + box head, + mask head (each part the difference of two fastest
-iterations). Writes the ``train`` block of docs/performance.md. ``--quick``:
-v1 frozen and r18 at 256×256, 2 iterations.
+FlopCounterMode: the same on any machine) and the fastest seconds of the
+iteration cut after the body + FPN, the RPN, the box head and the mask head
+(the cuts timed in turn), and gives the GFLOP of the variants tried. Writes
+the ``train`` block of docs/performance.md. ``--quick``: v1 frozen and r18 at
+256×256, 2 iterations.
 """
 
 from __future__ import annotations
@@ -129,24 +130,30 @@ def flops(arch: str, h: int, w: int, variant: dict | None = None, n: int | None 
 
 
 def profile(iters: int) -> str:
-    """The r18 iteration at 256×256 split into its parts: GFLOP and fastest seconds."""
+    """The r18 iteration at 256×256 split into its parts: GFLOP, and the fastest seconds of the iteration cut
+    after each part, the cuts timed in turn, iteration by iteration, so that a change of load hits all alike."""
     g = flops("r18", 256, 256)
-    fastest = {part: min(timed(trainer("r18", False, 256, 256, part)[1], iters)) for part in ("body", "rpn", "box",
-                                                                                              "all")}
-    secs = {"body + FPN": fastest["body"], "RPN": fastest["rpn"] - fastest["body"],
-            "box head": fastest["box"] - fastest["rpn"], "mask head": fastest["all"] - fastest["box"]}
+    cuts = ("body", "rpn", "box", "all")
+    steps = {part: trainer("r18", False, 256, 256, part)[1] for part in cuts}
+    spent = {part: [] for part in cuts}
+    for k in range(iters + 1):
+        for part in cuts:
+            t0 = time.perf_counter()
+            steps[part]()
+            if k:  # the first round warms up
+                spent[part].append(time.perf_counter() - t0)
+    fastest = {part: min(v) for part, v in spent.items()}
     total_g = sum(g.values())
-    rows = [["body + FPN", f"{g['body'] + g['FPN']:.1f}", f"{100 * (g['body'] + g['FPN']) / total_g:.0f}",
-             f"{secs['body + FPN']:.2f}"]]
-    rows += [[k, f"{g[k]:.1f}", f"{100 * g[k] / total_g:.0f}", f"{secs[k]:.2f}"] for k in ("RPN", "box head",
-                                                                                            "mask head")]
-    rows.append(["whole iteration", f"{total_g:.1f}", "100", f"{fastest['all']:.2f}"])
+    rows = [[name, f"{gf:.1f}", f"{100 * gf / total_g:.0f}", f"{fastest[cut]:.2f}"] for name, gf, cut in (
+        ("body + FPN", g["body"] + g["FPN"], "body"), ("+ RPN", g["RPN"], "rpn"), ("+ box head", g["box head"], "box"),
+        ("+ mask head (the whole iteration)", g["mask head"], "all"))]
     tried = []
     for name, kw in VARIANTS.items():
         v = flops("v1", 256, 256, n=4) if kw is None else flops("r18", 256, 256, kw)
         tried.append([name, *(f"{v[k]:.1f}" for k in ("body", "FPN", "RPN", "box head", "mask head")),
                       f"{sum(v.values()):.1f}"])
-    return (table(["r18 part (batch 4, 256×256)", "forward GFLOP", "% of GFLOP", "fastest s (difference)"], rows)
+    return (table(["r18 up to (batch 4, 256×256)", "forward GFLOP of the part", "% of GFLOP",
+                   "fastest s of the iteration cut there"], rows)
             + "\n\nForward GFLOP of one training iteration (batch 4, 256×256) of the models tried:\n\n"
             + table(["model", "body", "FPN", "RPN", "box head", "mask head", "all"], tried))
 
