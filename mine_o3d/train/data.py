@@ -16,7 +16,7 @@ import numpy as np
 from ..core.errors import OutputError
 from ..core.seeds import STREAM_TRAIN_SPLIT, run_rng
 
-VAL_FRACTION = 29 / 329  # the source's 300 / 29
+VAL_FRACTION = 29 / 329  # Kilian et al.'s 300 / 29
 
 
 @dataclass(frozen=True)
