@@ -38,6 +38,8 @@ STREAM_MAP_DRIFT = 17  # mapping's drifting poses
 STREAM_MAP_SAMPLES = 18  # the points a map is scored on
 STREAM_MAP_ODOMETRY = 19  # (19, frame): odometry noise of one frame
 STREAM_TRAIN_SPLIT = 20  # the training / held-out split
+STREAM_TRAIN_BATCHES = 21  # (21, epoch): the order of a from-scratch run's images
+STREAM_TRAIN_AUGMENT = 22  # (22, epoch, image id): one image's flip and zoom
 
 
 def rng_for(seed: int, *key: int) -> np.random.Generator:

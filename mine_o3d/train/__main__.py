@@ -124,6 +124,7 @@ def check_schedule_flags(args) -> None:
 
 def run_train(args) -> int:
     from .loop import Settings, train
+    from .scratch import train_scratch
 
     if args.dataset is None:
         raise OutputError("--dataset is required to train (or pass --predict IMAGES)")
@@ -141,7 +142,7 @@ def run_train(args) -> int:
                  momentum=args.momentum, weight_decay=args.weight_decay, split=args.split,
                  val_fraction=args.val_fraction, seed=args.seed, device=args.device, max_iters=args.max_iters,
                  light=args.light, resume=args.resume, progress=not args.no_progress)
-    m = train(s)
+    m = train_scratch(s) if s.schedule == "scratch" else train(s)
     print(f"wrote {s.out / 'epochs.md'}; last evaluation: mask AP {m.get('segm_ap')}, PQ {m.get('pq')}")
     return 0
 

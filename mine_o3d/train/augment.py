@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.seeds import STREAM_TRAIN_AUGMENT, run_rng
+
 FLIP = 0.5  # chance of a horizontal flip
 SCALE = (0.8, 1.25)  # the zoom factor's range (uniform)
 MIN_AREA_PX = 4  # instances left with fewer pixels are dropped (the walk's outputs.min_area_px default)
 
 
 def rng_for(seed: int, epoch: int, image_id: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(6, epoch, image_id)))
+    """The augmentation stream of one image in one pass over the data (core/seeds.py)."""
+    return run_rng(seed, STREAM_TRAIN_AUGMENT, epoch, image_id)
 
 
 def boxes_of(masks):

@@ -10,12 +10,15 @@ RoIs sampled per image. Anchors are half the R50-FPN default (16-256 px) to fit
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 FPN_CHANNELS = 64  # R50-FPN: 256
 BOX_HEAD_WIDTH = 512  # R50-FPN: 1024
 MASK_HEAD = (64, 64)  # conv widths of the mask head (R50-FPN: four of 256)
 ANCHOR_SIZES = ((16,), (32,), (64,), (128,), (256,))  # one size per FPN level ('0'..'3', 'pool')
-PROPOSALS = {"rpn_pre_nms_top_n_train": 600, "rpn_post_nms_top_n_train": 300, "rpn_pre_nms_top_n_test": 300,
-             "rpn_post_nms_top_n_test": 150, "box_batch_size_per_image": 128}
+PROPOSALS = MappingProxyType({"rpn_pre_nms_top_n_train": 600, "rpn_post_nms_top_n_train": 300,
+                              "rpn_pre_nms_top_n_test": 300, "rpn_post_nms_top_n_test": 150,
+                              "box_batch_size_per_image": 128})
 
 
 def backbone_r18(norm: str = "bn", fpn: int = FPN_CHANNELS, blocks=(2, 2, 2, 2)):

@@ -189,16 +189,13 @@ def set_up(s: Settings):
 
 
 def train(s: Settings) -> dict:
-    """The whole run; returns the last epoch's metrics (empty when no epoch was left to run)."""
+    """The whole run of the fine-tuning schedule, epoch by epoch; returns the last epoch's metrics (empty when no
+    epoch was left to run). ``--schedule scratch`` runs by iterations instead (scratch.train_scratch)."""
     import torch
     from torch.utils.data import DataLoader
 
     from .model import save_checkpoint
 
-    if s.schedule == "scratch":
-        from .scratch import train_scratch
-
-        return train_scratch(s)
     check_out(s)
     device = resolve_device(s.device)
     data, model, meta, opt, sched, state = set_up(s)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
+from ..core.seeds import STREAM_TRAIN_BATCHES, run_rng
 
 WARMUP_FACTOR = 0.001  # the first iteration's share of the base rate (torchvision's detection reference)
 FINAL_FACTOR = 0.0  # the cosine decays to this share of the base rate
@@ -56,7 +56,7 @@ def batch_ids(image_ids: tuple[int, ...], batch_size: int, seed: int, iteration:
     last, short one dropped: BatchNorm from scratch dislikes tiny batches)."""
     per_epoch = max(1, len(image_ids) // batch_size)
     epoch, k = divmod(iteration, per_epoch)
-    order = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(5, epoch))).permutation(len(image_ids))
+    order = run_rng(seed, STREAM_TRAIN_BATCHES, epoch).permutation(len(image_ids))
     chosen = order[k * batch_size:(k + 1) * batch_size]
     return [image_ids[i] for i in chosen]
 
