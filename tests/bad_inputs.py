@@ -900,7 +900,7 @@ CASES += [
     C("train-no-rgb", "train", train_on_template(), "has no RGB frame (panoptic/scene_000_000000.png); training needs a dataset written with outputs.rgb: true", "a dataset without RGB frames", cli="train", subprocess=True),
     C("train-predict-no-weights", "train", train_on_template("--predict", "{tmp}/data/panoptic"), "--predict needs --weights: a checkpoint written by mine_o3d.train", "`--predict` without `--weights`", cli="train", subprocess=True),
     C("train-predict-not-ours", "train", lambda tmp: ((tmp / "w.pth").write_bytes(b"not a checkpoint"), ["--predict", str(tmp), "--weights", str(tmp / "w.pth"), "--out", str(tmp / "p")])[1], "w.pth: cannot be read by torch.load", "`--predict` with a weights file that torch cannot read", cli="train", subprocess=True),
-    C("train-resume-nothing", "train", train_on_template("--resume"), "--resume: no checkpoints/epoch_*.pt there", "`--resume` into a folder with no run", cli="train", subprocess=True),
+    C("train-resume-nothing", "train", train_on_template("--resume"), "--resume: no checkpoints/epoch_*.pt or iter_*.pt there", "`--resume` into a folder with no run", cli="train", subprocess=True),
     C("train-bad-lr", "train", train_on_template("--lr", "-1"), "argument --lr: expected a positive number", "`--lr -1`", cli="train", subprocess=True),
 ]
 
