@@ -145,7 +145,7 @@ def _lens_checks(cfg: Config, path: str) -> None:
 
     cam = cfg.camera
     intr = Intrinsics.from_hfov(cam.width, cam.height, cam.hfov_deg)
-    problem = lens_problem(intr, cam.distortion) or (source_problem(intr, cam.distortion) if cfg.outputs.rgb else None)
+    problem = lens_problem(intr, cam.distortion) or (source_problem(intr, cam.distortion) if cfg.filament else None)
     if problem:
         raise config_error(path, "camera.distortion", f"{cam.distortion}: {problem}")
 

@@ -136,9 +136,12 @@ def load_config(path: str | Path, overrides: dict | None = None) -> Config:
 
 def resolved_dict(cfg: Config) -> dict:
     """The config with every default filled in, as written to the manifest (``lidar`` and ``imu`` only when
-    set: a config without them keeps the identity and the manifest it had before the keys existed)."""
+    set, ``render`` only with outputs.rgb: a config without them keeps the identity and the manifest it had
+    before the keys existed)."""
     data = cfg.model_dump(mode="json", by_alias=True)
     for key in ("lidar", "imu"):
         if data.get(key) is None:
             data.pop(key, None)
+    if not cfg.outputs.rgb:  # the engine makes only RGB: a run without it keeps its identity
+        data.pop("render", None)
     return data

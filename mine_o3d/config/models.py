@@ -29,6 +29,7 @@ from .base import (
     _Strict,
 )
 from .imu import ImuConfig
+from .render import RenderConfig
 from .lidar import LidarConfig
 from .looks import RandomiseConfig, RockConfig
 from .objects import ClassEntry, ClutterEntry, ObjectConfig
@@ -305,6 +306,7 @@ class Config(_Strict):
     outputs: OutputsConfig = Field(OutputsConfig(), description="which files a run writes (see outputs)")
     lidar: LidarConfig | None = Field(None, description="a spinning LiDAR on the head (see lidar); absent or null = "
                                                         "none, nothing cast")
+    render: RenderConfig = Field(RenderConfig(), description="the RGB engine (see render)")
     imu: ImuConfig | None = Field(None, description="an IMU on the head (see imu); absent or null = none, nothing "
                                                     "simulated")
 
@@ -322,6 +324,11 @@ class Config(_Strict):
     def library(self):
         """The assets the entries use, loaded when the config was parsed."""
         return self._library
+
+    @property
+    def filament(self) -> bool:
+        """Whether RGB frames are drawn by Open3D's offscreen renderer (one per process, EGL and Mesa)."""
+        return self.outputs.rgb and self.render.engine == "filament"
 
     @property
     def grid(self) -> tuple[int, int]:

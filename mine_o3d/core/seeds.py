@@ -31,6 +31,7 @@ STREAM_RANDOMISE = 6
 STREAM_CAMERA = 7  # (v, 7, frame): the RGB sensor's noise in one frame (frame_rng)
 STREAM_DEPTH_SENSOR = 8  # (v, 8, frame): the depth sensor's noise in one frame (frame_rng)
 STREAM_IMU = 9  # (v, 9): the IMU's white noise and bias random walks (mine_o3d/sensors/imu.py)
+STREAM_SHADING = 10  # (v, 10, id): the fine relief of a tunnel surface in the ray-shaded RGB (sensors/textures.py)
 
 # run streams: SeedSequence(seed, spawn_key=(RUN_STREAMS, STREAM, ...))
 RUN_STREAMS = 1 << 32  # above every variation index (config: variations ≤ 100000)

@@ -127,16 +127,28 @@ class SceneWork:
         t0 = time.perf_counter()
         self.labeller = Labeller(self.scene, self.intr, cfg.grid, normals="normals" in self.needs,
                                  supersample=cfg.camera.supersample, max_range=cfg.camera.max_depth_m,
-                                 cull_segment=cfg.tunnel.cull_segment_m, threads=self._threads, lens=self.lens)
+                                 cull_segment=cfg.tunnel.cull_segment_m, threads=self._threads, lens=self.lens,
+                                 keep_hits=self.renders and not cfg.filament)
         t0 = self.timer.add("raycast_setup", t0)
         if self.renders:
-            from ..sensors.render import renderer_for
-
-            self.renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
-            if self.lens is not None:
-                self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
+            self.renderer = self._renderer()
             self.camera = self._camera_model()
             self.timer.add("render_setup", t0)
+
+    def _renderer(self):
+        """The RGB engine of render.engine, with this variation loaded."""
+        cfg = self.cfg
+        if not cfg.filament:
+            from ..sensors.raytrace import RayRenderer
+
+            return RayRenderer(cfg, self.scene, self.v, self.labeller, self.intr, self.lens)
+        from ..sensors.render import renderer_for
+
+        renderer = renderer_for(cfg, self.scene, self.v, plan=self.labeller.cull)
+        if self.lens is not None:
+            self.lens.maps  # noqa: B018 - the remap's table, made with the set-up
+        return renderer
+
     def _camera_model(self):
         """The RGB camera of camera.sensor and camera.haze, through the lens if there is one; None when every
         effect is off."""
@@ -173,17 +185,7 @@ class SceneWork:
         maps = {"instance": labels.instance, "class_id": labels.class_id, "depth": labels.depth,
                 "normals": labels.normals, "coverage": labels.coverage}
         if self.renderer is not None:
-            if self.labeller.cull is not None:  # the stretches the raycast used for this pose
-                self.renderer.show_window(*self.labeller.window)
-            if cfg.randomise.per_frame:  # drawn from the frame's own stream: any worker, any order, same light
-                from ..scene.randomise import cap_lamp_scale
-
-                self.renderer.set_cap_lamp(cap_lamp_scale(cfg, self.v, f))
-            far = 2.0 * cfg.camera.max_depth_m + 100.0
-            if self.lens is None:
-                maps["rgb"] = self.renderer.render(self.intr, pose, far=far)
-            else:  # a wide pinhole render, remapped through the lens
-                maps["rgb"] = self.lens.remap(self.renderer.render(self.lens.source, pose, far=far))
+            maps["rgb"] = self._render(f, pose)
             t0 = timer.add("render", t0)
             if self.camera is not None:  # blur, haze, exposure, noise, gamma: the RGB only, never a label
                 from ..sensors.camera import camera_frame
@@ -200,6 +202,22 @@ class SceneWork:
                 maps.update(own)
                 t0 = timer.add(p.name, t0)
         return maps
+
+    def _render(self, f: int, pose):
+        """Frame ``f``'s linear RGB, after its label cast."""
+        cfg, renderer = self.cfg, self.renderer
+        if cfg.randomise.per_frame:  # drawn from the frame's own stream: any worker, any order, same light
+            from ..scene.randomise import cap_lamp_scale
+
+            renderer.set_cap_lamp(cap_lamp_scale(cfg, self.v, f))
+        if not cfg.filament:  # shaded from the label cast's hits (or rays of its own through the same scene)
+            return renderer.render(pose)
+        if self.labeller.cull is not None:  # the stretches the raycast used for this pose
+            renderer.show_window(*self.labeller.window)
+        far = 2.0 * cfg.camera.max_depth_m + 100.0
+        if self.lens is None:
+            return renderer.render(self.intr, pose, far=far)
+        return self.lens.remap(renderer.render(self.lens.source, pose, far=far))  # a wide render through the lens
 
     def make_frames(self, tmp: Path, frames: list[int], key: str, on_frame=None) -> dict:
         """Make ``frames`` into ``tmp``, committing each with its record as

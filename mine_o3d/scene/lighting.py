@@ -20,6 +20,8 @@ from .randomise import randomise_looks, section_looks
 CAP_LAMP_KELVIN = 5500.0  # the cap lamp: a spot along the optical axis, full inside the inner cone, none outside
 CAP_LAMP_INNER_DEG = 12.0
 CAP_LAMP_OUTER_DEG = 35.0
+LAMP_CLEARANCE_M = 0.3  # a tunnel lamp hangs at least this far from any equipment's collider
+LAMP_SHIFT_M = 0.35  # … moved up or down its wall in steps of this much until it does
 
 
 @dataclass(frozen=True)
@@ -61,20 +63,54 @@ def kelvin_to_rgb(k: float) -> tuple[float, float, float]:
     return float(r), float(g), float(b)
 
 
+def collider_boxes(scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres (k, 3), axes (k, 3, 3), half sizes (k, 3)) of every collider of the scene's objects."""
+    boxes = [c for o in scene.objects for c in o.colliders]
+    if not boxes:
+        return np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3))
+    return (np.array([c.center for c in boxes]), np.array([c.axes for c in boxes]), np.array([c.half for c in boxes]))
+
+
+def box_distance(p: np.ndarray, boxes) -> float:
+    """Distance (metres) from point ``p`` to the nearest of ``boxes`` (:func:`collider_boxes`); inf for none."""
+    centre, axes, half = boxes
+    if not len(centre):
+        return float("inf")
+    local = np.einsum("kij,ki->kj", axes, p - centre)  # the point in each box's axes
+    return float(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0), axis=1).min())
+
+
+def wall_point(scene, station: float, side: float, z: float) -> np.ndarray:
+    """The point 0.15 m off the design wall on ``side`` (±1) at height ``z`` above the floor at ``station``."""
+    p, _, n, b = (a[0] for a in scene.samples.frame_at(np.array([station])))
+    y = float(scene.profile.half_width(np.array(z))) - 0.15
+    return p + side * y * n + z * b
+
+
+def clear_height(scene, boxes, station: float, side: float, z: float) -> float:
+    """``z``, or the nearest height in steps of LAMP_SHIFT_M up or down the wall (0.2 m clear of floor and
+    crown) where a lamp is LAMP_CLEARANCE_M clear of every collider; ``z`` if none is."""
+    top = scene.profile.height - 0.2
+    for k in range(8):
+        for dz in ((0.0,) if k == 0 else (-k * LAMP_SHIFT_M, k * LAMP_SHIFT_M)):
+            h = z + dz
+            if 0.2 <= h <= top and box_distance(wall_point(scene, station, side, h), boxes) >= LAMP_CLEARANCE_M:
+                return h
+    return z
+
+
 def plan_lighting(cfg, scene, rng: np.random.Generator) -> Lighting:
     """Cap lamp, sparse wall lamps at random spacing, intensity and colour
     temperature, low ambient; some variations dim. cfg: config.LightingConfig;
     scene: types.Scene (its centreline samples and profile place the lamps)."""
     dim = cfg.dim_factor if rng.random() < cfg.dim_probability else 1.0
     samples, profile = scene.samples, scene.profile
-    lamps = []
+    lamps, boxes = [], collider_boxes(scene)
     s = float(rng.uniform(2.0, cfg.lamp_spacing_m[1]))
     side = 1 if rng.random() < 0.5 else -1
-    z = 0.85 * profile.wall_height
-    y = float(profile.half_width(np.array(z))) - 0.15
     while s < samples.length - 1.0:
-        p, _, n, b = (a[0] for a in samples.frame_at(np.array([s])))
-        lamps.append(Light("point", p + side * y * n + z * b, kelvin_to_rgb(rng.uniform(*cfg.lamp_kelvin)),
+        z = clear_height(scene, boxes, s, side, 0.85 * profile.wall_height)  # off the equipment on that wall
+        lamps.append(Light("point", wall_point(scene, s, side, z), kelvin_to_rgb(rng.uniform(*cfg.lamp_kelvin)),
                            dim * float(rng.uniform(*cfg.lamp_intensity)), s))
         s += float(rng.uniform(*cfg.lamp_spacing_m))
         side = -side
@@ -99,14 +135,15 @@ def randomise_lighting(cfg, scene, variation: int, lighting: Lighting) -> Lighti
         return lighting
     rng = rng_for(cfg.seed, variation, STREAM_RANDOMISE, 3)
     cap = kelvin_to_rgb(float(rng.uniform(*rnd.cap_lamp_kelvin)))
-    lamps, profile = [], scene.profile
+    lamps, profile, boxes = [], scene.profile, collider_boxes(scene)
     for lamp in lighting.lamps:
-        # the lamp moves up or down its wall (its side kept, 0.15 m off the wall, 0.2 m clear of floor and crown)
+        # the lamp moves up or down its wall (its side kept, 0.15 m off the wall, 0.2 m clear of floor and crown,
+        # and off the equipment)
         _, y, z = scene.samples.to_local(lamp.position[None, :])[0]
         z = float(np.clip(z + rng.uniform(*rnd.lamp_height_m), 0.2, profile.height - 0.2))
-        y = float(np.sign(y)) * (float(profile.half_width(np.array(z))) - 0.15)
-        p, _, n, b = (a[0] for a in scene.samples.frame_at(np.array([lamp.station])))
-        lamps.append(replace(lamp, position=p + y * n + z * b))
+        side = float(np.sign(y))
+        lamps.append(replace(lamp, position=wall_point(scene, lamp.station, side,
+                                                       clear_height(scene, boxes, lamp.station, side, z))))
     return replace(lighting, cap_lamp_color=cap, lamps=tuple(lamps))
 
 

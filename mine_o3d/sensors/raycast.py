@@ -57,11 +57,13 @@ class Labeller:
         (OpenCV ≥ 5, < 65535 geometries); False: always np.take (the same maps)
     lens : the camera's lens distortion (None: a pinhole); every sample point
         of every cell (supersampling, grid) goes through its undistortion
+    keep_hits : keep each cast's raw hits in :attr:`hits` (geometry and triangle
+        ids, barycentrics, z-depth per ray, rows·cols), for the ray-shaded RGB
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
                  supersample: int = 1, max_range: float | None = None, cull_segment: float | None = None,
-                 threads: int = 0, fast_lookup: bool = True, lens: Lens | None = None):
+                 threads: int = 0, fast_lookup: bool = True, lens: Lens | None = None, keep_hits: bool = False):
         if lens is not None and lens.intr != intr:
             raise ValueError("the lens belongs to another camera: make it with these intrinsics")
         self.threads = threads
@@ -73,6 +75,9 @@ class Labeller:
         self.cols, self.rows = grid[0] * supersample, grid[1] * supersample
         self.want_normals = normals
         self.max_range = max_range
+        self.keep_hits = keep_hits
+        self.hits: dict | None = None  # the last cast's raw hits (keep_hits)
+        self.geometry: list[tuple[int, np.ndarray | None]] = []  # per geometry id: (object index, its triangles)
         self._verts = [(obj.mesh.vertices - self.origin).astype(np.float32) for obj in scene.objects]
         self._tris = [obj.mesh.triangles.astype(np.uint32) for obj in scene.objects]
         self._obj_instance = np.array([obj.id for obj in scene.objects], dtype=np.uint16)
@@ -106,13 +111,14 @@ class Labeller:
         """A RaycastingScene of ``objects`` (indices), all of each object's
         triangles or those in ``tri_sel[index]``, and its BVH."""
         self._rs = o3d.t.geometry.RaycastingScene()
-        inst, cls = [], []
+        inst, cls, self.geometry = [], [], []
         for i in objects:
             tris = self._tris[i] if tri_sel is None else self._tris[i][tri_sel[i]]
             if len(tris) == 0:
                 continue
             gid = self._rs.add_triangles(o3d.core.Tensor(self._verts[i]), o3d.core.Tensor(tris))
             assert gid == len(inst)  # geometry ids are assigned in order from 0
+            self.geometry.append((i, None if tri_sel is None else np.asarray(tri_sel[i])))
             inst.append(self._obj_instance[i])
             cls.append(self._obj_class[i])
         # the last entry stands for a miss (INVALID_ID is clipped onto it)
@@ -204,6 +210,7 @@ class Labeller:
         one_band = self.band_rows == self.rows
         depth = None if one_band else np.empty(shape, np.float32)  # one band: Open3D's own t_hit array
         normals = np.empty((*shape, 3), np.float32) if self.want_normals else None
+        keep = self._hit_arrays(one_band)
         for row0 in range(0, self.rows, self.band_rows):
             n = min(self.band_rows, self.rows - row0)
             ans = self.cast_raw(self.rays(world_from_camera, row0, n))
@@ -223,6 +230,8 @@ class Labeller:
                 depth[band] = t_hit
             if normals is not None:
                 normals[band] = ans["primitive_normals"].numpy().reshape(n, self.cols, 3)
+            if self.keep_hits:
+                self._keep(keep, ans, row0 * self.cols, n * self.cols)
             if self.max_range is not None:  # the view range: hits beyond it are misses in every map
                 far = t_hit > self.max_range  # (true misses are inf already)
                 if far.any():  # masked copies: no index arrays
@@ -234,6 +243,25 @@ class Labeller:
         if self.supersample == 1:
             return Labels(instance=instance, class_id=class_id, depth=depth, normals=normals)
         return self._reduce(instance, depth, normals, world_from_camera)
+
+    def _hit_arrays(self, one_band: bool) -> dict | None:
+        """Arrays for a cast's raw hits (keep_hits): None for one band (Open3D's own arrays are kept)."""
+        self.hits = None
+        if not self.keep_hits or one_band:
+            return None
+        n = self.rows * self.cols
+        return {"gid": np.empty(n, np.uint32), "prim": np.empty(n, np.uint32), "uv": np.empty((n, 2), np.float32),
+                "t": np.empty(n, np.float32)}
+
+    def _keep(self, keep: dict | None, ans: dict, at: int, n: int) -> None:
+        got = {"gid": ans["geometry_ids"].numpy().reshape(-1), "prim": ans["primitive_ids"].numpy().reshape(-1),
+               "uv": ans["primitive_uvs"].numpy().reshape(-1, 2), "t": ans["t_hit"].numpy().reshape(-1)}
+        if keep is None:
+            self.hits = got
+            return
+        for k, a in got.items():
+            keep[k][at : at + n] = a
+        self.hits = keep
 
     def _reduce(self, instance, depth, normals, world_from_camera) -> Labels:
         """Majority instance per output cell and ``coverage``, its share of the

@@ -51,8 +51,8 @@ AUTO_MAX_PROCESSES = 8  # "auto": at most this many processes (each holds its sc
 def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBackend:
     """``workers``: processes, or ``"auto"`` = one per core (at most
     AUTO_MAX_PROCESSES) for labels, helpers started only when the frames left
-    are worth their start-up; one process with RGB (rendering already uses
-    every core). ``wait_for_helpers``: start making frames only once every
+    are worth their start-up; one process with RGB drawn by Open3D's renderer
+    (``rgb``: it already uses every core, and allows one renderer a process). ``wait_for_helpers``: start making frames only once every
     helper is ready (steady-state measurements; the set-up is reported as the
     stage ``team_setup``)."""
     workers = positive_workers(workers)
@@ -76,7 +76,7 @@ class LocalBackend:
         self.processes, self.adaptive, self.wait_for_helpers = processes, adaptive, wait_for_helpers
 
     def check(self, cfg) -> None:
-        if cfg.outputs.rgb:  # the renderer starts here: fails early, with the fix in the message
+        if cfg.filament:  # the renderer starts here: fails early, with the fix in the message
             from ...sensors.render import get_renderer, render_size
 
             get_renderer(*render_size(cfg))
