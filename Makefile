@@ -4,20 +4,27 @@
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-APT_PKGS := libusb-1.0-0 libgl1 libegl1 libgomp1 libvulkan1 mesa-vulkan-drivers libgl1-mesa-dri
+# Open3D's Python module links libGL and OpenMP even when it draws nothing: all the ray-shaded
+# RGB (render.engine: raycast, the default) and the labels need
+RAYCAST_APT_PKGS := libgomp1 libgl1
+# Open3D's offscreen renderer (render.engine: filament; the pose viewer): EGL and Mesa's drivers
+FILAMENT_APT_PKGS := libusb-1.0-0 libegl1 libvulkan1 mesa-vulkan-drivers libgl1-mesa-dri
 # the test suite also opens the headless pose viewer's HTML in Chromium and
 # the interactive viewer on a virtual X display
 TEST_APT_PKGS := chromium xvfb x11-utils
 TRAJECTORY ?= trajectories/tunnel.yaml
 OUT ?= out/tunnel
+# the walk installs the system packages of the engine its trajectory names (render.engine)
+ENGINE := $(shell sed -n 's/^[[:space:]]*engine:[[:space:]]*\([a-z]*\).*/\1/p' $(TRAJECTORY) 2>/dev/null | head -n 1)
+APT_PKGS := $(RAYCAST_APT_PKGS) $(if $(filter filament,$(ENGINE)),$(FILAMENT_APT_PKGS))
 
-.PHONY: walk test lint setup setup-test system-deps bench clean
+.PHONY: walk test lint setup setup-test system-deps system-packages bench clean
 
 walk: setup
 	$(PY) -m mine_o3d.walk --trajectory $(TRAJECTORY) --out $(OUT) --overwrite
 
 test: setup-test lint
-	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(TEST_APT_PKGS)"
+	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(FILAMENT_APT_PKGS) $(TEST_APT_PKGS)"
 	$(PY) -m pytest
 
 # pyflakes, pycodestyle, import order and bugbear; the rules are in pyproject.toml
@@ -31,6 +38,10 @@ bench: setup
 setup: system-deps $(VENV)/.installed
 setup-test: setup $(VENV)/.installed-test
 
+# the Debian packages `make walk` installs for $(TRAJECTORY)'s engine
+system-packages:
+	@echo $(APT_PKGS)
+
 system-deps:
 	@missing=""; for p in $(APT_PKGS); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
@@ -40,7 +51,7 @@ system-deps:
 	    echo "installing system packages:$$missing"; \
 	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing; \
 	  elif command -v dpkg-query >/dev/null; then \
-	    echo "Open3D needs these Debian packages:$$missing"; \
+	    echo "mine_o3d needs these Debian packages:$$missing"; \
 	    echo "install them with: sudo apt-get install$$missing"; exit 1; \
 	  fi; \
 	fi

@@ -1,60 +1,156 @@
-"""RGB rendering speed and memory on the bundled scene.
+"""RGB: the two engines side by side in the whole walk, and the Filament path's renders alone.
 
-    python bench/rgb.py [--trajectory trajectories/tunnel.yaml] [--frames 1000] [--quick]
+    python bench/rgb.py walk [--trajectory trajectories/tunnel.yaml] [--frames 100] [--rounds 1]
+    python bench/rgb.py filament [--trajectory trajectories/tunnel.yaml] [--frames 1000] [--quick]
 
-Prints and writes (the ``rgb-open3d-VERSION`` block of docs/performance.md) RGB frames/s at
-the configured image size (renders only, and renders + PNG encode), the
-ID-pass agreement with the raycaster on a few poses (the alignment check), and
-peak RSS after 100 and after --frames rendered frames (poses cycle through the
-walk). Run it under each Open3D version to compare them. ``--quick`` renders
-200 frames.
+``walk`` runs the trajectory's whole walk (every output it asks for, every camera effect) once per
+engine and process count, each run a fresh process (Open3D allows one offscreen renderer per process):
+``render.engine: filament`` in one process, ``raycast`` in one, in two (``--workers 2``) and with
+``--workers auto`` (the walk's default). It writes
+the ``rgb-engines`` block of docs/performance.md (run seconds, frames/s, speed-up, per-stage ms/frame,
+shadow rays) and the strip docs/images/rgb-engines.jpg: five frames of the walk, the Filament path's
+above the ray-shaded ones, as each dataset holds them. ``--rounds`` repeats the runs interleaved and
+keeps each configuration's fastest (a shared machine's other load only ever slows a run down).
+
+``filament`` renders the bundled scene at the configured image size with Open3D's offscreen renderer
+(Mesa's software rasteriser where there is no GPU) and writes the ``rgb-open3d-VERSION`` block: frames/s,
+the slow tail (p95 and maximum), render + PNG, peak memory over a long run, and the alignment check (the
+unlit ID pass against the raycast instance map). ``--quick`` renders 200 frames.
 """
 
 from __future__ import annotations
 
 import argparse
-import resource
-import time
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
+import cv2
 import numpy as np
-import open3d as o3d
 from report import publish, table
 
-from mine_o3d import build_variation
+ROOT = Path(__file__).resolve().parents[1]
+STRIP = ROOT / "docs/images/rgb-engines.jpg"
+RUNS = (("filament", 1), ("raycast", 1), ("raycast", 2), ("raycast", "auto"))
+STAGES = ("raycast", "render", "camera", "write_maps", "annotate", "panoptic")
+CHILD = """
+import json, sys, time
 from mine_o3d.config import load_config
-from mine_o3d.dataset.writers.png import encode_png
-from mine_o3d.sensors.raycast import Labeller
-from mine_o3d.sensors.render import renderer_for
+from mine_o3d.run.pipeline import run
+path, out, engine, workers, frames = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
+workers = workers if workers == "auto" else int(workers)
+cfg = load_config(path, {"render.engine": engine, "trajectory.frames": frames})
+t0 = time.perf_counter()
+s = run(cfg, out, overwrite=True, config_path=path, workers=workers)
+print(json.dumps({"run_s": time.perf_counter() - t0, "frames": s.frames, "seconds": s.seconds,
+                  "processes": s.processes}))
+"""
 
 
-def peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+def walk_once(traj: str, out: Path, engine: str, workers, frames: int) -> dict:
+    """One whole walk in a fresh interpreter; its summary."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run([sys.executable, "-c", CHILD, traj, str(out), engine, str(workers), str(frames)],
+                         capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    if res.returncode:
+        raise SystemExit(f"the {engine} walk failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--trajectory", default="trajectories/tunnel.yaml")
-    ap.add_argument("--frames", type=int, default=1000)
-    ap.add_argument("--quick", action="store_true", help="200 frames: a check that it runs")
-    args = ap.parse_args()
-    if args.quick:
-        args.frames = 200
-    if args.frames < 100:
-        ap.error("--frames must be at least 100 (RSS is read after the first 100)")
+def shadow_rays(traj: str, frames: int) -> float:
+    """Shadow rays per frame of the ray-shaded walk, counted on every 10th pose."""
+    from mine_o3d import build_variation
+    from mine_o3d.config import load_config
+    from mine_o3d.sensors.lens import lens_of
+    from mine_o3d.sensors.raycast import Labeller
+    from mine_o3d.sensors.raytrace import RayRenderer
+
+    cfg = load_config(traj, {"trajectory.frames": frames})
+    var = build_variation(cfg, 0, traj)
+    lens = lens_of(cfg, var.intrinsics)
+    lab = Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m,
+                   cull_segment=cfg.tunnel.cull_segment_m, keep_hits=True, lens=lens)
+    rr = RayRenderer(cfg, var.scene, 0, lab, var.intrinsics, lens)
+    poses = range(0, frames, 10)
+    for f in poses:
+        lab.cast(var.walk.world_from_camera[f], station=float(var.walk.stations[f]))
+        rr.render(var.walk.world_from_camera[f])
+    return rr.shadow_rays / len(poses)
+
+
+def strip(outs: dict, frames: int, path: Path) -> None:
+    """Five frames of each engine's dataset, Filament above, rays below, scaled to half size."""
+    picks = np.linspace(0, frames - 1, 5).round().astype(int)
+    rows = []
+    for engine in ("filament", "raycast"):
+        files = sorted(outs[engine].rglob("rgb/*.*"))
+        tiles = [cv2.imread(str(files[i])) for i in picks]
+        tiles = [cv2.resize(t, (t.shape[1] // 2, t.shape[0] // 2), interpolation=cv2.INTER_AREA) for t in tiles]
+        rows.append(np.concatenate(tiles, 1))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.concatenate(rows, 0), [cv2.IMWRITE_JPEG_QUALITY, 88])
+    print(f"wrote {path.relative_to(ROOT)} (frames {', '.join(map(str, picks))})")
+
+
+def walk(args) -> None:
+    best: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        outs = {}
+        for _ in range(args.rounds):
+            for engine, workers in RUNS:
+                out = Path(tmp) / f"{engine}-{workers}"
+                got = walk_once(args.trajectory, out, engine, workers, args.frames)
+                outs.setdefault(engine, out)
+                if (engine, workers) not in best or got["run_s"] < best[engine, workers]["run_s"]:
+                    best[engine, workers] = got
+        strip(outs, args.frames, STRIP)
+    rays = shadow_rays(args.trajectory, args.frames)
+    base = best["filament", 1]["run_s"]
+    header = ["engine", "--workers", "processes", "run s", "frames/s", "× Filament", "frame loop ms/frame",
+              *[f"{s} ms/frame" for s in STAGES]]
+    rows = []
+    for (engine, workers), got in best.items():
+        n, sec = got["frames"], got["seconds"]
+        rows.append([engine, str(workers), str(got["processes"]), f"{got['run_s']:.1f}", f"{n / got['run_s']:.2f}",
+                     f"{base / got['run_s']:.2f}", f"{1000 * sec.get('frame_loop', 0) / n:.0f}",
+                     *[f"{1000 * sec.get(s, 0.0) / n:.1f}" for s in STAGES]])
+    note = (f"{args.frames} frames of `{args.trajectory}` with every output and camera effect it asks for, each run "
+            f"a fresh process, the fastest of {args.rounds} interleaved round(s). Stage times are summed over the "
+            "processes (with two, each stage's share of both). Shadow rays of the ray-shaded engine: "
+            f"{rays:,.0f} a frame (every 10th pose). Strip: `docs/images/rgb-engines.jpg`.")
+    publish("rgb-engines", "### RGB engines in the whole walk", note + "\n\n" + table(header, rows))
+
+
+def filament(args) -> None:
+    import resource
+    import time
+
+    import open3d as o3d
+
+    from mine_o3d import build_variation
+    from mine_o3d.config import load_config
+    from mine_o3d.dataset.writers.png import encode_png
+    from mine_o3d.sensors.raycast import Labeller
+    from mine_o3d.sensors.render import renderer_for
+
+    def peak_rss_mb() -> float:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+    frames = 200 if args.quick else args.frames
+    if frames < 100:
+        raise SystemExit("--frames must be at least 100 (RSS is read after the first 100)")
     cfg = load_config(args.trajectory)
     var = build_variation(cfg, 0, args.trajectory)
-    scene, intr = var.scene, var.intrinsics
+    scene, intr, poses = var.scene, var.intrinsics, var.walk.world_from_camera
     r = renderer_for(cfg, scene)
-    poses = var.walk.world_from_camera
     tris = sum(len(o.mesh.triangles) for o in scene.objects)
-
     lab = Labeller(scene, intr, cfg.grid)
     agree = [float((r.render_ids(intr, p) == lab.cast(p).instance).mean()) for p in poses[::25]]
-    print(f"alignment: ID pass = raycast instance map on {100 * min(agree):.3f}% of pixels (worst of {len(agree)} "
-          "poses)")
-
     times, rss100 = [], None
-    for i in range(args.frames):
+    for i in range(frames):
         t0 = time.perf_counter()
         r.render(intr, poses[i % len(poses)])
         times.append(time.perf_counter() - t0)
@@ -67,12 +163,27 @@ def main() -> None:
     enc_fps = 50 / (time.perf_counter() - t0)
     rss = peak_rss_mb()
     header = ["image", "triangles", "RGB f/s (median ms)", "p95 / max ms", "render + PNG f/s",
-              f"peak RSS after 100 → {args.frames} frames", "ID pass = raycast (worst pose)"]
+              f"peak RSS after 100 → {frames} frames", "ID pass = raycast (worst pose)"]
     row = [f"{intr.width}×{intr.height}", f"{tris:,}", f"{1 / np.median(t):.1f} ({1000 * np.median(t):.0f})",
            f"{1000 * np.percentile(t, 95):.0f} / {1000 * t.max():.0f}", f"{enc_fps:.1f}",
            f"{rss100:.0f} → {rss:.0f} MB ({rss - rss100:+.0f} MB)", f"{100 * min(agree):.3f} % of pixels"]
-    publish(f"rgb-open3d-{o3d.__version__}", f"### RGB rendering, Open3D {o3d.__version__} (bundled "
-                                             "scene)", table(header, [row]))
+    publish(f"rgb-open3d-{o3d.__version__}", f"### RGB rendering, Open3D {o3d.__version__} (bundled scene)",
+            table(header, [row]))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    w = sub.add_parser("walk", help="both engines in the whole walk, and the strip")
+    w.add_argument("--trajectory", default="trajectories/tunnel.yaml")
+    w.add_argument("--frames", type=int, default=100)
+    w.add_argument("--rounds", type=int, default=1)
+    f = sub.add_parser("filament", help="the Filament path's renders alone")
+    f.add_argument("--trajectory", default="trajectories/tunnel.yaml")
+    f.add_argument("--frames", type=int, default=1000)
+    f.add_argument("--quick", action="store_true", help="200 frames: a check that it runs")
+    args = ap.parse_args()
+    walk(args) if args.what == "walk" else filament(args)
 
 
 if __name__ == "__main__":

@@ -394,6 +394,10 @@ CASES: list[Case] = [
                                                                  "to 1", "`variations: 0`"),
     C("width-string", "config keys", tiny_with(camera__width="wide"), "camera.width: input should be a valid integer; "
                                                                       "got 'wide'", "`camera.width: wide`"),
+    C("render-engine", "config keys", tiny_with(render__engine="opengl"), "render.engine: input should be 'raycast' "
+                                                                         "or 'filament'; got 'opengl'",
+      "`render.engine: opengl`"),
+    C("render-relief", "non-finite", tiny_with(render__relief=NAN), "render.relief", "`render.relief: .nan`"),
     C("width-zero", "config keys", tiny_with(camera__width=0), "camera.width: input should be greater than or equal "
                                                                "to 1", "`camera.width: 0`"),
     C("height-huge", "config keys", tiny_with(camera__height=9000), "camera.height: input should be less than or "
@@ -413,7 +417,7 @@ CASES: list[Case] = [
     C("distortion-four-numbers", "config keys", tiny_with(camera__distortion=[-0.1, 0.01, 0, 0]), "camera.distortion: list should have at least 5 items", "`camera.distortion: [-0.1, 0.01, 0, 0]` (k3 left out)"),
     C("distortion-nan", "non-finite", tiny_with(camera__distortion=[NAN, 0, 0, 0, 0]), "camera.distortion[0]: input should be a " + FINITE, "`camera.distortion: [.nan, 0, 0, 0, 0]`"),
     C("distortion-huge", "config keys", tiny_with(camera__distortion=[1000, 0, 0, 0, 0]), "camera.distortion[0]: input should be less than or equal to 100", "`camera.distortion: [1000, 0, 0, 0, 0]`"),
-    C("distortion-wide-render", "size budget", tiny_with(camera__width=4096, camera__height=3072, camera__distortion=[2, 0, 0, 0, 0], outputs__rgb=True), "camera.distortion: [2.0, 0.0, 0.0, 0.0, 0.0]: the RGB would be remapped from a 8813×7472", "a 4096×3072 RGB camera with `camera.distortion: [2, 0, 0, 0, 0]`"),
+    C("distortion-wide-render", "size budget", tiny_with(camera__width=4096, camera__height=3072, camera__distortion=[2, 0, 0, 0, 0], outputs__rgb=True, render__engine="filament"), "camera.distortion: [2.0, 0.0, 0.0, 0.0, 0.0]: the RGB would be remapped from a 8813×7472", "a 4096×3072 RGB camera drawn by Filament with `camera.distortion: [2, 0, 0, 0, 0]`"),
     C("tunnel-missing", "config keys", tiny_with(tunnel=DELETE), "tunnel: required key is missing", "no `tunnel`"),
     C("one-control-point", "config keys", tiny_with(tunnel__centreline=[[0, 0, 0]]), "tunnel.centreline: list should have at least 2 items", "one control point"),
     C("control-point-2d", "config keys", tiny_with(tunnel__centreline=[[0, 0], [10, 0]]), "tunnel.centreline[0]: list should have at least 3 items", "control points `[x, y]`"),

@@ -47,6 +47,12 @@ TINY = {
 }
 
 
+def tree_bytes(root: Path) -> dict[str, bytes]:
+    """Every file under ``root`` by relative path, but dataset.json (it holds the seconds per stage)."""
+    return {str(p.relative_to(root)): p.read_bytes()
+            for p in sorted(Path(root).rglob("*")) if p.is_file() and p.name != "dataset.json"}
+
+
 def tiny_config(frames: int, **trajectory) -> dict:
     """A fresh copy of TINY walking ``frames`` frames (other trajectory keys as given)."""
     cfg = copy.deepcopy(TINY)

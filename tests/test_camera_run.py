@@ -13,7 +13,7 @@ from mine_o3d.config import parse_config
 from mine_o3d.dataset.records import read_file_list
 from mine_o3d.run.backends import local
 
-from .helpers import Interrupted, run, tiny_config
+from .helpers import Interrupted, run, tiny_config, tree_bytes
 
 # the bundled walk's kind of values, strong enough to see in 128×96
 CAMERA = {"sensor": {"exposure_s": 0.02, "ev": -0.5, "white_balance": [1.0, 1.0, 1.05], "vignetting": 0.3,
@@ -30,11 +30,6 @@ def with_rgb(frames: int, camera: dict | None = None, jpeg: int = 0) -> dict:
     if camera is not None:
         c["camera"].update(copy.deepcopy(camera))
     return c
-
-
-def tree_bytes(root) -> dict:
-    return {str(p.relative_to(root)): p.read_bytes()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name != "dataset.json"}  # it holds the seconds
 
 
 @pytest.fixture(scope="module")

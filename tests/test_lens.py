@@ -273,6 +273,7 @@ from tests.helpers import TINY
 c = copy.deepcopy(TINY)
 c["camera"]["distortion"] = json.loads(sys.argv[1])
 c["outputs"] = {"rgb": True}
+c["render"] = {"engine": "filament"}  # the wide render remapped through the lens
 w = SceneWork.build(parse_config(c), 0)
 w.start()
 src = Labeller(w.scene, w.lens.source, (w.lens.source.width, w.lens.source.height))

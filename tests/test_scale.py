@@ -16,15 +16,9 @@ from mine_o3d.core.errors import ConfigError, OutputError
 from mine_o3d.run.backends import Job, local
 from mine_o3d.run.backends.base import usable_cores
 
-from .helpers import Interrupted, run, tiny_config
+from .helpers import Interrupted, run, tiny_config, tree_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def tree_bytes(root: Path) -> dict:
-    skip = {"dataset.json"}  # holds the seconds per stage
-    return {str(p.relative_to(root)): p.read_bytes()
-            for p in sorted(root.rglob("*")) if p.is_file() and p.name not in skip}
 
 
 def cfg_frames(n: int) -> dict:

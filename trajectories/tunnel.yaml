@@ -103,7 +103,7 @@ randomise:              # per variation (per object for paint, per frame for cap
   exposure_ev: [-0.3, 0.3]      # stops, per frame, on top of camera.sensor.ev
 
 outputs:
-  rgb: true             # render RGB (Open3D offscreen, CPU); false: labels only
+  rgb: true             # RGB frames, shaded from the rays (render.engine); false: labels only
   labels: true
   depth: true
   normals: false

@@ -29,11 +29,11 @@ from .base import (
     _Strict,
 )
 from .imu import ImuConfig
-from .render import RenderConfig
 from .lidar import LidarConfig
 from .looks import RandomiseConfig, RockConfig
 from .objects import ClassEntry, ClutterEntry, ObjectConfig
 from .reading import quote
+from .render import RenderConfig
 
 BuiltinThing = Literal[THING_NAMES]  # the built-in equipment classes (mine_o3d/core/classes.py), by name
 
@@ -240,7 +240,7 @@ OUTPUT_DEFAULTS_LEFT_OUT = MappingProxyType({"amodal": False, "flow": False, "fl
 class OutputsConfig(_Strict):
     """Which files a run writes."""
 
-    rgb: bool = Field(False, description="render RGB with Open3D's offscreen renderer (true/false)")
+    rgb: bool = Field(False, description="write RGB frames, made by render.engine (true/false)")
     labels: bool = Field(True, description="write class and instance label PNGs (true/false)")
     depth: bool = Field(True, description="write z-depth PNGs in camera.depth_scale units (true/false)")
     normals: bool = Field(False, description="write surface normal PNGs (true/false)")

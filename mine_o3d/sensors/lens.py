@@ -164,8 +164,8 @@ def source_problem(intr: Intrinsics, coeffs) -> str | None:
     src = source_camera(intr, coeffs)
     if max(src.width, src.height) > MAX_SOURCE_SIDE:
         return (f"the RGB would be remapped from a {src.width}×{src.height} pinhole render, over "
-                f"{MAX_SOURCE_SIDE} pixels per side; use smaller coefficients, a smaller camera.hfov_deg or image, "
-                "or outputs.rgb: false")
+                f"{MAX_SOURCE_SIDE} pixels per side; use render.engine: raycast (it casts the lens's own rays), "
+                "smaller coefficients, a smaller camera.hfov_deg or image, or outputs.rgb: false")
     return None
 
 

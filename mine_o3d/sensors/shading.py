@@ -154,21 +154,28 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
         r = mat_relief[m]
         relief_texels = footprint * rw[max(r, 0), 0] / relief_tile
         if r >= 0 and relief_texels < RELIEF_FADE:
-            rs, rt = s / relief_tile + mat_shift[m, 0], tt / relief_tile + mat_shift[m, 1]
-            fac, su, sv = _trilinear_float(rd, roff, rw, rh, rlv, r, rs, rt, relief_texels)
+            fac, n0, n1, n2 = _relief(rd, roff, rw, rh, rlv, r, s / relief_tile + mat_shift[m, 0],
+                                      tt / relief_tile + mat_shift[m, 1], relief_texels, tri_grad, tri, n0, n1, n2)
             cr, cg, cb = cr * fac, cg * fac, cb * fac
-            # the height's world gradient: its slopes along u and v times the gradients of u and v
-            e0 = su * tri_grad[tri, 0] + sv * tri_grad[tri, 3]
-            e1 = su * tri_grad[tri, 1] + sv * tri_grad[tri, 4]
-            e2 = su * tri_grad[tri, 2] + sv * tri_grad[tri, 5]
-            nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30
-            n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
-            gn = e0 * n0 + e1 * n1 + e2 * n2  # the slope's part in the tangent plane tilts the normal
-            n0, n1, n2 = n0 - (e0 - gn * n0), n1 - (e1 - gn * n1), n2 - (e2 - gn * n2)
         nl = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30
         nrm[i, 0], nrm[i, 1], nrm[i, 2] = n0 / nl, n1 / nl, n2 / nl
         base[i, 0], base[i, 1], base[i, 2] = cr, cg, cb
         rough[i], metal[i] = mat_rough[m], mat_metal[m]
+
+
+@njit(inline="always", **_OPTS)
+def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2):
+    """(albedo factor, tilted normal) of relief tile ``r`` at tile coordinates (rs, rt) on triangle
+    ``tri`` with normal (n0, n1, n2)."""
+    fac, su, sv = _trilinear_float(rd, roff, rw, rh, rlv, r, rs, rt, texels)
+    # the height's world gradient: its slopes along u and v times the gradients of u and v
+    e0 = su * tri_grad[tri, 0] + sv * tri_grad[tri, 3]
+    e1 = su * tri_grad[tri, 1] + sv * tri_grad[tri, 4]
+    e2 = su * tri_grad[tri, 2] + sv * tri_grad[tri, 5]
+    nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30
+    n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
+    gn = e0 * n0 + e1 * n1 + e2 * n2  # the gradient's part in the tangent plane tilts the normal
+    return fac, n0 - (e0 - gn * n0), n1 - (e1 - gn * n1), n2 - (e2 - gn * n2)
 
 
 @njit(inline="always", **_OPTS)

@@ -52,9 +52,10 @@ def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBacken
     """``workers``: processes, or ``"auto"`` = one per core (at most
     AUTO_MAX_PROCESSES) for labels, helpers started only when the frames left
     are worth their start-up; one process with RGB drawn by Open3D's renderer
-    (``rgb``: it already uses every core, and allows one renderer a process). ``wait_for_helpers``: start making frames only once every
-    helper is ready (steady-state measurements; the set-up is reported as the
-    stage ``team_setup``)."""
+    (``rgb``: it already uses every core, and allows one renderer a process).
+    ``wait_for_helpers``: start making frames only once every helper is ready
+    (steady-state measurements; the set-up is reported as the stage
+    ``team_setup``)."""
     workers = positive_workers(workers)
     if workers == "auto":
         return LocalBackend(1 if rgb else min(usable_cores(), AUTO_MAX_PROCESSES, max_processes()), adaptive=True)
