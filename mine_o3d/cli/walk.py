@@ -26,8 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     p.add_argument("--workers", type=workers_arg, default="auto",
                    help="processes making frames: N, or auto (one per core, at most 8, helpers started only when "
-                        "the frames left would take this process over 10 s; with RGB drawn by render.engine "
-                        "filament: 1); the output is identical for any N")
+                        "the frames left would take this process over 10 s; with RGB: 1, its engine already uses every "
+                        "core); the output is identical for any N")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run into the same --out")
     p.add_argument("--backend", choices=backends.names(), default="local",
                    help="where units of work run: local processes, or Ray tasks (pip install ray)")

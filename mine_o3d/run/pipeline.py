@@ -122,7 +122,7 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     """
     from tqdm import tqdm
 
-    maker = backends.create(backend, workers, rgb=cfg.filament) if isinstance(backend, str) else backend
+    maker = backends.create(backend, workers, rgb=cfg.outputs.rgb) if isinstance(backend, str) else backend
     out, key, timer = resolve_out(out), config_key(cfg), Timer()
     marker = {"mine_o3d": __version__, "versions": versions(), "config_key": key, "config": resolved_dict(cfg)}
     maker.check(cfg)

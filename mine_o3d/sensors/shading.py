@@ -95,16 +95,13 @@ def _trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
 
 
 @njit(inline="always", **_OPTS)
-def _trilinear_float(data, offset, width, height, levels, t, s, tt, texels):
-    """Float texture ``t`` at coordinates (s, tt) (rows from the bottom: t = 0 is row 0), trilinear."""
+def _nearest_level(data, offset, width, height, levels, t, s, tt, texels):
+    """Float texture ``t`` at coordinates (s, tt) (rows from the bottom: t = 0 is row 0), bilinear in the
+    mip level nearest ``texels`` (the relief: a fine detail, where a level's seam does not show)."""
     l0, a = _mip(levels, t, texels)
-    w, h = width[t, l0], height[t, l0]
-    r, g, b = _bilinear_float(data, offset[t, l0], w, h, s * w, tt * h)
-    if a <= 0.0:
-        return r, g, b
-    w, h = width[t, l0 + 1], height[t, l0 + 1]
-    r1, g1, b1 = _bilinear_float(data, offset[t, l0 + 1], w, h, s * w, tt * h)
-    return r + a * (r1 - r), g + a * (g1 - g), b + a * (b1 - b)
+    lv = l0 + 1 if a > 0.5 else l0
+    w, h = width[t, lv], height[t, lv]
+    return _bilinear_float(data, offset[t, lv], w, h, s * w, tt * h)
 
 
 @njit(parallel=True, **_OPTS)
@@ -167,7 +164,7 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
 def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2):
     """(albedo factor, tilted normal) of relief tile ``r`` at tile coordinates (rs, rt) on triangle
     ``tri`` with normal (n0, n1, n2)."""
-    fac, su, sv = _trilinear_float(rd, roff, rw, rh, rlv, r, rs, rt, texels)
+    fac, su, sv = _nearest_level(rd, roff, rw, rh, rlv, r, rs, rt, texels)
     # the height's world gradient: its slopes along u and v times the gradients of u and v
     e0 = su * tri_grad[tri, 0] + sv * tri_grad[tri, 3]
     e1 = su * tri_grad[tri, 1] + sv * tri_grad[tri, 4]

@@ -51,8 +51,9 @@ AUTO_MAX_PROCESSES = 8  # "auto": at most this many processes (each holds its sc
 def create(workers, *, rgb: bool, wait_for_helpers: bool = False) -> LocalBackend:
     """``workers``: processes, or ``"auto"`` = one per core (at most
     AUTO_MAX_PROCESSES) for labels, helpers started only when the frames left
-    are worth their start-up; one process with RGB drawn by Open3D's renderer
-    (``rgb``: it already uses every core, and allows one renderer a process).
+    are worth their start-up; one process with RGB (``rgb``: Open3D's renderer
+    and the ray-shaded engine's kernels already use every core; ``python
+    bench/rgb.py walk`` measures a second process slower on two cores).
     ``wait_for_helpers``: start making frames only once every helper is ready
     (steady-state measurements; the set-up is reported as the stage
     ``team_setup``)."""
