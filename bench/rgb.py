@@ -60,25 +60,34 @@ def walk_once(traj: str, out: Path, engine: str, workers, frames: int) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def shadow_rays(traj: str, frames: int) -> float:
-    """Shadow rays per frame of the ray-shaded walk, counted on every 10th pose."""
+def render_alone(traj: str, frames: int) -> dict:
+    """The ray-shaded engine alone on every 10th pose, as the walk sets it up and with render.antialias 2:
+    median render ms, shadow rays and anti-aliased pixels per frame."""
+    import time
+
     from mine_o3d import build_variation
     from mine_o3d.config import load_config
     from mine_o3d.sensors.lens import lens_of
     from mine_o3d.sensors.raycast import Labeller
     from mine_o3d.sensors.raytrace import RayRenderer
 
-    cfg = load_config(traj, {"trajectory.frames": frames})
-    var = build_variation(cfg, 0, traj)
-    lens = lens_of(cfg, var.intrinsics)
-    lab = Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m,
-                   cull_segment=cfg.tunnel.cull_segment_m, keep_hits=True, lens=lens)
-    rr = RayRenderer(cfg, var.scene, 0, lab, var.intrinsics, lens)
-    poses = range(0, frames, 10)
-    for f in poses:
-        lab.cast(var.walk.world_from_camera[f], station=float(var.walk.stations[f]))
-        rr.render(var.walk.world_from_camera[f])
-    return rr.shadow_rays / len(poses)
+    got = {}
+    for aa in (1, 2):
+        cfg = load_config(traj, {"trajectory.frames": frames, "render.antialias": aa})
+        var = build_variation(cfg, 0, traj)
+        lens = lens_of(cfg, var.intrinsics)
+        lab = Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m,
+                       cull_segment=cfg.tunnel.cull_segment_m, keep_hits=True, lens=lens)
+        rr = RayRenderer(cfg, var.scene, 0, lab, var.intrinsics, lens)
+        poses, ms = range(0, frames, 10), []
+        for f in poses:
+            lab.cast(var.walk.world_from_camera[f], station=float(var.walk.stations[f]))
+            t0 = time.perf_counter()
+            rr.render(var.walk.world_from_camera[f])
+            ms.append(1000 * (time.perf_counter() - t0))
+        got[aa] = {"ms": float(np.median(ms[1:] or ms)), "rays": rr.shadow_rays / len(poses),
+                   "edges": rr.edge_count / len(poses)}
+    return got
 
 
 def strip(outs: dict, frames: int, path: Path) -> None:
@@ -107,7 +116,7 @@ def walk(args) -> None:
                 if (engine, workers) not in best or got["run_s"] < best[engine, workers]["run_s"]:
                     best[engine, workers] = got
         strip(outs, args.frames, STRIP)
-    rays = shadow_rays(args.trajectory, args.frames)
+    alone = render_alone(args.trajectory, args.frames)
     base = best["filament", 1]["run_s"]
     header = ["engine", "--workers", "processes", "run s", "frames/s", "× Filament", "frame loop ms/frame",
               *[f"{s} ms/frame" for s in STAGES]]
@@ -119,8 +128,10 @@ def walk(args) -> None:
                      *[f"{1000 * sec.get(s, 0.0) / n:.1f}" for s in STAGES]])
     note = (f"{args.frames} frames of `{args.trajectory}` with every output and camera effect it asks for, each run "
             f"a fresh process, the fastest of {args.rounds} interleaved round(s). Stage times are summed over the "
-            "processes (with two, each stage's share of both). Shadow rays of the ray-shaded engine: "
-            f"{rays:,.0f} a frame (every 10th pose). Strip: `docs/images/rgb-engines.jpg`.")
+            "processes (with two, each stage's share of both). The ray-shaded engine alone on every 10th pose: "
+            f"{alone[1]['ms']:.0f} ms a frame (median), {alone[1]['rays']:,.0f} shadow rays; with "
+            f"`render.antialias: 2` {alone[2]['ms']:.0f} ms, {alone[2]['edges']:,.0f} pixels anti-aliased "
+            f"({alone[2]['rays']:,.0f} shadow rays). Strip: `docs/images/rgb-engines.jpg`.")
     publish("rgb-engines", "### RGB engines in the whole walk", note + "\n\n" + table(header, rows))
 
 

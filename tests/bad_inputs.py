@@ -394,6 +394,9 @@ CASES: list[Case] = [
                                                                  "to 1", "`variations: 0`"),
     C("width-string", "config keys", tiny_with(camera__width="wide"), "camera.width: input should be a valid integer; "
                                                                       "got 'wide'", "`camera.width: wide`"),
+    C("amodal-without-coco", "config keys", tiny_with(outputs__coco=False, outputs__amodal=True),
+      "outputs.amodal: value error, the amodal masks go into the COCO annotations: turn on outputs.coco",
+      "`outputs.amodal: true` with `outputs.coco: false`"),
     C("render-engine", "config keys", tiny_with(render__engine="opengl"), "render.engine: input should be 'raycast' "
                                                                          "or 'filament'; got 'opengl'",
       "`render.engine: opengl`"),

@@ -142,10 +142,10 @@ def test_shadow_rays_at_every_other_pixel_agree_with_a_ray_at_every_pixel():
     seen = {}
     orig = rr._occlude
 
-    def both(need, pos, geo, lp):
+    def both(need, pos, geo, lp, width):
         full = need.copy()
         rr._cast_asks(shading.all_asks(full), full, pos, geo, lp)
-        orig(need, pos, geo, lp)
+        orig(need, pos, geo, lp, width)
         seen["full"], seen["fast"] = full, need.copy()
 
     rr._occlude = both
@@ -245,3 +245,26 @@ def test_make_walk_installs_the_system_packages_of_the_configured_engine(tmp_pat
     ours, theirs = packages("trajectories/tunnel.yaml"), packages(filament)
     assert ours == {"libgomp1", "libgl1"}
     assert ours < theirs and {"libegl1", "mesa-vulkan-drivers", "libgl1-mesa-dri"} <= theirs
+
+
+def test_antialiasing_averages_sub_pixel_rays_at_outlines_only():
+    """render.antialias 2: a pixel on an outline or depth step is the mean of its 2×2 sub-pixel rays, the
+    pixels of an image of twice the size (its pixel centres are those rays); every other pixel is the
+    one-ray image's, byte for byte."""
+    one, two = _cfg(relief=0.0), _cfg(relief=0.0, antialias=2)
+    big = _cfg(relief=0.0, size=(256, 192))
+    images = {}
+    for name, cfg in (("one", one), ("two", two), ("big", big)):
+        var = build_variation(cfg)
+        lab = Labeller(var.scene, var.intrinsics, cfg.grid, max_range=cfg.camera.max_depth_m, keep_hits=True)
+        rr = RayRenderer(cfg, var.scene, 0, lab, var.intrinsics)
+        pose = var.walk.world_from_camera[2]
+        lab.cast(pose)
+        images[name] = rr.render(pose).astype(np.int16)
+        if name == "two":
+            edges = rr.edge_count
+    differ = np.abs(images["two"] - images["one"]).max(axis=2) > 0
+    assert 0.01 < differ.mean() < 0.3 and edges >= differ.sum()
+    mean = images["big"].reshape(96, 2, 128, 2, 3).mean(axis=(1, 3))
+    err = np.abs(images["two"][differ] - mean[differ])
+    assert np.median(err) <= 1.0 and np.percentile(err, 99) <= 6, (np.median(err), np.percentile(err, 99))

@@ -18,6 +18,9 @@ class RenderConfig(_Strict):
                                                                           "OpenGL); filament = Open3D's offscreen "
                                                                           "renderer")
     shadows: bool = Field(True, description="raycast: shadow rays towards the tunnel lamps (true/false)")
+    antialias: int = Field(1, ge=1, le=4, description="raycast: s×s rays (count per side) at the pixels on an "
+                                                      "object's outline or a depth step, their mean; 1 = one ray a "
+                                                      "pixel, exactly the labels' rays")
     relief: float = Field(1.0, ge=0, le=4, description="raycast: strength of the rock's fine relief (fractures, "
                                                        "grain, centimetre bumps) on the shading normal, unitless; "
                                                        "0 = none")

@@ -43,6 +43,7 @@ CAP_RADIUS_M = 40.0  # the cap lamp's
 # ambient's there (then it lights the pixel as if unoccluded: a shadow that faint does not show)
 MIN_LIGHT = 0.5 / 255
 REL_LIGHT = 0.04
+EDGE_DEPTH_STEP = 0.05  # anti-aliasing: neighbours whose z-depths differ by more than this share are an edge
 # The cap lamp's beam: (outer, inner half-angle in degrees, weight) of each smoothstep² profile it sums: a
 # hard-edged hot spot and a dim wide spill, the pool of light an LED cap lamp throws
 CAP_BEAM = ((24.0, 19.0, 1.0), (40.0, 24.0, 0.18))
@@ -64,6 +65,8 @@ class RayRenderer:
             np.concatenate([dirs, np.ones((*dirs.shape[:2], 1), np.float32)], axis=-1).reshape(-1, 4))
         self.reach = float(np.linalg.norm(dirs, axis=-1).max()) * (labeller.max_range or 1e4)
         self.relief_strength, self.shadows = float(cfg.render.relief), bool(cfg.render.shadows)
+        self.antialias, self.lens, self._sub_dxy = int(cfg.render.antialias), lens, None
+        self.edge_count = 0  # pixels anti-aliased so far (bench/rgb.py reports them per frame)
         self._tables(scene, drawn_looks if looks is None else looks, rng_seed=(cfg.seed, variation))
         self._lights(scene)
         self.cap_scale = 1.0
@@ -107,6 +110,8 @@ class RayRenderer:
                 for k, val in zip(self.mat, (tex_of[key], relief_id, shift, look.roughness, look.metallic)):
                     self.mat[k].append(val)
             mats.append(tri_mat)
+        self.tri_obj = np.repeat(np.arange(len(scene.objects), dtype=np.int64),
+                                 [len(o.mesh.triangles) for o in scene.objects])
         self.vpos = np.ascontiguousarray(np.concatenate(verts), np.float32)
         self.vnorm = np.ascontiguousarray(np.concatenate(vnorms), np.float32)
         self.tri_vert = np.ascontiguousarray(np.concatenate(tris), np.int64)
@@ -160,24 +165,33 @@ class RayRenderer:
                 "uv": ans["primitive_uvs"].numpy().reshape(-1, 2), "t": ans["t_hit"].numpy().reshape(-1)}
 
     def render(self, world_from_camera: np.ndarray) -> np.ndarray:
-        """(H, W, 3) uint8 linear RGB of the pose (after the labeller's cast of it, when the grid is shared)."""
+        """(H, W, 3) uint8 linear RGB of the pose (after the labeller's cast of it, when the grid is shared);
+        with render.antialias s > 1, the pixels on an outline or a depth step are the mean of s×s rays."""
         if self.lab.threads:
             from numba import set_num_threads
 
             set_num_threads(self.lab.threads)
         self._prim_tables()
         h = self.hits(world_from_camera)
-        n = h["gid"].shape[0]
         rot = np.ascontiguousarray(world_from_camera[:3, :3], np.float32)
         org = (world_from_camera[:3, 3] - self.lab.origin).astype(np.float32)
+        out = self._shade(h, self.dxy, 1.0 / self.intr.fx, rot, org, self.intr.width)
+        if self.antialias > 1:
+            self._smooth_edges(out, h, world_from_camera, rot, org)
+        return out.reshape(self.intr.height, self.intr.width, 3)
+
+    def _shade(self, h: dict, dxy: np.ndarray, pix_angle: float, rot, org, width: int | None) -> np.ndarray:
+        """(n, 3) uint8 linear light of the hits ``h`` of rays ``dxy`` (camera-frame (x, y), z = 1);
+        ``width``: the rays are an image of that width (shadow rays coarse to fine), None: any set."""
+        n = h["gid"].shape[0]
         pos, nrm, geo, base = (np.empty((n, 3), np.float32) for _ in range(4))
         rough, metal, hit = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.bool_)
-        shading.surface(h["gid"], h["prim"], h["uv"], h["t"], self.dxy, rot, org,
+        shading.surface(h["gid"], h["prim"], h["uv"], h["t"], dxy, rot, org,
                         np.float32(self.lab.max_range or np.inf), self.prim_base, self.prim_map, self.tri_vert,
                         self.vpos, self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_uvd,
                         self.mat["tex"], self.mat["relief"], self.mat["shift"], self.mat["rough"],
                         self.mat["metal"], self.tex, self.srgb, self.relief, np.float32(RELIEF_TILE_M),
-                        np.float32(1.0 / self.intr.fx), pos, nrm, geo, base, rough, metal, hit)
+                        np.float32(pix_angle), pos, nrm, geo, base, rough, metal, hit)
         lamps = self._near_lamps(org)
         lt = self.lighting
         cap = np.asarray(lt.cap_lamp_color, np.float32) * np.float32(
@@ -188,14 +202,40 @@ class RayRenderer:
         if len(lamps) and not lt.unlit:
             shading.lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap, self.cap_cones, lp, li, r2,
                                np.float32(MIN_LIGHT), np.float32(REL_LIGHT), need)
-            if self.shadows:
-                self._occlude(need, pos, geo, lp)
-            else:  # every ask is answered "unoccluded"
+            if not self.shadows:  # every ask is answered "unoccluded"
                 np.minimum(need, shading.LIT, out=need)
+            elif width is None:
+                self._cast_asks(shading.all_asks(need), need, pos, geo, lp)
+            else:
+                self._occlude(need, pos, geo, lp, width)
         out = np.empty((n, 3), np.uint8)
         shading.shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap, self.cap_cones,
                       np.float32(CAP_RADIUS_M**2), lp, li, r2, need, self.ambient, bool(lt.unlit), out)
-        return out.reshape(self.intr.height, self.intr.width, 3)
+        return out
+
+    def _smooth_edges(self, out: np.ndarray, h: dict, world_from_camera, rot, org) -> None:
+        """Replace the outline and depth-step pixels of ``out`` by the mean of their s×s sub-pixel rays."""
+        s, w = self.antialias, self.intr.width
+        edges = shading.edge_pixels(h["gid"], h["prim"], h["t"], np.float32(self.lab.max_range or np.inf),
+                                    self.prim_base, self.prim_map, self.tri_obj, w, np.float32(EDGE_DEPTH_STEP))
+        self.edge_count += len(edges)
+        if not len(edges):
+            return
+        if self._sub_dxy is None:  # the sub-pixel centres: the cell centres of the image's s-times finer grid
+            fine = grid_directions(self.intr, w * s, self.intr.height * s, self.lens).astype(np.float32)
+            self._sub_dxy = np.ascontiguousarray(fine[..., :2])
+        r, c = edges // w, edges % w
+        a = np.arange(s)
+        rows = (r[:, None, None] * s + a[None, :, None]).repeat(s, axis=2)
+        cols = (c[:, None, None] * s + a[None, None, :]).repeat(s, axis=1)
+        dxy = np.ascontiguousarray(self._sub_dxy[rows.reshape(-1), cols.reshape(-1)])
+        hom = np.concatenate([dxy, np.ones((len(dxy), 2), np.float32)], axis=1)
+        ans = self.lab.cast_raw(o3d.core.Tensor(hom).matmul(self.lab._pose_matrix(world_from_camera)))
+        sub = {"gid": ans["geometry_ids"].numpy(), "prim": ans["primitive_ids"].numpy(),
+               "uv": ans["primitive_uvs"].numpy(), "t": ans["t_hit"].numpy()}
+        shaded = self._shade(sub, dxy, 1.0 / (self.intr.fx * s), rot, org, None)
+        mean = shaded.reshape(len(edges), s * s, 3).astype(np.float32).mean(axis=1)
+        out[edges] = np.rint(mean).astype(np.uint8)
 
     def _near_lamps(self, org: np.ndarray) -> np.ndarray:
         """Indices of the lamps that can light something the camera sees (within reach + their radius)."""
@@ -204,11 +244,12 @@ class RayRenderer:
         d = np.linalg.norm(self.lamp_pos - org, axis=1)
         return np.flatnonzero(d < self.reach + LAMP_RADIUS_M)
 
-    def _occlude(self, need: np.ndarray, pos, geo, lamp_pos) -> None:
-        """Shadow rays for the asks of ``need``: first at every other row and column, then where the coarse
-        answers around a pixel disagree (or are missing); every ask ends SEEN or HIDDEN."""
-        self._cast_asks(shading.coarse_asks(need, self.intr.width), need, pos, geo, lamp_pos)
-        shading.fill_asks(need, self.intr.width)
+    def _occlude(self, need: np.ndarray, pos, geo, lamp_pos, width: int) -> None:
+        """Shadow rays for the asks of ``need`` (an image ``width`` pixels wide): first at every other row and
+        column, then where the coarse answers around a pixel disagree (or are missing); every ask ends SEEN
+        or HIDDEN."""
+        self._cast_asks(shading.coarse_asks(need, width), need, pos, geo, lamp_pos)
+        shading.fill_asks(need, width)
         self._cast_asks(shading.all_asks(need), need, pos, geo, lamp_pos)
 
     def _cast_asks(self, flat: np.ndarray, need: np.ndarray, pos, geo, lamp_pos) -> None:

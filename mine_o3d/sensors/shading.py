@@ -27,81 +27,13 @@ from types import MappingProxyType
 import numpy as np
 from numba import njit, prange
 
+from .sampling import nearest_level, trilinear
+
 MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
 # a pixel wider than this many relief texels (25 cm) skips the relief: its mip levels there are averages
 # of 64² texels and more, an albedo factor of about 1 (the tile's mean) and slopes of about 0
 RELIEF_FADE = 64.0
 _OPTS = MappingProxyType({"cache": True, "error_model": "numpy", "nogil": True})
-
-
-@njit(inline="always", **_OPTS)
-def _taps(x, y, w, h):
-    """The four texel indices (within a w × h level, powers of two, wrapping around) and weights of the
-    bilinear sample at texel coordinates (x, y) (texel centres at +0.5)."""
-    fx, fy = x - 0.5, y - 0.5
-    x0, y0 = math.floor(fx), math.floor(fy)
-    ax, ay = fx - x0, fy - y0
-    mw, mh = w - 1, h - 1  # wrapping is a mask (two's complement: negatives too)
-    c0, r0, c1, r1 = x0 & mw, y0 & mh, (x0 + 1) & mw, (y0 + 1) & mh
-    return (r0 * w + c0, r0 * w + c1, r1 * w + c0, r1 * w + c1,
-            (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay)
-
-
-@njit(inline="always", **_OPTS)
-def _bilinear(data, decode, off, w, h, x, y):
-    """The bilinear sample (r, g, b) of the level at ``off`` (w × h) of 8-bit texels, each channel
-    decoded through the table ``decode`` (sRGB codes → linear light)."""
-    i00, i01, i10, i11, w00, w01, w10, w11 = _taps(x, y, w, h)
-    i00, i01, i10, i11 = i00 + off, i01 + off, i10 + off, i11 + off
-    return (decode[data[i00, 0]] * w00 + decode[data[i01, 0]] * w01 + decode[data[i10, 0]] * w10
-            + decode[data[i11, 0]] * w11,
-            decode[data[i00, 1]] * w00 + decode[data[i01, 1]] * w01 + decode[data[i10, 1]] * w10
-            + decode[data[i11, 1]] * w11,
-            decode[data[i00, 2]] * w00 + decode[data[i01, 2]] * w01 + decode[data[i10, 2]] * w10
-            + decode[data[i11, 2]] * w11)
-
-
-@njit(inline="always", **_OPTS)
-def _bilinear_float(data, off, w, h, x, y):
-    """The bilinear sample (a, b, c) of the level at ``off`` (w × h) of float texels."""
-    i00, i01, i10, i11, w00, w01, w10, w11 = _taps(x, y, w, h)
-    i00, i01, i10, i11 = i00 + off, i01 + off, i10 + off, i11 + off
-    return (data[i00, 0] * w00 + data[i01, 0] * w01 + data[i10, 0] * w10 + data[i11, 0] * w11,
-            data[i00, 1] * w00 + data[i01, 1] * w01 + data[i10, 1] * w10 + data[i11, 1] * w11,
-            data[i00, 2] * w00 + data[i01, 2] * w01 + data[i10, 2] * w10 + data[i11, 2] * w11)
-
-
-@njit(inline="always", **_OPTS)
-def _mip(levels, t, texels):
-    """(level, the share of the next level) of texture ``t`` for a footprint of ``texels`` level-0 texels."""
-    lam = math.log2(texels) if texels > 1.0 else 0.0
-    top = levels[t] - 1
-    l0 = min(int(lam), top)
-    return l0, (lam - l0 if l0 < top else 0.0)
-
-
-@njit(inline="always", **_OPTS)
-def _trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
-    """8-bit texture ``t`` at coordinates (s, tt) (rows from the top: t = 1 is row 0), between the two mip
-    levels around ``texels`` (the ray's footprint in level-0 texels)."""
-    l0, a = _mip(levels, t, texels)
-    w, h = width[t, l0], height[t, l0]
-    r, g, b = _bilinear(data, decode, offset[t, l0], w, h, s * w, (1.0 - tt) * h)
-    if a <= 0.0:
-        return r, g, b
-    w, h = width[t, l0 + 1], height[t, l0 + 1]
-    r1, g1, b1 = _bilinear(data, decode, offset[t, l0 + 1], w, h, s * w, (1.0 - tt) * h)
-    return r + a * (r1 - r), g + a * (g1 - g), b + a * (b1 - b)
-
-
-@njit(inline="always", **_OPTS)
-def _nearest_level(data, offset, width, height, levels, t, s, tt, texels):
-    """Float texture ``t`` at coordinates (s, tt) (rows from the bottom: t = 0 is row 0), bilinear in the
-    mip level nearest ``texels`` (the relief: a fine detail, where a level's seam does not show)."""
-    l0, a = _mip(levels, t, texels)
-    lv = l0 + 1 if a > 0.5 else l0
-    w, h = width[t, lv], height[t, lv]
-    return _bilinear_float(data, offset[t, lv], w, h, s * w, tt * h)
 
 
 @njit(parallel=True, **_OPTS)
@@ -147,7 +79,7 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
         s = w0 * tri_uv[tri, 0] + u * tri_uv[tri, 2] + v * tri_uv[tri, 4]
         tt = w0 * tri_uv[tri, 1] + u * tri_uv[tri, 3] + v * tri_uv[tri, 5]
         tx = mat_tex[m]
-        cr, cg, cb = _trilinear(td, srgb, toff, tw, th, tlv, tx, s, tt, footprint * tri_uvd[tri] * tw[tx, 0])
+        cr, cg, cb = trilinear(td, srgb, toff, tw, th, tlv, tx, s, tt, footprint * tri_uvd[tri] * tw[tx, 0])
         r = mat_relief[m]
         relief_texels = footprint * rw[max(r, 0), 0] / relief_tile
         if r >= 0 and relief_texels < RELIEF_FADE:
@@ -164,7 +96,7 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
 def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2):
     """(albedo factor, tilted normal) of relief tile ``r`` at tile coordinates (rs, rt) on triangle
     ``tri`` with normal (n0, n1, n2)."""
-    fac, su, sv = _nearest_level(rd, roff, rw, rh, rlv, r, rs, rt, texels)
+    fac, su, sv = nearest_level(rd, roff, rw, rh, rlv, r, rs, rt, texels)
     # the height's world gradient: its slopes along u and v times the gradients of u and v
     e0 = su * tri_grad[tri, 0] + sv * tri_grad[tri, 3]
     e1 = su * tri_grad[tri, 1] + sv * tri_grad[tri, 4]
@@ -283,6 +215,31 @@ def all_asks(need):
             out[n] = k
             n += 1
     return out
+
+
+@njit(**_OPTS)
+def edge_pixels(gid, prim, t_hit, max_range, prim_base, prim_map, tri_obj, width, step):
+    """Flat indices, ascending, of the pixels of an image ``width`` wide that differ from a neighbour to the
+    right, below or diagonally below in the object hit (a miss being one more) or by more than ``step`` ×
+    the nearer z-depth: the outlines and depth steps that one ray a pixel aliases."""
+    n = gid.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = -1 if gid[i] == MISS or not (t_hit[i] <= max_range) else tri_obj[prim_map[prim_base[gid[i]] + prim[i]]]
+    rows = n // width
+    mark = np.zeros(n, np.bool_)
+    for r in range(rows):
+        for c in range(width):
+            i = r * width + c
+            for k in range(3):
+                rr, cc = r + (k > 0), c + (k != 1)
+                if rr >= rows or cc >= width:
+                    continue
+                j = rr * width + cc
+                if key[i] != key[j] or (key[i] >= 0 and abs(t_hit[i] - t_hit[j]) > step * min(t_hit[i], t_hit[j])):
+                    mark[i] = True
+                    mark[j] = True
+    return np.flatnonzero(mark)
 
 
 @njit(inline="always", **_OPTS)
