@@ -255,3 +255,51 @@ def test_cli_writes_nothing_on_bad_input_and_is_deterministic(tiny_dataset, tmp_
         assert main(["--dataset", str(tiny_dataset), "--predictions", str(p), "--out", str(tmp_path / "b")]) == 0
     for name in ("metrics.json", "report.md", "evaluation.png"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def test_occlusion_bands_hand_computed(tmp_path):
+    """With visible fractions (outputs.amodal) mask AP and PQ come per visible-fraction band. Pipes 4, 5
+    are 90 % and 80 % visible, pipe 6 50 %, pipe 7 and the valve 10 % and 20 %; the predictions are the
+    ground truth without pipe 7, plus a pipe on the bare wall (in every band: it overlaps no instance).
+    Per band, pooled: PQ 2/2.5, 1/1.5, 1/2; mask AP 1, 1 and (pipe 0 + valve 1) / 2."""
+    ds = hand_dataset(tmp_path / "ds")
+    path = ds / "annotations" / "instances.json"
+    data = json.loads(path.read_text())
+    vis = {4: 0.9, 5: 0.8, 6: 0.5, 7: 0.1, 8: 0.2}
+    for a in data["annotations"]:
+        a["visible_fraction"] = vis[a["instance_id"]]
+    path.write_text(json.dumps(data))
+    preds = [p for p, a in zip(perfect(ds), data["annotations"], strict=True) if a["instance_id"] != 7]
+    preds.append(result(box_mask(12, 18, 20, 30), PIPE, 0.9))
+    m = evaluate_list(ds, preds, tmp_path)
+    bands = {b["band"]: b for b in m["occlusion"]}
+    assert [b["band"] for b in m["occlusion"]] == ["≥ 0.75", "0.25–0.75", "< 0.25"]
+    assert [(b["tp"], b["fp"], b["fn"]) for b in m["occlusion"]] == [(2, 1, 0), (1, 1, 0), (1, 1, 1)]
+    assert [round(b["pq"], 6) for b in m["occlusion"]] == [0.8, round(1 / 1.5, 6), 0.5]
+    assert [b["segm_ap"] for b in m["occlusion"]] == [1.0, 1.0, 0.5]
+    assert bands["< 0.25"]["gt_instances"] == 2 and bands["< 0.25"]["sq"] == 1.0
+
+
+def test_no_occlusion_bands_without_visible_fractions(tiny_dataset, tmp_path):
+    m = evaluate_list(tiny_dataset, perfect(tiny_dataset), tmp_path)
+    assert m["occlusion"] is None
+
+
+def test_occlusion_bands_on_an_amodal_walk(tmp_path):
+    """A walk with outputs.amodal, scored against its own ground truth: every band that holds instances
+    scores 1, and report.md has the band table."""
+    import copy
+
+    from mine_o3d.config import parse_config
+
+    from .helpers import TINY
+    from .helpers import run as walk
+
+    c = copy.deepcopy(TINY)
+    c["outputs"] = {"amodal": True, "meshes": False}
+    walk(parse_config(c), tmp_path / "ds")
+    m = evaluate_list(tmp_path / "ds", perfect(tmp_path / "ds"), tmp_path, out=tmp_path / "ev")
+    held = [b for b in m["occlusion"] if b["gt_instances"]]
+    assert held and sum(b["gt_instances"] for b in m["occlusion"]) == m["gt_instances"]
+    assert all(b["segm_ap"] == b["pq"] == 1.0 and b["fp"] == b["fn"] == 0 for b in held), m["occlusion"]
+    assert "| visible fraction |" in (tmp_path / "ev" / "report.md").read_text()

@@ -79,14 +79,19 @@ def segment_overlaps(gt_ids: np.ndarray, pred_ids: np.ndarray, void: int = 0) ->
     return pairs, {int(i): int(a) for i, a in zip(ids, areas)}
 
 
-def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: dict, void: int = 0) -> dict:
+def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: dict, void: int = 0,
+             trace: dict | None = None) -> dict:
     """One image's PQ counts per category, as panopticapi's ``pq_compute_single_core``.
 
     ``pairs``, ``pred_area``: from ``segment_overlaps``; ``gt_segments``: id →
     ``{category_id, area, iscrowd}`` (the ground truth's segments_info: areas as
     recorded there); ``pred_categories``: predicted id → category id (segments
     without a pixel are not segments). Returns category → [tp, fp, fn, Σ IoU].
+    ``trace``, if given, is filled with the matches: ``tp`` {gt id: IoU}, ``fn``
+    [gt ids], ``fp`` [predicted ids].
     """
+    if trace is not None:
+        trace.update(tp={}, fn=[], fp=[])
     stats: dict[int, list] = {}
 
     def add(cat: int, k: int, v: float = 1.0) -> None:
@@ -101,6 +106,8 @@ def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: d
         if inter / union > PQ_MATCH_IOU:
             add(seg["category_id"], 0)
             add(seg["category_id"], 3, inter / union)
+            if trace is not None:
+                trace["tp"][g] = inter / union
             gt_matched.add(g)
             pred_matched.add(p)
     crowd = {}
@@ -111,6 +118,8 @@ def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: d
             crowd[seg["category_id"]] = g  # as panopticapi: the last crowd segment of a class
             continue
         add(seg["category_id"], 2)
+        if trace is not None:
+            trace["fn"].append(g)
     for p, area in pred_area.items():
         if p in pred_matched:
             continue
@@ -118,6 +127,8 @@ def pq_image(pairs: dict, pred_area: dict, gt_segments: dict, pred_categories: d
         ignored = pairs.get((void, p), 0) + (pairs.get((crowd[cat], p), 0) if cat in crowd else 0)
         if ignored / area <= VOID_SHARE:
             add(cat, 1)
+            if trace is not None:
+                trace["fp"].append(p)
     return stats
 
 

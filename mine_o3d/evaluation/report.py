@@ -45,8 +45,22 @@ def report_md(m: dict, dataset: str, predictions: str) -> str:
         lines.append(f"| {name} | {c['gt_instances']} | {pct(c['segm_ap'])} | {pct(c['bbox_ap'])} | "
                      f"{pct(c.get('pq'))} | {pct(c.get('sq'))} | {pct(c.get('rq'))} | {counts} | "
                      f"{pct(c['instance_iou'])} | {pct(c['dice'])} | {pct(c['semantic_iou'])} |")
+    lines += occlusion_lines(m.get("occlusion"))
     lines += ["", f"![per-class figures and precision–recall curves]({PNG_NAME})", ""]
     return "\n".join(lines)
+
+
+def occlusion_lines(bands: list[dict] | None) -> list[str]:
+    """The visible-fraction table of report.md (a dataset walked with outputs.amodal), or nothing."""
+    if not bands:
+        return []
+    lines = ["", "By visible fraction (outputs.amodal): ground truth of the band alone; a false positive in the band "
+             "of the instance it overlaps most, in every band when it overlaps none; PQ pooled over the classes.",
+             "", "| visible fraction | GT | mask AP | PQ | SQ | RQ | TP / FP / FN |", "|---|---|---|---|---|---|---|"]
+    for b in bands:
+        lines.append(f"| {b['band']} | {b['gt_instances']} | {pct(b['segm_ap'])} | {pct(b['pq'])} | {pct(b['sq'])} | "
+                     f"{pct(b['rq'])} | {b['tp']} / {b['fp']} / {b['fn']} |")
+    return lines
 
 
 def chart(path: Path, m: dict, curves: dict) -> None:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.errors import OutputError
+from . import occlusion
 from .metrics import pq_accumulate, pq_average, pq_image, segment_overlaps
 from .predictions import Predictions
 
@@ -255,6 +256,7 @@ def pixel_scores(gt: GroundTruth, entries: list[dict], image_ids: list[int]) -> 
     for e in entries:
         by_image.setdefault(e["image_id"], []).append(e)
     pq_total: dict = {}
+    bands = occlusion.new_counts() if occlusion.has_visibility(gt) else None
     inst = {c: [] for c in gt.things}
     sem = {c: [0, 0, 0] for c in gt.things}
     for i in image_ids:
@@ -263,14 +265,17 @@ def pixel_scores(gt: GroundTruth, entries: list[dict], image_ids: list[int]) -> 
         pan, cats = combine(dets, hw)
         segs = {s["id"]: s for s in gt.panoptic[i]["segments_info"]}
         pairs, parea = segment_overlaps(read_panoptic_ids(gt, i), pan)
-        pq_accumulate(pq_total, pq_image(pairs, parea, segs, cats))
+        trace: dict = {}
+        pq_accumulate(pq_total, pq_image(pairs, parea, segs, cats, trace=trace))
+        if bands is not None:
+            occlusion.add_image(bands, trace, pairs, occlusion.fractions(gt, i))
         semantic_counts(sem, pairs, parea, segs, cats)
         anns = gt.coco.loadAnns(gt.coco.getAnnIds(imgIds=[i], iscrowd=False))
         kept = [d for d in dets if d["score"] >= CONFIDENCE_THR]
         for c in gt.things:
             inst[c] += matched_ious([d for d in kept if d["category_id"] == c],
                                     [a for a in anns if a["category_id"] == c], hw)
-    return {"pq": pq_total, "instance": inst, "semantic": sem}
+    return {"pq": pq_total, "instance": inst, "semantic": sem, "bands": bands}
 
 
 def _mean(values) -> float | None:
@@ -326,7 +331,11 @@ def evaluate(gt: GroundTruth, preds: Predictions, image_ids: list[int]) -> tuple
     bbox = coco_scores(gt, entries, image_ids, "bbox")
     pix = pixel_scores(gt, entries, image_ids) if preds.has_masks else None
     curves = {gt.things[c]: v for c, v in (segm or bbox)["pr"].items()}
-    return rounded(summarise(gt, image_ids, len(entries), segm, bbox, pix)), curves
+    metrics = summarise(gt, image_ids, len(entries), segm, bbox, pix)
+    metrics["occlusion"] = None  # no visible fractions (outputs.amodal) or no masks
+    if pix is not None and pix["bands"] is not None:
+        metrics["occlusion"] = occlusion.summary(occlusion.band_ap(gt, entries, image_ids), pix["bands"])
+    return rounded(metrics), curves
 
 
 def rounded(obj, digits: int = 12):
