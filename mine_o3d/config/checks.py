@@ -197,6 +197,12 @@ def _output_checks(cfg: Config, path: str) -> None:
     if cam.sensor.read_noise_e > 0 and cam.sensor.full_well_e == 0:
         raise config_error(path, "camera.sensor.read_noise_e", "needs camera.sensor.full_well_e > 0 (the electrons "
                                                                "at full scale the noise is measured against)")
+    if out.bop and not (out.coco and out.amodal):
+        raise config_error(path, "outputs.bop", "BOP's masks and boxes are the COCO annotations with their amodal "
+                                                "masks: turn on outputs.coco and outputs.amodal")
+    if out.bop and cam.distortion is not None:
+        raise config_error(path, "outputs.bop", "BOP's cameras are pinholes (cam_K, no distortion): set "
+                                                "camera.distortion to null, or turn outputs.bop off")
     if not out.coco:
         return
     if not (out.rgb or out.panoptic or out.labels or out.depth):

@@ -234,7 +234,7 @@ class LightingConfig(_Strict):
 
 
 # outputs left out of the resolved config at their defaults, so that a run without them keeps its identity
-OUTPUT_DEFAULTS_LEFT_OUT = MappingProxyType({"amodal": False, "flow": False, "flow_format": "kitti"})
+OUTPUT_DEFAULTS_LEFT_OUT = MappingProxyType({"amodal": False, "flow": False, "flow_format": "kitti", "bop": False})
 
 
 class OutputsConfig(_Strict):
@@ -260,6 +260,9 @@ class OutputsConfig(_Strict):
     amodal: bool = Field(False, description="amodal masks and visibility: COCO annotations gain "
                                             "amodal_segmentation, amodal_bbox, amodal_area and visible_fraction, and "
                                             "instances.json lists the hidden ones apart (needs outputs.coco)")
+    bop: bool = Field(False, description="the scene in BOP's format under bop/<scene>/: models, 6D poses and 3D "
+                                         "boxes of every labelled instance, masks (needs outputs.coco and "
+                                         "outputs.amodal, a pinhole camera)")
     flow: bool = Field(False, description="forward optical flow from each frame to the next, at grid resolution, "
                                           "with its valid mask (true/false)")
     flow_format: Literal["kitti", "flo"] = Field("kitti", description="flow files: kitti = KITTI's 16-bit PNG (u, v "

@@ -330,3 +330,15 @@ def se3_inverse_batch(m: np.ndarray) -> np.ndarray:
     out[:, :3, :3] = rt
     out[:, :3, 3] = -np.einsum("nij,nj->ni", rt, m[:, :3, 3])
     return out
+
+
+def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(n, 3) float32 unit vertex normals: the area-weighted sum of the faces around each vertex, as
+    Open3D's compute_vertex_normals makes them (zero for a vertex of no face)."""
+    p = vertices[triangles]
+    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    out = np.zeros((len(vertices), 3))
+    for c in range(3):
+        out[:, c] = sum(np.bincount(triangles[:, k], fn[:, c], len(vertices)) for k in range(3))
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    return (out / np.where(norm > 0, norm, 1.0)).astype(np.float32)

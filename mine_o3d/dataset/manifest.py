@@ -32,12 +32,20 @@ def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counte
     per_class: Counter = Counter()
     files: dict[str, str] = {}
     for name in scenes:
+        bop = []
         for f in range(cfg.trajectory.frames):  # every walk has exactly this many
             rec = read_record(tmp, name, f)
             files.update(rec["sha256"])  # of the bytes written (or verified on --resume)
             if "image" in rec:
                 for a in coco.add_frame(rec):
                     per_class[table.by_id[a["category_id"]].name] += 1
+            if o.bop:
+                bop.append({"bop": rec["bop"]})
+        if o.bop:  # the scene's BOP files from its frames' entries
+            from ..products.bop import write_scene_files
+            from .records import file_digest
+
+            files.update({rel: file_digest(tmp / rel) for rel in write_scene_files(tmp, name, bop)})
     coco.close()
     return per_class, files
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
+from ..core.geometry import vertex_normals
 from ..core.o3d_convert import projected_uvs
 from ..core.seeds import STREAM_SHADING, rng_for
 from ..core.types import Intrinsics, Scene
@@ -265,18 +266,6 @@ class RayRenderer:
 
 def _as_tuple(ts) -> tuple:
     return ts.data, ts.offset, ts.width, ts.height, ts.levels
-
-
-def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(n, 3) float32 unit vertex normals: the area-weighted sum of the faces around each vertex, as
-    Open3D's compute_vertex_normals makes them (zero for a vertex of no face)."""
-    p = vertices[triangles]
-    fn = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    out = np.zeros((len(vertices), 3))
-    for c in range(3):
-        out[:, c] = sum(np.bincount(triangles[:, k], fn[:, c], len(vertices)) for k in range(3))
-    norm = np.linalg.norm(out, axis=1, keepdims=True)
-    return (out / np.where(norm > 0, norm, 1.0)).astype(np.float32)
 
 
 def triangle_uvs(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,0 +1,189 @@
+"""BOP (``outputs.bop``): each scene variation as a dataset in the format of the BOP benchmark for 6D object
+pose estimation, ``bop/<scene>/``, with every labelled equipment instance's 6D pose and 3D box.
+
+- ``models/obj_NNNNNN.ply`` (millimetres, with vertex normals) and ``models/models_info.json``
+  (``diameter``, ``min_x`` … ``size_z``, millimetres): every labelled equipment instance is its own model
+  (``obj_id`` = its instance id): a parametric shape is drawn with sizes of its own, and a model per
+  instance keeps every pose exact. A model's frame is its instance's principal axes (longest first, a
+  right-handed frame) through the centre of its box in those axes, so a model's ``min``/``size`` are its
+  oriented 3D box.
+- ``train/000000/``: ``scene_camera.json`` (``cam_K`` with OpenCV's integer pixel centres, ``depth_scale``,
+  ``cam_R_w2c``, ``cam_t_w2c``), ``scene_gt.json`` (``obj_id``, ``cam_R_m2c``, ``cam_t_m2c``: millimetres),
+  ``scene_gt_info.json`` (``bbox_obj``, ``bbox_visib``, ``px_count_all``, ``px_count_valid``,
+  ``px_count_visib``, ``visib_fract``), ``rgb/`` (with outputs.rgb), ``depth/`` (the exact z-depth,
+  millimetres × depth_scale), ``mask/`` (amodal) and ``mask_visib/`` (visible) PNGs named
+  ``<im_id>_<gt_id>.png``, ``im_id`` the frame index and ``gt_id`` the instance's place in the frame's
+  ``scene_gt`` list (the frame's COCO annotations, in order).
+
+The world frame of ``cam_R_w2c`` is the scene's (metres × 1000). The per-frame entries go into the frame's
+record and the three scene files are written at the end of the run (:func:`write_scene_files`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset.writers.files import write_json
+from ..dataset.writers.png import write_bytes
+from .base import Frame, Product
+
+SPLIT = "train/000000"
+
+
+def model_frame(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), c (3,)): world_from_model of an instance: its principal axes (columns, longest first,
+    each pointing where most of its extent lies, det +1) through the centre of its box in those axes."""
+    v = np.asarray(vertices, np.float64)
+    mean = v.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((v - mean).T) + 1e-12 * np.eye(3))
+    r = vecs[:, ::-1].copy()
+    for k in range(2):  # a deterministic sign: the far side of the box along the axis is the positive one
+        q = (v - mean) @ r[:, k]
+        if q.max() < -q.min():
+            r[:, k] = -r[:, k]
+    r[:, 2] = np.cross(r[:, 0], r[:, 1])
+    local = (v - mean) @ r
+    return r, mean + r @ ((local.min(axis=0) + local.max(axis=0)) / 2)
+
+
+def model_ply(vertices_mm: np.ndarray, triangles: np.ndarray) -> bytes:
+    """Binary PLY (float x y z nx ny nz, uchar/int faces) of a model: vertices in millimetres, area-weighted
+    vertex normals."""
+    from ..core.geometry import vertex_normals
+
+    n = vertex_normals(vertices_mm, triangles)
+    verts = np.concatenate([vertices_mm.astype("<f4"), n.astype("<f4")], axis=1)
+    faces = np.empty(len(triangles), np.dtype([("n", "u1"), ("i", "<i4", (3,))]))
+    faces["n"], faces["i"] = 3, triangles
+    header = ("ply\nformat binary_little_endian 1.0\n"
+              f"element vertex {len(verts)}\nproperty float x\nproperty float y\nproperty float z\n"
+              "property float nx\nproperty float ny\nproperty float nz\n"
+              f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n")
+    return header.encode("ascii") + np.ascontiguousarray(verts).tobytes() + faces.tobytes()
+
+
+def model_info(vertices_mm: np.ndarray) -> dict:
+    """models_info.json's entry: the diameter (largest distance of two vertices) and the box, millimetres."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        pts = vertices_mm[ConvexHull(vertices_mm).vertices]
+    except (QhullError, ValueError):
+        pts = vertices_mm
+    diameter = max(float(np.linalg.norm(pts[i] - pts[i:], axis=1).max()) for i in range(len(pts)))
+    lo, hi = vertices_mm.min(axis=0), vertices_mm.max(axis=0)
+    return {"diameter": diameter, "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
+            "size_x": float(hi[0] - lo[0]), "size_y": float(hi[1] - lo[1]), "size_z": float(hi[2] - lo[2])}
+
+
+def _decode(seg: dict | list, height: int, width: int) -> np.ndarray:
+    from pycocotools import mask as mask_utils
+
+    if isinstance(seg, list):  # polygons (outputs.polygons)
+        seg = mask_utils.merge(mask_utils.frPyObjects(seg, height, width))
+    return mask_utils.decode(seg).astype(bool)
+
+
+class Bop(Product):
+    name = "bop"
+    key = "outputs.bop"
+    doc = ("`bop/<s>/`: the scene in BOP's format (models in mm, `train/000000/` with scene_camera, scene_gt, "
+           "scene_gt_info, rgb, depth, mask, mask_visib)")
+    needs = frozenset({"instance", "depth"})
+    stage = "bop"
+    order = 80  # after coco and amodal: it reads the frame's annotations and their amodal masks
+
+    def __init__(self, cfg, info):
+        from ..scene.variation import intrinsics_of
+
+        super().__init__(cfg, info)
+        self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # instance id → (R, c) world_from_model
+        self._k = intrinsics_of(cfg).opencv_matrix  # integer pixel centres, as BOP's toolkit projects
+
+    @classmethod
+    def enabled(cls, cfg) -> bool:
+        return cfg.outputs.bop
+
+    def root(self) -> str:
+        return f"bop/{self.info.scene}"
+
+    def folders(self) -> tuple[str, ...]:
+        base = f"{self.root()}/{SPLIT}"
+        return (f"{self.root()}/models", f"{base}/depth", f"{base}/mask", f"{base}/mask_visib",
+                *((f"{base}/rgb",) if self.cfg.outputs.rgb else ()))
+
+    def scene_files(self, tmp: Path, variation) -> list[str]:
+        scene, info, written = variation.scene, {}, []
+        labelled = set(self.info.thing_ids)
+        for obj in scene.objects:
+            if obj.id not in labelled or not len(obj.mesh.triangles):
+                continue
+            r, c = model_frame(obj.mesh.vertices)
+            self._models[obj.id] = (r, c)
+            mm = 1000.0 * (obj.mesh.vertices - c) @ r
+            rel = f"{self.root()}/models/obj_{obj.id:06d}.ply"
+            write_bytes(Path(tmp) / rel, model_ply(mm, obj.mesh.triangles))
+            info[str(obj.id)] = model_info(mm)
+            written.append(rel)
+        rel = f"{self.root()}/models/models_info.json"
+        write_json(Path(tmp) / rel, info, indent=2)
+        return [rel, *written]
+
+    def capture(self, work, f: int) -> dict:
+        if not self._models:  # a helper process: the models' frames, as scene_files made them
+            for obj in work.scene.objects:
+                if obj.id in set(self.info.thing_ids) and len(obj.mesh.triangles):
+                    self._models[obj.id] = model_frame(obj.mesh.vertices)
+        return {"bop_pose": work.traj.world_from_camera[f]}
+
+    def write(self, frame: Frame) -> dict[str, str]:
+        from ..dataset.annotate import upsample_nearest
+        from ..dataset.writers.images import write_jpeg
+        from .depth import encode_depth
+        from .rgb import rgb_suffix
+
+        info, o, cam = self.info, self.cfg.outputs, self.cfg.camera
+        base, stem, level = f"{self.root()}/{SPLIT}", frame.stem, o.png_compression
+        depth = upsample_nearest(frame.maps["depth"], info.width, info.height)
+        out = frame.png(f"{base}/depth/{stem}.png", encode_depth(depth, cam.depth_scale, cam.max_depth_m), level)
+        if o.rgb:
+            rel = f"{base}/rgb/{stem}{rgb_suffix(o.jpeg_quality)}"
+            rgb = frame.maps["rgb"]
+            out |= ({rel: write_jpeg(info.tmp / rel, rgb, o.jpeg_quality)} if o.jpeg_quality
+                    else frame.png(rel, rgb, level))
+        w2c = np.linalg.inv(frame.maps["bop_pose"])
+        gts, gt_info = [], []
+        for k, a in enumerate(frame.record.get("annotations", [])):
+            r, c = self._models[a["instance_id"]]
+            gts.append({"obj_id": int(a["instance_id"]), "cam_R_m2c": (w2c[:3, :3] @ r).reshape(-1).tolist(),
+                        "cam_t_m2c": (1000.0 * (w2c[:3, :3] @ c + w2c[:3, 3])).tolist()})
+            full = _decode(a["amodal_segmentation"], info.height, info.width)
+            seen = _decode(a["segmentation"], info.height, info.width)
+            for folder, m in (("mask", full), ("mask_visib", seen)):
+                out |= frame.png(f"{base}/{folder}/{stem}_{k:06d}.png", m.astype(np.uint8) * 255, level)
+            gt_info.append({"bbox_obj": [int(round(v)) for v in a["amodal_bbox"]],
+                            "bbox_visib": [int(round(v)) for v in a["bbox"]], "px_count_all": int(full.sum()),
+                            "px_count_valid": int((full & np.isfinite(depth)).sum()),
+                            "px_count_visib": int(seen.sum()), "visib_fract": float(seen.sum() / max(full.sum(), 1))})
+        frame.record["bop"] = {"camera": {"cam_K": np.asarray(self._k).reshape(-1).tolist(),
+                                          "depth_scale": 1000.0 / cam.depth_scale,
+                                          "cam_R_w2c": w2c[:3, :3].reshape(-1).tolist(),
+                                          "cam_t_w2c": (1000.0 * w2c[:3, 3]).tolist()},
+                               "gt": gts, "gt_info": gt_info}
+        return out
+
+
+def write_scene_files(tmp: Path, scene: str, records: list[dict]) -> list[str]:
+    """``bop/<scene>/train/000000/scene_{camera,gt,gt_info}.json`` from the frames' records, in frame order."""
+    base = f"bop/{scene}/{SPLIT}"
+    out = []
+    for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info")):
+        rel = f"{base}/{name}.json"
+        write_json(Path(tmp) / rel, {str(f): rec["bop"][key] for f, rec in enumerate(records)}, indent=2)
+        out.append(rel)
+    return out
+
+
+PRODUCT = Bop
