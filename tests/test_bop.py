@@ -150,3 +150,32 @@ def test_bop_files_are_the_same_from_a_helper(tmp_path):
     one = tree_bytes(tmp_path / "one")
     assert len([k for k in one if k.startswith("bop/") and "/mask/" in k]) > 8
     assert tree_bytes(tmp_path / "two") == one
+
+
+def test_export_bop_from_the_files_matches_the_walks_own(bop_dataset, tmp_path):
+    """``python -m mine_o3d.export bop`` rebuilds the BOP folder from the dataset's files: the same poses,
+    boxes and masks as outputs.bop wrote during the walk."""
+    from mine_o3d.cli.export import main
+
+    assert main(["bop", str(bop_dataset), "--out", str(tmp_path / "bop")]) == 0
+    ours, theirs = _scene(bop_dataset), tmp_path / "bop"
+    for rel in ("train/000000/scene_gt.json", "train/000000/scene_gt_info.json", "train/000000/scene_camera.json",
+                "models/models_info.json"):
+        a, b = json.loads((ours / rel).read_text()), json.loads((theirs / rel).read_text())
+        assert a.keys() == b.keys(), rel
+        flat_a, flat_b = json.dumps(a, sort_keys=True), json.dumps(b, sort_keys=True)
+        if flat_a != flat_b:  # the same up to the poses' rounding in groundtruth.txt
+            np.testing.assert_allclose(_numbers(a), _numbers(b), rtol=1e-9, atol=1e-3)  # µm: TUM's digits
+    masks = sorted(p.relative_to(ours) for p in ours.rglob("mask*/*.png"))
+    assert masks == sorted(p.relative_to(theirs) for p in theirs.rglob("mask*/*.png")) and masks
+    for rel in masks:
+        assert (ours / rel).read_bytes() == (theirs / rel).read_bytes(), rel
+    assert sorted(p.name for p in (theirs / "train/000000/rgb").iterdir()) == [f"{f:06d}.png" for f in range(6)]
+
+
+def _numbers(obj) -> list[float]:
+    if isinstance(obj, dict):
+        return [x for k in sorted(obj) for x in _numbers(obj[k])]
+    if isinstance(obj, list):
+        return [x for v in obj for x in _numbers(v)]
+    return [float(obj)]

@@ -1,7 +1,8 @@
 """CLI: ``python -m mine_o3d.export FORMAT OUT --out DIR [--scene S] [--overwrite]`` writes one scene of
 dataset OUT as a ROS 2 bag (``rosbag``, MCAP storage), in KITTI's odometry layout (``kitti``), as a COLMAP
-text model (``colmap``) or as nerfstudio / instant-ngp's transforms.json (``transforms``) into DIR, outside
-the dataset (mine_o3d/mapping/exports.py). Exit status 2 on bad input, with nothing written."""
+text model (``colmap``), as nerfstudio / instant-ngp's transforms.json (``transforms``) or in BOP's format
+(``bop``: 6D poses, models, masks) into DIR, outside the dataset (mine_o3d/mapping/exports.py). Exit status 2
+on bad input, with nothing written."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from .common import OneLineParser, one_line_errors
 
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog="python -m mine_o3d.export", description=__doc__.split("\n\n")[0])
-    p.add_argument("format", choices=FORMATS, help="rosbag, kitti, colmap or transforms")
+    p.add_argument("format", choices=FORMATS, help="rosbag, kitti, colmap, transforms or bop")
     p.add_argument("dataset", metavar="OUT", help="a dataset written by python -m mine_o3d.walk")
     p.add_argument("--out", required=True, help="the folder to write (outside the dataset)")
     p.add_argument("--scene", default=None, help="scene to export (default: the first, scene_000)")

@@ -1,6 +1,7 @@
 """A scene of a dataset in another tool's format, in a folder of its own (``python -m mine_o3d.export FORMAT
 OUT --out DIR``): ``rosbag`` (mapping/ros2bag.py), ``kitti`` (mapping/kitti.py), ``colmap`` and
-``transforms`` (mapping/formats.py's writers, with the frames they name linked beside them).
+``transforms`` (mapping/formats.py's writers, with the frames they name linked beside them), ``bop``
+(mapping/bop_export.py: BOP's format, as outputs.bop writes it).
 
 DIR lies outside the dataset (and does not hold it); the export is written into a staging folder beside DIR
 and renamed to DIR at the end, so DIR is never half-written. Every export holds ``export.json`` (format,
@@ -21,7 +22,7 @@ from ..dataset.writers.files import write_json
 from .kitti import link_or_copy, write_kitti
 from .scene_files import ExportScene, load_export_scene
 
-FORMATS = ("rosbag", "kitti", "colmap", "transforms")
+FORMATS = ("rosbag", "kitti", "colmap", "transforms", "bop")
 MARKER = "export.json"
 
 
@@ -110,6 +111,10 @@ def export(fmt: str, dataset: Path, out: Path, scene_name: str | None = None, ov
             what = f"{sum(counts.values())} messages on {len(counts)} topics"
         elif fmt == "kitti":
             what = f"{write_kitti(scene, stage)} frames"
+        elif fmt == "bop":
+            from .bop_export import write_bop
+
+            what = f"{write_bop(dataset, scene, stage)} frames"
         else:
             what = f"{_write_pinhole(scene, stage, fmt)} frames"
         from .. import __version__

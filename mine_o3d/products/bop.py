@@ -114,28 +114,18 @@ class Bop(Product):
         return (f"{self.root()}/models", f"{base}/depth", f"{base}/mask", f"{base}/mask_visib",
                 *((f"{base}/rgb",) if self.cfg.outputs.rgb else ()))
 
-    def scene_files(self, tmp: Path, variation) -> list[str]:
-        scene, info, written = variation.scene, {}, []
+    def _meshes(self, scene) -> dict:
         labelled = set(self.info.thing_ids)
-        for obj in scene.objects:
-            if obj.id not in labelled or not len(obj.mesh.triangles):
-                continue
-            r, c = model_frame(obj.mesh.vertices)
-            self._models[obj.id] = (r, c)
-            mm = 1000.0 * (obj.mesh.vertices - c) @ r
-            rel = f"{self.root()}/models/obj_{obj.id:06d}.ply"
-            write_bytes(Path(tmp) / rel, model_ply(mm, obj.mesh.triangles))
-            info[str(obj.id)] = model_info(mm)
-            written.append(rel)
-        rel = f"{self.root()}/models/models_info.json"
-        write_json(Path(tmp) / rel, info, indent=2)
-        return [rel, *written]
+        return {o.id: (o.mesh.vertices, o.mesh.triangles) for o in scene.objects
+                if o.id in labelled and len(o.mesh.triangles)}
+
+    def scene_files(self, tmp: Path, variation) -> list[str]:
+        self._models, files = write_models(Path(tmp) / self.root() / "models", self._meshes(variation.scene))
+        return [p.relative_to(tmp).as_posix() for p in files]
 
     def capture(self, work, f: int) -> dict:
         if not self._models:  # a helper process: the models' frames, as scene_files made them
-            for obj in work.scene.objects:
-                if obj.id in set(self.info.thing_ids) and len(obj.mesh.triangles):
-                    self._models[obj.id] = model_frame(obj.mesh.vertices)
+            self._models = {i: model_frame(v) for i, (v, _) in self._meshes(work.scene).items()}
         return {"bop_pose": work.traj.world_from_camera[f]}
 
     def write(self, frame: Frame) -> dict[str, str]:
@@ -154,25 +144,54 @@ class Bop(Product):
             out |= ({rel: write_jpeg(info.tmp / rel, rgb, o.jpeg_quality)} if o.jpeg_quality
                     else frame.png(rel, rgb, level))
         w2c = np.linalg.inv(frame.maps["bop_pose"])
-        gts, gt_info = [], []
-        for k, a in enumerate(frame.record.get("annotations", [])):
-            r, c = self._models[a["instance_id"]]
-            gts.append({"obj_id": int(a["instance_id"]), "cam_R_m2c": (w2c[:3, :3] @ r).reshape(-1).tolist(),
-                        "cam_t_m2c": (1000.0 * (w2c[:3, :3] @ c + w2c[:3, 3])).tolist()})
-            full = _decode(a["amodal_segmentation"], info.height, info.width)
-            seen = _decode(a["segmentation"], info.height, info.width)
+        gts, gt_info, masks = frame_entries(frame.record.get("annotations", []), w2c, self._models, depth,
+                                            info.height, info.width)
+        for k, (full, seen) in enumerate(masks):
             for folder, m in (("mask", full), ("mask_visib", seen)):
                 out |= frame.png(f"{base}/{folder}/{stem}_{k:06d}.png", m.astype(np.uint8) * 255, level)
-            gt_info.append({"bbox_obj": [int(round(v)) for v in a["amodal_bbox"]],
-                            "bbox_visib": [int(round(v)) for v in a["bbox"]], "px_count_all": int(full.sum()),
-                            "px_count_valid": int((full & np.isfinite(depth)).sum()),
-                            "px_count_visib": int(seen.sum()), "visib_fract": float(seen.sum() / max(full.sum(), 1))})
-        frame.record["bop"] = {"camera": {"cam_K": np.asarray(self._k).reshape(-1).tolist(),
-                                          "depth_scale": 1000.0 / cam.depth_scale,
-                                          "cam_R_w2c": w2c[:3, :3].reshape(-1).tolist(),
-                                          "cam_t_w2c": (1000.0 * w2c[:3, 3]).tolist()},
-                               "gt": gts, "gt_info": gt_info}
+        frame.record["bop"] = {"camera": camera_entry(self._k, cam.depth_scale, w2c), "gt": gts, "gt_info": gt_info}
         return out
+
+
+def camera_entry(k: np.ndarray, depth_scale: float, w2c: np.ndarray) -> dict:
+    """scene_camera.json's entry of a frame: K (OpenCV's centres), the depth PNG's millimetres per unit (the
+    dataset's ``depth_scale`` units per metre) and the world-to-camera transform (millimetres)."""
+    return {"cam_K": np.asarray(k, np.float64).reshape(-1).tolist(), "depth_scale": 1000.0 / depth_scale,
+            "cam_R_w2c": w2c[:3, :3].reshape(-1).tolist(), "cam_t_w2c": (1000.0 * w2c[:3, 3]).tolist()}
+
+
+def frame_entries(anns: list[dict], w2c: np.ndarray, models: dict, depth: np.ndarray, height: int,
+                  width: int) -> tuple[list[dict], list[dict], list[tuple[np.ndarray, np.ndarray]]]:
+    """(scene_gt entries, scene_gt_info entries, (amodal, visible) masks) of a frame's COCO annotations (with
+    their amodal masks), its world-to-camera ``w2c`` and z-depth (metres at image size, inf = none);
+    ``models``: instance id → (R, c) world_from_model."""
+    gts, gt_info, masks = [], [], []
+    for a in anns:
+        r, c = models[a["instance_id"]]
+        gts.append({"obj_id": int(a["instance_id"]), "cam_R_m2c": (w2c[:3, :3] @ r).reshape(-1).tolist(),
+                    "cam_t_m2c": (1000.0 * (w2c[:3, :3] @ c + w2c[:3, 3])).tolist()})
+        full, seen = _decode(a["amodal_segmentation"], height, width), _decode(a["segmentation"], height, width)
+        masks.append((full, seen))
+        gt_info.append({"bbox_obj": [int(round(v)) for v in a["amodal_bbox"]],
+                        "bbox_visib": [int(round(v)) for v in a["bbox"]], "px_count_all": int(full.sum()),
+                        "px_count_valid": int((full & np.isfinite(depth)).sum()), "px_count_visib": int(seen.sum()),
+                        "visib_fract": float(seen.sum() / max(full.sum(), 1))})
+    return gts, gt_info, masks
+
+
+def write_models(folder: Path, meshes: dict) -> tuple[dict, list[Path]]:
+    """``obj_<id>.ply`` and ``models_info.json`` into ``folder`` for ``meshes`` (instance id → (vertices,
+    triangles) in the world frame); returns (instance id → (R, c) world_from_model, the files written)."""
+    models, info, written = {}, {}, []
+    for i, (vertices, triangles) in sorted(meshes.items()):
+        r, c = model_frame(vertices)
+        models[i] = (r, c)
+        mm = 1000.0 * (vertices - c) @ r
+        write_bytes(folder / f"obj_{i:06d}.ply", model_ply(mm, triangles))
+        info[str(i)] = model_info(mm)
+        written.append(folder / f"obj_{i:06d}.ply")
+    write_json(folder / "models_info.json", info, indent=2)
+    return models, [folder / "models_info.json", *written]
 
 
 def write_scene_files(tmp: Path, scene: str, records: list[dict]) -> list[str]:
