@@ -1,15 +1,16 @@
-"""What amodal masks and optical flow add to the label time of the bundled walk.
+"""What amodal masks, optical flow and the BOP folder add to the label time of the bundled walk.
 
     python bench/groundtruth.py [--trajectory trajectories/tunnel.yaml] [--frames N] [--rounds 1]
 
 Runs the walk labels-only (``outputs.rgb`` off, as bench/labels.py runs it), then with ``outputs.amodal``
-on, then with ``outputs.flow`` on, in one process raycasting on every core, and prints the label time of
-each — the frame loop less its one-time raycasting set-up, per frame — with the stages the products add
-(``amodal``: the casts against each instance alone and the masks' RLE; ``flow``: the occlusion cast and the
-projection), and that stage against the rest of the same run's frame time: a figure that a busy machine moves
-less than the ratio of two runs. With ``--rounds`` above 1 the three alternate and the medians are kept. The
-table goes to the ``groundtruth`` block of docs/performance.md. Targets: amodal ≤ 1.3× the label time, flow
-≤ +25 %.
+on, then with ``outputs.flow`` on, then with ``outputs.amodal`` and ``outputs.bop`` on, in one process
+raycasting on every core, and prints the label time of each — the frame loop less its one-time raycasting
+set-up, per frame — with the stages the products add (``amodal``: the casts against each instance alone
+and the masks' RLE; ``flow``: the occlusion cast and the projection; ``bop``: its masks, depth and
+entries), and those stages against the rest of the same run's frame time: a figure that a busy machine
+moves less than the ratio of two runs. With ``--rounds`` above 1 the runs alternate and the medians are
+kept. The table goes to the ``groundtruth`` block of docs/performance.md. Targets: amodal ≤ 1.3× the
+label time, flow ≤ +25 %.
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ from report import publish, table
 from mine_o3d.config import load_config
 from mine_o3d.run.pipeline import run
 
-RUNS = (("labels only", {}), ("amodal on", {"outputs.amodal": True}), ("flow on", {"outputs.flow": True}))
-STAGES = ("raycast", "amodal", "flow", "write_maps", "annotate", "panoptic")
+RUNS = (("labels only", {}), ("amodal on", {"outputs.amodal": True}), ("flow on", {"outputs.flow": True}),
+        ("amodal + BOP on", {"outputs.amodal": True, "outputs.bop": True}))
+STAGES = ("raycast", "amodal", "flow", "bop", "write_maps", "annotate", "panoptic")
 
 
 def label_time(cfg) -> tuple[float, dict, int]:
@@ -59,7 +61,7 @@ def main() -> None:
     for name, _ in RUNS:
         ms = float(np.median([g[0] for g in got[name]]))
         mid = got[name][int(np.argsort([g[0] for g in got[name]])[len(got[name]) // 2])]
-        own = mid[1]["amodal"] + mid[1]["flow"]  # the product's own stage, against the rest of the same frames
+        own = mid[1]["amodal"] + mid[1]["flow"] + mid[1]["bop"]  # the products' own stages, against the rest
         rows.append([name, f"{ms:.1f}", f"{ms / base:.2f}×", f"{100 * own / (mid[0] - own):+.0f} %",
                      " / ".join(f"{mid[1][k]:.1f}" for k in STAGES), str(mid[2])])
         print(" | ".join(rows[-1]), flush=True)
@@ -70,7 +72,7 @@ def main() -> None:
     body += (f"\n\n{cfg.trajectory.frames} frames at {cfg.camera.width}×{cfg.camera.height}, one process; "
              f"targets: amodal ≤ 1.30×, flow ≤ +25 %. Load average (1 min) after each run: "
              + ", ".join(f"{v:.1f}" for v in load) + ".")
-    publish("groundtruth", f"### Amodal masks and optical flow against the label time ({rounds})", body)
+    publish("groundtruth", f"### Amodal masks, optical flow and BOP against the label time ({rounds})", body)
 
 
 if __name__ == "__main__":

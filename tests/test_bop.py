@@ -160,6 +160,7 @@ def test_export_bop_from_the_files_matches_the_walks_own(bop_dataset, tmp_path):
     assert main(["bop", str(bop_dataset), "--out", str(tmp_path / "bop")]) == 0
     ours, theirs = _scene(bop_dataset), tmp_path / "bop"
     for rel in ("train/000000/scene_gt.json", "train/000000/scene_gt_info.json", "train/000000/scene_camera.json",
+                "train/000000/scene_gt_boxes.json",
                 "models/models_info.json"):
         a, b = json.loads((ours / rel).read_text()), json.loads((theirs / rel).read_text())
         assert a.keys() == b.keys(), rel
@@ -179,3 +180,37 @@ def _numbers(obj) -> list[float]:
     if isinstance(obj, list):
         return [x for v in obj for x in _numbers(v)]
     return [float(obj)]
+
+
+def test_boxes_hold_their_posed_models_and_project_their_corners(bop_dataset):
+    """scene_gt_boxes.json: each instance's oriented 3D box (camera frame, metres) holds its posed model and
+    is the model's box of models_info; its 8 corners as COCO keypoints are the corners projected with cam_K,
+    2 where the depth image shows nothing nearer than the corner, 1 hidden, 0 out of the image."""
+    scene = _scene(bop_dataset)
+    split = scene / "train" / "000000"
+    cams = json.loads((split / "scene_camera.json").read_text())
+    gts = json.loads((split / "scene_gt.json").read_text())
+    boxes = json.loads((split / "scene_gt_boxes.json").read_text())
+    info = json.loads((scene / "models" / "models_info.json").read_text())
+    flags = []
+    for im, cam in cams.items():
+        k = np.asarray(cam["cam_K"]).reshape(3, 3)
+        depth = cv2.imread(str(split / "depth" / f"{int(im):06d}.png"), cv2.IMREAD_UNCHANGED).astype(float)
+        depth = np.where(depth > 0, depth * cam["depth_scale"] / 1000.0, np.inf)
+        assert len(boxes[im]) == len(gts[im])
+        for gt, box in zip(gts[im], boxes[im], strict=True):
+            v, _ = _posed(scene, gt)
+            r, c, half = np.asarray(box["R"]).reshape(3, 3), np.asarray(box["centre"]), np.asarray(box["half_size"])
+            assert np.all(np.abs((v / 1000.0 - c) @ r) <= half + 1e-6)
+            m = info[str(gt["obj_id"])]
+            assert np.allclose(2000 * half, [m["size_x"], m["size_y"], m["size_z"]], atol=1e-3)
+            kp = np.asarray(box["keypoints"]).reshape(8, 3)
+            assert box["num_keypoints"] == int((kp[:, 2] > 0).sum())
+            for (x, y, z), (u, vv, flag) in zip(box["corners"], kp, strict=True):
+                if flag == 0:
+                    continue
+                assert np.allclose([u, vv], [k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2]], atol=1e-6)
+                d = depth[int(np.rint(vv)), int(np.rint(u))]
+                assert (d >= z - (0.01 * z + 0.02)) == (flag == 2)
+                flags.append(flag)
+    assert 1 in flags and 2 in flags

@@ -76,11 +76,11 @@ def write_bop(dataset: Path, scene: ExportScene, stage: Path) -> int:
     split = stage / SPLIT
     for folder in ("mask", "mask_visib", "depth"):
         (split / folder).mkdir(parents=True, exist_ok=True)
-    tables: dict[str, dict] = {"camera": {}, "gt": {}, "gt_info": {}}
+    tables: dict[str, dict] = {"camera": {}, "gt": {}, "gt_info": {}, "boxes": {}}
     for f in range(len(scene.times)):
         w2c = np.linalg.inv(scene.poses[f])
         depth = _depth(scene, f, w, h)
-        gts, info, masks = frame_entries(anns.get(f, []), w2c, models, depth, h, w)
+        gts, info, boxes, masks = frame_entries(anns.get(f, []), w2c, models, depth, h, w, k)
         for j, (full, seen) in enumerate(masks):
             for folder, m in (("mask", full), ("mask_visib", seen)):
                 write_png(split / folder / f"{f:06d}_{j:06d}.png", m.astype(np.uint8) * 255, 1)
@@ -90,8 +90,10 @@ def write_bop(dataset: Path, scene: ExportScene, stage: Path) -> int:
         if rgb is not None:
             (split / "rgb").mkdir(parents=True, exist_ok=True)
             link_or_copy(rgb, split / "rgb" / f"{f:06d}{rgb.suffix}")
-        for key, entry in (("camera", camera_entry(k, cam["depth_scale"], w2c)), ("gt", gts), ("gt_info", info)):
+        for key, entry in (("camera", camera_entry(k, cam["depth_scale"], w2c)), ("gt", gts), ("gt_info", info),
+                           ("boxes", boxes)):
             tables[key][str(f)] = entry
-    for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info")):
+    for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info"),
+                      ("scene_gt_boxes", "boxes")):
         write_json(split / f"{name}.json", tables[key], indent=2)
     return len(scene.times)

@@ -13,7 +13,9 @@ pose estimation, ``bop/<scene>/``, with every labelled equipment instance's 6D p
   ``px_count_visib``, ``visib_fract``), ``rgb/`` (with outputs.rgb), ``depth/`` (the exact z-depth,
   millimetres × depth_scale), ``mask/`` (amodal) and ``mask_visib/`` (visible) PNGs named
   ``<im_id>_<gt_id>.png``, ``im_id`` the frame index and ``gt_id`` the instance's place in the frame's
-  ``scene_gt`` list (the frame's COCO annotations, in order).
+  ``scene_gt`` list (the frame's COCO annotations, in order); and beside BOP's files ``scene_gt_boxes.json``:
+  each instance's oriented 3D box in the camera frame and its 8 corners as COCO keypoints with visibility
+  flags from the raycast depth.
 
 The world frame of ``cam_R_w2c`` is the scene's (metres × 1000). The per-frame entries go into the frame's
 record and the three scene files are written at the end of the run (:func:`write_scene_files`).
@@ -46,6 +48,12 @@ def model_frame(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     r[:, 2] = np.cross(r[:, 0], r[:, 1])
     local = (v - mean) @ r
     return r, mean + r @ ((local.min(axis=0) + local.max(axis=0)) / 2)
+
+
+def with_box(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, c, half sizes): :func:`model_frame` and the half sizes of the box it centres (metres)."""
+    r, c = model_frame(vertices)
+    return r, c, np.abs((np.asarray(vertices, np.float64) - c) @ r).max(axis=0)
 
 
 def model_ply(vertices_mm: np.ndarray, triangles: np.ndarray) -> bytes:
@@ -125,7 +133,7 @@ class Bop(Product):
 
     def capture(self, work, f: int) -> dict:
         if not self._models:  # a helper process: the models' frames, as scene_files made them
-            self._models = {i: model_frame(v) for i, (v, _) in self._meshes(work.scene).items()}
+            self._models = {i: with_box(v) for i, (v, _) in self._meshes(work.scene).items()}
         return {"bop_pose": work.traj.world_from_camera[f]}
 
     def write(self, frame: Frame) -> dict[str, str]:
@@ -144,12 +152,13 @@ class Bop(Product):
             out |= ({rel: write_jpeg(info.tmp / rel, rgb, o.jpeg_quality)} if o.jpeg_quality
                     else frame.png(rel, rgb, level))
         w2c = np.linalg.inv(frame.maps["bop_pose"])
-        gts, gt_info, masks = frame_entries(frame.record.get("annotations", []), w2c, self._models, depth,
-                                            info.height, info.width)
+        gts, gt_info, boxes, masks = frame_entries(frame.record.get("annotations", []), w2c, self._models, depth,
+                                                   info.height, info.width, self._k)
         for k, (full, seen) in enumerate(masks):
             for folder, m in (("mask", full), ("mask_visib", seen)):
                 out |= frame.png(f"{base}/{folder}/{stem}_{k:06d}.png", m.astype(np.uint8) * 255, level)
-        frame.record["bop"] = {"camera": camera_entry(self._k, cam.depth_scale, w2c), "gt": gts, "gt_info": gt_info}
+        frame.record["bop"] = {"camera": camera_entry(self._k, cam.depth_scale, w2c), "gt": gts, "gt_info": gt_info,
+                               "boxes": boxes}
         return out
 
 
@@ -160,14 +169,42 @@ def camera_entry(k: np.ndarray, depth_scale: float, w2c: np.ndarray) -> dict:
             "cam_R_w2c": w2c[:3, :3].reshape(-1).tolist(), "cam_t_w2c": (1000.0 * w2c[:3, 3]).tolist()}
 
 
-def frame_entries(anns: list[dict], w2c: np.ndarray, models: dict, depth: np.ndarray, height: int,
-                  width: int) -> tuple[list[dict], list[dict], list[tuple[np.ndarray, np.ndarray]]]:
-    """(scene_gt entries, scene_gt_info entries, (amodal, visible) masks) of a frame's COCO annotations (with
-    their amodal masks), its world-to-camera ``w2c`` and z-depth (metres at image size, inf = none);
-    ``models``: instance id → (R, c) world_from_model."""
-    gts, gt_info, masks = [], [], []
+# a box's corners in the model frame, as signs of its half sizes: the face z < 0 anticlockwise seen from +z,
+# then the face z > 0 (the order of the keypoints in scene_gt_boxes.json)
+CORNERS = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
+                   np.float64)
+
+
+def box_entry(r_m2c: np.ndarray, t_m2c: np.ndarray, half: np.ndarray, k: np.ndarray, depth: np.ndarray) -> dict:
+    """scene_gt_boxes.json's entry of an instance: its oriented 3D box in the camera frame (metres) and its 8
+    corners projected as COCO keypoints [u, v, visibility]·8 (OpenCV's pixel centres): 2 where the raycast
+    depth there is no nearer than the corner (nothing hides it), 1 hidden, 0 outside the image or behind the
+    camera (u = v = 0)."""
+    corners = (CORNERS * half) @ r_m2c.T + t_m2c
+    h, w = depth.shape
+    keypoints = []
+    for x, y, z in corners:
+        u, v = (k[0, 0] * x / z + k[0, 2], k[1, 1] * y / z + k[1, 2]) if z > 0 else (-1.0, -1.0)
+        col, row = int(np.rint(u)), int(np.rint(v))
+        if z <= 0 or not (0 <= col < w and 0 <= row < h):
+            keypoints += [0.0, 0.0, 0]
+            continue
+        seen = depth[row, col] >= z - (0.01 * z + 0.02)
+        keypoints += [float(u), float(v), 2 if seen else 1]
+    return {"centre": t_m2c.tolist(), "half_size": half.tolist(), "R": r_m2c.reshape(-1).tolist(),
+            "corners": corners.tolist(), "keypoints": keypoints,
+            "num_keypoints": sum(1 for v in keypoints[2::3] if v)}  # COCO: the keypoints labelled (v > 0)
+
+
+def frame_entries(anns: list[dict], w2c: np.ndarray, models: dict, depth: np.ndarray, height: int, width: int,
+                  k: np.ndarray) -> tuple[list[dict], list[dict], list[dict], list[tuple[np.ndarray, np.ndarray]]]:
+    """(scene_gt, scene_gt_info and scene_gt_boxes entries, (amodal, visible) masks) of a frame's COCO
+    annotations (with their amodal masks), its world-to-camera ``w2c``, z-depth (metres at image size,
+    inf = none) and K (OpenCV's centres); ``models``: instance id → (R, c, half sizes) of the model's frame."""
+    gts, gt_info, boxes, masks = [], [], [], []
     for a in anns:
-        r, c = models[a["instance_id"]]
+        r, c, half = models[a["instance_id"]]
+        boxes.append(box_entry(w2c[:3, :3] @ r, w2c[:3, :3] @ c + w2c[:3, 3], half, k, depth))
         gts.append({"obj_id": int(a["instance_id"]), "cam_R_m2c": (w2c[:3, :3] @ r).reshape(-1).tolist(),
                     "cam_t_m2c": (1000.0 * (w2c[:3, :3] @ c + w2c[:3, 3])).tolist()})
         full, seen = _decode(a["amodal_segmentation"], height, width), _decode(a["segmentation"], height, width)
@@ -176,7 +213,7 @@ def frame_entries(anns: list[dict], w2c: np.ndarray, models: dict, depth: np.nda
                         "bbox_visib": [int(round(v)) for v in a["bbox"]], "px_count_all": int(full.sum()),
                         "px_count_valid": int((full & np.isfinite(depth)).sum()), "px_count_visib": int(seen.sum()),
                         "visib_fract": float(seen.sum() / max(full.sum(), 1))})
-    return gts, gt_info, masks
+    return gts, gt_info, boxes, masks
 
 
 def write_models(folder: Path, meshes: dict) -> tuple[dict, list[Path]]:
@@ -184,8 +221,8 @@ def write_models(folder: Path, meshes: dict) -> tuple[dict, list[Path]]:
     triangles) in the world frame); returns (instance id → (R, c) world_from_model, the files written)."""
     models, info, written = {}, {}, []
     for i, (vertices, triangles) in sorted(meshes.items()):
-        r, c = model_frame(vertices)
-        models[i] = (r, c)
+        models[i] = with_box(vertices)
+        r, c, _ = models[i]
         mm = 1000.0 * (vertices - c) @ r
         write_bytes(folder / f"obj_{i:06d}.ply", model_ply(mm, triangles))
         info[str(i)] = model_info(mm)
@@ -195,10 +232,12 @@ def write_models(folder: Path, meshes: dict) -> tuple[dict, list[Path]]:
 
 
 def write_scene_files(tmp: Path, scene: str, records: list[dict]) -> list[str]:
-    """``bop/<scene>/train/000000/scene_{camera,gt,gt_info}.json`` from the frames' records, in frame order."""
+    """``bop/<scene>/train/000000/scene_{camera,gt,gt_info,gt_boxes}.json`` from the frames' records, in frame
+    order."""
     base = f"bop/{scene}/{SPLIT}"
     out = []
-    for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info")):
+    for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info"),
+                      ("scene_gt_boxes", "boxes")):
         rel = f"{base}/{name}.json"
         write_json(Path(tmp) / rel, {str(f): rec["bop"][key] for f, rec in enumerate(records)}, indent=2)
         out.append(rel)
