@@ -953,6 +953,7 @@ CASES += [
     C("export-above-dataset", "export", export_case("colmap", "{tmp}"), "holds the dataset", "`--out` a folder that holds the dataset", cli="export"),
     C("export-over-user-files", "export", export_case("kitti", "{tmp}/notes", lambda t: (t / "notes").mkdir() or (t / "notes" / "a.txt").write_text("mine")), "holds files that are not an export of mine_o3d", "`--out` a folder of someone's files", cli="export"),
     C("export-not-a-dataset", "export", lambda tmp: ["kitti", str(tmp), "--out", str(tmp / "k")], "not a mine_o3d dataset (no dataset.json)", "`export kitti` of a folder that is no dataset", cli="export"),
-    C("export-unknown-format", "export", export_case("bop", "{tmp}/x"), "argument format: invalid choice: 'bop'", "`export bop` (not a format)", cli="export"),
+    C("export-unknown-format", "export", export_case("ply", "{tmp}/x"), "argument format: invalid choice: 'ply'", "`export ply` (not a format)", cli="export"),
+    C("export-bop-without-amodal", "export", export_case("bop", "{tmp}/x"), "annotations without amodal_segmentation; walk with outputs.amodal: true", "`export bop` of a walk without `outputs.amodal`", cli="export"),
     C("export-no-scene", "export", lambda tmp: dataset_with(lambda d: None)(tmp) and ["kitti", str(tmp / "data"), "--out", str(tmp / "k"), "--scene", "scene_007"], "no such scene in the dataset", "`--scene scene_007` of a one-scene dataset", cli="export"),
 ]

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.geometry import readonly
 from ..dataset.writers.files import write_json
 from ..dataset.writers.png import write_bytes
 from .base import Frame, Product
@@ -171,8 +172,7 @@ def camera_entry(k: np.ndarray, depth_scale: float, w2c: np.ndarray) -> dict:
 
 # a box's corners in the model frame, as signs of its half sizes: the face z < 0 anticlockwise seen from +z,
 # then the face z > 0 (the order of the keypoints in scene_gt_boxes.json)
-CORNERS = np.array([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]],
-                   np.float64)
+CORNERS = readonly([[-1, -1, -1], [1, -1, -1], [1, 1, -1], [-1, 1, -1], [-1, -1, 1], [1, -1, 1], [1, 1, 1], [-1, 1, 1]])
 
 
 def box_entry(r_m2c: np.ndarray, t_m2c: np.ndarray, half: np.ndarray, k: np.ndarray, depth: np.ndarray) -> dict:
