@@ -2,6 +2,7 @@
 
     python bench/rgb.py walk [--trajectory trajectories/tunnel.yaml] [--frames 100] [--rounds 1]
     python bench/rgb.py filament [--trajectory trajectories/tunnel.yaml] [--frames 1000] [--quick]
+    python bench/rgb.py calibrate
 
 ``walk`` runs the trajectory's whole walk (every output it asks for, every camera effect) once per
 engine and process count, each run a fresh process (Open3D allows one offscreen renderer per process):
@@ -16,6 +17,11 @@ keeps each configuration's fastest (a shared machine's other load only ever slow
 (Mesa's software rasteriser where there is no GPU) and writes the ``rgb-open3d-VERSION`` block: frames/s,
 the slow tail (p95 and maximum), render + PNG, peak memory over a long run, and the alignment check (the
 unlit ID pass against the raycast instance map). ``--quick`` renders 200 frames.
+
+``calibrate`` measures, with Open3D's renderer in the dataset's view, the constants the ray-shaded engine
+takes Filament's units from (mine_o3d/sensors/raytrace.py): the linear pixel of a white Lambertian wall
+5 m from a point light of 2·10⁷ (``FILAMENT_EXPOSURE``) and of six walls facing ±x, ±y, ±z under the
+indirect light alone (``AMBIENT_PER_UNIT``, their mean), and writes the ``rgb-calibration`` block.
 """
 
 from __future__ import annotations
@@ -182,6 +188,70 @@ def filament(args) -> None:
             table(header, [row]))
 
 
+def _wall_pixel(r, rendering, normal, *, ambient=0.0, point=0.0) -> np.ndarray:
+    """Linear RGB (0–1) at the image centre of a white rough wall 5 m in front of the camera, facing it
+    along world ``normal``, under ``ambient`` indirect light and a point light of ``point`` at the camera."""
+    import open3d as o3d
+
+    n = np.asarray(normal, np.float64)
+
+    def frame(z):
+        up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = np.cross(up, z)
+        x /= np.linalg.norm(x)
+        return np.stack([x, np.cross(z, x), z], 1)
+
+    wall = o3d.geometry.TriangleMesh.create_box(20, 20, 0.01)
+    wall.translate([-10, -10, 0])
+    wall.rotate(frame(n), center=[0, 0, 0])
+    wall.translate(-5.01 * n)
+    wall.compute_vertex_normals()
+    wall.triangle_uvs = o3d.utility.Vector2dVector(np.zeros((36, 2)))
+    mat = rendering.MaterialRecord()
+    mat.shader, mat.base_roughness = "defaultLit", 1.0
+    mat.albedo_img = o3d.geometry.Image(np.full((4, 4, 3), 255, np.uint8))
+    rs = r.scene
+    rs.clear_geometry()
+    rs.add_geometry("wall", wall, mat)
+    rs.scene.enable_indirect_light(ambient > 0)
+    rs.scene.set_indirect_light_intensity(ambient)
+    if point:
+        rs.scene.add_point_light("p", [1.0, 1.0, 1.0], [0.0, 0.0, 0.0], point, 25.0, False)
+    pose = np.eye(4)
+    pose[:3, :3] = frame(-n)
+    k = np.array([[16.0, 0, 16], [0, 16, 16], [0, 0, 1]])
+    r.setup_camera(k, np.linalg.inv(pose), 32, 32)
+    r.scene.camera.set_projection(k, 0.001, 1000.0, 32.0, 32.0)
+    img = np.asarray(r.render_to_image()).astype(np.float64)
+    if point:
+        rs.scene.remove_light("p")
+    return img[16, 16] / 255.0
+
+
+def calibrate(args) -> None:
+    from mine_o3d.sensors import raytrace
+    from mine_o3d.sensors.render import get_renderer
+
+    r = get_renderer(32, 32)
+    rendering = r._rendering
+    ambient = 4.0e4
+    walls = [_wall_pixel(r._r, rendering, n, ambient=ambient) / ambient
+             for n in ([1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1])]
+    lit = float(_wall_pixel(r._r, rendering, [0, 0, -1], point=2.0e7).mean())
+    # a white Lambertian wall at d = 5 m from a point light of I: pixel = (1/π) · (I / 4π) / d² · exposure
+    exposure = lit / ((1 / np.pi) * (2.0e7 / (4 * np.pi)) / 25.0)
+    mean = np.mean(walls, axis=0)
+    rows = [["FILAMENT_EXPOSURE", f"{exposure:.4g}", f"{raytrace.FILAMENT_EXPOSURE:.4g}"],
+            ["AMBIENT_PER_UNIT (r, g, b)", ", ".join(f"{v:.3g}" for v in mean),
+             ", ".join(f"{v:.3g}" for v in raytrace.AMBIENT_PER_UNIT)],
+            ["ambient, least / most lit wall (g)", f"{min(w[1] for w in walls):.3g} / {max(w[1] for w in walls):.3g}",
+             "uniform"]]
+    note = ("Open3D's renderer, the dataset's view (no post-processing, one sample), 8-bit output: the figures carry "
+            "its rounding (a pixel of 68/255 is ±0.7 %).")
+    publish("rgb-calibration", "### Filament's units, as the ray-shaded engine takes them",
+            note + "\n\n" + table(["constant", "measured", "in raytrace.py"], rows))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
@@ -193,8 +263,9 @@ def main() -> None:
     f.add_argument("--trajectory", default="trajectories/tunnel.yaml")
     f.add_argument("--frames", type=int, default=1000)
     f.add_argument("--quick", action="store_true", help="200 frames: a check that it runs")
+    sub.add_parser("calibrate", help="the Filament constants of the ray-shaded engine")
     args = ap.parse_args()
-    walk(args) if args.what == "walk" else filament(args)
+    {"walk": walk, "filament": filament, "calibrate": calibrate}[args.what](args)
 
 
 if __name__ == "__main__":

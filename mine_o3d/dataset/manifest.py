@@ -40,7 +40,7 @@ def merge_annotations(tmp: Path, cfg: Config, scenes: list[str]) -> tuple[Counte
                 for a in coco.add_frame(rec):
                     per_class[table.by_id[a["category_id"]].name] += 1
             if o.bop:
-                bop.append({"bop": rec["bop"]})
+                bop.append(rec["bop"])
         if o.bop:  # the scene's BOP files from its frames' entries
             from ..products.bop import write_scene_files
             from .records import file_digest

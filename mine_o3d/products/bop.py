@@ -231,15 +231,15 @@ def write_models(folder: Path, meshes: dict) -> tuple[dict, list[Path]]:
     return models, [folder / "models_info.json", *written]
 
 
-def write_scene_files(tmp: Path, scene: str, records: list[dict]) -> list[str]:
-    """``bop/<scene>/train/000000/scene_{camera,gt,gt_info,gt_boxes}.json`` from the frames' records, in frame
-    order."""
+def write_scene_files(tmp: Path, scene: str, entries: list[dict]) -> list[str]:
+    """``bop/<scene>/train/000000/scene_{camera,gt,gt_info,gt_boxes}.json`` from the frames' ``bop`` record
+    entries, in frame order."""
     base = f"bop/{scene}/{SPLIT}"
     out = []
     for name, key in (("scene_camera", "camera"), ("scene_gt", "gt"), ("scene_gt_info", "gt_info"),
                       ("scene_gt_boxes", "boxes")):
         rel = f"{base}/{name}.json"
-        write_json(Path(tmp) / rel, {str(f): rec["bop"][key] for f, rec in enumerate(records)}, indent=2)
+        write_json(Path(tmp) / rel, {str(f): e[key] for f, e in enumerate(entries)}, indent=2)
         out.append(rel)
     return out
 

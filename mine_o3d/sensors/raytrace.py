@@ -31,11 +31,11 @@ from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_
 
 # Filament's camera as Open3D sets it up: a linear pixel is BRDF · illuminance (lux) · FILAMENT_EXPOSURE,
 # a point light of intensity I (Open3D's units) gives I / 4π candela, a spot light I / π (measured on a
-# white wall with Open3D 0.19: 2·10⁷ at 5 m → 68/255)
+# white wall with Open3D 0.19: 2·10⁷ at 5 m → 68/255; `python bench/rgb.py calibrate` measures it again)
 FILAMENT_EXPOSURE = 1.316e-5
 # linear pixel of a white Lambertian surface per unit of indirect light: the average over directions of
 # Open3D's default IBL (measured on six walls; the IBL is a sky, brighter from +y, a direction that means
-# nothing underground: the ambient here is the same from every side)
+# nothing underground: the ambient here is the same from every side; `python bench/rgb.py calibrate`)
 AMBIENT_PER_UNIT = (9.40e-6, 9.85e-6, 1.013e-5)
 LAMP_RADIUS_M = 25.0  # the tunnel lamps' reach (Filament's falloff window), as the Filament path sets it
 LAMP_HOUSING_M = 0.2  # a shadow ray ends this far short of its lamp: what the lamp is mounted on casts none

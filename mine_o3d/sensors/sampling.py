@@ -10,10 +10,11 @@ from types import MappingProxyType
 
 from numba import njit
 
-_OPTS = MappingProxyType({"cache": True, "error_model": "numpy", "nogil": True})
+# every kernel's Numba options: machine code cached on disk, no division checks, the GIL released
+JIT = MappingProxyType({"cache": True, "error_model": "numpy", "nogil": True})
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _taps(x, y, w, h):
     """The four texel indices (within a w × h level, powers of two, wrapping around) and weights of the
     bilinear sample at texel coordinates (x, y) (texel centres at +0.5)."""
@@ -26,7 +27,7 @@ def _taps(x, y, w, h):
             (1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _bilinear(data, decode, off, w, h, x, y):
     """The bilinear sample (r, g, b) of the level at ``off`` (w × h) of 8-bit texels, each channel
     decoded through the table ``decode`` (sRGB codes → linear light)."""
@@ -40,7 +41,7 @@ def _bilinear(data, decode, off, w, h, x, y):
             + decode[data[i11, 2]] * w11)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _bilinear_float(data, off, w, h, x, y):
     """The bilinear sample (a, b, c) of the level at ``off`` (w × h) of float texels."""
     i00, i01, i10, i11, w00, w01, w10, w11 = _taps(x, y, w, h)
@@ -50,7 +51,7 @@ def _bilinear_float(data, off, w, h, x, y):
             data[i00, 2] * w00 + data[i01, 2] * w01 + data[i10, 2] * w10 + data[i11, 2] * w11)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _mip(levels, t, texels):
     """(level, the share of the next level) of texture ``t`` for a footprint of ``texels`` level-0 texels."""
     lam = math.log2(texels) if texels > 1.0 else 0.0
@@ -59,7 +60,7 @@ def _mip(levels, t, texels):
     return l0, (lam - l0 if l0 < top else 0.0)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
     """8-bit texture ``t`` at coordinates (s, tt) (rows from the top: t = 1 is row 0), between the two mip
     levels around ``texels`` (the ray's footprint in level-0 texels)."""
@@ -73,7 +74,7 @@ def trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
     return r + a * (r1 - r), g + a * (g1 - g), b + a * (b1 - b)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def nearest_level(data, offset, width, height, levels, t, s, tt, texels):
     """Float texture ``t`` at coordinates (s, tt) (rows from the bottom: t = 0 is row 0), bilinear in the
     mip level nearest ``texels`` (the relief: a fine detail, where a level's seam does not show)."""

@@ -22,21 +22,19 @@ wrap-around, as Open3D's renderer does; textures have power-of-two sizes (mine_o
 from __future__ import annotations
 
 import math
-from types import MappingProxyType
 
 import numpy as np
 from numba import njit, prange
 
-from .sampling import nearest_level, trilinear
+from .sampling import JIT, nearest_level, trilinear
 
 MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
 # a pixel wider than this many relief texels (25 cm) skips the relief: its mip levels there are averages
 # of 64² texels and more, an albedo factor of about 1 (the tile's mean) and slopes of about 0
 RELIEF_FADE = 64.0
-_OPTS = MappingProxyType({"cache": True, "error_model": "numpy", "nogil": True})
 
 
-@njit(parallel=True, **_OPTS)
+@njit(parallel=True, **JIT)
 def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map, tri_vert, vpos, vnorm, tri_uv,
             tri_mat, tri_grad, tri_uvd, mat_tex, mat_relief, mat_shift, mat_rough, mat_metal, tex, srgb, relief_set,
             relief_tile, pix_angle, pos, nrm, geo, base, rough, metal, hit):
@@ -92,7 +90,7 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
         rough[i], metal[i] = mat_rough[m], mat_metal[m]
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2):
     """(albedo factor, tilted normal) of relief tile ``r`` at tile coordinates (rs, rt) on triangle
     ``tri`` with normal (n0, n1, n2)."""
@@ -107,7 +105,7 @@ def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2)
     return fac, n0 - (e0 - gn * n0), n1 - (e1 - gn * n1), n2 - (e2 - gn * n2)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _window(d2, r2):
     """Filament's smooth distance window of a light of radius² r2 at distance² d2."""
     x = d2 / r2
@@ -120,7 +118,7 @@ def _window(d2, r2):
 DARK, LIT, ASK, SEEN, HIDDEN = 0, 1, 2, 3, 4
 
 
-@njit(parallel=True, **_OPTS)
+@njit(parallel=True, **JIT)
 def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lamp_pos, lamp_int, r2, min_light,
                rel_light, need):
     """need[i, l] (DARK, LIT or ASK): a lamp asks for a shadow ray where its light exceeds ``min_light`` and
@@ -151,7 +149,7 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
             need[i, j] = ASK if light > floor else LIT
 
 
-@njit(**_OPTS)
+@njit(**JIT)
 def coarse_asks(need, width):
     """Flat indices (pixel · lamps + lamp) of the asks at even rows and even columns: the first shadow rays."""
     lamps = need.shape[1]
@@ -171,7 +169,7 @@ def coarse_asks(need, width):
     return out
 
 
-@njit(parallel=True, **_OPTS)
+@njit(parallel=True, **JIT)
 def fill_asks(need, width):
     """Every other ask takes the answer of the coarse pixels around it (the 1, 2 or 4 at even rows and
     columns next to it) where they were all asked and agree; the rest stay ASK for rays of their own."""
@@ -201,7 +199,7 @@ def fill_asks(need, width):
                 need[i, j] = SEEN
 
 
-@njit(**_OPTS)
+@njit(**JIT)
 def all_asks(need):
     """Flat indices of every ask left."""
     flat = need.reshape(-1)
@@ -217,7 +215,7 @@ def all_asks(need):
     return out
 
 
-@njit(**_OPTS)
+@njit(**JIT)
 def edge_pixels(gid, prim, t_hit, max_range, prim_base, prim_map, tri_obj, width, step):
     """Flat indices, ascending, of the pixels of an image ``width`` wide that differ from a neighbour to the
     right, below or diagonally below in the object hit (a miss being one more) or by more than ``step`` ×
@@ -242,7 +240,7 @@ def edge_pixels(gid, prim, t_hit, max_range, prim_base, prim_map, tri_obj, width
     return np.flatnonzero(mark)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _beam(cos_t, cones):
     """The cap lamp's beam at the angle of cosine cos_t: a sum of Filament-style spot profiles."""
     beam = 0.0
@@ -253,7 +251,7 @@ def _beam(cos_t, cones):
     return beam
 
 
-@njit(parallel=True, **_OPTS)
+@njit(parallel=True, **JIT)
 def shadow_rays(flat, lamps, pos, geo, lamp_pos, housing, rays):
     """rays[k]: from pixel flat[k] // lamps (lifted off its surface) towards lamp flat[k] % lamps, the
     direction's length the distance less ``housing`` (so that t = 1 ends the ray that far short of it)."""
@@ -269,7 +267,7 @@ def shadow_rays(flat, lamps, pos, geo, lamp_pos, housing, rays):
         rays[k, 3], rays[k, 4], rays[k, 5] = d0 * k_len, d1 * k_len, d2 * k_len
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _brdf_light(n0, n1, n2, v0, v1, v2, lx, ly, lz, d2, br, bg, bb, a, metal, ir, ig, ib):
     """(r, g, b) light of a source of intensity (ir, ig, ib) (already × attenuation) at (lx, ly, lz) from
     the point (distance² d2), through Filament's standard model."""
@@ -299,13 +297,13 @@ def _brdf_light(n0, n1, n2, v0, v1, v2, lx, ly, lz, d2, br, bg, bb, a, metal, ir
             (bb * kd + spec * (fb + (1.0 - fb) * fw)) * ib * e)
 
 
-@njit(inline="always", **_OPTS)
+@njit(inline="always", **JIT)
 def _to8(x):
     y = x * 255.0 + 0.5
     return np.uint8(255) if y >= 255.0 else (np.uint8(int(y)) if y > 0.0 else np.uint8(0))
 
 
-@njit(parallel=True, **_OPTS)
+@njit(parallel=True, **JIT)
 def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, cap_r2, lamp_pos, lamp_int, r2, need,
           ambient, unlit, out):
     """out[i] (uint8 RGB): the 8-bit linear light of pixel i (0 where its ray hit nothing). cap_cones:

@@ -89,7 +89,7 @@ def power_of_two(n: int) -> int:
     return int(min(2 ** round(np.log2(max(n, 1))), MAX_SIDE))
 
 
-def linear_albedo(albedo: np.ndarray, table: np.ndarray) -> np.ndarray:  # noqa: D401
+def linear_albedo(albedo: np.ndarray, table: np.ndarray) -> np.ndarray:
     """(h', w', 3) float32 linear light of an (h, w, 3) (or (h, w)) uint8 sRGB albedo image, resampled (in
     linear light) to the nearest power-of-two sides, as mip-mapping samplers have long wanted them: the
     kernels then wrap coordinates with a mask."""
