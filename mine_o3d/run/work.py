@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ..config import Config
 from ..dataset.records import record_path
-from ..products import RGB_MAPS, Frame, SceneInfo, needs_of, products_for
+from ..products import LABEL_MAPS, RGB_MAPS, Frame, SceneInfo, needs_of, products_for
 from ..scene.variation import Variation, build_variation
 from ..sensors.lens import lens_of
 from ..sensors.raycast import Labeller
@@ -180,10 +180,14 @@ class SceneWork:
         cfg, timer = self.cfg, self.timer
         pose = self.traj.world_from_camera[f]
         t0 = time.perf_counter()
-        labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
-        t0 = timer.add("raycast", t0)
-        maps = {"instance": labels.instance, "class_id": labels.class_id, "depth": labels.depth,
-                "normals": labels.normals, "coverage": labels.coverage}
+        maps = {}
+        if self.renderer is None and not self.needs & LABEL_MAPS:  # e.g. LiDAR alone: no camera ray is cast
+            labels = None
+        else:
+            labels = self.labeller.cast(pose, station=float(self.traj.stations[f]))
+            t0 = timer.add("raycast", t0)
+            maps = {"instance": labels.instance, "class_id": labels.class_id, "depth": labels.depth,
+                    "normals": labels.normals, "coverage": labels.coverage}
         if self.renderer is not None:
             maps["rgb"] = self._render(f, pose)
             t0 = timer.add("render", t0)
