@@ -4,7 +4,7 @@ block of docs/mapping.md.
     python bench/lidar_map.py [--frames 80] [--quick]
 
 Makes the first ``--frames`` frames of trajectories/mapping.yaml (its
-16-channel LiDAR scans every second frame, and the meshes), then maps the
+32-channel LiDAR's sweeping scans, and the meshes), then maps the deskewed
 scans (mine_o3d.mapping.lidar_map, 5 cm voxels, τ = 10 cm) under ground-truth
 poses, under three drift rates with and without scan-to-map ICP, and with ICP
 from ground-truth poses; scored by mine_o3d.mapping.metrics. ``--quick`` (16
@@ -66,8 +66,8 @@ def main() -> None:
                   "F-score", "semantic accuracy", "ATE, m", "seconds"]
         lidar = cfg["lidar"]
         body = (f"{provenance()}\n\n{n} frames of trajectories/mapping.yaml: {len(data.times)} scans of its "
-                f"{lidar['preset']}-channel LiDAR (every {lidar['every']} frames: 10 Hz), 5 cm voxels, τ = 10 cm; "
-                "seconds: reading, registering, averaging and scoring, on a shared machine.\n\n"
+                f"{lidar['preset']}-channel LiDAR (sweeping at {lidar.get('rate_hz', 10)} Hz, deskewed), 5 cm "
+                "voxels, τ = 10 cm; seconds: reading, registering, averaging and scoring, on a shared machine.\n\n"
                 + table(header, rows))
         update_section("lidar-mapping", body, ROOT / "docs" / "mapping.md")
         print(body)

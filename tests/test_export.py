@@ -27,7 +27,7 @@ FRAMES = 9
 def data(tmp_path_factory):
     cfg = tiny_config(FRAMES, fps=20.0)
     cfg["imu"] = {"rate_hz": 100}
-    # one-pose scans at every 2nd frame: KITTI pairs one scan with each image (sweeping scans: the bag only)
+    # one-pose scans at every 2nd frame (sweeping ones: test_kitti_pairs_each_sweeping_scan_with_the_frame_at_its_start)
     cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 3.0, "every": 2, "max_range_m": 30, "motion_distortion": False}
     cfg["outputs"] = {"rgb": True, "coco": False, "panoptic": False, "meshes": False}
     out = tmp_path_factory.mktemp("export") / "data"
@@ -246,14 +246,41 @@ def test_without_rosbags_the_bag_export_says_what_to_install(data, tmp_path, mon
     assert list(tmp_path.iterdir()) == []
 
 
-def test_kitti_refuses_a_lidar_that_sweeps_on_its_own_clock(tmp_path, capsys):
+def sweeping_walk(tmp_path, rate_hz):
     cfg = tiny_config(6, fps=20.0)
-    cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 6.0, "max_range_m": 30, "rate_hz": 20}  # sweeps: the default
+    cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 6.0, "max_range_m": 30, "rate_hz": rate_hz}  # sweeps: the default
     cfg["outputs"] = {"rgb": True, "coco": False, "panoptic": False, "meshes": False}
     run(parse_config(cfg, "tiny"), tmp_path / "data")
-    assert main(["kitti", str(tmp_path / "data"), "--out", str(tmp_path / "k")]) == 2
-    assert "pairs one scan with each image" in capsys.readouterr().err
+    return tmp_path / "data"
+
+
+def test_kitti_refuses_a_lidar_whose_scans_start_between_frames(tmp_path, capsys):
+    data = sweeping_walk(tmp_path, 15)  # scans start every 1/15 s, frames every 1/20 s
+    assert main(["kitti", str(data), "--out", str(tmp_path / "k")]) == 2
+    assert "between frames, but KITTI's layout pairs each scan with an image" in capsys.readouterr().err
     assert not (tmp_path / "k").exists()
-    bag = export("rosbag", tmp_path / "data", tmp_path / "bag")  # the bag takes it, each point timed
+    bag = export("rosbag", data, tmp_path / "bag")  # the bag takes it, each point timed
     clouds = read_bag(bag)["/lidar/points"]
-    assert clouds and len(clouds) == len(read_tum(tmp_path / "data/scenes/scene_000/lidar_poses.txt")[0])
+    assert clouds and len(clouds) == len(read_tum(data / "scenes/scene_000/lidar_poses.txt")[0])
+
+
+def test_kitti_pairs_each_sweeping_scan_with_the_frame_at_its_start(tmp_path):
+    from mine_o3d.mapping.deskew import deskew, period_motions
+
+    data = sweeping_walk(tmp_path, 10)  # scans start at frames 0, 2, 4
+    scene = data / "scenes/scene_000"
+    st, sp = read_tum(scene / "lidar_poses.txt")
+    t, gt = read_tum(scene / "groundtruth.txt")
+    poses, times, calib, scans = read_kitti(export("kitti", data, tmp_path / "k"))
+    frames = [int(x) for x in (tmp_path / "k" / "frames.txt").read_text().split()]
+    assert frames == [0, 2, 4][: len(st)] and len(frames) >= 2 and np.allclose(t[frames], st, atol=1e-9)
+    rel = se3_inverse_batch(gt[:1])[0] @ gt[frames]
+    assert np.abs(poses - rel[:, :3, :4]).max() < 1e-9
+    rotvec, trans = period_motions(sp, st, 0.1)
+    for k, scan in enumerate(scans):
+        ply = read_ply(scene / "lidar" / f"{k:06d}.ply")
+        raw = np.stack([ply["x"], ply["y"], ply["z"]], axis=1).astype(np.float64)
+        fixed = deskew(raw, ply["time"], 0.1, rotvec[k], trans[k])
+        assert np.abs(scan[:, :3] - fixed).max() < 1e-5  # float32 of the deskewed points
+        late = ply["time"] > 0.05
+        assert np.abs(scan[late, :3] - raw[late]).max() > 1e-3  # the walk moved the head during the sweep

@@ -24,11 +24,11 @@ STRONG_DRIFT = Drift(0.2, 4.0, 0)  # m/√s and deg/√s: 0.10 m ATE over these 
 
 @pytest.fixture(scope="module")
 def lidar_walk(tmp_path_factory):
-    """The first 12 frames of trajectories/mapping.yaml (6 one-pose scans of its 16-channel LiDAR), meshes only."""
+    """The first 12 frames of trajectories/mapping.yaml (6 one-pose scans of its 32-channel LiDAR), meshes only."""
     data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
-    assert data["lidar"]["preset"] == 16
+    assert data["lidar"]["preset"] == 32
     data["trajectory"]["frames"] = 12
-    data["lidar"]["motion_distortion"] = False  # one-pose scans: the map takes each scan's points at one pose
+    data["lidar"].update(motion_distortion=False, every=2)  # one-pose scans, each taken at one frame's pose
     data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
     out = tmp_path_factory.mktemp("lidar_map") / "out"
     run(parse_config(data), out)
@@ -42,7 +42,7 @@ def scans(lidar_walk):
 
 def test_gt_poses_map_lands_on_the_meshes(scans):
     m = map_lidar(scans, LidarMapOptions(voxel=VOXEL)).metrics
-    assert m["frames"] == 6 and m["sensor"] == "lidar" and m["lidar"] == "16"
+    assert m["frames"] == 6 and m["sensor"] == "lidar" and m["lidar"] == "32"
     assert m["accuracy_m"]["median"] < VOXEL / 2
     assert m["completeness_m"]["median"] < VOXEL / 2
     assert m["recall"] >= 0.95 and m["precision"] >= 0.95
@@ -59,6 +59,56 @@ def test_icp_from_drifting_poses_lowers_the_ate(scans):
     assert noisy["ate_rmse_m"] > 0.08
     assert icp["ate_rmse_m"] < noisy["ate_rmse_m"] / 2 and icp["fscore"] > noisy["fscore"]
     assert icp["icp_failures"] == 0 and icp["icp_fitness_mean"] > 0.8
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory):
+    """The first 16 frames of trajectories/mapping.yaml as it is: 8 sweeping scans (timed points)."""
+    data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
+    data["trajectory"]["frames"] = 16
+    data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
+    data.pop("imu")
+    out = tmp_path_factory.mktemp("lidar_sweeps") / "out"
+    run(parse_config(data), out)
+    return load_lidar_scene(out, "scene_000")
+
+
+def test_deskewing_puts_sweeping_scans_back_on_the_meshes(sweeps):
+    assert sweeps.timed
+    raw = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, deskew=False)).metrics
+    fixed = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL)).metrics
+    assert fixed["deskew"] and not raw["deskew"]
+    # one-pose scans land within VOXEL / 2; raw sweeps of a walking, turning head miss by centimetres
+    assert fixed["accuracy_m"]["median"] < VOXEL / 10 < raw["accuracy_m"]["median"] / 2
+    assert fixed["accuracy_m"]["mean"] < raw["accuracy_m"]["mean"] / 2
+    assert fixed["precision"] > raw["precision"] + 0.03
+
+
+def test_deskew_with_drifting_poses_is_no_worse_than_without(sweeps):
+    drift = Drift(0.05, 1.0, 3)
+    on = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=drift, icp=True)).metrics
+    off = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=drift, icp=True, deskew=False)).metrics
+    assert on["ate_rmse_m"] <= off["ate_rmse_m"] * 1.05 + 0.005
+    assert on["fscore"] >= off["fscore"]
+
+
+def test_deskew_of_a_known_motion():
+    from scipy.spatial.transform import Rotation
+
+    from mine_o3d.mapping.deskew import deskew, period_motions
+
+    # a LiDAR yawing 0.2 rad and moving 0.15 m along x per 0.1 s period; the points of a wall it sees
+    start = np.eye(4)
+    end = np.eye(4)
+    end[:3, :3], end[:3, 3] = Rotation.from_rotvec([0, 0, 0.2]).as_matrix(), [0.15, 0, 0]
+    rotvec, trans = period_motions(np.stack([start, end]), np.array([0.0, 0.1]), 0.1)
+    np.testing.assert_allclose(rotvec, [[0, 0, 0.2]] * 2, atol=1e-12)
+    world = np.array([[5.0, 1.0, 0.3], [4.0, -2.0, 0.0], [3.0, 0.5, -1.0]])
+    t = np.array([0.0, 0.05, 0.1])
+    s = t / 0.1
+    local = [Rotation.from_rotvec([0, 0, 0.2 * k]).inv().apply(p - [0.15 * k, 0, 0]) for k, p in zip(s, world)]
+    np.testing.assert_allclose(deskew(np.array(local), t, 0.1, rotvec[0], trans[0]), world, atol=1e-12)
+    np.testing.assert_array_equal(deskew(world, np.zeros(3), 0.1, np.zeros(3), np.zeros(3)), world)
 
 
 def test_voxel_average_is_the_mean_and_the_majority_class():

@@ -1,4 +1,4 @@
-# mine_o3d mapping walk: a ~40 m arched drive with a bend, walked at 20 fps so
+# mine_o3d mapping walk: a ~40 m arched drive in bare rock with a bend, walked at 20 fps so
 # that frame-to-frame RGB-D odometry can track it (0.06 m between frames).
 # `python -m mine_o3d.map` fuses it; tests and docs/mapping figures use it.
 # Units: metres, degrees, seconds. Every key is documented in docs/config.md.
@@ -24,6 +24,13 @@ tunnel:
     - [42, 10, 0.8]
   profile: {shape: arched, width: 5.0, height: 4.5, wall_height: 3.0}
   sample_spacing: 0.25
+  rock:                 # bare rock: without it the drive is a smooth tube, degenerate along its axis for LiDAR
+    amplitude_m: 0.3    # odometry (docs/mapping.md, "LiDAR odometry")
+    overbreak_m: 0.10
+    scale_m: 1.5
+    octaves: 2
+    spacing_m: 0.25
+    floor: {amplitude_m: 0.02, rut_depth_m: 0.04, loose_rock_m: 0.05, loose_rock_density: 0.3}
 
 objects:
   - class: pipe
@@ -49,9 +56,8 @@ trajectory:
   eye_height: 1.65
   head: {yaw_deg: 4, pitch_deg: 2.5, roll_deg: 1.0, natural_frequency_hz: 0.4, damping: 0.8}
 
-lidar:                  # a 16-channel spinning LiDAR on the helmet; python -m mine_o3d.map --source lidar maps it
-  preset: 16
-  every: 2              # a scan every 2nd frame: 10 Hz at 20 fps
+lidar:                  # a 32-channel spinning LiDAR on the helmet, sweeping at 10 Hz (timed points);
+  preset: 32            # python -m mine_o3d.map --source lidar maps it, KISS-ICP tracks it (docs/mapping.md)
 
 imu:                    # accelerometer and gyroscope at 200 Hz in the camera frame (scenes/<s>/imu.csv, imu.yaml)
   rate_hz: 200          # Kalibr's example noise (ADIS16448) by default: docs/config.md

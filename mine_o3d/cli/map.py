@@ -71,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="map the depth maps (TSDF mesh) or the LiDAR scans (point cloud; needs lidar: in the walk)")
     p.add_argument("--icp", action="store_true", help="lidar: register each scan to the map so far by "
                                                       "point-to-plane ICP, from the --poses prior")
+    p.add_argument("--no-deskew", action="store_true", help="lidar: take a sweeping scan's points as they are (by "
+                   "default each is moved into its scan's start frame under the --poses motion: mapping/deskew.py)")
     p.add_argument("--poses", choices=("gt", "noisy", "odometry"), default="gt", help="poses to fuse with")
     p.add_argument("--drift-position", type=rate, default=0.02, help="noisy: position random walk, m/√s")
     p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
@@ -215,7 +217,7 @@ def _map_lidar(args: argparse.Namespace, root: Path, name: str) -> int:
     _check_out(out, args.overwrite)
     opts = LidarMapOptions(args.voxel, args.tau, args.max_range, args.poses,
                            Drift(args.drift_position, args.drift_heading, args.seed), args.icp, args.seed,
-                           args.frames, args.stride)
+                           args.frames, args.stride, not args.no_deskew)
     res = map_lidar(data, opts)
     with _staged(out) as tmp:
         m = write_lidar_map(tmp, res, data.origin, str(root.resolve().name))

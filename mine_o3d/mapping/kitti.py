@@ -12,8 +12,10 @@ odometry benchmark describes it: one sequence's folder.
   Velodyne's), intensity 0 (the scans carry none);
 - ``image_2/NNNNNN.png``: the RGB frames (the walk's PNG bytes, or its JPEG frames decoded and written as PNG).
 
-Frame NNNNNN of the sequence is a frame with a scan when the walk has a LiDAR (frame ``k · lidar.every``),
-every frame otherwise; ``frames.txt`` names the dataset frame of each.
+Frame NNNNNN of the sequence is a frame with a scan when the walk has a LiDAR (frame ``k · lidar.every``;
+for a sweeping LiDAR, the frame taken at scan k's start, whose points are deskewed into the LiDAR frame of
+that start: KITTI's scans are motion-compensated), every frame otherwise; ``frames.txt`` names the dataset
+frame of each.
 """
 
 from __future__ import annotations
@@ -43,19 +45,51 @@ def _row(m: np.ndarray) -> str:
     return " ".join(f"{v:.12e}" for v in np.asarray(m, dtype=np.float64)[:3, :4].reshape(-1))
 
 
-def kitti_frames(scene) -> list[int]:
-    """The dataset frames the sequence holds, in order. KITTI pairs each scan with the image of its index, so
-    scans on the LiDAR's own clock (``lidar.motion_distortion``) are refused."""
-    if scene.lidar is not None and scene.lidar.get("motion_distortion", False):
-        raise OutputError(f"{scene.root}: its LiDAR sweeps on its own clock, but KITTI's layout pairs one scan with "
-                          "each image; export it as rosbag, or walk with lidar.motion_distortion: false")
-    return list(scene.scan_frames) if scene.lidar is not None else list(range(len(scene.times)))
+def kitti_frames(scene) -> tuple[list[int], list[int]]:
+    """(the dataset frames the sequence holds, in order; the number of each one's scan). KITTI pairs each scan
+    with the image of its index: a LiDAR on its own clock (``lidar.motion_distortion``) pairs scan k with the
+    frame taken at its start, and is refused when a scan starts between frames."""
+    if scene.lidar is None:
+        return list(range(len(scene.times))), []
+    if not scene.lidar.get("motion_distortion", False):
+        return list(scene.scan_frames), list(scene.scan_frames)
+    at = np.searchsorted(scene.times, scene.scan_times - 1e-6)
+    at = np.minimum(at, len(scene.times) - 1)
+    off = np.abs(scene.times[at] - scene.scan_times) > 1e-6
+    if np.any(off):
+        k = int(np.argmax(off))
+        raise OutputError(f"{scene.root}: LiDAR scan {scene.scan_frames[k]} starts at {scene.scan_times[k]:.6f} s, "
+                          "between frames, but KITTI's layout pairs each scan with an image; walk with "
+                          "trajectory.fps a multiple of lidar.rate_hz, or export it as rosbag")
+    return [int(f) for f in at], list(scene.scan_frames)
+
+
+def _velodyne(scene, numbers: list[int]):
+    """Per scan, float32 ``x y z intensity`` rows; sweeping scans deskewed into the frame of their start
+    under the ground-truth motion between scan starts (mapping/deskew.py), as KITTI's scans are
+    motion-compensated."""
+    from .deskew import deskew, period_motions
+
+    timed = scene.lidar.get("motion_distortion", False)
+    if timed:
+        period = 1.0 / float(scene.lidar["rate_hz"])
+        rotvec, trans = period_motions(scene.scan_poses, scene.scan_times, period)
+    for k, number in enumerate(numbers):
+        scan = scene.scan(number)
+        xyzi = np.zeros((len(scan), 4), dtype="<f4")
+        xyz = np.stack([scan["x"], scan["y"], scan["z"]], axis=1).astype(np.float64)
+        if timed:
+            xyz = deskew(xyz, scan["time"], period, rotvec[k], trans[k])
+        xyzi[:, :3] = xyz
+        if "intensity" in scan.dtype.names:
+            xyzi[:, 3] = scan["intensity"]
+        yield xyzi
 
 
 def write_kitti(scene, folder: Path) -> int:
     """Scene ``scene`` (mine_o3d.mapping.scene_files.ExportScene) in KITTI's layout into ``folder`` (new);
     returns the number of frames."""
-    frames = kitti_frames(scene)
+    frames, numbers = kitti_frames(scene)
     folder.mkdir(parents=True)
     poses = scene.poses[frames]
     rel = se3_inverse_batch(poses[:1])[0] @ poses
@@ -70,12 +104,7 @@ def write_kitti(scene, folder: Path) -> int:
     (folder / "calib.txt").write_text("\n".join(lines) + "\n", encoding="ascii")
     if scene.lidar is not None:
         (folder / "velodyne").mkdir()
-        for i, f in enumerate(frames):
-            scan = scene.scan(f)
-            xyzi = np.zeros((len(scan), 4), dtype="<f4")
-            for j, name in enumerate(("x", "y", "z", "intensity")):
-                if name in scan.dtype.names:
-                    xyzi[:, j] = scan[name]
+        for i, xyzi in enumerate(_velodyne(scene, numbers)):
             (folder / "velodyne" / f"{i:06d}.bin").write_bytes(xyzi.tobytes())
     if scene.has("rgb"):
         (folder / "image_2").mkdir()

@@ -12,7 +12,10 @@ voxel-averaged, and scored like a fused depth map (mapping/metrics.py).
 - The map: every return's world point, averaged per ``voxel`` cube, with the
   class most returns in that cube carry (ties: the smaller id).
 - Observed GT surface: the scans' returns under GT poses (exact hits on the
-  meshes), one per half voxel; completeness and recall are measured on it.
+  meshes; sweeping scans deskewed under the GT motion, to a few millimetres),
+  one per half voxel; completeness and recall are measured on it.
+- Sweeping scans are deskewed (mapping/deskew.py) under the prior's motion
+  unless ``deskew`` is off; ``icp`` registers the deskewed scans.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from ..core.errors import OutputError
 from ..core.geometry import se3_inverse_batch
 from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
+from .deskew import deskew, period_motions
 from .fusion import to_world, voxel_key
 from .metrics import _thin, score_points
 from .poses import Drift, ate_rmse, drifted, read_lidar_list, rpe
@@ -57,9 +61,14 @@ class LidarScene:
     frames: list
     info: dict
 
-    def scan(self, i: int, max_range: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    @property
+    def timed(self) -> bool:
+        """Whether the scans sweep (each point in the LiDAR frame of its own ``time``)."""
+        return bool(self.info.get("motion_distortion", False))
+
+    def scan(self, i: int, max_range: float | None = None, times: bool = False) -> tuple[np.ndarray, ...]:
         """Scan ``i``'s returns within ``max_range``: ((n, 3) float64 LiDAR-frame points, (n,) category ids,
-        (n,) rings)."""
+        (n,) rings), and with ``times`` their (n,) times from the scan's start (zeros for one-pose scans)."""
         path = self.root / "lidar" / f"{self.frames[i]:06d}.ply"
         pc = o3d.t.io.read_point_cloud(str(path))
         if not all(k in pc.point for k in ("positions", "range", "ring", "class_id")):
@@ -68,10 +77,11 @@ class LidarScene:
         xyz = pc.point.positions.numpy().astype(np.float64)
         cls = pc.point["class_id"].numpy().ravel().astype(np.int64)
         ring = pc.point["ring"].numpy().ravel().astype(np.int64)
+        t = pc.point["time"].numpy().ravel().astype(np.float64) if "time" in pc.point else np.zeros(len(xyz))
         if max_range is not None:
             keep = pc.point["range"].numpy().ravel() <= max_range
-            xyz, cls, ring = xyz[keep], cls[keep], ring[keep]
-        return xyz, cls, ring
+            xyz, cls, ring, t = xyz[keep], cls[keep], ring[keep], t[keep]
+        return (xyz, cls, ring, t) if times else (xyz, cls, ring)
 
     def meshes(self):
         return read_meshes(self.root, self.origin)
@@ -109,6 +119,7 @@ class LidarMapOptions:
     seed: int = 0
     frames: int | None = None
     stride: int = 1
+    deskew: bool = True
 
 
 @dataclass
@@ -239,12 +250,18 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
                           f"not {opts.poses}")
     idx = list(range(0, len(data.times), opts.stride))[: opts.frames]
     gt, times = data.poses[idx], data.times[idx]
-    scans = [data.scan(i, opts.max_range) for i in idx]
-    if sum(len(xyz) for xyz, _, _ in scans) == 0:
+    timed = [data.scan(i, opts.max_range, times=True) for i in idx]
+    if sum(len(xyz) for xyz, *_ in timed) == 0:
         fix = f" within {opts.max_range} m; raise --max-range" if opts.max_range else "; re-run the walk"
         raise OutputError(f"{data.root}: the scans hold no returns{fix}")
     prior = gt if opts.poses == "gt" else drifted(times, gt, opts.drift)
     extra = {} if opts.poses == "gt" else {"drift": asdict(opts.drift)}
+    scans = truth = [s[:3] for s in timed]
+    if data.timed:  # each point into its scan's start frame (mapping/deskew.py)
+        extra["deskew"] = opts.deskew
+        truth = _deskewed(timed, gt, times, data.info)
+        if opts.deskew:
+            scans = truth if opts.poses == "gt" else _deskewed(timed, prior, times, data.info)
     poses = prior
     if opts.icp:
         channels, step = int(data.info["channels"]), float(data.info["azimuth_step_deg"])
@@ -257,7 +274,7 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
     pts = np.concatenate([_world(p, xyz) for p, (xyz, _, _) in zip(poses, scans)])
     cls = np.concatenate([c for _, c, _ in scans])
     points, classes = voxel_average(pts, cls, opts.voxel)
-    observed = _thin(np.concatenate([_world(p, xyz) for p, (xyz, _, _) in zip(gt, scans)]), opts.voxel / 2)
+    observed = _thin(np.concatenate([_world(p, xyz) for p, (xyz, _, _) in zip(gt, truth)]), opts.voxel / 2)
     tree = _kdtree(points)
     tau = 2 * opts.voxel if opts.tau is None else opts.tau
     m = score_points(points, lambda q: tree.query(q, k=1)[0], data.meshes(), observed, tau, opts.seed, classes)
@@ -269,6 +286,13 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
         m.update(ate_rmse_m=ate_rmse(gt, poses), ate_aligned_rmse_m=ate_rmse(gt, poses, align=True),
                  rpe=rpe(gt, poses, 1))
     return LidarMapResult(points, classes, m, poses, times)
+
+
+def _deskewed(timed: list, poses: np.ndarray, times: np.ndarray, info: dict) -> list:
+    """(points, classes, rings) of each timed scan in its start frame under the motion of ``poses``."""
+    period = 1.0 / float(info["rate_hz"])
+    rotvec, trans = period_motions(poses, times, period)
+    return [(deskew(xyz, t, period, rotvec[k], trans[k]), c, r) for k, (xyz, c, r, t) in enumerate(timed)]
 
 
 def _kdtree(points: np.ndarray):

@@ -1,0 +1,126 @@
+"""KISS-ICP (a LiDAR odometry) on the bundled mapping drive and on a
+deliberately degenerate one → the ``lidar-odometry`` block of docs/mapping.md.
+
+    python bench/lidar_odometry.py [--frames 600]
+
+Walks trajectories/mapping.yaml (bare rock, a 32-channel LiDAR sweeping at
+10 Hz) and its degenerate copy (the smooth design profile and the 16-channel
+preset: a tube with nothing to hold the odometry along its axis), LiDAR and
+meshes only, exports each as KITTI (``python -m mine_o3d.export kitti``: scans
+motion-compensated under the true motion, as KITTI's are) and runs KISS-ICP
+(``pip install kiss-icp``; its default configuration: voxel = max range / 100,
+one thread) on three inputs: the KITTI scans (its KITTI setting, no deskew),
+the walk's timed scans as they are, and the timed scans with KISS-ICP's own
+constant-velocity deskew. ATE: RMSE after the rigid alignment, against the
+scans' true poses (for KISS-ICP's deskew, the poses at mid-scan, where it
+puts them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+from report import ROOT, provenance, table, update_section
+
+from mine_o3d.config import parse_config
+from mine_o3d.mapping.lidar_map import load_lidar_scene
+from mine_o3d.mapping.poses import ate_rmse
+from mine_o3d.run.pipeline import run
+
+DRIVES = {"mapping.yaml (bare rock, 32 channels)": {},
+          "degenerate (smooth design profile, 16 channels)": {"rock": None, "preset": 16}}
+
+
+def config(frames: int, changes: dict) -> dict:
+    cfg = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
+    cfg["trajectory"]["frames"] = frames
+    cfg["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
+    cfg.pop("imu")
+    if "rock" in changes:
+        cfg["tunnel"].pop("rock")
+    if "preset" in changes:
+        cfg["lidar"]["preset"] = changes["preset"]
+    return cfg
+
+
+def kiss(scans, times=None) -> tuple[np.ndarray, float]:
+    """KISS-ICP's poses of ``scans`` (its own deskew when ``times``, normalised to the scan) and seconds."""
+    from kiss_icp.config import KISSConfig
+    from kiss_icp.kiss_icp import KissICP
+
+    cfg = KISSConfig()
+    cfg.data.deskew = times is not None
+    cfg.mapping.voxel_size = cfg.data.max_range / 100.0
+    cfg.registration.max_num_threads = 1
+    icp, poses, t0 = KissICP(cfg), [], time.perf_counter()
+    for k, xyz in enumerate(scans):
+        icp.register_frame(np.asarray(xyz, dtype=np.float64), np.zeros(0) if times is None else times[k])
+        poses.append(icp.last_pose.copy())
+    return np.array(poses), time.perf_counter() - t0
+
+
+def mid_scan(poses: np.ndarray) -> np.ndarray:
+    """Poses halfway between consecutive scan starts (the last scan dropped)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    out = poses[:-1].copy()
+    for k in range(len(out)):
+        out[k, :3, :3] = Slerp([0, 1], Rotation.from_matrix(poses[k:k + 2, :3, :3]))([0.5]).as_matrix()[0]
+        out[k, :3, 3] = poses[k:k + 2, :3, 3].mean(axis=0)
+    return out
+
+
+def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
+    from mine_o3d.cli.export import main as export
+
+    out = tmp / label.split()[0]
+    run(parse_config(config(frames, changes)), out)
+    if export(["kitti", str(out), "--out", str(out.parent / (out.name + "-kitti"))]) != 0:
+        raise SystemExit("export kitti failed")
+    scene = load_lidar_scene(out, "scene_000")
+    truth = np.linalg.inv(scene.poses[0]) @ scene.poses
+    path = float(np.linalg.norm(np.diff(truth[:, :3, 3], axis=0), axis=1).sum())
+    kitti = sorted((out.parent / (out.name + "-kitti") / "velodyne").glob("*.bin"))
+    compensated = [np.fromfile(p, dtype="<f4").reshape(-1, 4)[:, :3] for p in kitti]
+    timed = [scene.scan(i, times=True) for i in range(len(scene.frames))]
+    period = 1.0 / float(scene.info["rate_hz"])
+    rows = []
+    for name, scans, times, ref in (
+            ("KITTI export (motion-compensated)", compensated, None, truth[:len(compensated)]),
+            ("timed scans, no deskew", [s[0] for s in timed], None, truth),
+            ("timed scans, KISS-ICP's deskew", [s[0] for s in timed], [s[3] / period for s in timed],
+             mid_scan(truth))):
+        est, seconds = kiss(scans, times)
+        ate = ate_rmse(ref, est[:len(ref)], align=True)
+        rows.append([label, name, str(len(scans)), f"{path:.1f}", f"{ate:.3f}", f"{100 * ate / path:.2f}",
+                     f"{seconds:.0f}"])
+        print(rows[-1], flush=True)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=600)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="mine_o3d_bench_lidar_odometry_"))
+    try:
+        rows = [r for label, changes in DRIVES.items() for r in drive(tmp, args.frames, label, changes)]
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    import kiss_icp
+
+    body = (f"{provenance()}, KISS-ICP {kiss_icp.__version__}\n\n{args.frames} frames of each drive (20 fps, "
+            "scans at 10 Hz); ATE after rigid alignment.\n\n"
+            + table(["drive", "KISS-ICP's input", "scans", "path, m", "ATE, m", "ATE, % of path", "seconds"], rows))
+    update_section("lidar-odometry", body, ROOT / "docs" / "mapping.md")
+    print(body)
+
+
+if __name__ == "__main__":
+    main()
