@@ -11,7 +11,10 @@ motion-compensated under the true motion, as KITTI's are) and runs KISS-ICP
 (``pip install kiss-icp``; its default configuration: voxel = max range / 100,
 one thread) on three inputs: the KITTI scans (its KITTI setting, no deskew),
 the walk's timed scans as they are, and the timed scans with KISS-ICP's own
-constant-velocity deskew. ATE: RMSE after the rigid alignment, against the
+constant-velocity deskew, and the timed scans deskewed before KISS-ICP sees them
+by the walk's IMU (``imu:``; the measured gyroscope's rotation over the sweep,
+KISS-ICP's last translation), as LiDAR-inertial front ends deskew. ATE: RMSE
+after the rigid alignment, against the
 scans' true poses (for KISS-ICP's deskew, the poses at mid-scan, where it
 puts them).
 """
@@ -41,12 +44,33 @@ def config(frames: int, changes: dict) -> dict:
     cfg = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
     cfg["trajectory"]["frames"] = frames
     cfg["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
-    cfg.pop("imu")
     if "rock" in changes:
         cfg["tunnel"].pop("rock")
     if "preset" in changes:
         cfg["lidar"]["preset"] = changes["preset"]
     return cfg
+
+
+def kiss_imu(scene, timed, period: float) -> tuple[np.ndarray, float]:
+    """KISS-ICP on the timed scans deskewed before it sees them, as LiDAR-inertial front ends do: rotation from
+    the measured gyroscope over the sweep, translation at KISS-ICP's last estimated velocity."""
+    from kiss_icp.config import KISSConfig
+    from kiss_icp.kiss_icp import KissICP
+
+    cfg = KISSConfig()
+    cfg.data.deskew = False
+    cfg.mapping.voxel_size = cfg.data.max_range / 100.0
+    cfg.registration.max_num_threads = 1
+    from mine_o3d.mapping.deskew import deskew_rotations, gyro_rotations
+
+    gyro = scene.gyro()
+    icp, poses, step, t0 = KissICP(cfg), [], np.zeros(3), time.perf_counter()
+    for k, (xyz, _, _, t) in enumerate(timed):
+        rot = gyro_rotations(*gyro, float(scene.times[k]), period)
+        icp.register_frame(deskew_rotations(xyz, t, period, rot, step), np.zeros(0))
+        poses.append(icp.last_pose.copy())
+        step = icp.last_delta[:3, 3]
+    return np.array(poses), time.perf_counter() - t0
 
 
 def kiss(scans, times=None) -> tuple[np.ndarray, float]:
@@ -97,11 +121,17 @@ def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
             ("timed scans, KISS-ICP's deskew", [s[0] for s in timed], [s[3] / period for s in timed],
              mid_scan(truth))):
         est, seconds = kiss(scans, times)
-        ate = ate_rmse(ref, est[:len(ref)], align=True)
-        rows.append([label, name, str(len(scans)), f"{path:.1f}", f"{ate:.3f}", f"{100 * ate / path:.2f}",
-                     f"{seconds:.0f}"])
-        print(rows[-1], flush=True)
+        rows.append(row(label, name, len(scans), path, ate_rmse(ref, est[:len(ref)], align=True), seconds))
+    est, seconds = kiss_imu(scene, timed, period)
+    rows.append(row(label, "timed scans, deskewed with the IMU's gyroscope", len(timed), path,
+                    ate_rmse(truth, est, align=True), seconds))
     return rows
+
+
+def row(label: str, name: str, n: int, path: float, ate: float, seconds: float) -> list[str]:
+    out = [label, name, str(n), f"{path:.1f}", f"{ate:.3f}", f"{100 * ate / path:.2f}", f"{seconds:.0f}"]
+    print(out, flush=True)
+    return out
 
 
 def main() -> None:

@@ -63,11 +63,10 @@ def test_icp_from_drifting_poses_lowers_the_ate(scans):
 
 @pytest.fixture(scope="module")
 def sweeps(tmp_path_factory):
-    """The first 16 frames of trajectories/mapping.yaml as it is: 8 sweeping scans (timed points)."""
+    """The first 16 frames of trajectories/mapping.yaml as it is: 8 sweeping scans (timed points) and its IMU."""
     data = yaml.safe_load((ROOT / "trajectories" / "mapping.yaml").read_text())
     data["trajectory"]["frames"] = 16
     data["outputs"] = {"rgb": False, "labels": False, "depth": False, "coco": False, "panoptic": False, "meshes": True}
-    data.pop("imu")
     out = tmp_path_factory.mktemp("lidar_sweeps") / "out"
     run(parse_config(data), out)
     return load_lidar_scene(out, "scene_000")
@@ -88,8 +87,30 @@ def test_deskew_with_drifting_poses_is_no_worse_than_without(sweeps):
     drift = Drift(0.05, 1.0, 3)
     on = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=drift, icp=True)).metrics
     off = map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=drift, icp=True, deskew=False)).metrics
-    assert on["ate_rmse_m"] <= off["ate_rmse_m"] * 1.05 + 0.005
-    assert on["fscore"] >= off["fscore"]
+    assert on["fscore"] > off["fscore"] and on["accuracy_m"]["median"] < off["accuracy_m"]["median"] / 2
+    assert on["ate_rmse_m"] <= off["ate_rmse_m"] + 0.01  # 8 scans: the poses agree to ICP's centimetre
+
+
+def test_the_gyroscope_deskews_what_a_drifting_prior_cannot(sweeps):
+    drift = Drift(0.1, 3.0, 0)  # 0.95° of heading noise per 0.1 s sweep
+    runs = {name: map_lidar(sweeps, LidarMapOptions(voxel=VOXEL, poses="noisy", drift=drift, **kw)).metrics
+            for name, kw in (("imu", {}), ("poses", {"imu": False}), ("off", {"deskew": False}))}
+    assert runs["imu"]["deskew_rotation"] == "imu" and runs["poses"]["deskew_rotation"] == "poses"
+    assert "deskew_rotation" not in runs["off"]
+    scans = [sweeps.scan(i, times=True) for i in range(2)]
+    t, gyro, lidar_from_imu = sweeps.gyro()
+    from mine_o3d.mapping.deskew import GYRO_STEPS, gyro_rotations, period_motions
+
+    truth, _ = period_motions(sweeps.poses, sweeps.times, 0.1)
+    from scipy.spatial.transform import Rotation
+
+    for k in range(len(scans)):  # the measured gyroscope's rotation over a sweep is the truth's, to its noise
+        rot = gyro_rotations(t, gyro, lidar_from_imu, float(sweeps.times[k]), 0.1)
+        assert rot.shape == (GYRO_STEPS + 1, 3, 3)
+        err = Rotation.from_matrix(rot[-1]).inv() * Rotation.from_rotvec(truth[k])
+        assert np.degrees(err.magnitude()) < 0.02 < np.degrees(np.linalg.norm(truth[k]))
+    assert runs["imu"]["accuracy_m"]["median"] < runs["poses"]["accuracy_m"]["median"]
+    assert runs["imu"]["accuracy_m"]["median"] < runs["off"]["accuracy_m"]["median"]
 
 
 def test_deskew_of_a_known_motion():

@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                       "point-to-plane ICP, from the --poses prior")
     p.add_argument("--no-deskew", action="store_true", help="lidar: take a sweeping scan's points as they are (by "
                    "default each is moved into its scan's start frame under the --poses motion: mapping/deskew.py)")
+    p.add_argument("--no-imu", action="store_true", help="lidar: deskew drifting poses' scans by the poses' rotation "
+                   "alone (by default by the walk's measured gyroscope where it has an imu:)")
     p.add_argument("--poses", choices=("gt", "noisy", "odometry"), default="gt", help="poses to fuse with")
     p.add_argument("--drift-position", type=rate, default=0.02, help="noisy: position random walk, m/√s")
     p.add_argument("--drift-heading", type=rate, default=0.5, help="noisy: heading random walk, deg/√s")
@@ -217,7 +219,7 @@ def _map_lidar(args: argparse.Namespace, root: Path, name: str) -> int:
     _check_out(out, args.overwrite)
     opts = LidarMapOptions(args.voxel, args.tau, args.max_range, args.poses,
                            Drift(args.drift_position, args.drift_heading, args.seed), args.icp, args.seed,
-                           args.frames, args.stride, not args.no_deskew)
+                           args.frames, args.stride, not args.no_deskew, not args.no_imu)
     res = map_lidar(data, opts)
     with _staged(out) as tmp:
         m = write_lidar_map(tmp, res, data.origin, str(root.resolve().name))

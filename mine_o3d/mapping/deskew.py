@@ -17,6 +17,14 @@ start, from the motion between the poses the map is built from:
 With ground-truth poses the one error left is the walk's own curvature
 within a scan (one period, 0.1 s at 10 Hz): a few millimetres at 10 m for the
 bundled walks' head motion.
+
+With drifting poses and a walk with an IMU (``imu:``), the rotation comes from
+the IMU's measured gyroscope instead, as LiDAR-inertial front ends deskew: a
+drifting prior's rotation over one period carries its drift, a gyroscope's only
+its noise and bias. The rates are integrated over the sweep (linear between
+samples, midpoint rule, ``GYRO_STEPS`` steps) and taken to the LiDAR frame
+through the two mounts; each point takes the step nearest its time. The
+translation stays the prior's.
 """
 
 from __future__ import annotations
@@ -24,6 +32,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.geometry import se3_inverse_batch
+
+GYRO_STEPS = 200  # integration steps over one sweep: 0.5 ms at 10 Hz
 
 
 def period_motions(poses: np.ndarray, times: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
@@ -50,3 +60,28 @@ def deskew(xyz: np.ndarray, time: np.ndarray, period: float, rotvec: np.ndarray,
     if not len(xyz) or not np.any(rotvec) and not np.any(trans):
         return np.asarray(xyz, dtype=np.float64)
     return Rotation.from_rotvec(s * rotvec).apply(xyz) + s * trans
+
+
+def gyro_rotations(t_imu: np.ndarray, gyro: np.ndarray, lidar_from_imu: np.ndarray, start: float,
+                   period: float) -> np.ndarray:
+    """(GYRO_STEPS + 1, 3, 3) rotations lidar(start)_from_lidar(start + j · period / GYRO_STEPS) from the
+    angular rates ``gyro`` (m, 3) rad/s of the IMU frame at ``t_imu`` (m,) s, through ``lidar_from_imu`` (3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    edges = start + np.linspace(0.0, period, GYRO_STEPS + 1)
+    mid = 0.5 * (edges[:-1] + edges[1:])
+    w = np.stack([np.interp(mid, t_imu, gyro[:, j]) for j in range(3)], axis=1)
+    out = np.empty((GYRO_STEPS + 1, 3, 3))
+    out[0] = np.eye(3)
+    for j, step in enumerate(Rotation.from_rotvec(w * (period / GYRO_STEPS)).as_matrix()):
+        out[j + 1] = out[j] @ step
+    return lidar_from_imu @ out @ lidar_from_imu.T
+
+
+def deskew_rotations(xyz: np.ndarray, time: np.ndarray, period: float, rotations: np.ndarray,
+                     trans: np.ndarray) -> np.ndarray:
+    """:func:`deskew` with the rotation of each point from ``rotations`` (:func:`gyro_rotations`) at the step
+    nearest its time, and the translation ``s · trans``."""
+    s = np.asarray(time, dtype=np.float64) / period
+    j = np.clip(np.rint(s * (len(rotations) - 1)).astype(np.int64), 0, len(rotations) - 1)
+    return np.einsum("nij,nj->ni", rotations[j], np.asarray(xyz, dtype=np.float64)) + s[:, None] * trans

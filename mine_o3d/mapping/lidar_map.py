@@ -14,8 +14,10 @@ voxel-averaged, and scored like a fused depth map (mapping/metrics.py).
 - Observed GT surface: the scans' returns under GT poses (exact hits on the
   meshes; sweeping scans deskewed under the GT motion, to a few millimetres),
   one per half voxel; completeness and recall are measured on it.
-- Sweeping scans are deskewed (mapping/deskew.py) under the prior's motion
-  unless ``deskew`` is off; ``icp`` registers the deskewed scans.
+- Sweeping scans are deskewed (mapping/deskew.py) unless ``deskew`` is off:
+  under the GT motion with GT poses; under a drifting prior's motion, its
+  rotation from the walk's measured gyroscope where the walk has an IMU (and
+  ``imu`` is on); ``icp`` registers the deskewed scans.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from ..core.errors import OutputError
 from ..core.geometry import se3_inverse_batch
 from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
-from .deskew import deskew, period_motions
+from .deskew import deskew, deskew_rotations, gyro_rotations, period_motions
 from .fusion import to_world, voxel_key
 from .metrics import _thin, score_points
 from .poses import Drift, ate_rmse, drifted, read_lidar_list, rpe
@@ -86,6 +88,21 @@ class LidarScene:
     def meshes(self):
         return read_meshes(self.root, self.origin)
 
+    def gyro(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The walk's IMU, if it has one: (m,) sample times, (m, 3) measured angular rates (IMU frame) and the
+        (3, 3) rotation lidar_from_imu; None without imu.csv."""
+        if not (self.root / "imu.csv").is_file():
+            return None
+        from .scene_files import read_imu_csv
+
+        names, rows = read_imu_csv(self.root / "imu.csv")
+        try:
+            t, gyro = rows[:, names.index("t_s")], rows[:, [names.index(f"gyro_meas_{a}") for a in "xyz"]]
+        except ValueError:
+            raise OutputError(f"{self.root / 'imu.csv'}: no t_s and gyro_meas_x/y/z columns; re-run the walk") from None
+        mount = np.array(read_json(self.root / "imu.json")["camera_from_imu"], dtype=np.float64)
+        return t, gyro, (np.linalg.inv(np.array(self.info["camera_from_lidar"], dtype=np.float64)) @ mount)[:3, :3]
+
 
 def load_lidar_scene(out: Path, name: str) -> LidarScene:
     """Scene ``name``'s scans; a scene without them (or without meshes) is an OutputError saying what to enable."""
@@ -120,6 +137,7 @@ class LidarMapOptions:
     frames: int | None = None
     stride: int = 1
     deskew: bool = True
+    imu: bool = True
 
 
 @dataclass
@@ -260,8 +278,10 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
     if data.timed:  # each point into its scan's start frame (mapping/deskew.py)
         extra["deskew"] = opts.deskew
         truth = _deskewed(timed, gt, times, data.info)
+        gyro = data.gyro() if opts.deskew and opts.imu and opts.poses != "gt" else None
         if opts.deskew:
-            scans = truth if opts.poses == "gt" else _deskewed(timed, prior, times, data.info)
+            extra["deskew_rotation"] = "truth" if opts.poses == "gt" else "imu" if gyro else "poses"
+            scans = truth if opts.poses == "gt" else _deskewed(timed, prior, times, data.info, gyro)
     poses = prior
     if opts.icp:
         channels, step = int(data.info["channels"]), float(data.info["azimuth_step_deg"])
@@ -288,11 +308,15 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
     return LidarMapResult(points, classes, m, poses, times)
 
 
-def _deskewed(timed: list, poses: np.ndarray, times: np.ndarray, info: dict) -> list:
-    """(points, classes, rings) of each timed scan in its start frame under the motion of ``poses``."""
+def _deskewed(timed: list, poses: np.ndarray, times: np.ndarray, info: dict, gyro=None) -> list:
+    """(points, classes, rings) of each timed scan in its start frame under the motion of ``poses``, with the
+    rotation from the IMU where ``gyro`` (:meth:`LidarScene.gyro`) is given."""
     period = 1.0 / float(info["rate_hz"])
     rotvec, trans = period_motions(poses, times, period)
-    return [(deskew(xyz, t, period, rotvec[k], trans[k]), c, r) for k, (xyz, c, r, t) in enumerate(timed)]
+    if gyro is None:
+        return [(deskew(xyz, t, period, rotvec[k], trans[k]), c, r) for k, (xyz, c, r, t) in enumerate(timed)]
+    return [(deskew_rotations(xyz, t, period, gyro_rotations(*gyro, float(times[k]), period), trans[k]), c, r)
+            for k, (xyz, c, r, t) in enumerate(timed)]
 
 
 def _kdtree(points: np.ndarray):

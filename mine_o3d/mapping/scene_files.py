@@ -53,17 +53,21 @@ class ExportScene:
 
     def imu_samples(self) -> tuple[list[str], np.ndarray]:
         """imu.csv's column names and (m, columns) float64 rows."""
-        path = self.root / "imu.csv"
-        lines = path.read_text(encoding="ascii").splitlines()
-        try:
-            rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], dtype=np.float64)
-        except ValueError:
-            raise OutputError(f"{path}: not a mine_o3d IMU file (numbers after one header line); re-run the "
-                              "walk") from None
-        names = lines[0].split(",") if lines else []
-        if rows.ndim != 2 or rows.shape[1] != len(names):
-            raise OutputError(f"{path}: rows do not match the header's {len(names)} columns; re-run the walk")
-        return names, rows
+        return read_imu_csv(self.root / "imu.csv")
+
+
+def read_imu_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    """An imu.csv's column names and (m, columns) float64 rows (docs/dataset-format.md, IMU)."""
+    lines = Path(path).read_text(encoding="ascii").splitlines()
+    try:
+        rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], dtype=np.float64)
+    except ValueError:
+        raise OutputError(f"{path}: not a mine_o3d IMU file (numbers after one header line); re-run the "
+                          "walk") from None
+    names = lines[0].split(",") if lines else []
+    if rows.ndim != 2 or rows.shape[1] != len(names):
+        raise OutputError(f"{path}: rows do not match the header's {len(names)} columns; re-run the walk")
+    return names, rows
 
 
 def read_ply(path: Path) -> np.ndarray:
