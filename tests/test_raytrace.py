@@ -179,10 +179,10 @@ def test_flat_light_shows_the_albedo():
     assert mask.sum() > 500 and np.abs(got - want).max() <= 1.0, (got, want)
 
 
-def _walk(tmp_path: Path, frames: int = 4) -> Path:
+def _walk(tmp_path: Path, frames: int = 4, **outputs) -> Path:
     data = copy.deepcopy(TINY)
     data["trajectory"]["frames"] = frames
-    data["outputs"] = {"rgb": True, "jpeg_quality": 0, "meshes": False}
+    data["outputs"] = {"rgb": True, "jpeg_quality": 0, "meshes": False, **outputs}
     data["randomise"] = {"cap_lamp_flicker": [0.8, 1.0]}
     traj = tmp_path / "walk.yaml"
     traj.write_text(yaml.safe_dump(data), encoding="utf-8")
@@ -192,14 +192,14 @@ def _walk(tmp_path: Path, frames: int = 4) -> Path:
 @pytest.mark.slow  # three walks: one process, a helper, two Ray actors
 def test_a_walk_makes_the_same_rgb_in_one_process_two_or_on_ray(tmp_path):
     """The ray-shaded RGB runs in helper processes and Ray actors (one raycast and shading thread each) and
-    gives every file the bytes of a one-process run."""
+    gives every file the bytes of a one-process run, the BOP scene (poses, masks, models) included."""
     import os
 
     from mine_o3d.config import load_config
     from mine_o3d.run.backends import local
 
     ray = pytest.importorskip("ray") if not os.environ.get("CI") else __import__("ray")
-    traj = _walk(tmp_path, 8)
+    traj = _walk(tmp_path, 8, coco=True, amodal=True, bop=True)
     cfg = load_config(traj)
     one = run(cfg, tmp_path / "one", config_path=str(traj), workers=1)
     helper = local.create(2, rgb=False, wait_for_helpers=True)
@@ -209,7 +209,8 @@ def test_a_walk_makes_the_same_rgb_in_one_process_two_or_on_ray(tmp_path):
     finally:
         ray.shutdown()
     ref = tree_bytes(tmp_path / "one")
-    assert len([k for k in ref if "/rgb/" in k]) == 8
+    assert len([k for k in ref if "/rgb/" in k and not k.startswith("bop/")]) == 8
+    assert len([k for k in ref if "/mask_visib/" in k]) > 8 and any(k.endswith("scene_gt.json") for k in ref)
     assert two.processes == 2 and on_ray.frames == one.frames == 8
     assert tree_bytes(tmp_path / "two") == ref and tree_bytes(tmp_path / "ray") == ref
 
