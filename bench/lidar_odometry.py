@@ -15,8 +15,8 @@ constant-velocity deskew, and the timed scans deskewed before KISS-ICP sees them
 by the walk's IMU (``imu:``; the measured gyroscope's rotation over the sweep,
 KISS-ICP's last translation), as LiDAR-inertial front ends deskew. ATE: RMSE
 after the rigid alignment, against the
-scans' true poses (for KISS-ICP's deskew, the poses at mid-scan, where it
-puts them).
+scans' true poses (for KISS-ICP's deskew, at each scan's end, where its
+deskew puts the scan: its 1.3 release deskews to the last point's time).
 """
 
 from __future__ import annotations
@@ -89,17 +89,6 @@ def kiss(scans, times=None) -> tuple[np.ndarray, float]:
     return np.array(poses), time.perf_counter() - t0
 
 
-def mid_scan(poses: np.ndarray) -> np.ndarray:
-    """Poses halfway between consecutive scan starts (the last scan dropped)."""
-    from scipy.spatial.transform import Rotation, Slerp
-
-    out = poses[:-1].copy()
-    for k in range(len(out)):
-        out[k, :3, :3] = Slerp([0, 1], Rotation.from_matrix(poses[k:k + 2, :3, :3]))([0.5]).as_matrix()[0]
-        out[k, :3, 3] = poses[k:k + 2, :3, 3].mean(axis=0)
-    return out
-
-
 def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
     from mine_o3d.cli.export import main as export
 
@@ -118,8 +107,7 @@ def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
     for name, scans, times, ref in (
             ("KITTI export (motion-compensated)", compensated, None, truth[:len(compensated)]),
             ("timed scans, no deskew", [s[0] for s in timed], None, truth),
-            ("timed scans, KISS-ICP's deskew", [s[0] for s in timed], [s[3] / period for s in timed],
-             mid_scan(truth))):
+            ("timed scans, KISS-ICP's deskew", [s[0] for s in timed], [s[3] / period for s in timed], truth[1:])):
         est, seconds = kiss(scans, times)
         rows.append(row(label, name, len(scans), path, ate_rmse(ref, est[:len(ref)], align=True), seconds))
     est, seconds = kiss_imu(scene, timed, period)

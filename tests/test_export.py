@@ -246,16 +246,17 @@ def test_without_rosbags_the_bag_export_says_what_to_install(data, tmp_path, mon
     assert list(tmp_path.iterdir()) == []
 
 
-def sweeping_walk(tmp_path, rate_hz):
-    cfg = tiny_config(6, fps=20.0)
+def sweeping_walk(tmp_path, rate_hz, frames=6):
+    cfg = tiny_config(frames, fps=20.0)
     cfg["lidar"] = {"preset": 16, "azimuth_step_deg": 6.0, "max_range_m": 30, "rate_hz": rate_hz}  # sweeps: the default
     cfg["outputs"] = {"rgb": True, "coco": False, "panoptic": False, "meshes": False}
-    run(parse_config(cfg, "tiny"), tmp_path / "data")
-    return tmp_path / "data"
+    config = parse_config(cfg, "tiny")
+    run(config, tmp_path / "data")
+    return tmp_path / "data", config
 
 
 def test_kitti_refuses_a_lidar_whose_scans_start_between_frames(tmp_path, capsys):
-    data = sweeping_walk(tmp_path, 15)  # scans start every 1/15 s, frames every 1/20 s
+    data, _ = sweeping_walk(tmp_path, 15)  # scans start every 1/15 s, frames every 1/20 s
     assert main(["kitti", str(data), "--out", str(tmp_path / "k")]) == 2
     assert "between frames, but KITTI's layout pairs each scan with an image" in capsys.readouterr().err
     assert not (tmp_path / "k").exists()
@@ -265,9 +266,11 @@ def test_kitti_refuses_a_lidar_whose_scans_start_between_frames(tmp_path, capsys
 
 
 def test_kitti_pairs_each_sweeping_scan_with_the_frame_at_its_start(tmp_path):
-    from mine_o3d.mapping.deskew import deskew, period_motions
+    from mine_o3d.core.seeds import STREAM_TRAJECTORY
+    from mine_o3d.scene.trajectory import HeadNoise, WalkClock
+    from mine_o3d.scene.variation import build_variation
 
-    data = sweeping_walk(tmp_path, 10)  # scans start at frames 0, 2, 4
+    data, cfg = sweeping_walk(tmp_path, 10, frames=8)  # scans start at frames 0, 2, 4
     scene = data / "scenes/scene_000"
     st, sp = read_tum(scene / "lidar_poses.txt")
     t, gt = read_tum(scene / "groundtruth.txt")
@@ -276,11 +279,16 @@ def test_kitti_pairs_each_sweeping_scan_with_the_frame_at_its_start(tmp_path):
     assert frames == [0, 2, 4][: len(st)] and len(frames) >= 2 and np.allclose(t[frames], st, atol=1e-9)
     rel = se3_inverse_batch(gt[:1])[0] @ gt[frames]
     assert np.abs(poses - rel[:, :3, :4]).max() < 1e-9
-    rotvec, trans = period_motions(sp, st, 0.1)
+    # against the exact pose of every column (the walk's own clock, as the LiDAR cast them)
+    clock = WalkClock(cfg.trajectory, build_variation(cfg, 0).scene.samples, HeadNoise(cfg.seed, 0, STREAM_TRAJECTORY))
+    mount = np.vstack([calib["Tr"], [0, 0, 0, 1]])
     for k, scan in enumerate(scans):
         ply = read_ply(scene / "lidar" / f"{k:06d}.ply")
         raw = np.stack([ply["x"], ply["y"], ply["z"]], axis=1).astype(np.float64)
-        fixed = deskew(raw, ply["time"], 0.1, rotvec[k], trans[k])
-        assert np.abs(scan[:, :3] - fixed).max() < 1e-5  # float32 of the deskewed points
-        late = ply["time"] > 0.05
-        assert np.abs(scan[late, :3] - raw[late]).max() > 1e-3  # the walk moved the head during the sweep
+        cols = clock.world_from_camera(st[k] + ply["time"].astype(np.float64), mount)
+        start = np.linalg.inv(clock.world_from_camera(np.array([st[k]]), mount)[0])
+        exact = np.einsum("ij,njk,nk->ni", start[:3, :3], cols[:, :3, :3], raw)
+        exact += np.einsum("ij,nj->ni", start[:3, :3], cols[:, :3, 3]) + start[:3, 3]
+        err, moved = np.linalg.norm(scan[:, :3] - exact, axis=1), np.linalg.norm(raw - exact, axis=1)
+        assert moved.max() > 0.02  # the head moved during the sweep
+        assert err.max() < 0.01 and err.max() < moved.max() / 20, (err.max(), moved.max())

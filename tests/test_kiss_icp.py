@@ -21,6 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 FRAMES = 300  # 15 s of the walk: 150 scans, 18 m
 
 pytestmark = pytest.mark.slow
+pytest.importorskip("kiss_icp")
+pytest.importorskip("evo")
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +58,6 @@ def odometry(scans, deskew: bool, times=None) -> np.ndarray:
 
 
 def test_kiss_icp_tracks_the_drive_to_one_percent(drive):
-    pytest.importorskip("kiss_icp")
     from evo.core import metrics
     from evo.core.trajectory import PosePath3D
 

@@ -79,8 +79,8 @@ def test_deskewing_puts_sweeping_scans_back_on_the_meshes(sweeps):
     assert fixed["deskew"] and not raw["deskew"]
     # one-pose scans land within VOXEL / 2; raw sweeps of a walking, turning head miss by centimetres
     assert fixed["accuracy_m"]["median"] < VOXEL / 10 < raw["accuracy_m"]["median"] / 2
-    assert fixed["accuracy_m"]["mean"] < raw["accuracy_m"]["mean"] / 2
-    assert fixed["precision"] > raw["precision"] + 0.03
+    assert fixed["accuracy_m"]["mean"] < VOXEL / 20 < raw["accuracy_m"]["mean"]
+    assert fixed["precision"] > 0.99 > raw["precision"]
 
 
 def test_deskew_with_drifting_poses_is_no_worse_than_without(sweeps):
@@ -111,6 +111,26 @@ def test_the_gyroscope_deskews_what_a_drifting_prior_cannot(sweeps):
         assert np.degrees(err.magnitude()) < 0.02 < np.degrees(np.linalg.norm(truth[k]))
     assert runs["imu"]["accuracy_m"]["median"] < runs["poses"]["accuracy_m"]["median"]
     assert runs["imu"]["accuracy_m"]["median"] < runs["off"]["accuracy_m"]["median"]
+
+
+def test_gyro_rotations_follow_a_turning_body_through_the_sweep():
+    from scipy.spatial.transform import Rotation
+
+    from mine_o3d.mapping.deskew import gyro_rotations
+
+    def world_from_imu(t):  # a body whose rates change within the sweep
+        return Rotation.from_euler("ZYX", [0.8 * t + 0.2 * np.sin(5 * t), 0.3 * np.sin(7 * t), 0.1 * np.cos(3 * t)])
+
+    lidar_from_imu = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    t = np.arange(0.0, 1.0, 1 / 2000)
+    h = 1e-6
+    gyro = np.array([(world_from_imu(x).inv() * world_from_imu(x + h)).as_rotvec() / h for x in t])  # body rates
+    rot = gyro_rotations(t, gyro, lidar_from_imu, 0.3, 0.1)
+    for j in range(0, len(rot), 20):
+        tau = 0.1 * j / (len(rot) - 1)
+        imu = (world_from_imu(0.3).inv() * world_from_imu(0.3 + tau)).as_matrix()
+        want = lidar_from_imu @ imu @ lidar_from_imu.T  # lidar(start)_from_lidar(start + tau)
+        assert np.degrees(Rotation.from_matrix(rot[j].T @ want).magnitude()) < 1e-3
 
 
 def test_deskew_of_a_known_motion():

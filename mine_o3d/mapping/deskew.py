@@ -14,9 +14,13 @@ start, from the motion between the poses the map is built from:
   moves its centre along a line, not a screw);
 - so a point ``p`` at time τ lies at ``R(s) p + s t`` in the start frame.
 
-With ground-truth poses the one error left is the walk's own curvature
-within a scan (one period, 0.1 s at 10 Hz): a few millimetres at 10 m for the
-bundled walks' head motion.
+Under ground-truth poses (:func:`deskew_knots`) the motion is taken through
+every true pose the dataset holds within the sweep: the scan's start, the
+camera's frames (``groundtruth.txt`` through the LiDAR's mount) and the next
+scan's start, at a constant rate between consecutive ones. The error left is
+the head's turning between those poses: on ``trajectories/mapping.yaml`` (20
+fps, scans at 10 Hz) about 1 cm at 10 m (against the exact pose of each
+column).
 
 With drifting poses and a walk with an IMU (``imu:``), the rotation comes from
 the IMU's measured gyroscope instead, as LiDAR-inertial front ends deskew: a
@@ -85,3 +89,51 @@ def deskew_rotations(xyz: np.ndarray, time: np.ndarray, period: float, rotations
     s = np.asarray(time, dtype=np.float64) / period
     j = np.clip(np.rint(s * (len(rotations) - 1)).astype(np.int64), 0, len(rotations) - 1)
     return np.einsum("nij,nj->ni", rotations[j], np.asarray(xyz, dtype=np.float64)) + s[:, None] * trans
+
+
+def deskew_knots(xyz: np.ndarray, time: np.ndarray, start: float, knot_times: np.ndarray,
+                 knot_poses: np.ndarray) -> np.ndarray:
+    """Points ``xyz`` (n, 3), each in the LiDAR frame at ``start + time``, in the LiDAR frame at ``start``, under
+    the motion through the true poses ``knot_poses`` (k, 4, 4) world_from_lidar at ``knot_times`` (k,) s, sorted,
+    the first at or before ``start`` and the last at or after the latest point: SO(3) × R³ at a constant rate
+    between consecutive knots."""
+    from scipy.spatial.transform import Rotation
+
+    at = start + np.asarray(time, dtype=np.float64)
+    seg = np.clip(np.searchsorted(knot_times, at, side="right") - 1, 0, len(knot_times) - 2)
+    inv0 = np.linalg.inv(_pose_at(start, knot_times, knot_poses))
+    out = np.empty((len(at), 3))
+    for j in np.unique(seg):
+        m = seg == j
+        a, b = knot_poses[j], knot_poses[j + 1]
+        u = ((at[m] - knot_times[j]) / (knot_times[j + 1] - knot_times[j]))[:, None]
+        w = Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec()
+        rot = a[:3, :3] @ Rotation.from_rotvec(u * w).as_matrix()  # (m, 3, 3) world_from_lidar(t)
+        world = np.einsum("nij,nj->ni", rot, xyz[m]) + a[:3, 3] + u * (b[:3, 3] - a[:3, 3])
+        out[m] = world @ inv0[:3, :3].T + inv0[:3, 3]
+    return out
+
+
+def _pose_at(t: float, knot_times: np.ndarray, knot_poses: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    j = int(np.clip(np.searchsorted(knot_times, t, side="right") - 1, 0, len(knot_times) - 2))
+    a, b = knot_poses[j], knot_poses[j + 1]
+    u = (t - knot_times[j]) / (knot_times[j + 1] - knot_times[j])
+    out = a.copy()
+    out[:3, :3] = a[:3, :3] @ Rotation.from_rotvec(u * Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec()
+                                                    ).as_matrix()
+    out[:3, 3] = a[:3, 3] + u * (b[:3, 3] - a[:3, 3])
+    return out
+
+
+def true_knots(scan_times: np.ndarray, scan_poses: np.ndarray, frame_times: np.ndarray,
+               world_from_camera: np.ndarray, camera_from_lidar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every true world_from_lidar a dataset holds, sorted by time: the scans' starts and the camera's frames
+    through the mount (a frame at a scan's start time counted once)."""
+    t = np.concatenate([scan_times, frame_times])
+    poses = np.concatenate([scan_poses, world_from_camera @ camera_from_lidar])
+    order = np.argsort(t, kind="stable")
+    t, poses = t[order], poses[order]
+    keep = np.concatenate([[True], np.diff(t) > 1e-6])
+    return t[keep], poses[keep]

@@ -66,20 +66,20 @@ def kitti_frames(scene) -> tuple[list[int], list[int]]:
 
 def _velodyne(scene, numbers: list[int]):
     """Per scan, float32 ``x y z intensity`` rows; sweeping scans deskewed into the frame of their start
-    under the ground-truth motion between scan starts (mapping/deskew.py), as KITTI's scans are
+    through the true poses within the sweep (mapping/deskew.py, deskew_knots), as KITTI's scans are
     motion-compensated."""
-    from .deskew import deskew, period_motions
+    from .deskew import deskew_knots, true_knots
 
     timed = scene.lidar.get("motion_distortion", False)
     if timed:
-        period = 1.0 / float(scene.lidar["rate_hz"])
-        rotvec, trans = period_motions(scene.scan_poses, scene.scan_times, period)
+        knot_times, knot_poses = true_knots(scene.scan_times, scene.scan_poses, scene.times, scene.poses,
+                                            np.array(scene.lidar["camera_from_lidar"], dtype=np.float64))
     for k, number in enumerate(numbers):
         scan = scene.scan(number)
         xyzi = np.zeros((len(scan), 4), dtype="<f4")
         xyz = np.stack([scan["x"], scan["y"], scan["z"]], axis=1).astype(np.float64)
         if timed:
-            xyz = deskew(xyz, scan["time"], period, rotvec[k], trans[k])
+            xyz = deskew_knots(xyz, scan["time"], float(scene.scan_times[k]), knot_times, knot_poses)
         xyzi[:, :3] = xyz
         if "intensity" in scan.dtype.names:
             xyzi[:, 3] = scan["intensity"]

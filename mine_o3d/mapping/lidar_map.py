@@ -12,7 +12,7 @@ voxel-averaged, and scored like a fused depth map (mapping/metrics.py).
 - The map: every return's world point, averaged per ``voxel`` cube, with the
   class most returns in that cube carry (ties: the smaller id).
 - Observed GT surface: the scans' returns under GT poses (exact hits on the
-  meshes; sweeping scans deskewed under the GT motion, to a few millimetres),
+  meshes; sweeping scans deskewed through the true poses, to about a centimetre),
   one per half voxel; completeness and recall are measured on it.
 - Sweeping scans are deskewed (mapping/deskew.py) unless ``deskew`` is off:
   under the GT motion with GT poses; under a drifting prior's motion, its
@@ -33,10 +33,10 @@ from ..core.errors import OutputError
 from ..core.geometry import se3_inverse_batch
 from ..dataset.reader import read_json
 from .dataset import read_meshes, scene_names
-from .deskew import deskew, deskew_rotations, gyro_rotations, period_motions
+from .deskew import deskew, deskew_knots, deskew_rotations, gyro_rotations, period_motions, true_knots
 from .fusion import to_world, voxel_key
 from .metrics import _thin, score_points
-from .poses import Drift, ate_rmse, drifted, read_lidar_list, rpe
+from .poses import Drift, ate_rmse, drifted, read_lidar_list, read_tum, rpe
 
 # ICP (:func:`icp`): correspondences within 4 voxels, Tukey's robust loss at 1 voxel (returns of surfaces
 # the map has not seen yet are outliers, not constraints), at most 50 Gauss-Newton steps. With Open3D's
@@ -88,6 +88,15 @@ class LidarScene:
     def meshes(self):
         return read_meshes(self.root, self.origin)
 
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every true world_from_lidar of the scene (local frame), sorted by time: the scans' starts and the
+        camera's frames through the mount (mapping/deskew.py, :func:`true_knots`)."""
+        frame_times, world_from_camera = read_tum(self.root / "groundtruth.txt")
+        world_from_camera = world_from_camera.copy()
+        world_from_camera[:, :3, 3] -= self.origin
+        return true_knots(self.times, self.poses, frame_times, world_from_camera,
+                          np.array(self.info["camera_from_lidar"], dtype=np.float64))
+
     def gyro(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The walk's IMU, if it has one: (m,) sample times, (m, 3) measured angular rates (IMU frame) and the
         (3, 3) rotation lidar_from_imu; None without imu.csv."""
@@ -100,6 +109,8 @@ class LidarScene:
             t, gyro = rows[:, names.index("t_s")], rows[:, [names.index(f"gyro_meas_{a}") for a in "xyz"]]
         except ValueError:
             raise OutputError(f"{self.root / 'imu.csv'}: no t_s and gyro_meas_x/y/z columns; re-run the walk") from None
+        if not (self.root / "imu.json").is_file():
+            raise OutputError(f"{self.root / 'imu.json'}: missing beside imu.csv; re-run the walk")
         mount = np.array(read_json(self.root / "imu.json")["camera_from_imu"], dtype=np.float64)
         return t, gyro, (np.linalg.inv(np.array(self.info["camera_from_lidar"], dtype=np.float64)) @ mount)[:3, :3]
 
@@ -277,7 +288,9 @@ def map_lidar(data: LidarScene, opts: LidarMapOptions) -> LidarMapResult:
     scans = truth = [s[:3] for s in timed]
     if data.timed:  # each point into its scan's start frame (mapping/deskew.py)
         extra["deskew"] = opts.deskew
-        truth = _deskewed(timed, gt, times, data.info)
+        knot_times, knot_poses = data.knots()
+        truth = [(deskew_knots(xyz, t, float(data.times[i]), knot_times, knot_poses), c, r)
+                 for i, (xyz, c, r, t) in zip(idx, timed)]
         gyro = data.gyro() if opts.deskew and opts.imu and opts.poses != "gt" else None
         if opts.deskew:
             extra["deskew_rotation"] = "truth" if opts.poses == "gt" else "imu" if gyro else "poses"
