@@ -97,34 +97,23 @@ def deskew_knots(xyz: np.ndarray, time: np.ndarray, start: float, knot_times: np
     the motion through the true poses ``knot_poses`` (k, 4, 4) world_from_lidar at ``knot_times`` (k,) s, sorted,
     the first at or before ``start`` and the last at or after the latest point: SO(3) × R³ at a constant rate
     between consecutive knots."""
+    rot0, pos0 = _between_knots(np.array([start]), knot_times, knot_poses)
+    rot, pos = _between_knots(start + np.asarray(time, dtype=np.float64), knot_times, knot_poses)
+    world = np.einsum("nij,nj->ni", rot, np.asarray(xyz, dtype=np.float64)) + pos
+    return (world - pos0) @ rot0[0]  # lidar(start)_from_world: rot0ᵀ (world − pos0), row by row
+
+
+def _between_knots(at: np.ndarray, knot_times: np.ndarray, knot_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World_from_lidar at times ``at`` (m,) between the knots either side: rotations (m, 3, 3), positions (m, 3)."""
     from scipy.spatial.transform import Rotation
 
-    at = start + np.asarray(time, dtype=np.float64)
     seg = np.clip(np.searchsorted(knot_times, at, side="right") - 1, 0, len(knot_times) - 2)
-    inv0 = np.linalg.inv(_pose_at(start, knot_times, knot_poses))
-    out = np.empty((len(at), 3))
-    for j in np.unique(seg):
-        m = seg == j
-        a, b = knot_poses[j], knot_poses[j + 1]
-        u = ((at[m] - knot_times[j]) / (knot_times[j + 1] - knot_times[j]))[:, None]
-        w = Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec()
-        rot = a[:3, :3] @ Rotation.from_rotvec(u * w).as_matrix()  # (m, 3, 3) world_from_lidar(t)
-        world = np.einsum("nij,nj->ni", rot, xyz[m]) + a[:3, 3] + u * (b[:3, 3] - a[:3, 3])
-        out[m] = world @ inv0[:3, :3].T + inv0[:3, 3]
-    return out
-
-
-def _pose_at(t: float, knot_times: np.ndarray, knot_poses: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    j = int(np.clip(np.searchsorted(knot_times, t, side="right") - 1, 0, len(knot_times) - 2))
-    a, b = knot_poses[j], knot_poses[j + 1]
-    u = (t - knot_times[j]) / (knot_times[j + 1] - knot_times[j])
-    out = a.copy()
-    out[:3, :3] = a[:3, :3] @ Rotation.from_rotvec(u * Rotation.from_matrix(a[:3, :3].T @ b[:3, :3]).as_rotvec()
-                                                    ).as_matrix()
-    out[:3, 3] = a[:3, 3] + u * (b[:3, 3] - a[:3, 3])
-    return out
+    used, back = np.unique(seg, return_inverse=True)  # a sweep spans a few knots: one rotation vector each
+    a, b = knot_poses[used], knot_poses[used + 1]
+    w = Rotation.from_matrix(np.swapaxes(a[:, :3, :3], 1, 2) @ b[:, :3, :3]).as_rotvec()[back]
+    u = ((at - knot_times[seg]) / (knot_times[seg + 1] - knot_times[seg]))[:, None]
+    rot = a[back, :3, :3] @ Rotation.from_rotvec(u * w).as_matrix()
+    return rot, a[back, :3, 3] + u * (b[back, :3, 3] - a[back, :3, 3])
 
 
 def true_knots(scan_times: np.ndarray, scan_poses: np.ndarray, frame_times: np.ndarray,
