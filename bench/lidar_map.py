@@ -29,7 +29,7 @@ from mine_o3d.run.pipeline import run
 
 
 def experiments(data) -> list[list[str]]:
-    runs = [("gt", LidarMapOptions()), ("gt", LidarMapOptions(icp=True))]
+    runs = [("gt", LidarMapOptions()), ("gt", LidarMapOptions(deskew=False)), ("gt", LidarMapOptions(icp=True))]
     for k in (1, 3, 10):
         d = Drift(0.01 * k, 0.3 * k, seed=0)
         label = f"noisy ({d.position_m_per_sqrt_s:g} m/√s, {d.heading_deg_per_sqrt_s:g}°/√s)"

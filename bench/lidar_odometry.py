@@ -51,16 +51,33 @@ def config(frames: int, changes: dict) -> dict:
     return cfg
 
 
+def kiss_config(deskew: bool):
+    """KISS-ICP's default configuration (voxel = max range / 100, its parser's rule) on one thread."""
+    from kiss_icp.config import KISSConfig
+
+    cfg = KISSConfig()
+    cfg.data.deskew = deskew
+    cfg.mapping.voxel_size = cfg.data.max_range / 100.0
+    cfg.registration.max_num_threads = 1
+    return cfg
+
+
+def head_turning(scene, period: float) -> tuple[float, float]:
+    """(median rotation over one sweep, degrees; median change of that rotation from one sweep to the next, as
+    a share of it), from the true scan-start poses: what a constant-velocity deskew has to predict."""
+    from mine_o3d.mapping.deskew import period_motions
+
+    w = period_motions(scene.poses, scene.times, period)[0][:-1]
+    size = np.linalg.norm(w, axis=1)
+    return float(np.degrees(np.median(size))), float(np.median(np.linalg.norm(np.diff(w, axis=0), axis=1) / size[1:]))
+
+
 def kiss_imu(scene, timed, period: float) -> tuple[np.ndarray, float]:
     """KISS-ICP on the timed scans deskewed before it sees them, as LiDAR-inertial front ends do: rotation from
     the measured gyroscope over the sweep, translation at KISS-ICP's last estimated velocity."""
-    from kiss_icp.config import KISSConfig
     from kiss_icp.kiss_icp import KissICP
 
-    cfg = KISSConfig()
-    cfg.data.deskew = False
-    cfg.mapping.voxel_size = cfg.data.max_range / 100.0
-    cfg.registration.max_num_threads = 1
+    cfg = kiss_config(deskew=False)
     from mine_o3d.mapping.deskew import deskew_rotations, gyro_rotations
 
     gyro = scene.gyro()
@@ -75,13 +92,9 @@ def kiss_imu(scene, timed, period: float) -> tuple[np.ndarray, float]:
 
 def kiss(scans, times=None) -> tuple[np.ndarray, float]:
     """KISS-ICP's poses of ``scans`` (its own deskew when ``times``, normalised to the scan) and seconds."""
-    from kiss_icp.config import KISSConfig
     from kiss_icp.kiss_icp import KissICP
 
-    cfg = KISSConfig()
-    cfg.data.deskew = times is not None
-    cfg.mapping.voxel_size = cfg.data.max_range / 100.0
-    cfg.registration.max_num_threads = 1
+    cfg = kiss_config(deskew=times is not None)
     icp, poses, t0 = KissICP(cfg), [], time.perf_counter()
     for k, xyz in enumerate(scans):
         icp.register_frame(np.asarray(xyz, dtype=np.float64), np.zeros(0) if times is None else times[k])
@@ -89,7 +102,8 @@ def kiss(scans, times=None) -> tuple[np.ndarray, float]:
     return np.array(poses), time.perf_counter() - t0
 
 
-def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
+def drive(tmp: Path, frames: int, label: str, changes: dict) -> tuple[list[list[str]], str]:
+    """The table's rows of one drive, and a sentence on its head's turning."""
     from mine_o3d.cli.export import main as export
 
     out = tmp / label.split()[0]
@@ -103,6 +117,9 @@ def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
     compensated = [np.fromfile(p, dtype="<f4").reshape(-1, 4)[:, :3] for p in kitti]
     timed = [scene.scan(i, times=True) for i in range(len(scene.frames))]
     period = 1.0 / float(scene.info["rate_hz"])
+    turn, change = head_turning(scene, period)
+    print(f"{label}: the head turns {turn:.2f}° a sweep (median), changing by {100 * change:.0f} % from one sweep "
+          "to the next", flush=True)
     rows = []
     for name, scans, times, ref in (
             ("KITTI export (motion-compensated)", compensated, None, truth[:len(compensated)]),
@@ -113,7 +130,8 @@ def drive(tmp: Path, frames: int, label: str, changes: dict) -> list[list[str]]:
     est, seconds = kiss_imu(scene, timed, period)
     rows.append(row(label, "timed scans, deskewed with the IMU's gyroscope", len(timed), path,
                     ate_rmse(truth, est, align=True), seconds))
-    return rows
+    return rows, (f"{label}: {turn:.2f}° a sweep (median), changing by a median {100 * change:.0f} % from one "
+                  "sweep to the next")
 
 
 def row(label: str, name: str, n: int, path: float, ate: float, seconds: float) -> list[str]:
@@ -128,14 +146,16 @@ def main() -> None:
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="mine_o3d_bench_lidar_odometry_"))
     try:
-        rows = [r for label, changes in DRIVES.items() for r in drive(tmp, args.frames, label, changes)]
+        runs = [drive(tmp, args.frames, label, changes) for label, changes in DRIVES.items()]
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     import kiss_icp
 
     body = (f"{provenance()}, KISS-ICP {kiss_icp.__version__}\n\n{args.frames} frames of each drive (20 fps, "
-            "scans at 10 Hz); ATE after rigid alignment.\n\n"
-            + table(["drive", "KISS-ICP's input", "scans", "path, m", "ATE, m", "ATE, % of path", "seconds"], rows))
+            "scans at 10 Hz); ATE after rigid alignment. The head's turning, from the true scan-start poses: "
+            + "; ".join(turning for _, turning in runs) + ".\n\n"
+            + table(["drive", "KISS-ICP's input", "scans", "path, m", "ATE, m", "ATE, % of path", "seconds"],
+                    [r for rows, _ in runs for r in rows]))
     update_section("lidar-odometry", body, ROOT / "docs" / "mapping.md")
     print(body)
 
