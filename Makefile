@@ -25,7 +25,7 @@ walk: setup
 
 test: setup-test lint
 	@$(MAKE) --no-print-directory system-deps APT_PKGS="$(FILAMENT_APT_PKGS) $(TEST_APT_PKGS)"
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadgroup
 
 # pyflakes, pycodestyle, import order and bugbear; the rules are in pyproject.toml
 lint: $(VENV)/.installed-test

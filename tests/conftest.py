@@ -15,6 +15,17 @@ from mine_o3d.config import parse_config
 from .helpers import TINY, run
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items):
+    """Under pytest-xdist's ``--dist loadgroup`` (``make test``: two worker processes) a module's tests stay in
+    one worker, so its module fixtures are built once; a test marked ``xdist_group("ray")`` (it starts a local
+    Ray cluster) runs in the one worker that runs them all, since a second cluster started beside a running
+    one would join it."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture
 def tiny_dict():
     return copy.deepcopy(TINY)

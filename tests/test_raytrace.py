@@ -190,6 +190,7 @@ def _walk(tmp_path: Path, frames: int = 4, **outputs) -> Path:
 
 
 @pytest.mark.slow  # three walks: one process, a helper, two Ray actors
+@pytest.mark.xdist_group("ray")
 def test_a_walk_makes_the_same_rgb_in_one_process_two_or_on_ray(tmp_path):
     """The ray-shaded RGB runs in helper processes and Ray actors (one raycast and shading thread each) and
     gives every file the bytes of a one-process run, the BOP scene (poses, masks, models) included."""

@@ -171,6 +171,7 @@ def test_culled_and_unculled_labels_are_identical():
     assert culled.rebuilds > 1 and seen_partial
 
 
+@pytest.mark.xdist_group("ray")
 def test_ray_backend_merges_into_the_same_dataset(tmp_path):
     ray = pytest.importorskip("ray") if not os.environ.get("CI") else __import__("ray")
     cfg = parse_config(cfg_frames(30))

@@ -128,13 +128,6 @@ def test_split_by_frame_holds_out_the_fraction():
     assert s.by == "frame" and (len(s.train), len(s.val)) == (300, 29) and not set(s.train) & set(s.val)
 
 
-@pytest.mark.slow
-def test_coco_layout_weights_load_with_new_heads_and_a_frozen_body(tmp_path):
-    r = in_subprocess("-c", f"from tests.test_train import check_coco_layout; check_coco_layout({str(tmp_path)!r})")
-    assert r.returncode == 0, r.stderr[-3000:]
-    assert r.stdout.strip() == "checked"
-
-
 def check_coco_layout(tmp: str) -> None:
     """A weights file in torchvision's COCO layout (91 classes, no BatchNorm counters) loads, the heads
     are replaced for our 7 classes, the body is frozen with the file's statistics (run in a subprocess)."""
@@ -186,11 +179,14 @@ def test_scratch_batches_are_seeded_epochs_of_full_batches():
     assert [epoch_of(k, 10, 3) for k in (0, 2, 3, 5, 6)] == [0, 0, 1, 1, 2]
 
 
-@pytest.mark.parametrize("check", ["check_augment", "check_light_arch"])
-def test_in_a_torch_process(check):
-    r = in_subprocess("-c", f"from tests.test_train import {check}; {check}()")
+@pytest.mark.slow
+def test_in_a_torch_process(tmp_path):
+    """The checks below in one process of their own (importing torch takes seconds): the augmentation, the
+    light model and its checkpoint, and COCO-layout weights with new heads and a frozen body."""
+    r = in_subprocess("-c", "from tests.test_train import check_augment, check_light_arch, check_coco_layout; "
+                      f"check_augment(); check_light_arch(); check_coco_layout({str(tmp_path)!r})")
     assert r.returncode == 0, r.stderr[-3000:]
-    assert r.stdout.strip().endswith("checked")
+    assert r.stdout.split() == ["checked"] * 3, r.stdout
 
 
 def check_augment() -> None:

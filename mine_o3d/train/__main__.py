@@ -81,8 +81,8 @@ def run_predict(args) -> int:
     from .loop import resolve_device
     from .model import FORMAT, model_from, read_state
 
-    if args.weights is None or read_state(args.weights).get("format") != FORMAT:
-        raise OutputError(f"--predict needs --weights: a checkpoint written by mine_o3d.train (got {args.weights})")
+    if read_state(args.weights).get("format") != FORMAT:
+        raise not_a_checkpoint(args.weights)
     files = image_files(args.predict)
     device = resolve_device(args.device)
     first = read_rgb(files[0])
@@ -101,6 +101,30 @@ def run_predict(args) -> int:
     (out / "predictions.json").write_text(json.dumps(results, sort_keys=True), encoding="utf-8")
     print(f"wrote {len(results)} predictions for {len(files)} images and their overlays to {out}")
     return 0
+
+
+def not_a_checkpoint(weights) -> OutputError:
+    return OutputError(f"--predict needs --weights: a checkpoint written by mine_o3d.train (got {weights})")
+
+
+def preflight(args) -> None:
+    """What can be checked without torch, before it is imported (that takes seconds): bad flags, a missing
+    dataset, weights file or run to resume are one line at once."""
+    from .data import read_instances
+    from .loop import check_out
+    from .model import check_weights_file
+
+    if args.predict is not None:
+        if args.weights is None:
+            raise not_a_checkpoint(None)
+    else:
+        if args.dataset is None:
+            raise OutputError("--dataset is required to train (or pass --predict IMAGES)")
+        check_schedule_flags(args)
+        check_out(Path(args.out), args.resume)
+        read_instances(Path(args.dataset))
+    if args.weights is not None:
+        check_weights_file(args.weights)
 
 
 def check_schedule_flags(args) -> None:
@@ -123,13 +147,9 @@ def check_schedule_flags(args) -> None:
 
 
 def run_train(args) -> int:
+    from .augment import FLIP, SCALE
     from .loop import Settings, train
     from .scratch import train_scratch
-
-    if args.dataset is None:
-        raise OutputError("--dataset is required to train (or pass --predict IMAGES)")
-    check_schedule_flags(args)
-    from .augment import FLIP, SCALE
 
     frozen = args.backbone == "frozen" or (args.backbone == "auto" and args.weights is not None)
     scratch = args.schedule == "scratch"
@@ -151,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
 
     def body() -> int:
+        preflight(args)
         try:
             import torch  # noqa: F401
             import torchvision  # noqa: F401

@@ -79,14 +79,14 @@ def last_checkpoint(out: Path) -> Path | None:
     return found[-1] if found else None
 
 
-def check_out(s: Settings) -> None:
+def check_out(out: Path, resume: bool) -> None:
     """A fresh run needs an empty or absent --out; --resume needs a checkpoint of the same run there."""
-    if s.out.exists() and not s.out.is_dir():
-        raise OutputError(f"{s.out}: --out exists and is not a directory")
-    if not s.resume and s.out.is_dir() and any(s.out.iterdir()):
-        raise OutputError(f"{s.out}: --out is not empty; pass --resume to continue a run there, or another --out")
-    if s.resume and last_checkpoint(s.out) is None:
-        raise OutputError(f"{s.out}: --resume: no checkpoints/epoch_*.pt or iter_*.pt there; start without --resume")
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: --out exists and is not a directory")
+    if not resume and out.is_dir() and any(out.iterdir()):
+        raise OutputError(f"{out}: --out is not empty; pass --resume to continue a run there, or another --out")
+    if resume and last_checkpoint(out) is None:
+        raise OutputError(f"{out}: --resume: no checkpoints/epoch_*.pt or iter_*.pt there; start without --resume")
 
 
 def collate(batch):
@@ -196,7 +196,7 @@ def train(s: Settings) -> dict:
 
     from .model import save_checkpoint
 
-    check_out(s)
+    check_out(s.out, s.resume)
     device = resolve_device(s.device)
     data, model, meta, opt, sched, state = set_up(s)
     first = state.get("epoch", 0) + 1

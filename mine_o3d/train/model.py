@@ -78,13 +78,18 @@ def freeze_body(model, grads: bool = False) -> None:
         model.backbone.body.requires_grad_(False)
 
 
+def check_weights_file(path: Path) -> None:
+    """A missing weights file is one line (the CLI asks before it imports torch)."""
+    if not Path(path).is_file():
+        raise OutputError(f"--weights {path}: no such file; pass a local .pth file (nothing is downloaded)")
+
+
 def read_state(path: Path) -> dict:
     """The dict in a weights file (torch.load, tensors only); a missing or unreadable file is one line."""
     import torch
 
     path = Path(path)
-    if not path.is_file():
-        raise OutputError(f"--weights {path}: no such file; pass a local .pth file (nothing is downloaded)")
+    check_weights_file(path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many kinds on a corrupt or foreign file

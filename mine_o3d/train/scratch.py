@@ -70,7 +70,7 @@ def train_scratch(s: Settings) -> dict:
     import torch
     from tqdm import tqdm
 
-    check_out(s)
+    check_out(s.out, s.resume)
     device = resolve_device(s.device)
     data, model, meta, opt, sched, state = set_up(s)
     split = split_images(data["images"], s.split, s.val_fraction, s.seed)
