@@ -41,6 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 from scipy.linalg import expm
 
 from ..core.errors import ConfigError, GeometryError
@@ -194,68 +195,80 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
     return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)
 
 
-def _unit_rows(v: np.ndarray) -> np.ndarray:
-    """(3, m) columns scaled to unit length (rows x, y, z: numpy runs over contiguous rows of m)."""
-    return v / np.sqrt(np.einsum("im,im->m", v, v))
+@njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+def _pose_kernel(t, ang, stations, ends, walker, m, out):
+    """``out`` (4, 4, m) world_from_camera · ``m`` at times ``t`` (m,) with head angles ``ang`` (3, m), each
+    time in scalars (the times in parallel): the eye position and tunnel frame of :func:`_head_centres`
+    (FrameSamples.frame_at's interpolation) and the rotation of :func:`_rotations`, equal to them to ~1e-14.
+    The centreline frame is interpolated between the samples (``stations``; ``ends``: position, tangent,
+    normal) either side of the station (tangent unit, normal made orthogonal to it and unit, binormal T × N),
+    the eye is at the lateral sway and the vertical bob from it (``walker``: the walk's scalars), and the
+    camera axes (x = −N, y = −B, z = T) are turned by rot_y(−yaw) · rot_x(pitch) · rot_z(roll)."""
+    s0, speed, length, step_w = walker[0], walker[1], walker[2], walker[3]
+    lat0, lat_bob, up0, up_bob = walker[4], walker[5], walker[6], walker[7]
+    last = stations.shape[0] - 2
+    for n in prange(t.shape[0]):
+        s = min(max(s0 + speed * t[n], 0.0), length)
+        i = min(max(np.searchsorted(stations, s, side="right") - 1, 0), last)
+        w = (s - stations[i]) / (stations[i + 1] - stations[i])
+        lo, hi = ends[i], ends[i + 1]
+        t0, t1, t2 = lo[3] + (hi[3] - lo[3]) * w, lo[4] + (hi[4] - lo[4]) * w, lo[5] + (hi[5] - lo[5]) * w
+        n0, n1, n2 = lo[6] + (hi[6] - lo[6]) * w, lo[7] + (hi[7] - lo[7]) * w, lo[8] + (hi[8] - lo[8]) * w
+        norm = np.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+        t0, t1, t2 = t0 / norm, t1 / norm, t2 / norm
+        d = n0 * t0 + n1 * t1 + n2 * t2
+        n0, n1, n2 = n0 - d * t0, n1 - d * t1, n2 - d * t2
+        norm = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        n0, n1, n2 = n0 / norm, n1 / norm, n2 / norm
+        b0, b1, b2 = t1 * n2 - t2 * n1, t2 * n0 - t0 * n2, t0 * n1 - t1 * n0
+        half = np.sin(step_w * t[n])  # sin(phase / 2); cos(phase) = 1 − 2 sin²(phase / 2)
+        lateral, up = lat0 + lat_bob * half, up0 + up_bob * (1.0 - 2.0 * half * half)
+        pos = (lo[0] + (hi[0] - lo[0]) * w + lateral * n0 + up * b0,
+               lo[1] + (hi[1] - lo[1]) * w + lateral * n1 + up * b1,
+               lo[2] + (hi[2] - lo[2]) * w + lateral * n2 + up * b2)
+        # the camera's axes x = −N, y = −B, z = T, turned: rot_y(−yaw) (sin(yaw) where the others put −sin),
+        # rot_x(pitch), rot_z(roll)
+        x1, z1 = _turn((-n0, -n1, -n2), (t0, t1, t2), ang[0, n])
+        y2, z2 = _turn((-b0, -b1, -b2), z1, ang[1, n])
+        x3, y3 = _turn(x1, y2, ang[2, n])
+        for r in range(3):
+            for k in range(3):
+                out[r, k, n] = _mount_sum(x3[r], y3[r], z2[r], m, k)
+            out[r, 3, n] = pos[r] + _mount_sum(x3[r], y3[r], z2[r], m, 3)
+        out[3, 3, n] = 1.0
 
 
-def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty_like(a)
-    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-        np.subtract(a[j] * b[k], a[k] * b[j], out=out[i])
-    return out
+@njit(cache=True, error_model="numpy", nogil=True)
+def _turn(a, b, angle):
+    """Axes a, b (3-tuples) after a turn by ``angle`` in their plane: a·cos + b·sin, b·cos − a·sin."""
+    c, sn = np.cos(angle), np.sin(angle)
+    return ((a[0] * c + b[0] * sn, a[1] * c + b[1] * sn, a[2] * c + b[2] * sn),
+            (b[0] * c - a[0] * sn, b[1] * c - a[1] * sn, b[2] * c - a[2] * sn))
 
 
-def _combine(cols: list, m: np.ndarray, k: int) -> np.ndarray | float:
-    """Σ_j cols[j] · m[j, k] over m's non-zero entries (a mount is mostly zeros and ones): (3, n) rows, or 0."""
-    acc = 0.0
+@njit(cache=True, error_model="numpy", nogil=True)
+def _hermite(t, dt, coeffs, out):
+    """Head angles (3, m) at times ``t``: on frame interval k = ⌊t / dt⌋ (clipped to the walk's), the cubic
+    ``coeffs[k]`` (3, 4) in u = (t − k·dt) / dt by Horner's rule."""
+    last = coeffs.shape[0] - 1
+    for n in range(t.shape[0]):
+        k = min(max(int(np.floor(t[n] / dt)), 0), last)
+        u = (t[n] - k * dt) / dt
+        for a in range(3):
+            c = coeffs[k, a]
+            out[a, n] = ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
+
+
+@njit(inline="always", cache=True, error_model="numpy", nogil=True)
+def _mount_sum(c0, c1, c2, m, k):
+    """Σ_j c_j · m[j, k] over m's non-zero entries in order (a mount is mostly zeros and ones)."""
+    acc, first = 0.0, True
     for j in range(3):
+        cj = c0 if j == 0 else c1 if j == 1 else c2
         if m[j, k] != 0.0:
-            term = cols[j] if m[j, k] == 1.0 else -cols[j] if m[j, k] == -1.0 else cols[j] * m[j, k]
-            acc = term if isinstance(acc, float) else acc + term
+            term = cj if m[j, k] == 1.0 else -cj if m[j, k] == -1.0 else cj * m[j, k]
+            acc, first = (term, False) if first else (acc + term, False)
     return acc
-
-
-def _runs(index: np.ndarray) -> list[tuple[slice, int]]:
-    """The runs of equal values of ``index`` (m,): (slice, value) each."""
-    cuts = [0, *(np.flatnonzero(np.diff(index)) + 1).tolist(), len(index)]
-    return [(slice(a, b), int(index[a])) for a, b in zip(cuts[:-1], cuts[1:])]
-
-
-def _poses_rows(tr, samples: FrameSamples, t: np.ndarray, ang: np.ndarray,
-                camera_from: np.ndarray | None = None) -> np.ndarray:
-    """(4, 4, m) world_from_camera (· ``camera_from``, a rigid (4, 4), when given) at times ``t`` (m,) with head
-    angles ``ang`` (3, m), each entry a row over the times: the eye position and tunnel frame of
-    :func:`_head_centres` (FrameSamples.frame_at's interpolation) and the rotation of :func:`_rotations`
-    (equal to them to ~1e-14)."""
-    s = np.minimum(np.maximum(tr.start_station + tr.speed_mps * t, 0.0), samples.length)
-    i = np.searchsorted(samples.s, s, side="right") - 1
-    np.minimum(np.maximum(i, 0, out=i), len(samples.s) - 2, out=i)
-    f = np.empty((9, len(t)))
-    for run, k in _runs(i):  # a few stretches between centreline samples: scalar ends, one lerp each
-        lo = np.concatenate([samples.position[k], samples.tangent[k], samples.normal[k]])[:, None]
-        hi = np.concatenate([samples.position[k + 1], samples.tangent[k + 1], samples.normal[k + 1]])[:, None]
-        w = (s[run] - samples.s[k]) / (samples.s[k + 1] - samples.s[k])
-        f[:, run] = lo + (hi - lo) * w
-    tan, nrm = _unit_rows(f[3:6]), f[6:9]
-    nrm = _unit_rows(nrm - np.einsum("im,im->m", nrm, tan) * tan)
-    bin_ = _cross_rows(tan, nrm)
-    half = np.sin(np.pi * tr.step.frequency_hz * t)  # sin(phase / 2); cos(phase) = 1 − 2 sin²(phase / 2)
-    lateral = tr.lateral_offset + tr.step.bob_lateral_m * half
-    up = tr.eye_height + tr.step.bob_vertical_m * (1.0 - 2.0 * half * half)
-    position = f[0:3] + lateral * nrm + up * bin_
-    cols = [-nrm, -bin_, tan]  # camera_rotation(tan, bin_): x = −N, y = −B, z = T (T, N, B orthonormal)
-    cos, sin = np.cos(ang), np.sin(ang)
-    for k, (i0, i1) in enumerate(((0, 2), (1, 2), (0, 1))):  # · rot_y(−yaw) · rot_x(pitch) · rot_z(roll)
-        c, sn = cos[k], sin[k]  # (rot_y(−yaw) puts −sin(−yaw) = sin(yaw) where rot_x and rot_z put −sin)
-        cols[i0], cols[i1] = cols[i0] * c + cols[i1] * sn, cols[i1] * c - cols[i0] * sn
-    m = np.eye(4) if camera_from is None else camera_from
-    out = np.zeros((4, 4, len(t)))
-    for k in range(3):
-        out[:3, k] = _combine(cols, m, k)
-    out[:3, 3] = position + _combine(cols, m, 3)
-    out[3, 3] = 1.0
-    return out
 
 
 class WalkClock:
@@ -276,6 +289,11 @@ class WalkClock:
         a, b = self.states[:-1], self.states[1:]  # (frames − 1, 3, 2): each interval's two ends
         da, db = self.dt * a[..., 1], self.dt * b[..., 1]
         # angle = c0 + c1 u + c2 u² + c3 u³ on u = (t − t_i) / dt ∈ [0, 1]: the Hermite curve, in powers of u
+        self._stations = np.ascontiguousarray(samples.s, dtype=np.float64)
+        self._ends = np.ascontiguousarray(np.concatenate([samples.position, samples.tangent, samples.normal], 1),
+                                          dtype=np.float64)  # (samples, 9): each sample's frame
+        self._walker = np.array([tr.start_station, tr.speed_mps, samples.length, np.pi * tr.step.frequency_hz,
+                                 tr.lateral_offset, tr.step.bob_lateral_m, tr.eye_height, tr.step.bob_vertical_m])
         self._coeffs = np.stack([a[..., 0], da, 3 * (b[..., 0] - a[..., 0]) - 2 * da - db,
                                  2 * (a[..., 0] - b[..., 0]) + da + db], -1)
 
@@ -288,16 +306,16 @@ class WalkClock:
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
         if self.frames == 1:
             return np.repeat(self.states[0, :, :1], len(t), axis=1)
-        i = np.minimum(np.maximum(np.floor(t / self.dt).astype(np.int64), 0), self.frames - 2)
         out = np.empty((3, len(t)))
-        for run, k in _runs(i):  # the frame intervals the times fall in: scalar coefficients, Horner's rule
-            u, c = (t[run] - k * self.dt) / self.dt, self._coeffs[k][:, :, None]
-            out[:, run] = ((c[:, 3] * u + c[:, 2]) * u + c[:, 1]) * u + c[:, 0]
+        _hermite(t, self.dt, self._coeffs, out)
         return out
 
     def world_from_camera(self, t: np.ndarray, camera_from: np.ndarray | None = None) -> np.ndarray:
         """(m, 4, 4) world_from_camera at times ``t`` (s) within [0, (frames − 1) / fps]; with ``camera_from``
         (4, 4), world_from_camera · camera_from (e.g. a LiDAR's mount). A view of a (4, 4, m) array: each
         entry's m values are contiguous."""
-        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        return _poses_rows(self.tr, self.samples, t, self.head_angles(t), camera_from).transpose(2, 0, 1)
+        t = np.ascontiguousarray(np.atleast_1d(np.asarray(t, dtype=np.float64)))
+        out = np.zeros((4, 4, len(t)))
+        m = np.eye(4) if camera_from is None else np.ascontiguousarray(camera_from, dtype=np.float64)
+        _pose_kernel(t, self.head_angles(t), self._stations, self._ends, self._walker, m, out)
+        return out.transpose(2, 0, 1)

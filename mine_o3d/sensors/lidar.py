@@ -19,9 +19,11 @@ import functools
 
 import numpy as np
 import open3d as o3d
+from numba import njit, prange
 
 from ..config.lidar import Lidar
 from .raycast import Labeller
+from .sampling import JIT
 
 
 @functools.lru_cache(maxsize=8)
@@ -45,21 +47,33 @@ def _axes(lidar: Lidar) -> np.ndarray:
     return a
 
 
-def scan_rays(axes: np.ndarray, world_from_lidar: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """(n, 6) float32 rays in the labeller's local frame: the origin (float64 difference, then float32) and
-    R·d, as per-axis multiply-adds (the products and sums Open3D's matmul of label.py forms, in a third of
-    its time)."""
-    n = axes.shape[1]
-    rays = np.empty((n, 6), np.float32)
-    o = (world_from_lidar[:3, 3] - origin).astype(np.float32)
-    r = world_from_lidar[:3, :3].astype(np.float32)
-    acc, tmp = np.empty(n, np.float32), np.empty(n, np.float32)
-    for i in range(3):
-        rays[:, i] = o[i]
-        np.multiply(axes[0], r[i, 0], out=acc)
-        acc += np.multiply(axes[1], r[i, 1], out=tmp)
-        acc += np.multiply(axes[2], r[i, 2], out=tmp)
-        rays[:, 3 + i] = acc
+@njit(parallel=True, **JIT)
+def _rays(axes, poses, origin, rays):
+    """Fill ``rays`` (n, 6) float32 from the LiDAR-frame directions ``axes`` (3, n) and one pose per column
+    (``poses`` (p, 4, 4) float64, any layout; ray k is column k mod p), or one pose for all (p = 1): the
+    origin (the float64 difference from ``origin``, then float32), and R·d as float32 products of the
+    float32 rotation summed in the order x, y, z (no fused multiply-add)."""
+    p = poses.shape[0]
+    for c in prange(p):
+        o0, o1, o2 = (np.float32(poses[c, 0, 3] - origin[0]), np.float32(poses[c, 1, 3] - origin[1]),
+                      np.float32(poses[c, 2, 3] - origin[2]))
+        r0, r1, r2 = np.float32(poses[c, 0, 0]), np.float32(poses[c, 0, 1]), np.float32(poses[c, 0, 2])
+        s0, s1, s2 = np.float32(poses[c, 1, 0]), np.float32(poses[c, 1, 1]), np.float32(poses[c, 1, 2])
+        u0, u1, u2 = np.float32(poses[c, 2, 0]), np.float32(poses[c, 2, 1]), np.float32(poses[c, 2, 2])
+        for k in range(c, axes.shape[1], p):
+            a0, a1, a2 = axes[0, k], axes[1, k], axes[2, k]
+            rays[k, 0], rays[k, 1], rays[k, 2] = o0, o1, o2
+            rays[k, 3] = a0 * r0 + a1 * r1 + a2 * r2  # float32 throughout: (x + y) + z
+            rays[k, 4] = a0 * s0 + a1 * s1 + a2 * s2
+            rays[k, 5] = a0 * u0 + a1 * u1 + a2 * u2
+
+
+def sweep_rays(axes: np.ndarray, world_from_lidar: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(n, 6) float32 rays in the labeller's local frame, one pose per column (``world_from_lidar``
+    (azimuths, 4, 4)) or one for the whole scan ((4, 4)): the origin (float64 difference, then float32) and
+    R·d. Equal poses give the one-pose rays bit for bit."""
+    rays = np.empty((axes.shape[1], 6), np.float32)
+    _rays(axes, world_from_lidar.reshape(-1, 4, 4), np.asarray(origin, dtype=np.float64), rays)
     return rays
 
 
@@ -73,53 +87,70 @@ def column_times(lidar: Lidar) -> tuple[np.ndarray, np.ndarray]:
     return col, per_ray
 
 
-def sweep_rays(axes: np.ndarray, world_from_lidar: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """(n, 6) float32 rays of :func:`scan_rays` with one pose per column: ``world_from_lidar`` (azimuths, 4, 4).
-    The same float32 operations in the same order, so equal poses give :func:`scan_rays`' rays bit for bit."""
-    az = len(world_from_lidar)
-    channels = axes.shape[1] // az
-    rays = np.empty((channels, az, 6), np.float32)
-    o = (world_from_lidar[:, :3, 3] - origin).astype(np.float32)
-    r = np.ascontiguousarray(world_from_lidar[:, :3, :3].transpose(1, 2, 0), dtype=np.float32)  # (3, 3, az)
-    a = axes.reshape(3, channels, az)
-    acc, tmp = np.empty((channels, az), np.float32), np.empty((channels, az), np.float32)
-    for i in range(3):
-        rays[:, :, i] = o[:, i]
-        np.multiply(a[0], r[i, 0], out=acc)
-        acc += np.multiply(a[1], r[i, 1], out=tmp)
-        acc += np.multiply(a[2], r[i, 2], out=tmp)
-        rays[:, :, 3 + i] = acc
-    return rays.reshape(-1, 6)
-
-
 def sweep(labeller: Labeller, world_from_lidar: np.ndarray, lidar: Lidar) -> dict:
     """One revolution fired column by column: column j from ``world_from_lidar[j]`` ((azimuths, 4, 4), the
     poses at :func:`column_times`), all columns in one cast. Returns :func:`scan`'s dict, each point in the
     LiDAR frame of its column's pose, plus ``time`` (n,) float32 s from the scan's start."""
     if world_from_lidar.shape != (lidar.azimuths, 4, 4):
         raise ValueError(f"a sweep takes one pose per column: ({lidar.azimuths}, 4, 4), got {world_from_lidar.shape}")
-    axes = _axes(lidar)
-    out, keep = _returns(labeller, sweep_rays(axes, world_from_lidar, labeller.origin), axes, lidar)
-    out["time"] = column_times(lidar)[1][keep]
-    return out
+    return _returns(labeller, world_from_lidar, lidar, column_times(lidar)[1])
 
 
 def scan(labeller: Labeller, world_from_lidar: np.ndarray, lidar: Lidar) -> dict:
     """One revolution from ``world_from_lidar`` (world frame) through ``labeller``'s scene (built with
     ``cull_segment=None``: a LiDAR sees all around). Returns the returns only: ``xyz`` (n, 3) float32
     in the LiDAR frame, ``range`` (n,) float32 metres, ``ring`` uint16, ``instance`` uint16, ``class_id`` uint8."""
+    return _returns(labeller, world_from_lidar, lidar, None)
+
+
+def _returns(labeller: Labeller, world_from_lidar: np.ndarray, lidar: Lidar, times: np.ndarray | None) -> dict:
+    """Cast the scan's rays from its pose(s): the labelled returns within range, with ``times`` (n,) per ray
+    when given."""
     axes = _axes(lidar)
-    return _returns(labeller, scan_rays(axes, world_from_lidar, labeller.origin), axes, lidar)[0]
+    ans = labeller.cast_raw(o3d.core.Tensor.from_numpy(sweep_rays(axes, world_from_lidar, labeller.origin)))
+    inst, cls = labeller.id_tables()  # unit directions: t is the range; a miss is inf, outside every range
+    xyz, rng, ring, ids, cat, t = _gather(ans["t_hit"].numpy(), ans["geometry_ids"].numpy(), axes,
+                                          directions(lidar)[1], np.empty(0, np.float32) if times is None else times,
+                                          inst, cls, np.float32(lidar.min_range_m), np.float32(lidar.max_range_m))
+    out = {"xyz": xyz, "range": rng, "ring": ring, "instance": ids, "class_id": cat}
+    if times is not None:
+        out["time"] = t
+    return out
 
 
-def _returns(labeller: Labeller, rays: np.ndarray, axes: np.ndarray, lidar: Lidar) -> tuple[dict, np.ndarray]:
-    """Cast ``rays``: the returns within range, and the mask of the rays they are."""
-    ans = labeller.cast_raw(o3d.core.Tensor.from_numpy(rays))  # shares the buffer: no copy
-    t = ans["t_hit"].numpy()  # unit directions: t is the range; a miss is inf, outside every range
-    keep = (t >= lidar.min_range_m) & (t <= lidar.max_range_m)
-    rng = t[keep]  # boolean masks: faster than index arrays on 1-D rows
-    xyz = np.empty((len(rng), 3), np.float32)
-    for i in range(3):
-        np.multiply(axes[i][keep], rng, out=xyz[:, i])
-    inst, cls = labeller.ids_of(ans["geometry_ids"].numpy()[keep])
-    return {"xyz": xyz, "range": rng, "ring": directions(lidar)[1][keep], "instance": inst, "class_id": cls}, keep
+CHUNKS = 16  # _gather's parallel blocks of rays (the output is in ray order whatever their number)
+
+
+@njit(parallel=True, **JIT)
+def _gather(t_hit, gid, axes, ring_of, time_of, lut_inst, lut_cls, lo, hi):
+    """The returns with ``lo`` <= range <= ``hi`` (float32 bounds, as numpy compares), in ray order: xyz =
+    d · range (float32), range, ring, instance and class (geometry ids clipped onto the tables' last entry, a
+    miss), and the time of each where ``time_of`` is not empty. Two passes over blocks of rays in parallel:
+    the returns each block has, then each block writes its own from its offset."""
+    n = t_hit.shape[0]
+    size = (n + CHUNKS - 1) // CHUNKS
+    count = np.zeros(CHUNKS + 1, np.int64)
+    for b in prange(CHUNKS):
+        for k in range(b * size, min(n, (b + 1) * size)):
+            if t_hit[k] >= lo and t_hit[k] <= hi:
+                count[b + 1] += 1
+    start = np.cumsum(count)
+    m = start[CHUNKS]
+    xyz, rng = np.empty((m, 3), np.float32), np.empty(m, np.float32)
+    ring, inst, cls = np.empty(m, np.uint16), np.empty(m, np.uint16), np.empty(m, np.uint8)
+    timed = time_of.shape[0] > 0
+    t = np.empty(m if timed else 0, np.float32)
+    last = lut_inst.shape[0] - 1
+    for b in prange(CHUNKS):
+        j = start[b]
+        for k in range(b * size, min(n, (b + 1) * size)):
+            r = t_hit[k]
+            if r >= lo and r <= hi:
+                xyz[j, 0], xyz[j, 1], xyz[j, 2] = axes[0, k] * r, axes[1, k] * r, axes[2, k] * r
+                rng[j], ring[j] = r, ring_of[k]
+                g = min(gid[k], last)
+                inst[j], cls[j] = lut_inst[g], lut_cls[g]
+                if timed:
+                    t[j] = time_of[k]
+                j += 1
+    return xyz, rng, ring, inst, cls, t

@@ -189,6 +189,10 @@ class Labeller:
         ``threads`` threads (default: the Labeller's; 0: every core)."""
         return self._rs.cast_rays(rays, nthreads=self.threads if threads is None else threads)
 
+    def id_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """(instance id uint16, category id uint8) per geometry id, the last entry for a miss (clip onto it)."""
+        return self._lut_instance, self._lut_class
+
     def ids_of(self, geometry_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(instance ids uint16, category ids uint8) of :meth:`cast_raw`'s geometry ids (0 for a miss)."""
         g = np.asarray(geometry_ids)
