@@ -125,19 +125,17 @@ def forward_flow(depth, rx, ry, k, max_range, lab, pose0, pose1, coeffs, threads
     """(flow (rows, cols, 2) float64 in grid pixels, valid (rows, cols) bool) of the cells with a depth, from
     the camera at ``pose0`` to the one at ``pose1``; ``(rx, ry, 1)`` the cells' centre rays ((rows, cols)
     each), ``k`` the grid's intrinsics, ``coeffs`` the lens (None: a pinhole); the occlusion cast in ``lab``'s
-    scene. Whole-image passes throughout: no index arrays but those of the cast."""
+    scene. The passes over the cells are compiled (mine_o3d/sensors/flow_kernels.py); the lens's
+    distortion is numpy's."""
     import open3d as o3d
 
+    from ..sensors.flow_kernels import cast_rays, finish, project
+
     rows, cols = depth.shape
-    rx, ry = rx.ravel(), ry.ravel()
-    d = depth.astype(np.float64).ravel()
-    hit = np.isfinite(d) & (d <= max_range)
-    np.copyto(d, 0.0, where=~hit)
-    rel = np.linalg.solve(pose1, pose0)  # camera 1 from camera 0
-    qx, qy, z = (d * (rx * rel[i, 0] + ry * rel[i, 1] + rel[i, 2]) + rel[i, 3] for i in range(3))
-    ok = hit & (z > 0) & (z <= max_range)  # the points in the next camera's frame: in front, within range
-    np.copyto(z, 1.0, where=~ok)
-    x, y = qx / z, qy / z
+    rx, ry = np.ascontiguousarray(rx, dtype=np.float64).ravel(), np.ascontiguousarray(ry, dtype=np.float64).ravel()
+    d = np.ascontiguousarray(depth).ravel()
+    rel = np.ascontiguousarray(np.linalg.solve(pose1, pose0))  # camera 1 from camera 0
+    x, y, ok = project(d, rx, ry, rel, float(max_range))
     if coeffs is not None:
         from ..sensors.lens import distort, undistort
 
@@ -145,25 +143,15 @@ def forward_flow(depth, rx, ry, k, max_range, lab, pose0, pose1, coeffs, threads
         bx, by, _ = undistort(coeffs, np.where(ok, xd, 0.0), np.where(ok, yd, 0.0))
         ok &= np.abs(bx - x) + np.abs(by - y) < 1e-9 * (1 + np.abs(x) + np.abs(y))  # not folded back from outside
         x, y = xd, yd
-    u, v = k[0, 0] * x + k[0, 2], k[1, 1] * y + k[1, 2]
-    ok &= (u >= 0) & (u < cols) & (v >= 0) & (v < rows)
-    idx = np.flatnonzero(ok)
-    ds, xs, ys = d[idx], rx[idx], ry[idx]
+    k = np.asarray(k, dtype=np.float64)
     o32 = (pose1[:3, 3] - lab.origin).astype(np.float32)
-    cast = np.empty((len(idx), 6), np.float32)
-    cast[:, :3] = o32
-    for i in range(3):  # from the next camera to the point (world, less the local origin): the point at t = 1
-        end = (ds * (xs * pose0[i, 0] + ys * pose0[i, 1] + pose0[i, 2]) + (pose0[i, 3] - lab.origin[i]))
-        cast[:, 3 + i] = end.astype(np.float32) - o32[i]
-    t_hit = lab.cast_raw(o3d.core.Tensor(cast), threads)["t_hit"].numpy()
-    reach = np.sqrt(np.einsum("ij,ij->i", cast[:, 3:], cast[:, 3:], dtype=np.float64))
-    ok[idx] = (1.0 - t_hit) * reach <= TOLERANCE_M + TOLERANCE_REL * reach
-    ok = ok.reshape(rows, cols)
+    idx, cast = cast_rays(d, rx, ry, x, y, ok, k[0, 0], k[0, 2], k[1, 1], k[1, 2], cols, rows,
+                          np.ascontiguousarray(pose0, dtype=np.float64), np.asarray(lab.origin, dtype=np.float64),
+                          o32, TOLERANCE_M, TOLERANCE_REL)
+    hidden = lab.occluded(o3d.core.Tensor.from_numpy(cast), threads)
     flow = np.empty((rows, cols, 2))
-    flow[..., 0] = u.reshape(rows, cols) - (np.arange(cols) + 0.5)
-    flow[..., 1] = v.reshape(rows, cols) - (np.arange(rows)[:, None] + 0.5)
-    np.copyto(flow, 0.0, where=~ok[..., None])  # nothing of an invalid cell is kept
-    return flow, ok
+    finish(x, y, ok, idx, hidden, k[0, 0], k[0, 2], k[1, 1], k[1, 2], cols, flow.reshape(-1, 2))
+    return flow, ok.reshape(rows, cols)
 
 
 def encode_kitti(flow: np.ndarray, valid: np.ndarray, level: int) -> bytes:

@@ -189,6 +189,12 @@ class Labeller:
         ``threads`` threads (default: the Labeller's; 0: every core)."""
         return self._rs.cast_rays(rays, nthreads=self.threads if threads is None else threads)
 
+    def occluded(self, rays: o3d.core.Tensor, threads: int | None = None) -> np.ndarray:
+        """(n,) bool: whether each ray meets a surface within t ∈ [0, 1] (Open3D's test_occlusions, an any-hit
+        query: cheaper than :meth:`cast_raw`), on ``threads`` threads (default: the Labeller's)."""
+        return self._rs.test_occlusions(rays, tnear=0.0, tfar=1.0,
+                                        nthreads=self.threads if threads is None else threads).numpy().astype(bool)
+
     def id_tables(self) -> tuple[np.ndarray, np.ndarray]:
         """(instance id uint16, category id uint8) per geometry id, the last entry for a miss (clip onto it)."""
         return self._lut_instance, self._lut_class

@@ -258,8 +258,7 @@ class RayRenderer:
             return
         rays = np.empty((len(flat), 6), np.float32)
         shading.shadow_rays(flat, need.shape[1], pos, geo, lamp_pos, np.float32(LAMP_HOUSING_M), rays)
-        blocked = self.lab._rs.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=1.0,
-                                               nthreads=self.lab.threads).numpy().astype(bool)
+        blocked = self.lab.occluded(o3d.core.Tensor.from_numpy(rays))
         need.reshape(-1)[flat] = np.where(blocked, shading.HIDDEN, shading.SEEN)
         self.shadow_rays += len(flat)
 

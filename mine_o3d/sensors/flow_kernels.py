@@ -1,0 +1,85 @@
+"""The compiled passes of optical flow (mine_o3d/products/flow.py's ``forward_flow``), by Numba, the cells in
+parallel: each cell's point projected into the next camera, the occlusion rays of the cells that land in the
+image, and the flow and its valid mask from the cast. The float operations are numpy's, in its order (float32
+where numpy's are)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .sampling import JIT
+
+
+@njit(parallel=True, **JIT)
+def project(d, rx, ry, rel, max_range):
+    """(x, y, ok) of each cell (depth ``d``, centre ray (rx, ry, 1)): its point ``d · (rx, ry, 1)`` in the next
+    camera's frame (``rel``: camera 1 from camera 0) divided by its depth, and whether the cell has a depth
+    within ``max_range`` and the point lies in front of the next camera within it (x = y = 0 where not)."""
+    n = d.shape[0]
+    x, y, ok = np.empty(n), np.empty(n), np.empty(n, np.bool_)
+    for i in prange(n):
+        di = np.float64(d[i])
+        hit = np.isfinite(di) and di <= max_range
+        if not hit:
+            di = 0.0
+        a, b = rx[i], ry[i]
+        qx = di * (a * rel[0, 0] + b * rel[0, 1] + rel[0, 2]) + rel[0, 3]
+        qy = di * (a * rel[1, 0] + b * rel[1, 1] + rel[1, 2]) + rel[1, 3]
+        z = di * (a * rel[2, 0] + b * rel[2, 1] + rel[2, 2]) + rel[2, 3]
+        ok[i] = hit and z > 0 and z <= max_range
+        if not ok[i]:
+            z = 1.0
+        x[i], y[i] = qx / z, qy / z
+    return x, y, ok
+
+
+@njit(**JIT)
+def cast_rays(d, rx, ry, x, y, ok, fx, cx, fy, cy, cols, rows, pose0, origin, o32, tol_m, tol_rel):
+    """Clear ``ok`` where the image point (fx·x + cx, fy·y + cy) falls outside the image; then (idx, rays): the
+    cells still valid, in order, and for each the float32 ray from the next camera (local origin ``o32``)
+    towards its point (world, less ``origin``), shortened by ``tol_m`` + ``tol_rel`` of the distance: a surface
+    the ray meets within t ∈ [0, 1] lies before the point by more than that, and hides it."""
+    n = d.shape[0]
+    m = 0
+    for i in range(n):
+        if ok[i]:
+            u, v = fx * x[i] + cx, fy * y[i] + cy
+            ok[i] = u >= 0 and u < cols and v >= 0 and v < rows
+            m += ok[i]
+    idx = np.empty(m, np.int64)
+    j = 0
+    for i in range(n):
+        if ok[i]:
+            idx[j] = i
+            j += 1
+    rays = np.empty((m, 6), np.float32)
+    for j in prange(m):
+        i = idx[j]
+        di, a, b = np.float64(d[i]), rx[i], ry[i]
+        reach = 0.0
+        for q in range(3):
+            end = di * (a * pose0[q, 0] + b * pose0[q, 1] + pose0[q, 2]) + (pose0[q, 3] - origin[q])
+            rays[j, q] = o32[q]
+            rays[j, 3 + q] = np.float32(end) - o32[q]
+            reach += np.float64(rays[j, 3 + q]) * np.float64(rays[j, 3 + q])
+        reach = np.sqrt(reach)
+        keep = 1.0 - (tol_m + tol_rel * reach) / reach if reach > 0.0 else 0.0
+        for q in range(3):
+            rays[j, 3 + q] = np.float32(rays[j, 3 + q] * max(keep, 0.0))
+    return idx, rays
+
+
+@njit(parallel=True, **JIT)
+def finish(x, y, ok, idx, hidden, fx, cx, fy, cy, cols, flow):
+    """Clear ``ok`` of the cast cells whose point is hidden; ``flow`` (cells, 2): the image point less the
+    cell's centre where valid, 0 elsewhere."""
+    for j in prange(idx.shape[0]):
+        if hidden[j]:
+            ok[idx[j]] = False
+    for i in prange(ok.shape[0]):
+        if ok[i]:
+            flow[i, 0] = fx * x[i] + cx - ((i % cols) + 0.5)
+            flow[i, 1] = fy * y[i] + cy - ((i // cols) + 0.5)
+        else:
+            flow[i, 0] = flow[i, 1] = 0.0
