@@ -160,17 +160,12 @@ def encode_kitti(flow: np.ndarray, valid: np.ndarray, level: int) -> bytes:
     import deflate
 
     from ..dataset.writers.png import LIBDEFLATE_LEVEL, SIGNATURE, filtered_rows
+    from ..sensors.flow_kernels import kitti_pixels
 
     h, w = valid.shape
     img = np.empty((h, w, 3), np.uint16)
-    ok = valid & (np.abs(flow[..., 0]) <= KITTI_MAX) & (np.abs(flow[..., 1]) <= KITTI_MAX)
-    for k in range(2):  # whole-image passes: no index arrays
-        c = flow[..., k] * KITTI_SCALE
-        c += KITTI_ZERO
-        np.rint(c, out=c)
-        np.copyto(c, 0.0, where=~ok)
-        img[..., k] = np.clip(c, 0.0, 65535.0, out=c)
-    img[..., 2] = ok
+    kitti_pixels(np.ascontiguousarray(flow, dtype=np.float64), np.ascontiguousarray(valid), KITTI_SCALE, KITTI_ZERO,
+                 KITTI_MAX, img)
     header = struct.pack(">IIBBBBB", w, h, 16, 2, 0, 0, 0)  # 16 bits per sample, colour type 2 (RGB)
     idat = deflate.zlib_compress(filtered_rows(img), LIBDEFLATE_LEVEL[level])
     return SIGNATURE + _chunk(b"IHDR", header) + _chunk(b"IDAT", idat) + _chunk(b"IEND", b"")

@@ -83,3 +83,18 @@ def finish(x, y, ok, idx, hidden, fx, cx, fy, cy, cols, flow):
             flow[i, 1] = fy * y[i] + cy - ((i // cols) + 0.5)
         else:
             flow[i, 0] = flow[i, 1] = 0.0
+
+
+@njit(parallel=True, **JIT)
+def kitti_pixels(flow, valid, scale, zero, largest, img):
+    """KITTI's 16-bit flow pixels into ``img`` (rows, cols, 3) uint16: R, G = rint(u, v · ``scale`` + ``zero``)
+    clipped to 16 bits, B = 1 where ``valid`` and both |u|, |v| <= ``largest`` (what the format holds); all 0
+    elsewhere."""
+    rows, cols = valid.shape
+    for r in prange(rows):
+        for c in range(cols):
+            ok = valid[r, c] and abs(flow[r, c, 0]) <= largest and abs(flow[r, c, 1]) <= largest
+            for k in range(2):
+                q = np.rint(flow[r, c, k] * scale + zero) if ok else 0.0
+                img[r, c, k] = np.uint16(min(max(q, 0.0), 65535.0))
+            img[r, c, 2] = 1 if ok else 0
