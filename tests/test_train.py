@@ -53,6 +53,15 @@ def train_main(*argv: str) -> int:
     return r.returncode
 
 
+def train_mains(*argvs: list[str]) -> list[int]:
+    """The exit statuses of ``mine_o3d.train``'s main on each argument list in turn, in one process of its own
+    (importing torch takes seconds)."""
+    r = in_subprocess("-c", "import json, sys; from mine_o3d.train.__main__ import main; "
+                      "print(json.dumps([main(a) for a in json.loads(sys.argv[1])]))", json.dumps(argvs))
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.slow
 def test_train_resume_and_predict(rgb_dataset, tmp_path):
     out = tmp_path / "run"
@@ -69,17 +78,17 @@ def test_train_resume_and_predict(rgb_dataset, tmp_path):
     assert all(e["image_id"] == int((out / "heldout.txt").read_text()) for e in preds.entries)
     assert "| epoch |" in (out / "epochs.md").read_text()
 
-    assert train_main(*common, "--epochs", "2", "--resume", "--max-iters", "1") == 0  # continues with epoch 2
-    rows2 = list(csv.DictReader(open(out / "epochs.csv", encoding="utf-8")))
-    assert [r["epoch"] for r in rows2] == ["1", "2"] and rows2[0] == rows[0]
-    assert float(rows2[1]["lr"]) == pytest.approx(0.004 * 0.5)
-
     pred, frames = tmp_path / "pred", tmp_path / "photos"
     frames.mkdir()
     for f in sorted((rgb_dataset / "scenes" / "scene_000" / "rgb").glob("*.png"))[:2]:
         shutil.copy(f, frames / f.name)
-    assert train_main("--predict", str(frames), "--weights", str(out / "checkpoints" / "epoch_002.pt"),
-                      "--out", str(pred), "--light") == 0
+    resume = [*common, "--epochs", "2", "--resume", "--max-iters", "1"]  # continues with epoch 2
+    predict = ["--predict", str(frames), "--weights", str(out / "checkpoints" / "epoch_002.pt"), "--out", str(pred),
+               "--light"]
+    assert train_mains(resume, predict) == [0, 0]
+    rows2 = list(csv.DictReader(open(out / "epochs.csv", encoding="utf-8")))
+    assert [r["epoch"] for r in rows2] == ["1", "2"] and rows2[0] == rows[0]
+    assert float(rows2[1]["lr"]) == pytest.approx(0.004 * 0.5)
     assert len(list((pred / "overlays").glob("*.png"))) == 2
     images = json.loads((pred / "images.json").read_text())
     sizes = {i["id"]: (192, 256) for i in images}
