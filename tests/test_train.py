@@ -283,3 +283,27 @@ def test_scratch_run_and_its_flag_errors(rgb_dataset, tmp_path):
                           *argv)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and flag in r.stderr, (argv, r.stderr)
     assert not (tmp_path / "bad").exists()
+
+
+def test_preflight_needs_no_torch_and_leaves_a_resume_its_weights(rgb_dataset, tmp_path):
+    """The checks made before torch is imported: a missing weights file is one line for a fresh run or
+    --predict, but a resumed run starts from its checkpoint and never opens --weights."""
+    from mine_o3d.core.errors import OutputError
+    from mine_o3d.train.__main__ import build_parser, preflight
+
+    gone = tmp_path / "gone.pth"
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "checkpoints" / "epoch_001.pt").write_bytes(b"")  # what --resume looks for
+    fresh = ["--dataset", str(rgb_dataset), "--out", str(tmp_path / "new"), "--weights", str(gone)]
+    with pytest.raises(OutputError, match="gone.pth: no such file"):
+        preflight(build_parser().parse_args(fresh))
+    with pytest.raises(OutputError, match="gone.pth: no such file"):
+        preflight(build_parser().parse_args(["--predict", str(tmp_path), "--out", str(tmp_path / "p"),
+                                             "--weights", str(gone)]))
+    preflight(build_parser().parse_args(["--dataset", str(rgb_dataset), "--out", str(run), "--resume",
+                                         "--weights", str(gone)]))
+    r = in_subprocess("-c", "import sys; from mine_o3d.train.__main__ import main; "
+                      f"rc = main(['--dataset', {str(rgb_dataset)!r}, '--out', {str(tmp_path / 'x')!r}, "
+                      "'--iterations', '5']); print(rc, 'torch' in sys.modules)")
+    assert r.stdout.split() == ["2", "False"], (r.stdout, r.stderr)  # the bad flag was found without torch

@@ -34,25 +34,34 @@ def project(d, rx, ry, rel, max_range):
     return x, y, ok
 
 
-@njit(**JIT)
+CHUNKS = 16  # cast_rays' parallel blocks of cells (the rays are in cell order whatever their number)
+
+
+@njit(parallel=True, **JIT)
 def cast_rays(d, rx, ry, x, y, ok, fx, cx, fy, cy, cols, rows, pose0, origin, o32, tol_m, tol_rel):
     """Clear ``ok`` where the image point (fx·x + cx, fy·y + cy) falls outside the image; then (idx, rays): the
     cells still valid, in order, and for each the float32 ray from the next camera (local origin ``o32``)
     towards its point (world, less ``origin``), shortened by ``tol_m`` + ``tol_rel`` of the distance: a surface
-    the ray meets within t ∈ [0, 1] lies before the point by more than that, and hides it."""
+    the ray meets within t ∈ [0, 1] lies before the point by more than that, and hides it. Blocks of cells in
+    parallel: each counts its valid cells, then lists them from its offset."""
     n = d.shape[0]
-    m = 0
-    for i in range(n):
-        if ok[i]:
-            u, v = fx * x[i] + cx, fy * y[i] + cy
-            ok[i] = u >= 0 and u < cols and v >= 0 and v < rows
-            m += ok[i]
+    size = (n + CHUNKS - 1) // CHUNKS
+    count = np.zeros(CHUNKS + 1, np.int64)
+    for b in prange(CHUNKS):
+        for i in range(b * size, min(n, (b + 1) * size)):
+            if ok[i]:
+                u, v = fx * x[i] + cx, fy * y[i] + cy
+                ok[i] = u >= 0 and u < cols and v >= 0 and v < rows
+                count[b + 1] += ok[i]
+    start = np.cumsum(count)
+    m = start[CHUNKS]
     idx = np.empty(m, np.int64)
-    j = 0
-    for i in range(n):
-        if ok[i]:
-            idx[j] = i
-            j += 1
+    for b in prange(CHUNKS):
+        j = start[b]
+        for i in range(b * size, min(n, (b + 1) * size)):
+            if ok[i]:
+                idx[j] = i
+                j += 1
     rays = np.empty((m, 6), np.float32)
     for j in prange(m):
         i = idx[j]

@@ -123,8 +123,8 @@ def preflight(args) -> None:
         check_schedule_flags(args)
         check_out(Path(args.out), args.resume)
         read_instances(Path(args.dataset))
-    if args.weights is not None:
-        check_weights_file(args.weights)
+    if args.weights is not None and (args.predict is not None or not args.resume):
+        check_weights_file(args.weights)  # a resumed run starts from its checkpoint, not from --weights
 
 
 def check_schedule_flags(args) -> None:
