@@ -235,7 +235,7 @@ def _pose_kernel(t, ang, stations, ends, walker, m, out):
             for k in range(3):
                 out[r, k, n] = _mount_sum(x3[r], y3[r], z2[r], m, k)
             out[r, 3, n] = pos[r] + _mount_sum(x3[r], y3[r], z2[r], m, 3)
-        out[3, 3, n] = 1.0
+        out[3, 0, n], out[3, 1, n], out[3, 2, n], out[3, 3, n] = 0.0, 0.0, 0.0, 1.0
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -315,7 +315,7 @@ class WalkClock:
         (4, 4), world_from_camera · camera_from (e.g. a LiDAR's mount). A view of a (4, 4, m) array: each
         entry's m values are contiguous."""
         t = np.ascontiguousarray(np.atleast_1d(np.asarray(t, dtype=np.float64)))
-        out = np.zeros((4, 4, len(t)))
+        out = np.empty((4, 4, len(t)))
         m = np.eye(4) if camera_from is None else np.ascontiguousarray(camera_from, dtype=np.float64)
         _pose_kernel(t, self.head_angles(t), self._stations, self._ends, self._walker, m, out)
         return out.transpose(2, 0, 1)

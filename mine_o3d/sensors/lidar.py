@@ -118,39 +118,26 @@ def _returns(labeller: Labeller, world_from_lidar: np.ndarray, lidar: Lidar, tim
     return out
 
 
-CHUNKS = 16  # _gather's parallel blocks of rays (the output is in ray order whatever their number)
-
-
-@njit(parallel=True, **JIT)
+@njit(**JIT)
 def _gather(t_hit, gid, axes, ring_of, time_of, lut_inst, lut_cls, lo, hi):
     """The returns with ``lo`` <= range <= ``hi`` (float32 bounds, as numpy compares), in ray order: xyz =
     d · range (float32), range, ring, instance and class (geometry ids clipped onto the tables' last entry, a
-    miss), and the time of each where ``time_of`` is not empty. Two passes over blocks of rays in parallel:
-    the returns each block has, then each block writes its own from its offset."""
+    miss), and the time of each where ``time_of`` is not empty. One pass (the pass is memory-bound: threads and
+    a counting pass first were slower), into arrays of the rays' count returned cut to the returns'."""
     n = t_hit.shape[0]
-    size = (n + CHUNKS - 1) // CHUNKS
-    count = np.zeros(CHUNKS + 1, np.int64)
-    for b in prange(CHUNKS):
-        for k in range(b * size, min(n, (b + 1) * size)):
-            if t_hit[k] >= lo and t_hit[k] <= hi:
-                count[b + 1] += 1
-    start = np.cumsum(count)
-    m = start[CHUNKS]
-    xyz, rng = np.empty((m, 3), np.float32), np.empty(m, np.float32)
-    ring, inst, cls = np.empty(m, np.uint16), np.empty(m, np.uint16), np.empty(m, np.uint8)
+    xyz, rng = np.empty((n, 3), np.float32), np.empty(n, np.float32)
+    ring, inst, cls = np.empty(n, np.uint16), np.empty(n, np.uint16), np.empty(n, np.uint8)
     timed = time_of.shape[0] > 0
-    t = np.empty(m if timed else 0, np.float32)
-    last = lut_inst.shape[0] - 1
-    for b in prange(CHUNKS):
-        j = start[b]
-        for k in range(b * size, min(n, (b + 1) * size)):
-            r = t_hit[k]
-            if r >= lo and r <= hi:
-                xyz[j, 0], xyz[j, 1], xyz[j, 2] = axes[0, k] * r, axes[1, k] * r, axes[2, k] * r
-                rng[j], ring[j] = r, ring_of[k]
-                g = min(gid[k], last)
-                inst[j], cls[j] = lut_inst[g], lut_cls[g]
-                if timed:
-                    t[j] = time_of[k]
-                j += 1
-    return xyz, rng, ring, inst, cls, t
+    t = np.empty(n if timed else 0, np.float32)
+    last, j = lut_inst.shape[0] - 1, 0
+    for k in range(n):
+        r = t_hit[k]
+        if r >= lo and r <= hi:
+            xyz[j, 0], xyz[j, 1], xyz[j, 2] = axes[0, k] * r, axes[1, k] * r, axes[2, k] * r
+            rng[j], ring[j] = r, ring_of[k]
+            g = min(gid[k], last)
+            inst[j], cls[j] = lut_inst[g], lut_cls[g]
+            if timed:
+                t[j] = time_of[k]
+            j += 1
+    return xyz[:j], rng[:j], ring[:j], inst[:j], cls[:j], t[:j] if timed else t
