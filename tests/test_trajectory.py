@@ -33,11 +33,15 @@ def test_walk_is_deterministic_finite_and_inside(tiny_dict):
 
 
 def test_walking_past_the_end_is_a_config_error(tiny_dict):
-    tiny_dict["trajectory"]["frames"] = 1000
+    """Both the walk and, before it makes the rock and the equipment, the scene build say so."""
     cfg = parse_config(tiny_dict)
     scene = build_scene(cfg)
-    with pytest.raises(ConfigError, match=r"trajectory\.frames: 1000 frames .* use at most \d+ frames"):
-        walk(cfg.trajectory, scene.samples, scene.profile, HeadNoise(0))
+    too_many = r"trajectory\.frames: 1000 frames .* use at most \d+ frames"
+    with pytest.raises(ConfigError, match=too_many):
+        walk(cfg.trajectory, scene.samples, scene.profile, HeadNoise(0), frames=1000)
+    tiny_dict["trajectory"]["frames"] = 1000
+    with pytest.raises(ConfigError, match=too_many):
+        build_scene(parse_config(tiny_dict))
 
 
 @pytest.mark.parametrize("omega_dt,zeta", [(1e-3, 0.05), (1.0, 0.8), (1e3, 0.05), (1e3, 20.0), (10.0, 20.0)])

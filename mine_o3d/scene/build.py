@@ -23,6 +23,7 @@ from .clutter import place_clutter
 from .colliders import WALKWAY, ColliderSet
 from .placement import place_object, walkway_colliders
 from .rock import rock_meshes, shotcrete_sections
+from .trajectory import check_walk_fits
 from .tunnel import check_bends, profile_from_config, tunnel_meshes
 
 STUFF_IDS = MappingProxyType({"floor": 1, "wall": 2, "roof": 3})
@@ -73,6 +74,7 @@ def build_scene(cfg, variation: int = 0) -> Scene:
     reach = rock.overbreak_m + rock.amplitude_m if rock.active else 0.0  # the rock's walls lie up to this outside
     check_bends(samples, replace(profile, width=profile.width + 2 * reach, height=profile.height + reach), centre)
     check_stations(cfg.objects, samples.length)
+    check_walk_fits(cfg.trajectory, samples.length)  # before the rock and the equipment are made
     table = class_table(cfg)
     colliders = ColliderSet()
     tr = cfg.trajectory

@@ -158,6 +158,19 @@ def _velocities(tr, samples: FrameSamples, t: np.ndarray, states: np.ndarray, h:
     return velocity, Rotation.from_matrix(step).as_rotvec() / (2 * h)
 
 
+def check_walk_fits(tr, length: float, frames: int | None = None) -> None:
+    """A walk of ``frames`` (default: the config's) frames must end half a metre before the end of a tunnel of
+    ``length`` m (the scene build asks first, before the rock and the equipment are made)."""
+    n = tr.frames if frames is None else frames
+    dt, end_margin = 1.0 / tr.fps, 0.5
+    if tr.start_station + tr.speed_mps * ((n - 1) * dt) > length - end_margin:
+        fit = int(np.floor((length - end_margin - tr.start_station) / max(tr.speed_mps * dt, 1e-12))) + 1
+        raise ConfigError(
+            f"trajectory.frames: {n} frames at {tr.speed_mps} m/s and {tr.fps} fps walk past the end of the "
+            f"{length:.1f} m tunnel; use at most {max(fit, 0)} frames, a lower speed or a higher fps"
+        )
+
+
 def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int | None = None,
          velocities: bool = False) -> Trajectory:
     """Poses for ``frames`` (default: the config's) frames of the walk; frame i is the
@@ -168,13 +181,7 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
     dt = 1.0 / tr.fps
     t = np.arange(n) * dt
     s = tr.start_station + tr.speed_mps * t
-    end_margin = 0.5
-    if s[-1] > samples.length - end_margin:
-        fit = int(np.floor((samples.length - end_margin - tr.start_station) / max(tr.speed_mps * dt, 1e-12))) + 1
-        raise ConfigError(
-            f"trajectory.frames: {n} frames at {tr.speed_mps} m/s and {tr.fps} fps walk past the end of the "
-            f"{samples.length:.1f} m tunnel; use at most {max(fit, 0)} frames, a lower speed or a higher fps"
-        )
+    check_walk_fits(tr, samples.length, n)
     centre, tan, bin_, lateral, up = _head_centres(tr, samples, t)
     if not np.all(profile.contains(lateral, up, margin=0.05)):
         raise GeometryError(
