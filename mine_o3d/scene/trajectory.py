@@ -46,6 +46,7 @@ from scipy.linalg import expm
 
 from ..core.errors import ConfigError, GeometryError
 from ..core.geometry import FrameSamples, camera_rotation, rot_x, rot_y, rot_z
+from ..core.jit import JIT
 
 
 @dataclass(frozen=True)
@@ -202,7 +203,7 @@ def walk(cfg_traj, samples: FrameSamples, profile, noise: HeadNoise, frames: int
     return Trajectory(times=t, stations=s, world_from_camera=poses, velocity=v, angular_velocity=w)
 
 
-@njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+@njit(parallel=True, **JIT)
 def _pose_kernel(t, ang, stations, ends, walker, m, out):
     """``out`` (4, 4, m) world_from_camera · ``m`` at times ``t`` (m,) with head angles ``ang`` (3, m), each
     time in scalars (the times in parallel): the eye position and tunnel frame of :func:`_head_centres`
@@ -245,7 +246,7 @@ def _pose_kernel(t, ang, stations, ends, walker, m, out):
         out[3, 0, n], out[3, 1, n], out[3, 2, n], out[3, 3, n] = 0.0, 0.0, 0.0, 1.0
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(**JIT)
 def _turn(a, b, angle):
     """Axes a, b (3-tuples) after a turn by ``angle`` in their plane: a·cos + b·sin, b·cos − a·sin."""
     c, sn = np.cos(angle), np.sin(angle)
@@ -253,7 +254,7 @@ def _turn(a, b, angle):
             (b[0] * c - a[0] * sn, b[1] * c - a[1] * sn, b[2] * c - a[2] * sn))
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(**JIT)
 def _hermite(t, dt, coeffs, out):
     """Head angles (3, m) at times ``t``: on frame interval k = ⌊t / dt⌋ (clipped to the walk's), the cubic
     ``coeffs[k]`` (3, 4) in u = (t − k·dt) / dt by Horner's rule."""
@@ -266,7 +267,7 @@ def _hermite(t, dt, coeffs, out):
             out[a, n] = ((c[3] * u + c[2]) * u + c[1]) * u + c[0]
 
 
-@njit(inline="always", cache=True, error_model="numpy", nogil=True)
+@njit(inline="always", **JIT)
 def _mount_sum(c0, c1, c2, m, k):
     """Σ_j c_j · m[j, k] over m's non-zero entries in order (a mount is mostly zeros and ones)."""
     acc, first = 0.0, True
@@ -274,7 +275,8 @@ def _mount_sum(c0, c1, c2, m, k):
         cj = c0 if j == 0 else c1 if j == 1 else c2
         if m[j, k] != 0.0:
             term = cj if m[j, k] == 1.0 else -cj if m[j, k] == -1.0 else cj * m[j, k]
-            acc, first = (term, False) if first else (acc + term, False)
+            acc = term if first else acc + term
+            first = False
     return acc
 
 

@@ -1,21 +1,22 @@
 """The compiled passes of optical flow (mine_o3d/products/flow.py's ``forward_flow``), by Numba, the cells in
 parallel: each cell's point projected into the next camera, the occlusion rays of the cells that land in the
-image, and the flow and its valid mask from the cast. The float operations are numpy's, in its order (float32
-where numpy's are)."""
+image (shortened by the tolerance, for an any-hit query), the flow and its valid mask from the query, and
+KITTI's 16-bit pixels. The projection and the flow are the float64 operations of the plain formulas, in their
+order; the rays are float32 as Open3D takes them."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
 
-from .sampling import JIT
+from ..core.jit import JIT
 
 
 @njit(parallel=True, **JIT)
 def project(d, rx, ry, rel, max_range):
     """(x, y, ok) of each cell (depth ``d``, centre ray (rx, ry, 1)): its point ``d · (rx, ry, 1)`` in the next
     camera's frame (``rel``: camera 1 from camera 0) divided by its depth, and whether the cell has a depth
-    within ``max_range`` and the point lies in front of the next camera within it (x = y = 0 where not)."""
+    within ``max_range`` and the point lies in front of the next camera within it (x, y mean nothing where not)."""
     n = d.shape[0]
     x, y, ok = np.empty(n), np.empty(n), np.empty(n, np.bool_)
     for i in prange(n):

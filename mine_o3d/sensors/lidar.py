@@ -22,8 +22,8 @@ import open3d as o3d
 from numba import njit, prange
 
 from ..config.lidar import Lidar
+from ..core.jit import JIT
 from .raycast import Labeller
-from .sampling import JIT
 
 
 @functools.lru_cache(maxsize=8)
@@ -40,8 +40,8 @@ def directions(lidar: Lidar) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.lru_cache(maxsize=8)
 def _axes(lidar: Lidar) -> np.ndarray:
-    """(3, n) float32 ray directions, one contiguous row per axis: every per-scan pass below runs over a
-    contiguous row of n floats (numpy is slow on (n, 3) arrays, whose innermost loop is 3 long)."""
+    """(3, n) float32 ray directions, one contiguous row per axis: what :func:`_rays` rotates and
+    :func:`_gather` scales by the range."""
     a = np.ascontiguousarray(directions(lidar)[0].T, dtype=np.float32)
     a.flags.writeable = False
     return a

@@ -6,12 +6,10 @@ through a table, float texels as they are, and the mip level of a ray's footprin
 from __future__ import annotations
 
 import math
-from types import MappingProxyType
 
 from numba import njit
 
-# every kernel's Numba options: machine code cached on disk, no division checks, the GIL released
-JIT = MappingProxyType({"cache": True, "error_model": "numpy", "nogil": True})
+from ..core.jit import JIT
 
 
 @njit(inline="always", **JIT)

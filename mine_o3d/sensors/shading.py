@@ -26,7 +26,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .sampling import JIT, nearest_level, trilinear
+from ..core.jit import JIT
+from .sampling import nearest_level, trilinear
 
 MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
 # a pixel wider than this many relief texels (25 cm) skips the relief: its mip levels there are averages
