@@ -5,11 +5,13 @@ to be annotated) go to ``hidden_annotations`` of ``instances.json``.
 
 An instance's amodal mask is what it would label with nothing else in the
 scene: the frame's own sample rays (every supersample, through the lens where
-one is set) cast against the instance alone, one small raycasting scene per
-instance, made on its first frame in view and kept for the variation. Only the
-rays that can reach it are cast: those whose direction lies inside the bounds
-seen from the camera of one of its pieces' convex hulls (slabs of PIECE_M
-along its longest axis; exact, also for a hull reaching behind the camera).
+one is set) asked against the instance alone whether they meet it within the
+view range (an any-hit query), one small raycasting scene per instance, made on
+its first frame in view and kept for the variation. Only the rays that can
+reach it are asked: those whose direction lies inside the bounds seen from the
+camera of one of its pieces' convex hulls (slabs of PIECE_M along its longest
+axis; exact, also for a hull reaching behind the camera), bounds found for
+every piece of every instance in one pass, the rays of all made in one product.
 A cell is in the mask when the instance is the majority of its samples there
 (ties to the miss, as the labels' rule gives), or when it is the cell's
 visible label: with supersampling a label can win a cell with half of its
@@ -63,24 +65,36 @@ def pieces_of(vertices: np.ndarray, triangles: np.ndarray) -> list[tuple[np.ndar
 
 def normalised_bounds(q: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """(lo, hi) of x/z and y/z over a polytope of camera-frame points ``q`` (k, 3) with ``edges``, for its part
-    in front of the camera (None: none is). The image of that part is the convex hull of the front vertices'
-    projections plus the cone of the points where edges cross z = 0: a crossing with x ≥ 0 (x ≤ 0) opens the
-    bounds to +∞ (−∞)."""
+    in front of the camera (None: none is): :func:`bounds_of` for one polytope."""
+    lo, hi, ok = bounds_of(q, np.array([0]), np.asarray(edges).reshape(-1, 2), np.zeros(len(edges), np.int64))
+    return (lo[0], hi[0]) if ok[0] else None
+
+
+def bounds_of(q: np.ndarray, starts: np.ndarray, edges: np.ndarray, edge_piece: np.ndarray):
+    """(lo (p, 2), hi (p, 2), ok (p,)): the bounds of x/z and y/z over the part in front of the camera of each
+    of p polytopes, whose camera-frame points are the runs of ``q`` (k, 3) from ``starts`` and whose ``edges``
+    (indices into ``q``) belong to ``edge_piece``; ok is False for a polytope with no point in front. The image
+    of that part is the convex hull of the front vertices' projections plus the cone of the points where edges
+    cross z = 0: a crossing with x ≥ 0 (x ≤ 0) opens the bounds to +∞ (−∞)."""
     z = q[:, 2]
     front = z > 0
-    if not front.any():
-        return None
-    xy = q[front, :2] / z[front, None]
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    if not front.all():
-        a, b = edges[:, 0], edges[:, 1]
-        cross = front[a] != front[b]
-        qa, qb = q[a[cross]], q[b[cross]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = q[:, :2] / z[:, None]
+    lo = np.minimum.reduceat(np.where(front[:, None], xy, np.inf), starts)
+    hi = np.maximum.reduceat(np.where(front[:, None], xy, -np.inf), starts)
+    ok = np.maximum.reduceat(front, starts)
+    a, b = edges[:, 0], edges[:, 1]
+    cross = front[a] != front[b]
+    if cross.any():
+        qa, qb, piece = q[a[cross]], q[b[cross]], edge_piece[cross]
         s = qa[:, 2] / (qa[:, 2] - qb[:, 2])
         c = qa[:, :2] + s[:, None] * (qb[:, :2] - qa[:, :2])
-        hi = np.where((c >= 0).any(axis=0), np.inf, hi)
-        lo = np.where((c <= 0).any(axis=0), -np.inf, lo)
-    return lo - MARGIN * (1 + np.abs(lo)), hi + MARGIN * (1 + np.abs(hi))
+        up, down = np.zeros((len(starts), 2), bool), np.zeros((len(starts), 2), bool)
+        np.logical_or.at(up, piece, c >= 0)
+        np.logical_or.at(down, piece, c <= 0)
+        hi, lo = np.where(up, np.inf, hi), np.where(down, -np.inf, lo)
+    with np.errstate(invalid="ignore"):  # ±∞ stays ±∞; a polytope with no front point is not ok
+        return lo - MARGIN * (1 + np.abs(lo)), hi + MARGIN * (1 + np.abs(hi)), ok
 
 
 def pose_matrix(pose: np.ndarray, origin: np.ndarray):
@@ -116,7 +130,7 @@ class Amodal(Product):
 
     def __init__(self, cfg, info):
         super().__init__(cfg, info)
-        self._shapes = None  # instance id → (hull points in the local frame, edges), made on the first frame
+        self._shapes = None  # every instance's pieces (hull points in the local frame, edges) as flat arrays
         self._scenes = {}  # instance id → a Labeller of that instance alone, made on its first frame in view
         self._dirs = None  # (rows, cols, 2) float32 sample directions, and their per-column / per-row ranges
 
@@ -128,9 +142,22 @@ class Amodal(Product):
         from ..sensors.raycast import grid_directions
 
         lab, things = work.labeller, set(self.info.thing_ids)
-        self._shapes = {o.id: pieces_of((o.mesh.vertices - lab.origin).astype(np.float32).astype(np.float64),
-                                        o.mesh.triangles)
-                        for o in work.scene.objects if o.id in things and len(o.mesh.triangles)}
+        shapes = [(o.id, pieces_of((o.mesh.vertices - lab.origin).astype(np.float32).astype(np.float64),
+                                   o.mesh.triangles))
+                  for o in work.scene.objects if o.id in things and len(o.mesh.triangles)]
+        if not shapes:
+            self._shapes = (None, None, None, None, [])
+            return
+        pts, edges, edge_piece, starts, first = [], [], [], [], [0]
+        for _, pieces in shapes:
+            for hull, e in pieces:
+                starts.append(sum(map(len, pts)))
+                edges.append(e + starts[-1])
+                edge_piece.append(np.full(len(e), len(starts) - 1))
+                pts.append(hull)
+            first.append(len(starts))
+        self._shapes = (np.concatenate(pts), np.array(starts), np.concatenate(edges), np.concatenate(edge_piece),
+                        [(i, first[k], first[k + 1]) for k, (i, _) in enumerate(shapes)])
         d = grid_directions(work.intr, lab.cols, lab.rows, work.lens).astype(np.float32)[..., :2]
         self._dirs = (d, d[..., 0].min(axis=0), d[..., 0].max(axis=0), d[..., 1].min(axis=1), d[..., 1].max(axis=1))
 
@@ -145,67 +172,75 @@ class Amodal(Product):
             self._scenes[i] = Labeller(scene, Intrinsics(*ONE_RAY), (1, 1), threads=work.threads)
         return self._scenes[i]
 
-    def _block(self, lo: np.ndarray, hi: np.ndarray, s: int):
-        """(r0, r1, c0, c1) of the samples, whole cells, whose rays may lie inside [lo, hi]; None: none."""
-        _, cmin, cmax, rmin, rmax = self._dirs
-        cols = np.flatnonzero((cmax >= lo[0]) & (cmin <= hi[0]))
-        rows = np.flatnonzero((rmax >= lo[1]) & (rmin <= hi[1]))
-        if not len(cols) or not len(rows):
-            return None
-        return rows[0] // s * s, -(-(rows[-1] + 1) // s) * s, cols[0] // s * s, -(-(cols[-1] + 1) // s) * s
-
     def capture(self, work, f: int) -> dict:
         if self._shapes is None:
             self._setup(work)
         lab, pose, s = work.labeller, work.traj.world_from_camera[f], work.labeller.supersample
         rot, o32 = pose[:3, :3], (pose[:3, 3] - lab.origin).astype(np.float32).astype(np.float64)
         far = np.inf if lab.max_range is None else lab.max_range
-        m, out = pose_matrix(pose, lab.origin), {}
-        for i, pieces in self._shapes.items():
-            wanted = self._wanted(pieces, rot, o32, far, s, work.lens is not None)
-            if wanted is None:
-                continue
-            (r0, r1, c0, c1), mask = wanted
-            hit = self._cast(work, i, self._dirs[0][r0:r1, c0:c1], mask, m, far)
+        out = {}
+        if not self._shapes[4]:
+            return {"amodal": out}
+        blocks, bounds = self._blocks(rot, o32, far, s)
+        wanted = []
+        for i, p0, p1 in self._shapes[4]:
+            w = self._wanted(blocks[p0:p1], bounds[0][p0:p1], bounds[1][p0:p1], work.lens is not None)
+            if w is not None:
+                (r0, r1, c0, c1), mask = w
+                dirs = self._dirs[0][r0:r1, c0:c1]
+                wanted.append((i, w, (dirs if mask.all() else dirs[mask]).reshape(-1, 2)))
+        if not wanted:
+            return {"amodal": out}
+        rays = rays_of(np.concatenate([xy for *_, xy in wanted]), pose_matrix(pose, lab.origin))
+        n = 0
+        for i, ((r0, r1, c0, c1), mask), xy in wanted:  # each instance's rays against the instance alone
+            hit = self._alone(work, i).occluded(rays[n : n + len(xy)], work.threads, tfar=far)
+            n += len(xy)
+            if len(xy) != mask.size:
+                hit, sparse = np.zeros(mask.shape, bool), hit
+                hit[mask] = sparse
+            hit = hit.reshape(mask.shape)
             count = hit if s == 1 else hit.reshape((r1 - r0) // s, s, (c1 - c0) // s, s).sum(axis=(1, 3))
             out[i] = (r0 // s, c0 // s, 2 * count > s * s)  # the majority of the s² samples; a tie is a miss
         return {"amodal": out}
 
-    def _wanted(self, pieces, rot, o32, far: float, s: int, lens: bool):
-        """((r0, r1, c0, c1), mask): the samples (whole cells) whose rays may reach one of ``pieces`` seen from
-        the camera at ``o32`` turned by ``rot``, and which of them to cast (None: none may)."""
-        found = []
-        for pts, edges in pieces:
-            q = (pts - o32) @ rot
-            bounds = normalised_bounds(q, edges) if q[:, 2].min() <= far else None
-            block = None if bounds is None else self._block(*bounds, s)
-            if block is not None:
-                found.append((bounds, block))
-        if not found:
+    def _blocks(self, rot, o32, far: float, s: int):
+        """Of every piece of every instance, seen from the camera at ``o32`` turned by ``rot``: (blocks (p, 4)
+        int: r0, r1, c0, c1 of the samples, whole cells, whose rays may reach it, r0 = −1 where none may;
+        (lo, hi) its bounds, :func:`bounds_of`), in one pass over all pieces."""
+        pts, starts, edges, edge_piece, _ = self._shapes
+        _, cmin, cmax, rmin, rmax = self._dirs
+        q = (pts - o32) @ rot
+        lo, hi, ok = bounds_of(q, starts, edges, edge_piece)
+        ok &= np.minimum.reduceat(q[:, 2], starts) <= far
+        with np.errstate(invalid="ignore"):  # the bounds of a piece that is not ok may be NaN: its rows are dropped
+            cols = (cmax >= lo[:, :1]) & (cmin <= hi[:, :1])
+            rows = (rmax >= lo[:, 1:]) & (rmin <= hi[:, 1:])
+        ok &= cols.any(axis=1) & rows.any(axis=1)
+        c0, c1 = cols.argmax(axis=1), cols.shape[1] - cols[:, ::-1].argmax(axis=1)
+        r0, r1 = rows.argmax(axis=1), rows.shape[1] - rows[:, ::-1].argmax(axis=1)
+        blocks = np.stack([r0 // s * s, -(-r1 // s) * s, c0 // s * s, -(-c1 // s) * s], axis=1)
+        blocks[~ok, 0] = -1
+        return blocks, (lo, hi)
+
+    def _wanted(self, blocks: np.ndarray, lo: np.ndarray, hi: np.ndarray, lens: bool):
+        """((r0, r1, c0, c1), mask): the samples (whole cells) whose rays may reach one of an instance's pieces
+        (their ``blocks`` and bounds from :meth:`_blocks`), and which of them to cast (None: none may)."""
+        keep = blocks[:, 0] >= 0
+        if not keep.any():
             return None
-        r0, c0 = min(b[0] for _, b in found), min(b[2] for _, b in found)
-        r1, c1 = max(b[1] for _, b in found), max(b[3] for _, b in found)
+        blocks, lo, hi = blocks[keep], lo[keep], hi[keep]
+        r0, r1 = int(blocks[:, 0].min()), int(blocks[:, 1].max())
+        c0, c1 = int(blocks[:, 2].min()), int(blocks[:, 3].max())
         mask = np.zeros((r1 - r0, c1 - c0), bool)
-        for (lo, hi), (a0, a1, b0, b1) in found:
+        for (a0, a1, b0, b1), low, high in zip(blocks.tolist(), lo, hi):
             if lens:  # distorted directions are not separable: the rays inside the bounds
                 d = self._dirs[0][a0:a1, b0:b1]
-                mask[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] |= ((d[..., 0] >= lo[0]) & (d[..., 0] <= hi[0])
-                                                               & (d[..., 1] >= lo[1]) & (d[..., 1] <= hi[1]))
+                mask[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] |= ((d[..., 0] >= low[0]) & (d[..., 0] <= high[0])
+                                                               & (d[..., 1] >= low[1]) & (d[..., 1] <= high[1]))
             else:
                 mask[a0 - r0 : a1 - r0, b0 - c0 : b1 - c0] = True
         return ((r0, r1, c0, c1), mask) if mask.any() else None
-
-    def _cast(self, work, i: int, dirs: np.ndarray, mask: np.ndarray, m, far: float) -> np.ndarray:
-        """Which samples of a block (their directions ``dirs``) hit instance ``i`` alone within the view range;
-        only those of ``mask`` are cast, with the labels' rays (pose matrix ``m``)."""
-        whole = bool(mask.all())
-        xy = (dirs if whole else dirs[mask]).reshape(-1, 2)
-        t_hit = self._alone(work, i).cast_raw(rays_of(xy, m), work.threads)["t_hit"].numpy()
-        if whole:
-            return (t_hit <= far).reshape(mask.shape)
-        hit = np.zeros(mask.shape, bool)
-        hit[mask] = t_hit <= far
-        return hit
 
     def write(self, frame: Frame) -> dict[str, str]:
         info, inst = self.info, frame.maps["instance"]

@@ -189,10 +189,10 @@ class Labeller:
         ``threads`` threads (default: the Labeller's; 0: every core)."""
         return self._rs.cast_rays(rays, nthreads=self.threads if threads is None else threads)
 
-    def occluded(self, rays: o3d.core.Tensor, threads: int | None = None) -> np.ndarray:
-        """(n,) bool: whether each ray meets a surface within t ∈ [0, 1] (Open3D's test_occlusions, an any-hit
-        query: cheaper than :meth:`cast_raw`), on ``threads`` threads (default: the Labeller's)."""
-        return self._rs.test_occlusions(rays, tnear=0.0, tfar=1.0,
+    def occluded(self, rays: o3d.core.Tensor, threads: int | None = None, tfar: float = 1.0) -> np.ndarray:
+        """(n,) bool: whether each ray meets a surface within t ∈ [0, ``tfar``] (Open3D's test_occlusions, an
+        any-hit query: cheaper than :meth:`cast_raw`), on ``threads`` threads (default: the Labeller's)."""
+        return self._rs.test_occlusions(rays, tnear=0.0, tfar=tfar,
                                         nthreads=self.threads if threads is None else threads).numpy().astype(bool)
 
     def id_tables(self) -> tuple[np.ndarray, np.ndarray]:
