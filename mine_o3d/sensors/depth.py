@@ -30,6 +30,9 @@ from types import MappingProxyType
 
 import cv2
 import numpy as np
+from numba import njit, prange
+
+from ..core.jit import JIT
 
 
 @dataclass(frozen=True)
@@ -174,16 +177,31 @@ def _noisy(model: DepthSensor, z: np.ndarray, focal_px: float, rng: np.random.Ge
     """Range noise of the model's kind on float32 z-depths (hits), float32; 0 where the disparity is ≤ 0."""
     n = rng.standard_normal(z.shape, dtype=np.float32)
     if model.kind == "tof":
-        n *= np.float32(model.range_std_per_m) * z + np.float32(model.range_std_m)
-        return n + z
-    fb = np.float32(focal_px * model.baseline_m)
-    d = n * np.float32(model.disparity_std_px)
-    d += fb / z
-    if model.disparity_step_px > 0:
-        d *= np.float32(1.0 / model.disparity_step_px)
-        np.round(d, out=d)
-        d *= np.float32(model.disparity_step_px)
-    return np.divide(fb, d, out=np.zeros_like(d), where=d > 0)
+        _tof_noise(n, z, np.float32(model.range_std_per_m), np.float32(model.range_std_m))
+    else:
+        step = model.disparity_step_px
+        _disparity_noise(n, z, np.float32(focal_px * model.baseline_m), np.float32(model.disparity_std_px),
+                         np.float32(1.0 / step if step > 0 else 0.0), np.float32(step), step > 0)
+    return n
+
+
+@njit(parallel=True, **JIT)
+def _tof_noise(n, z, per_m, std):
+    """In place: n (float32 standard normals) → z + n · (per_m · z + std), float32 ops in that order."""
+    for i in prange(n.shape[0]):
+        n[i] = n[i] * (per_m * z[i] + std) + z[i]
+
+
+@njit(parallel=True, **JIT)
+def _disparity_noise(n, z, fb, std, inv_step, step, quantise):
+    """In place: n (float32 standard normals) → the depth fb / d of the disparity d = n · std + fb / z,
+    rounded (half to even) to multiples of ``step`` when ``quantise``; 0 where d ≤ 0. Float32 ops in that
+    order."""
+    for i in prange(n.shape[0]):
+        d = n[i] * std + fb / z[i]
+        if quantise:
+            d = np.float32(np.rint(d * inv_step)) * step
+        n[i] = fb / d if d > 0 else np.float32(0.0)
 
 
 @functools.lru_cache(maxsize=8)
@@ -200,21 +218,6 @@ def _rays(shape: tuple[int, int], k: tuple) -> tuple[np.ndarray, np.ndarray, np.
     return x, y, r2
 
 
-def _differences(a: np.ndarray, axis: int) -> np.ndarray:
-    """np.gradient of a 2-D float32 array along ``axis`` times 2 inside (a[i + 1] − a[i − 1]) and times 1 at
-    the two ends (one-sided): :func:`_facing`'s test is homogeneous in each pixel's differences, so the factor
-    never shows."""
-    g = np.empty_like(a)
-    a_, g_ = (a, g) if axis == 1 else (a.T, g.T)
-    if a_.shape[1] < 2:
-        g_[:] = 0.0
-        return g
-    np.subtract(a_[:, 2:], a_[:, :-2], out=g_[:, 1:-1])
-    np.subtract(a_[:, 1], a_[:, 0], out=g_[:, 0])
-    np.subtract(a_[:, -1], a_[:, -2], out=g_[:, -1])
-    return g
-
-
 def _facing(z: np.ndarray, K: np.ndarray, cos_min: float) -> np.ndarray:
     """Whether the angle between each pixel's ray r and the surface normal n estimated from the depth map (the
     cross product of the back-projected points' gradients along the grid, as np.gradient gives them) is within
@@ -223,37 +226,71 @@ def _facing(z: np.ndarray, K: np.ndarray, cos_min: float) -> np.ndarray:
     With p = (x z, y z, z) for the z = 1 ray r = (x, y, 1) (x a function of the column, y of the row), the
     gradients along the columns and the rows are (∂(xz), y ∂z, ∂z) and (x ∂'z, ∂'(yz), ∂'z). With
     A = ∂(xz) − x ∂z and B = ∂'(yz) − y ∂'z their cross product is n = (−∂z B, −∂'z A, AB + A y ∂'z + B x ∂z)
-    and n · r = AB: four 2-D differences instead of two gradients of the (rows, cols, 3) points, tested
-    squared (no square roots)."""
+    and n · r = AB, tested squared (no square roots). The differences are np.gradient's times 2 inside
+    (a[i + 1] − a[i − 1]) and times 1 at the two ends (one-sided): the test is homogeneous in each pixel's
+    differences, so the factor never shows."""
     x, y, r2 = _rays(z.shape, (float(K[0, 0]), float(K[0, 2]), float(K[1, 1]), float(K[1, 2])))
-    gz_c, gz_r = _differences(z, 1), _differences(z, 0)
-    p, q = x * gz_c, y * gz_r
-    a = _differences(x * z, 1)
-    a -= p
-    b = _differences(y * z, 0)
-    b -= q
-    ab = a * b
-    nz = ab + a * q
-    nz += b * p
-    gz_c *= b
-    gz_r *= a
-    nn = gz_c * gz_c
-    nn += gz_r * gz_r
-    nn += nz * nz
-    r2nn = r2 * nn
-    r2nn *= np.float32(cos_min * cos_min)
-    return (ab * ab >= r2nn) & (nn > 0)
+    out = np.empty(z.shape, np.bool_)
+    _facing_kernel(np.ascontiguousarray(z, dtype=np.float32), x[0], y[:, 0], r2, np.float32(cos_min * cos_min), out)
+    return out
+
+
+@njit(inline="always", **JIT)
+def _ends(k, n):
+    """The neighbours (lo, hi) of index k of n taken by a difference: k ± 1 inside, one-sided at the ends."""
+    return max(k - 1, 0), min(k + 1, n - 1)
+
+
+@njit(parallel=True, **JIT)
+def _facing_kernel(z, x, y, r2, cos2, out):
+    """:func:`_facing` per pixel, float32 ops in this order (a difference of one value is 0)."""
+    rows, cols = z.shape
+    for i in prange(rows):
+        i0, i1 = _ends(i, rows)
+        yi = y[i]
+        for j in range(cols):
+            j0, j1 = _ends(j, cols)
+            gc = z[i, j1] - z[i, j0]
+            gr = z[i1, j] - z[i0, j]
+            p, q = x[j] * gc, yi * gr
+            a = (x[j1] * z[i, j1] - x[j0] * z[i, j0]) - p
+            b = (y[i1] * z[i1, j] - y[i0] * z[i0, j]) - q
+            ab = a * b
+            nz = ab + a * q
+            nz = nz + b * p
+            gc, gr = gc * b, gr * a
+            nn = gc * gc
+            nn = nn + gr * gr
+            nn = nn + nz * nz
+            out[i, j] = ab * ab >= (r2[i, j] * nn) * cos2 and nn > 0
 
 
 def _edges(z: np.ndarray, hit: np.ndarray, jump: float, width: int) -> np.ndarray:
     """Pixels within ``width`` of a depth discontinuity (a jump over ``jump`` × z, or a hit beside a miss)."""
-    zz = np.where(hit, z, np.float32(0.0))
-    e = np.zeros(z.shape, bool)
-    j = np.float32(jump)
-    for a, b, ea, eb in ((zz[:-1], zz[1:], e[:-1], e[1:]), (zz[:, :-1], zz[:, 1:], e[:, :-1], e[:, 1:])):
-        big = np.abs(a - b) > j * np.maximum(np.minimum(a, b), np.float32(1e-6))
-        ea |= big  # views of e: both sides of the jump
-        eb |= big
+    e = np.empty(z.shape, np.uint8)
+    _jumps(np.ascontiguousarray(z, dtype=np.float32), np.ascontiguousarray(hit), np.float32(jump), e)
     if width > 1:
-        e = cv2.dilate(e.view(np.uint8), np.ones((2 * width - 1, 2 * width - 1), np.uint8)).view(bool)
-    return e & hit
+        e = cv2.dilate(e, np.ones((2 * width - 1, 2 * width - 1), np.uint8))
+    return e.view(bool) & hit
+
+
+@njit(inline="always", **JIT)
+def _jump(a, b, j):
+    """Whether depths a, b (0: no hit) differ by more than ``j`` × the nearer one (float32)."""
+    return abs(a - b) > j * max(min(a, b), np.float32(1e-6))
+
+
+@njit(parallel=True, **JIT)
+def _jumps(z, hit, j, e):
+    """``e`` (uint8 0/1): the pixels on either side of a :func:`_jump` to the next row or column."""
+    rows, cols = z.shape
+    zero = np.float32(0.0)
+    for i in prange(rows):
+        for k in range(cols):
+            c = z[i, k] if hit[i, k] else zero
+            big = False
+            for di, dk in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                r, q = i + di, k + dk
+                if 0 <= r < rows and 0 <= q < cols:
+                    big = big or _jump(c, z[r, q] if hit[r, q] else zero, j)
+            e[i, k] = big
