@@ -130,6 +130,24 @@ def test_the_same_bytes_on_any_number_of_threads():
     assert images[0].mean() > 2  # a lit picture, not a black one
 
 
+def test_the_compiled_kernels_take_the_processs_raycast_threads():
+    """A helper process of a local run gets a share of the cores: its Numba kernels (flow, LiDAR, depth sensor,
+    renderer) take the same share as its raycasts, and 0 gives them every core again."""
+    import numba
+
+    from mine_o3d.run.work import SceneWork
+
+    work = SceneWork.build(_cfg(), 0, threads=1)
+    try:
+        assert numba.get_num_threads() == 1
+        work.threads = 0
+        assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS
+        work.threads = 1
+        assert numba.get_num_threads() == 1
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
 def test_shadow_rays_at_every_other_pixel_agree_with_a_ray_at_every_pixel():
     """The shadows: coarse rays (every other row and column) decide the pixels between them where they
     agree; against a ray for every ask, at most a few pixels in a thousand differ, and shadows there are."""

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..config import Config
+from ..core.jit import use_threads
 from ..dataset.records import record_path
 from ..products import LABEL_MAPS, RGB_MAPS, Frame, SceneInfo, needs_of, products_for
 from ..scene.variation import Variation, build_variation
@@ -59,6 +60,7 @@ class SceneWork:
         self.intr, self.scene, self.traj = variation.intrinsics, variation.scene, variation.walk
         self.lens = lens_of(cfg, self.intr)  # None for a pinhole; its tables are made once, on first use
         self._threads = threads
+        use_threads(threads)
         self.products = tuple(p(cfg, self.info(None)) for p in products_for(cfg, extra))
         self.needs = needs_of(self.products)
         self.labeller: Labeller | None = None
@@ -111,6 +113,7 @@ class SceneWork:
     @threads.setter
     def threads(self, n: int) -> None:
         self._threads = n
+        use_threads(n)  # the compiled kernels (flow, LiDAR, depth sensor, renderer) take the same share
         if self.labeller is not None:
             self.labeller.threads = n
 

@@ -20,6 +20,7 @@ import numpy as np
 import open3d as o3d
 
 from ..core.geometry import vertex_normals
+from ..core.jit import use_threads
 from ..core.o3d_convert import projected_uvs
 from ..core.seeds import STREAM_SHADING, rng_for
 from ..core.types import Intrinsics, Scene
@@ -168,10 +169,7 @@ class RayRenderer:
     def render(self, world_from_camera: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 linear RGB of the pose (after the labeller's cast of it, when the grid is shared);
         with render.antialias s > 1, the pixels on an outline or a depth step are the mean of s×s rays."""
-        if self.lab.threads:
-            from numba import set_num_threads
-
-            set_num_threads(self.lab.threads)
+        use_threads(self.lab.threads)
         self._prim_tables()
         h = self.hits(world_from_camera)
         rot = np.ascontiguousarray(world_from_camera[:3, :3], np.float32)
