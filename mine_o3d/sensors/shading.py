@@ -153,16 +153,16 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
 @njit(**JIT)
 def coarse_asks(need, width):
     """Flat indices (pixel · lamps + lamp) of the asks at even rows and even columns: the first shadow rays."""
-    lamps = need.shape[1]
+    n, lamps = need.shape
     count = 0
-    for i in range(need.shape[0]):
-        if (i // width) % 2 == 0 and (i % width) % 2 == 0:
+    for r in range(0, (n + width - 1) // width, 2):
+        for i in range(r * width, min(r * width + width, n), 2):
             for j in range(lamps):
                 count += need[i, j] == ASK
     out = np.empty(count, np.int64)
     k = 0
-    for i in range(need.shape[0]):
-        if (i // width) % 2 == 0 and (i % width) % 2 == 0:
+    for r in range(0, (n + width - 1) // width, 2):
+        for i in range(r * width, min(r * width + width, n), 2):
             for j in range(lamps):
                 if need[i, j] == ASK:
                     out[k] = i * lamps + j
