@@ -12,8 +12,8 @@ pre-built rays for the same poses, on the same threads; a sweep adds the walk's
 poses at its column times, building its rays and the labelled, timed returns;
 a one-pose scan its rays and returns. In each of ``--rounds`` rounds every scan
 is cast raw and then ours, one after the other (both under the same moment's
-load); a ratio is the median of the rounds' ratios, and the block records the
-load average. Target ratio >= 0.8. The last column adds writing each sweep's
+load); a ratio is the median of the rounds' ratios (the sweep's also with the least and the greatest
+round), and the block records the load average. Target ratio >= 0.8. The last column adds writing each sweep's
 PLY (not part of the ratio).
 """
 
@@ -59,7 +59,8 @@ def timed(lab: Labeller, rays: o3d.core.Tensor, ours, *args) -> tuple[float, flo
 
 
 def rates(lab: Labeller, clock: WalkClock, starts: np.ndarray, lidar, rounds: int) -> list[float]:
-    """[raw sweeps/s, sweeps/s, sweep ratio, one-pose ratio, sweeps/s with the PLY written], medians of rounds."""
+    """[raw sweeps/s, sweeps/s, sweep ratio, one-pose ratio, sweeps/s with the PLY written], medians of rounds,
+    then the least and the greatest sweep ratio of the rounds."""
     col = column_times(lidar)[0]
 
     def sweep_poses(t):
@@ -86,7 +87,7 @@ def rates(lab: Labeller, clock: WalkClock, starts: np.ndarray, lidar, rounds: in
             for k, s in enumerate(starts):
                 write_scan_ply(Path(tmp) / f"{k}.ply", swept(s))
             written.append(len(starts) / (time.perf_counter() - t0))
-    return [float(np.median(x)) for x in (raw, ours, ratio, ratio_one, written)]
+    return [float(np.median(x)) for x in (raw, ours, ratio, ratio_one, written)] + [min(ratio), max(ratio)]
 
 
 def main() -> None:
@@ -103,15 +104,16 @@ def main() -> None:
     rows, load = [], os.getloadavg()[0]
     for name, lidar in PRESETS.items():
         starts = np.linspace(0.0, var.walk.times[-1] - 1.0 / lidar.rate_hz, n)
-        r_raw, r_ours, ratio, ratio_one, r_written = rates(lab, clock, starts, lidar, rounds)
+        r_raw, r_ours, ratio, ratio_one, r_written, low, high = rates(lab, clock, starts, lidar, rounds)
         rows.append([name, str(lidar.channels * lidar.azimuths), f"{r_raw:.1f}", f"{r_ours:.1f}", f"{ratio:.2f}",
-                     f"{ratio_one:.2f}", f"{r_written:.1f}"])
+                     f"{low:.2f}–{high:.2f}", f"{ratio_one:.2f}", f"{r_written:.1f}"])
         print(" | ".join(rows[-1]), flush=True)
         load = max(load, os.getloadavg()[0])
     publish("lidar", f"### LiDAR scans against raw `cast_rays` ({n} scans of trajectories/mapping.yaml, whole scene, "
                      f"{rounds} alternating rounds; load average up to {load:.1f} on {os.cpu_count()} cores)",
             table(["preset", "rays per scan", "raw sweeps/s", "mine_o3d sweeps/s (poses, rays, returns)",
-                   "sweep ratio (median of rounds)", "one-pose scan ratio", "sweeps/s with PLY written"], rows))
+                   "sweep ratio (median of rounds)", "sweep ratio, rounds' range", "one-pose scan ratio",
+                   "sweeps/s with PLY written"], rows))
 
 
 if __name__ == "__main__":
