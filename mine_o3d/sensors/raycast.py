@@ -199,14 +199,6 @@ class Labeller:
         """(instance id uint16, category id uint8) per geometry id, the last entry for a miss (clip onto it)."""
         return self._lut_instance, self._lut_class
 
-    def ids_of(self, geometry_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(instance ids uint16, category ids uint8) of :meth:`cast_raw`'s geometry ids (0 for a miss)."""
-        g = np.asarray(geometry_ids)
-        if self._lut16 is not None and g.size:  # as in cast: uint16 ids through OpenCV's LUT, no int64 indices
-            g16 = g.astype(np.uint16)
-            return cv2.LUT(g16, self._lut16[0]).reshape(g.shape), cv2.LUT(g16, self._lut16[1]).reshape(g.shape)
-        return (np.take(self._lut_instance, g, mode="clip"), np.take(self._lut_class, g, mode="clip"))
-
     def cast(self, world_from_camera: np.ndarray, station: float | None = None) -> Labels:
         """Labels for one pose. ``station`` (metres along the centreline, if the
         caller knows it) spares the culling window a nearest-sample search."""
