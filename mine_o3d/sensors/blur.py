@@ -28,18 +28,21 @@ def per_channel(v: float) -> tuple[float, float, float, float]:
 
 
 class Buffers:
-    """Work arrays kept from frame to frame, by name and shape: a fresh
-    640×480×3 float32 array costs its page faults on every frame."""
+    """Work arrays kept from frame to frame, by name and dtype: a fresh
+    640×480×3 float32 array costs its page faults on every frame. A name asked
+    with a shape gets the start of the largest array it has been given, so a
+    name whose size changes from frame to frame (the shadow rays of the
+    ray-shaded renderer) keeps one array too."""
 
     def __init__(self):
         self._arrays: dict[tuple, np.ndarray] = {}
 
     def __call__(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        key = (name, tuple(shape), np.dtype(dtype).str)
+        key, size = (name, np.dtype(dtype).str), int(np.prod(shape))
         a = self._arrays.get(key)
-        if a is None:
-            a = self._arrays[key] = np.empty(shape, dtype)
-        return a
+        if a is None or a.size < size:
+            a = self._arrays[key] = np.empty(size, dtype)
+        return a[:size].reshape(shape)
 
 
 @dataclass(frozen=True)

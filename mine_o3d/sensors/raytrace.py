@@ -27,6 +27,7 @@ from ..core.types import Intrinsics, Scene
 from ..scene.lighting import Lighting, scene_appearance
 from ..scene.materials import STUFF, Look
 from . import shading
+from .blur import Buffers
 from .raycast import Labeller, grid_directions
 from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_set
 
@@ -73,7 +74,7 @@ class RayRenderer:
         self._lights(scene)
         self.cap_scale = 1.0
         self._window = None
-        self._arrays = {}  # the work arrays of _shade, kept from frame to frame (see _work)
+        self._buf = Buffers()  # the work arrays of _shade, kept from frame to frame
         self.shadow_rays = 0  # cast so far (bench/rgb.py reports them per frame)
 
     # ------------------------------------------------------------ set-up
@@ -184,9 +185,9 @@ class RayRenderer:
         """(n, 3) uint8 linear light of the hits ``h`` of rays ``dxy`` (camera-frame (x, y), z = 1);
         ``width``: the rays are an image of that width (shadow rays coarse to fine), None: any set."""
         n = h["gid"].shape[0]
-        pos, nrm, geo, base = (self._work(k, (n, 3), np.float32) for k in ("pos", "nrm", "geo", "base"))
-        rough, metal = (self._work(k, (n,), np.float32) for k in ("rough", "metal"))
-        hit = self._work("hit", (n,), np.bool_)
+        pos, nrm, geo, base = (self._buf(k, (n, 3), np.float32) for k in ("pos", "nrm", "geo", "base"))
+        rough, metal = (self._buf(k, (n,), np.float32) for k in ("rough", "metal"))
+        hit = self._buf("hit", (n,), np.bool_)
         shading.surface(h["gid"], h["prim"], h["uv"], h["t"], dxy, rot, org,
                         np.float32(self.lab.max_range or np.inf), self.prim_base, self.prim_map, self.tri_vert,
                         self.vpos, self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_uvd,
@@ -197,7 +198,7 @@ class RayRenderer:
         lt = self.lighting
         cap = np.asarray(lt.cap_lamp_color, np.float32) * np.float32(
             lt.cap_lamp_intensity * self.cap_scale * FILAMENT_EXPOSURE / np.pi)
-        need = self._work("need", (n, len(lamps)), np.uint8)
+        need = self._buf("need", (n, len(lamps)), np.uint8)
         lp, li = self.lamp_pos[lamps], self.lamp_int[lamps]
         r2, cap_dir = np.float32(LAMP_RADIUS_M**2), rot[:, 2].copy()
         if len(lamps) and not lt.unlit:
@@ -215,15 +216,6 @@ class RayRenderer:
         shading.shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap, self.cap_cones,
                       np.float32(CAP_RADIUS_M**2), lp, li, r2, need, self.ambient, bool(lt.unlit), out)
         return out
-
-    def _work(self, name: str, shape: tuple, dtype) -> np.ndarray:
-        """A work array of ``shape``, the start of one kept from frame to frame: a fresh array of megabytes
-        costs the first touch of every page again each frame, a reused one none."""
-        size = int(np.prod(shape))
-        buf = self._arrays.get(name)
-        if buf is None or buf.size < size:
-            buf = self._arrays[name] = np.empty(size, dtype)
-        return buf[:size].reshape(shape)
 
     def _smooth_edges(self, out: np.ndarray, h: dict, world_from_camera, rot, org) -> None:
         """Replace the outline and depth-step pixels of ``out`` by the mean of their s×s sub-pixel rays."""
@@ -267,7 +259,7 @@ class RayRenderer:
     def _cast_asks(self, flat: np.ndarray, need: np.ndarray, pos, geo, lamp_pos) -> None:
         if not len(flat):
             return
-        rays = self._work("rays", (len(flat), 6), np.float32)
+        rays = self._buf("rays", (len(flat), 6), np.float32)
         shading.shadow_rays(flat, need.shape[1], pos, geo, lamp_pos, np.float32(LAMP_HOUSING_M), rays)
         blocked = self.lab.occluded(o3d.core.Tensor.from_numpy(rays))
         need.reshape(-1)[flat] = np.where(blocked, shading.HIDDEN, shading.SEEN)
