@@ -22,6 +22,7 @@ amodal mask always contains the visible one.
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 
@@ -119,6 +120,18 @@ def rays_of(xy: np.ndarray, m):
     return o3d.core.Tensor(h).matmul(m)
 
 
+class Pieces(NamedTuple):
+    """Every piece (:func:`pieces_of`) of every instance as flat arrays: the hulls' points (k, 3) in the local
+    frame, the start of each piece's run of them (p,), their edges (e, 2) as indices into the points and the
+    piece of each edge (e,), and (instance id, first piece, end piece) per instance."""
+
+    points: np.ndarray
+    starts: np.ndarray
+    edges: np.ndarray
+    edge_piece: np.ndarray
+    instances: list
+
+
 class Amodal(Product):
     name = "amodal"
     key = "outputs.amodal"
@@ -130,7 +143,7 @@ class Amodal(Product):
 
     def __init__(self, cfg, info):
         super().__init__(cfg, info)
-        self._shapes = None  # every instance's pieces (hull points in the local frame, edges) as flat arrays
+        self._shapes: Pieces | None = None  # made on the first frame
         self._scenes = {}  # instance id → a Labeller of that instance alone, made on its first frame in view
         self._dirs = None  # (rows, cols, 2) float32 sample directions, and their per-column / per-row ranges
 
@@ -146,7 +159,8 @@ class Amodal(Product):
                                    o.mesh.triangles))
                   for o in work.scene.objects if o.id in things and len(o.mesh.triangles)]
         if not shapes:
-            self._shapes = (None, None, None, None, [])
+            self._shapes = Pieces(np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros((0, 2), np.int64),
+                                  np.zeros(0, np.int64), [])
             return
         pts, edges, edge_piece, starts, first = [], [], [], [], [0]
         for _, pieces in shapes:
@@ -156,8 +170,9 @@ class Amodal(Product):
                 edge_piece.append(np.full(len(e), len(starts) - 1))
                 pts.append(hull)
             first.append(len(starts))
-        self._shapes = (np.concatenate(pts), np.array(starts), np.concatenate(edges), np.concatenate(edge_piece),
-                        [(i, first[k], first[k + 1]) for k, (i, _) in enumerate(shapes)])
+        spans = [(i, first[k], first[k + 1]) for k, (i, _) in enumerate(shapes)]
+        self._shapes = Pieces(np.concatenate(pts), np.array(starts), np.concatenate(edges), np.concatenate(edge_piece),
+                              spans)
         d = grid_directions(work.intr, lab.cols, lab.rows, work.lens).astype(np.float32)[..., :2]
         self._dirs = (d, d[..., 0].min(axis=0), d[..., 0].max(axis=0), d[..., 1].min(axis=1), d[..., 1].max(axis=1))
 
@@ -179,11 +194,11 @@ class Amodal(Product):
         rot, o32 = pose[:3, :3], (pose[:3, 3] - lab.origin).astype(np.float32).astype(np.float64)
         far = np.inf if lab.max_range is None else lab.max_range
         out = {}
-        if not self._shapes[4]:
+        if not self._shapes.instances:
             return {"amodal": out}
         blocks, bounds = self._blocks(rot, o32, far, s)
         wanted = []
-        for i, p0, p1 in self._shapes[4]:
+        for i, p0, p1 in self._shapes.instances:
             w = self._wanted(blocks[p0:p1], bounds[0][p0:p1], bounds[1][p0:p1], work.lens is not None)
             if w is not None:
                 (r0, r1, c0, c1), mask = w
