@@ -119,12 +119,15 @@ class RayRenderer:
         self.vpos = np.ascontiguousarray(np.concatenate(verts), np.float32)
         self.vnorm = np.ascontiguousarray(np.concatenate(vnorms), np.float32)
         self.tri_vert = np.ascontiguousarray(np.concatenate(tris), np.int64)
-        self.tri_uv, self.tri_grad = np.concatenate(uvs), np.concatenate(grads)
-        self.tri_uvd, self.tri_mat = np.concatenate(dens), np.concatenate(mats)
+        self.tri_uv, self.tri_grad, self.tri_mat = np.concatenate(uvs), np.concatenate(grads), np.concatenate(mats)
+        with np.errstate(divide="ignore"):  # a triangle with no UV area: -inf, the finest level
+            self.tri_lod = np.log2(np.concatenate(dens)).astype(np.float32)
         self.mat = {k: np.asarray(v, np.float32 if k in ("shift", "rough", "metal") else np.int64)
                     for k, v in self.mat.items()}
         self.tex, self.srgb = _as_tuple(texture_set(textures, srgb=True)), table
         self.relief = _as_tuple(texture_set(rel_images or [np.zeros((1, 1, 3), np.float32)]))
+        self.tex_lod = np.log2(self.tex[2][:, 0]).astype(np.float32)  # level-0 widths: powers of two
+        self.relief_lod = np.log2(self.relief[2][:, 0] / RELIEF_TILE_M).astype(np.float32)
 
     def _lights(self, scene: Scene) -> None:
         lt = self.lighting
@@ -190,10 +193,11 @@ class RayRenderer:
         hit = self._buf("hit", (n,), np.bool_)
         shading.surface(h["gid"], h["prim"], h["uv"], h["t"], dxy, rot, org,
                         np.float32(self.lab.max_range or np.inf), self.prim_base, self.prim_map, self.tri_vert,
-                        self.vpos, self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_uvd,
+                        self.vpos, self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_lod,
                         self.mat["tex"], self.mat["relief"], self.mat["shift"], self.mat["rough"],
-                        self.mat["metal"], self.tex, self.srgb, self.relief, np.float32(RELIEF_TILE_M),
-                        np.float32(pix_angle), pos, nrm, geo, base, rough, metal, hit)
+                        self.mat["metal"], self.tex, self.tex_lod, self.srgb, self.relief, self.relief_lod,
+                        np.float32(1.0 / RELIEF_TILE_M), np.float32(pix_angle), pos, nrm, geo, base, rough, metal,
+                        hit)
         lamps = self._near_lamps(org)
         lt = self.lighting
         cap = np.asarray(lt.cap_lamp_color, np.float32) * np.float32(

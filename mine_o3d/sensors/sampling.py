@@ -50,19 +50,19 @@ def _bilinear_float(data, off, w, h, x, y):
 
 
 @njit(inline="always", **JIT)
-def _mip(levels, t, texels):
-    """(level, the share of the next level) of texture ``t`` for a footprint of ``texels`` level-0 texels."""
-    lam = math.log2(texels) if texels > 1.0 else 0.0
+def _mip(levels, t, lod):
+    """(level, the share of the next level) of texture ``t`` for a footprint of 2^lod level-0 texels."""
+    lam = lod if lod > 0.0 else 0.0
     top = levels[t] - 1
     l0 = min(int(lam), top)
     return l0, (lam - l0 if l0 < top else 0.0)
 
 
 @njit(inline="always", **JIT)
-def trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
+def trilinear(data, decode, offset, width, height, levels, t, s, tt, lod):
     """8-bit texture ``t`` at coordinates (s, tt) (rows from the top: t = 1 is row 0), between the two mip
-    levels around ``texels`` (the ray's footprint in level-0 texels)."""
-    l0, a = _mip(levels, t, texels)
+    levels around ``lod`` (log2 of the ray's footprint in level-0 texels)."""
+    l0, a = _mip(levels, t, lod)
     w, h = width[t, l0], height[t, l0]
     r, g, b = _bilinear(data, decode, offset[t, l0], w, h, s * w, (1.0 - tt) * h)
     if a <= 0.0:
@@ -73,10 +73,11 @@ def trilinear(data, decode, offset, width, height, levels, t, s, tt, texels):
 
 
 @njit(inline="always", **JIT)
-def nearest_level(data, offset, width, height, levels, t, s, tt, texels):
+def nearest_level(data, offset, width, height, levels, t, s, tt, lod):
     """Float texture ``t`` at coordinates (s, tt) (rows from the bottom: t = 0 is row 0), bilinear in the
-    mip level nearest ``texels`` (the relief: a fine detail, where a level's seam does not show)."""
-    l0, a = _mip(levels, t, texels)
+    mip level nearest ``lod`` (log2 of the footprint in level-0 texels; the relief: a fine detail, where a
+    level's seam does not show)."""
+    l0, a = _mip(levels, t, lod)
     lv = l0 + 1 if a > 0.5 else l0
     w, h = width[t, lv], height[t, lv]
     return _bilinear_float(data, offset[t, lv], w, h, s * w, tt * h)

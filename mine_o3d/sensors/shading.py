@@ -30,18 +30,22 @@ from ..core.jit import JIT
 from .sampling import nearest_level, trilinear
 
 MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
-# a pixel wider than this many relief texels (25 cm) skips the relief: its mip levels there are averages
-# of 64² texels and more, an albedo factor of about 1 (the tile's mean) and slopes of about 0
-RELIEF_FADE = 64.0
+# a pixel wider than 2^RELIEF_FADE = 64 relief texels (25 cm) skips the relief: its mip levels there are
+# averages of 64² texels and more, an albedo factor of about 1 (the tile's mean) and slopes of about 0
+RELIEF_FADE = 6.0
+INV_PI = 1.0 / math.pi
 
 
 @njit(parallel=True, **JIT)
 def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map, tri_vert, vpos, vnorm, tri_uv,
-            tri_mat, tri_grad, tri_uvd, mat_tex, mat_relief, mat_shift, mat_rough, mat_metal, tex, srgb, relief_set,
-            relief_tile, pix_angle, pos, nrm, geo, base, rough, metal, hit):
+            tri_mat, tri_grad, tri_lod, mat_tex, mat_relief, mat_shift, mat_rough, mat_metal, tex, tex_lod, srgb,
+            relief_set, relief_lod, inv_tile, pix_angle, pos, nrm, geo, base, rough, metal, hit):
     """Per ray i: ``hit[i]``, and where it hit, its point, shading normal (facing the camera), geometric
     normal, linear base colour, roughness and metallic. tex and relief_set: (data, offset, width, height,
-    levels) of a TextureSet (tex's texels sRGB codes, decoded by the table ``srgb``; relief_set's floats)."""
+    levels) of a TextureSet (tex's texels sRGB codes, decoded by the table ``srgb``; relief_set's floats).
+    Levels of detail are log2 of texels a pixel covers, sums of the pixel's own (metres) and per-table
+    terms: tri_lod (a triangle's UV units per metre), tex_lod and relief_lod (a texture's level-0 texels
+    per UV unit; a relief tile's per metre); inv_tile: relief tiles per metre (of UV)."""
     td, toff, tw, th, tlv = tex
     rd, roff, rw, rh, rlv = relief_set
     for i in prange(gid.shape[0]):
@@ -74,34 +78,34 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
         if n0 * gx + n1 * gy + n2 * gz < 0:
             n0, n1, n2 = -n0, -n1, -n2
         m = tri_mat[tri]
-        footprint = z * pix_angle / max(abs(cosi), 0.2)  # metres a pixel covers there
+        # log2 of the metres a pixel covers there, then of the texels of the texture and of the relief
+        lod = math.log2(z * pix_angle / max(abs(cosi), 0.2))
         s = w0 * tri_uv[tri, 0] + u * tri_uv[tri, 2] + v * tri_uv[tri, 4]
         tt = w0 * tri_uv[tri, 1] + u * tri_uv[tri, 3] + v * tri_uv[tri, 5]
         tx = mat_tex[m]
-        cr, cg, cb = trilinear(td, srgb, toff, tw, th, tlv, tx, s, tt, footprint * tri_uvd[tri] * tw[tx, 0])
+        cr, cg, cb = trilinear(td, srgb, toff, tw, th, tlv, tx, s, tt, lod + tri_lod[tri] + tex_lod[tx])
         r = mat_relief[m]
-        relief_texels = footprint * rw[max(r, 0), 0] / relief_tile
-        if r >= 0 and relief_texels < RELIEF_FADE:
-            fac, n0, n1, n2 = _relief(rd, roff, rw, rh, rlv, r, s / relief_tile + mat_shift[m, 0],
-                                      tt / relief_tile + mat_shift[m, 1], relief_texels, tri_grad, tri, n0, n1, n2)
+        if r >= 0 and lod + relief_lod[r] < RELIEF_FADE:
+            fac, n0, n1, n2 = _relief(rd, roff, rw, rh, rlv, r, s * inv_tile + mat_shift[m, 0],
+                                      tt * inv_tile + mat_shift[m, 1], lod + relief_lod[r], tri_grad, tri, n0, n1, n2)
             cr, cg, cb = cr * fac, cg * fac, cb * fac
-        nl = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30
-        nrm[i, 0], nrm[i, 1], nrm[i, 2] = n0 / nl, n1 / nl, n2 / nl
+        inl = 1.0 / (math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30)
+        nrm[i, 0], nrm[i, 1], nrm[i, 2] = n0 * inl, n1 * inl, n2 * inl
         base[i, 0], base[i, 1], base[i, 2] = cr, cg, cb
         rough[i], metal[i] = mat_rough[m], mat_metal[m]
 
 
 @njit(inline="always", **JIT)
-def _relief(rd, roff, rw, rh, rlv, r, rs, rt, texels, tri_grad, tri, n0, n1, n2):
+def _relief(rd, roff, rw, rh, rlv, r, rs, rt, lod, tri_grad, tri, n0, n1, n2):
     """(albedo factor, tilted normal) of relief tile ``r`` at tile coordinates (rs, rt) on triangle
     ``tri`` with normal (n0, n1, n2)."""
-    fac, su, sv = nearest_level(rd, roff, rw, rh, rlv, r, rs, rt, texels)
+    fac, su, sv = nearest_level(rd, roff, rw, rh, rlv, r, rs, rt, lod)
     # the height's world gradient: its slopes along u and v times the gradients of u and v
     e0 = su * tri_grad[tri, 0] + sv * tri_grad[tri, 3]
     e1 = su * tri_grad[tri, 1] + sv * tri_grad[tri, 4]
     e2 = su * tri_grad[tri, 2] + sv * tri_grad[tri, 5]
-    nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30
-    n0, n1, n2 = n0 / nn, n1 / nn, n2 / nn
+    inn = 1.0 / (math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) + 1e-30)
+    n0, n1, n2 = n0 * inn, n1 * inn, n2 * inn
     gn = e0 * n0 + e1 * n1 + e2 * n2  # the gradient's part in the tangent plane tilts the normal
     return fac, n0 - (e0 - gn * n0), n1 - (e1 - gn * n1), n2 - (e2 - gn * n2)
 
@@ -124,6 +128,10 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
                rel_light, need):
     """need[i, l] (DARK, LIT or ASK): a lamp asks for a shadow ray where its light exceeds ``min_light`` and
     ``rel_light`` × the light of the ambient and the cap lamp there (both as Lambert bounds)."""
+    cap_min = min(cap_int[0], cap_int[1], cap_int[2])
+    lamp_max = np.empty(lamp_pos.shape[0], np.float64)
+    for j in range(lamp_pos.shape[0]):
+        lamp_max[j] = max(lamp_int[j, 0], lamp_int[j, 1], lamp_int[j, 2])
     for i in prange(pos.shape[0]):
         for j in range(lamp_pos.shape[0]):
             need[i, j] = DARK
@@ -131,22 +139,23 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
             continue
         a = max(rough[i] * rough[i], 0.002)
         peak = max(base[i, 0], base[i, 1], base[i, 2])
-        bound = peak / math.pi + 0.01 / (math.pi * a * a)  # the BRDF's largest value, diffuse + specular
+        bound = peak * INV_PI + 0.01 * INV_PI / (a * a)  # the BRDF's largest value, diffuse + specular
         vx, vy, vz = org[0] - pos[i, 0], org[1] - pos[i, 1], org[2] - pos[i, 2]
         vd2 = vx * vx + vy * vy + vz * vz + 1e-30
-        cos_t = -(vx * cap_dir[0] + vy * cap_dir[1] + vz * cap_dir[2]) / math.sqrt(vd2)
-        nov = max((vx * nrm[i, 0] + vy * nrm[i, 1] + vz * nrm[i, 2]) / math.sqrt(vd2), 0.0)
-        other = peak / math.pi * min(cap_int[0], cap_int[1], cap_int[2]) * _beam(cos_t, cap_cones) * nov / vd2
+        ivl = 1.0 / math.sqrt(vd2)
+        cos_t = -(vx * cap_dir[0] + vy * cap_dir[1] + vz * cap_dir[2]) * ivl
+        nov = max((vx * nrm[i, 0] + vy * nrm[i, 1] + vz * nrm[i, 2]) * ivl, 0.0)
+        other = peak * INV_PI * cap_min * _beam(cos_t, cap_cones) * nov / vd2
         floor = max(min_light, rel_light * other)
         for j in range(lamp_pos.shape[0]):
             lx, ly, lz = lamp_pos[j, 0] - pos[i, 0], lamp_pos[j, 1] - pos[i, 1], lamp_pos[j, 2] - pos[i, 2]
             d2 = lx * lx + ly * ly + lz * lz
             if d2 >= r2:
                 continue
-            nol = (lx * nrm[i, 0] + ly * nrm[i, 1] + lz * nrm[i, 2]) / math.sqrt(d2)
-            if nol <= 0.0:
+            ndl = lx * nrm[i, 0] + ly * nrm[i, 1] + lz * nrm[i, 2]  # n·l × the distance
+            if ndl <= 0.0:
                 continue
-            light = bound * max(lamp_int[j, 0], lamp_int[j, 1], lamp_int[j, 2]) * nol * _window(d2, r2) / d2
+            light = bound * lamp_max[j] * ndl * _window(d2, r2) / (d2 * math.sqrt(d2))
             need[i, j] = ASK if light > floor else LIT
 
 
@@ -269,33 +278,40 @@ def shadow_rays(flat, lamps, pos, geo, lamp_pos, housing, rays):
 
 
 @njit(inline="always", **JIT)
-def _brdf_light(n0, n1, n2, v0, v1, v2, lx, ly, lz, d2, br, bg, bb, a, metal, ir, ig, ib):
+def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, a2, kd, f0, metal, ir, ig, ib):
     """(r, g, b) light of a source of intensity (ir, ig, ib) (already × attenuation) at (lx, ly, lz) from
-    the point (distance² d2), through Filament's standard model."""
+    the point (distance² d2), through Filament's standard model. Per pixel, not per light: the unit vector
+    towards the camera (v0, v1, v2), ``nov`` = max(n·v, 1e-4), ``vis_v`` = √(nov²(1 − a²) + a²), a² and
+    the diffuse and Fresnel factors kd = (1 − metal)/π, f0 = 0.04 (1 − metal)."""
     inv = 1.0 / math.sqrt(d2)
     l0, l1, l2 = lx * inv, ly * inv, lz * inv
     nol = n0 * l0 + n1 * l1 + n2 * l2
     if nol <= 0.0:
         return 0.0, 0.0, 0.0
     h0, h1, h2 = v0 + l0, v1 + l1, v2 + l2
-    hl = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) + 1e-30
-    noh = max((n0 * h0 + n1 * h1 + n2 * h2) / hl, 0.0)
-    loh = max((l0 * h0 + l1 * h1 + l2 * h2) / hl, 0.0)
-    nov = max(n0 * v0 + n1 * v1 + n2 * v2, 1e-4)
-    a2 = a * a
+    ihl = 1.0 / (math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) + 1e-30)
+    noh = max((n0 * h0 + n1 * h1 + n2 * h2) * ihl, 0.0)
+    loh = max((l0 * h0 + l1 * h1 + l2 * h2) * ihl, 0.0)
     dd = noh * noh * (a2 - 1.0) + 1.0
-    spec = a2 / (math.pi * dd * dd) * 0.5 / (nol * math.sqrt(nov * nov * (1.0 - a2) + a2)
-                                              + nov * math.sqrt(nol * nol * (1.0 - a2) + a2))
+    # GGX distribution × Smith-correlated visibility: a²/(π dd²) · 0.5/(nol·vis_v + nov·vis_l)
+    spec = 0.5 * a2 / (math.pi * dd * dd * (nol * vis_v + nov * math.sqrt(nol * nol * (1.0 - a2) + a2)))
     q = 1.0 - loh
     fw = q * q * q * q * q
-    e = nol / d2
-    kd = (1.0 - metal) / math.pi
-    f0 = 0.04 * (1.0 - metal)
-    fr = f0 + br * metal
-    fg = f0 + bg * metal
-    fb = f0 + bb * metal
+    e = nol * inv * inv
+    fr, fg, fb = f0 + br * metal, f0 + bg * metal, f0 + bb * metal
     return ((br * kd + spec * (fr + (1.0 - fr) * fw)) * ir * e, (bg * kd + spec * (fg + (1.0 - fg) * fw)) * ig * e,
             (bb * kd + spec * (fb + (1.0 - fb) * fw)) * ib * e)
+
+
+@njit(inline="always", **JIT)
+def _brdf_eye(nol, nov, vis_v, vd2, br, bg, bb, a2, kd, f0, metal, ir, ig, ib):
+    """:func:`_brdf_light` of a source at the camera (the cap lamp; nol = n·v > 0), where l = v: the half
+    vector is v, so n·h = n·l and l·h = 1 (no Fresnel rise)."""
+    dd = nol * nol * (a2 - 1.0) + 1.0
+    spec = 0.5 * a2 / (math.pi * dd * dd * (nol * vis_v + nov * math.sqrt(nol * nol * (1.0 - a2) + a2)))
+    e = nol / vd2
+    return ((br * kd + spec * (f0 + br * metal)) * ir * e, (bg * kd + spec * (f0 + bg * metal)) * ig * e,
+            (bb * kd + spec * (f0 + bb * metal)) * ib * e)
 
 
 @njit(inline="always", **JIT)
@@ -321,19 +337,24 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
         n0, n1, n2 = nrm[i, 0], nrm[i, 1], nrm[i, 2]
         vx, vy, vz = org[0] - pos[i, 0], org[1] - pos[i, 1], org[2] - pos[i, 2]
         vd2 = vx * vx + vy * vy + vz * vz + 1e-30
-        vl = math.sqrt(vd2)
-        v0, v1, v2 = vx / vl, vy / vl, vz / vl
+        ivl = 1.0 / math.sqrt(vd2)
+        v0, v1, v2 = vx * ivl, vy * ivl, vz * ivl
         a = max(rough[i] * rough[i], 0.002)
+        a2 = a * a
         m = metal[i]
         f0 = 0.04 * (1.0 - m)
+        kd = (1.0 - m) * INV_PI
         r = ambient[0] * (br * (1.0 - m) + 0.5 * (f0 + br * m))
         g = ambient[1] * (bg * (1.0 - m) + 0.5 * (f0 + bg * m))
         b = ambient[2] * (bb * (1.0 - m) + 0.5 * (f0 + bb * m))
+        ndv = n0 * v0 + n1 * v1 + n2 * v2
+        nov = max(ndv, 1e-4)
+        vis_v = math.sqrt(nov * nov * (1.0 - a2) + a2)
         beam = _beam(-(v0 * cap_dir[0] + v1 * cap_dir[1] + v2 * cap_dir[2]), cap_cones)
-        if beam > 0.0:
+        if beam > 0.0 and ndv > 0.0:
             att = beam * _window(vd2, cap_r2)
-            lr, lg, lb = _brdf_light(n0, n1, n2, v0, v1, v2, vx, vy, vz, vd2, br, bg, bb, a, m, cap_int[0] * att,
-                                     cap_int[1] * att, cap_int[2] * att)
+            lr, lg, lb = _brdf_eye(ndv, nov, vis_v, vd2, br, bg, bb, a2, kd, f0, m, cap_int[0] * att,
+                                   cap_int[1] * att, cap_int[2] * att)
             r, g, b = r + lr, g + lg, b + lb
         for j in range(lamp_pos.shape[0]):
             if need[i, j] != LIT and need[i, j] != SEEN:
@@ -341,7 +362,7 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
             lx, ly, lz = lamp_pos[j, 0] - pos[i, 0], lamp_pos[j, 1] - pos[i, 1], lamp_pos[j, 2] - pos[i, 2]
             d2 = lx * lx + ly * ly + lz * lz
             att = _window(d2, r2)
-            lr, lg, lb = _brdf_light(n0, n1, n2, v0, v1, v2, lx, ly, lz, d2, br, bg, bb, a, m, lamp_int[j, 0] * att,
-                                     lamp_int[j, 1] * att, lamp_int[j, 2] * att)
+            lr, lg, lb = _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, a2, kd, f0, m,
+                                     lamp_int[j, 0] * att, lamp_int[j, 1] * att, lamp_int[j, 2] * att)
             r, g, b = r + lr, g + lg, b + lb
         out[i, 0], out[i, 1], out[i, 2] = _to8(r), _to8(g), _to8(b)
