@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dataset.writers.png import write_png
+from ..dataset.writers.png import encoder, write_png
 
 # the maps the frame loop makes for the products that need them
 LABEL_MAPS = frozenset({"instance", "class_id", "depth", "normals", "coverage"})
@@ -76,6 +76,7 @@ class Frame:
     info: SceneInfo
     record: dict = field(default_factory=dict)
     _cache: dict = field(default_factory=dict)
+    pending: list = field(default_factory=list)  # the PNGs being written (futures), in the order asked
 
     @property
     def stem(self) -> str:
@@ -87,9 +88,13 @@ class Frame:
             self._cache[name] = make()
         return self._cache[name]
 
-    def png(self, rel: str, image: np.ndarray, level: int) -> dict[str, str]:
-        """Write ``image`` as PNG at ``rel`` (relative to the dataset root); returns ``{rel: sha256}``."""
-        return {rel: write_png(self.info.tmp / rel, image, level)}
+    def png(self, rel: str, image: np.ndarray, level: int) -> dict:
+        """Write ``image`` as PNG at ``rel`` (relative to the dataset root) in the encoding threads (the
+        caller leaves ``image`` as it is until the frame is committed); returns ``{rel: future sha256}``,
+        which the frame's commit waits for."""
+        job = encoder().submit(write_png, self.info.tmp / rel, image, level)
+        self.pending.append(job)
+        return {rel: job}
 
 
 class Product:

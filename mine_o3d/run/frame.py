@@ -4,8 +4,10 @@ This runs in the thread that raycasts, between casts: Open3D's ``cast_rays``
 holds the GIL for the whole cast while it uses every core, so a writer thread
 cannot run beside it; what can overlap writing with casting is whole frames
 made by several processes with fewer raycast threads each (mine_o3d.run.backends.local;
-``python bench/labels.py`` compares one process with several). It needs no
-Open3D, only the maps.
+``python bench/labels.py`` compares one process with several). Within a
+frame, its PNGs are encoded in threads of their own while the other products
+write (mine_o3d/dataset/writers/png.py), and the record waits for them. It
+needs no Open3D, only the maps.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from concurrent.futures import Future, wait
 from pathlib import Path
 
 from ..dataset.records import RECORD_VERSION, record_path
@@ -27,12 +30,16 @@ def finish_frame(products, key: str, frame: Frame, timer) -> None:
     info = frame.info
     frame.record.update({"version": RECORD_VERSION, "scene": info.scene, "variation": info.variation,
                          "frame": frame.index})
-    digests: dict[str, str] = {}  # file → sha256, in the order written
+    digests: dict = {}  # file → sha256 (or the future of a PNG's), in the order written
     t0 = time.perf_counter()
-    for p in products:
-        digests.update(p.write(frame))
-        t0 = timer.add(p.stage, t0)
-    frame.record["sha256"] = digests
+    try:
+        for p in products:
+            digests.update(p.write(frame))
+            t0 = timer.add(p.stage, t0)
+    finally:  # no file of the frame is still being written once this returns or raises
+        wait(frame.pending)
+        t0 = timer.add("write_maps", t0)
+    frame.record["sha256"] = {rel: d.result() if isinstance(d, Future) else d for rel, d in digests.items()}
     frame.record["config_hash"] = key
     path = record_path(Path(info.tmp), info.scene, frame.index)  # its folder is made with the scene's products
     part = path.with_suffix(".part")

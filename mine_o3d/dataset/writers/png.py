@@ -18,6 +18,11 @@ The files are plain PNGs (one IDAT chunk, 8-bit grey / RGB / RGBA or 16-bit
 grey, no interlace) read by libpng, OpenCV, Pillow and Open3D alike
 (tests/test_png.py). Encoding is a pure function of the pixels and the level,
 whatever process runs it (tests/test_png.py checks fresh processes).
+
+A frame's PNGs are encoded and written in :func:`encoder` threads while the
+frame's other files are made (:meth:`mine_o3d.products.Frame.png`): numpy's
+filter, libdeflate and sha256 let go of the GIL, so two maps are compressed at
+once on two cores; the bytes do not depend on which thread made them.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import hashlib
 import os
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import MappingProxyType
 
@@ -40,6 +46,18 @@ LEVELS = (0, 1, 2, 3)
 # fastest, its default, its slowest before the near-optimal parsers (10–12)
 LIBDEFLATE_LEVEL = MappingProxyType({0: 0, 1: 1, 2: 6, 3: 9})
 _COLOUR_TYPE = MappingProxyType({1: 0, 3: 2, 4: 6})  # channels → PNG colour type (grey, RGB, RGBA)
+ENCODE_THREADS = 2  # PNGs of a frame encoded at once (the machines this runs on have two cores and more)
+_encoder: list[ThreadPoolExecutor] = []
+
+
+def encoder() -> ThreadPoolExecutor:
+    """This process's PNG-encoding threads, started on first use."""
+    if not _encoder:
+        _encoder.append(ThreadPoolExecutor(ENCODE_THREADS, thread_name_prefix="png"))
+    return _encoder[0]
+
+
+os.register_at_fork(after_in_child=_encoder.clear)  # a forked child has none of its parent's threads
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
