@@ -57,8 +57,8 @@ class Labeller:
         (OpenCV ≥ 5, < 65535 geometries); False: always np.take (the same maps)
     lens : the camera's lens distortion (None: a pinhole); every sample point
         of every cell (supersampling, grid) goes through its undistortion
-    keep_hits : keep each cast's raw hits in :attr:`hits` (geometry and triangle
-        ids, barycentrics, z-depth per ray, rows·cols), for the ray-shaded RGB
+    keep_hits : keep each cast's raw hits in :attr:`hits` (:func:`raw_hits`, per
+        ray, rows·cols), for the ray-shaded RGB
     """
 
     def __init__(self, scene: Scene, intr: Intrinsics, grid: tuple[int, int], *, normals: bool = False,
@@ -253,11 +253,10 @@ class Labeller:
             return None
         n = self.rows * self.cols
         return {"gid": np.empty(n, np.uint32), "prim": np.empty(n, np.uint32), "uv": np.empty((n, 2), np.float32),
-                "t": np.empty(n, np.float32)}
+                "t": np.empty(n, np.float32), "nrm": np.empty((n, 3), np.float32)}
 
     def _keep(self, keep: dict | None, ans: dict, at: int, n: int) -> None:
-        got = {"gid": ans["geometry_ids"].numpy().reshape(-1), "prim": ans["primitive_ids"].numpy().reshape(-1),
-               "uv": ans["primitive_uvs"].numpy().reshape(-1, 2), "t": ans["t_hit"].numpy().reshape(-1)}
+        got = raw_hits(ans)
         if keep is None:
             self.hits = got
             return
@@ -306,6 +305,14 @@ class Labeller:
             if c_nrm is not None:
                 c_nrm[r0 : r0 + n] = ans["primitive_normals"].numpy().reshape(n, w, 3)
         return c_inst, c_depth, c_nrm
+
+
+def raw_hits(ans: dict) -> dict:
+    """The hits of an Open3D cast_rays answer as flat numpy views: geometry and triangle ids (``gid``,
+    ``prim``), barycentrics (``uv``), z-depth (``t``) and the triangle's unit normal (``nrm``) per ray."""
+    return {"gid": ans["geometry_ids"].numpy().reshape(-1), "prim": ans["primitive_ids"].numpy().reshape(-1),
+            "uv": ans["primitive_uvs"].numpy().reshape(-1, 2), "t": ans["t_hit"].numpy().reshape(-1),
+            "nrm": ans["primitive_normals"].numpy().reshape(-1, 3)}
 
 
 def majority(ids_hi: np.ndarray, s: int) -> tuple[np.ndarray, np.ndarray]:

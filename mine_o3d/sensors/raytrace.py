@@ -28,7 +28,7 @@ from ..scene.lighting import Lighting, scene_appearance
 from ..scene.materials import STUFF, Look
 from . import shading
 from .blur import Buffers
-from .raycast import Labeller, grid_directions
+from .raycast import Labeller, grid_directions, raw_hits
 from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_set
 
 # Filament's camera as Open3D sets it up: a linear pixel is BRDF · illuminance (lux) · FILAMENT_EXPOSURE,
@@ -80,16 +80,15 @@ class RayRenderer:
     # ------------------------------------------------------------ set-up
     def _tables(self, scene: Scene, looks: dict[int, Look], rng_seed) -> None:
         table = srgb_table()
-        verts, vnorms, tris, uvs, grads, dens, mats = [], [], [], [], [], [], []
+        vnorms, tris, uvs, grads, dens, mats = [], [], [], [], [], []
         self.tri_base, vbase, textures, tex_of = [], 0, [], {}
         rel_images, self.mat = [], {"tex": [], "relief": [], "shift": [], "rough": [], "metal": []}
-        for i, obj in enumerate(scene.objects):
-            m, v = obj.mesh, self.lab._verts[i]
+        for obj in scene.objects:
+            m = obj.mesh
             self.tri_base.append(sum(len(t) for t in tris))
-            verts.append(v)
             vnorms.append(vertex_normals(m.vertices, m.triangles))
             tris.append(m.triangles + vbase)
-            vbase += len(v)
+            vbase += len(m.vertices)
             uv, gr, de = triangle_uvs(m)
             uvs.append(uv)
             grads.append(gr)
@@ -116,7 +115,6 @@ class RayRenderer:
             mats.append(tri_mat)
         self.tri_obj = np.repeat(np.arange(len(scene.objects), dtype=np.int64),
                                  [len(o.mesh.triangles) for o in scene.objects])
-        self.vpos = np.ascontiguousarray(np.concatenate(verts), np.float32)
         self.vnorm = np.ascontiguousarray(np.concatenate(vnorms), np.float32)
         self.tri_vert = np.ascontiguousarray(np.concatenate(tris), np.int64)
         self.tri_uv, self.tri_grad, self.tri_mat = np.concatenate(uvs), np.concatenate(grads), np.concatenate(mats)
@@ -168,8 +166,7 @@ class RayRenderer:
                 raise RuntimeError("the labeller keeps no hits: make it with keep_hits=True and cast first")
             return self.lab.hits
         ans = self.lab.cast_raw(self._hom.matmul(self.lab._pose_matrix(world_from_camera)))
-        return {"gid": ans["geometry_ids"].numpy().reshape(-1), "prim": ans["primitive_ids"].numpy().reshape(-1),
-                "uv": ans["primitive_uvs"].numpy().reshape(-1, 2), "t": ans["t_hit"].numpy().reshape(-1)}
+        return raw_hits(ans)
 
     def render(self, world_from_camera: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 linear RGB of the pose (after the labeller's cast of it, when the grid is shared);
@@ -191,9 +188,9 @@ class RayRenderer:
         pos, nrm, geo, base = (self._buf(k, (n, 3), np.float32) for k in ("pos", "nrm", "geo", "base"))
         rough, metal = (self._buf(k, (n,), np.float32) for k in ("rough", "metal"))
         hit = self._buf("hit", (n,), np.bool_)
-        shading.surface(h["gid"], h["prim"], h["uv"], h["t"], dxy, rot, org,
+        shading.surface(h["gid"], h["prim"], h["uv"], h["t"], h["nrm"], dxy, rot, org,
                         np.float32(self.lab.max_range or np.inf), self.prim_base, self.prim_map, self.tri_vert,
-                        self.vpos, self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_lod,
+                        self.vnorm, self.tri_uv, self.tri_mat, self.tri_grad, self.tri_lod,
                         self.mat["tex"], self.mat["relief"], self.mat["shift"], self.mat["rough"],
                         self.mat["metal"], self.tex, self.tex_lod, self.srgb, self.relief, self.relief_lod,
                         np.float32(1.0 / RELIEF_TILE_M), np.float32(pix_angle), pos, nrm, geo, base, rough, metal,
@@ -239,9 +236,7 @@ class RayRenderer:
         dxy = np.ascontiguousarray(self._sub_dxy[rows.reshape(-1), cols.reshape(-1)])
         hom = np.concatenate([dxy, np.ones((len(dxy), 2), np.float32)], axis=1)
         ans = self.lab.cast_raw(o3d.core.Tensor(hom).matmul(self.lab._pose_matrix(world_from_camera)))
-        sub = {"gid": ans["geometry_ids"].numpy(), "prim": ans["primitive_ids"].numpy(),
-               "uv": ans["primitive_uvs"].numpy(), "t": ans["t_hit"].numpy()}
-        shaded = self._shade(sub, dxy, 1.0 / (self.intr.fx * s), rot, org, None)
+        shaded = self._shade(raw_hits(ans), dxy, 1.0 / (self.intr.fx * s), rot, org, None)
         mean = shaded.reshape(len(edges), s * s, 3).astype(np.float32).mean(axis=1)
         out[edges] = np.rint(mean).astype(np.uint8)
 

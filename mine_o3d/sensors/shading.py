@@ -37,11 +37,12 @@ INV_PI = 1.0 / math.pi
 
 
 @njit(parallel=True, **JIT)
-def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map, tri_vert, vpos, vnorm, tri_uv,
+def surface(gid, prim, puv, t_hit, face, dxy, rot, org, max_range, prim_base, prim_map, tri_vert, vnorm, tri_uv,
             tri_mat, tri_grad, tri_lod, mat_tex, mat_relief, mat_shift, mat_rough, mat_metal, tex, tex_lod, srgb,
             relief_set, relief_lod, inv_tile, pix_angle, pos, nrm, geo, base, rough, metal, hit):
     """Per ray i: ``hit[i]``, and where it hit, its point, shading normal (facing the camera), geometric
-    normal, linear base colour, roughness and metallic. tex and relief_set: (data, offset, width, height,
+    normal (``face``, the raycaster's unit triangle normal, turned towards the camera), linear base colour,
+    roughness and metallic. tex and relief_set: (data, offset, width, height,
     levels) of a TextureSet (tex's texels sRGB codes, decoded by the table ``srgb``; relief_set's floats).
     Levels of detail are log2 of texels a pixel covers, sums of the pixel's own (metres) and per-table
     terms: tri_lod (a triangle's UV units per metre), tex_lod and relief_lod (a texture's level-0 texels
@@ -63,14 +64,10 @@ def surface(gid, prim, puv, t_hit, dxy, rot, org, max_range, prim_base, prim_map
         d1 = rot[1, 0] * x + rot[1, 1] * y + rot[1, 2]
         d2 = rot[2, 0] * x + rot[2, 1] * y + rot[2, 2]
         pos[i, 0], pos[i, 1], pos[i, 2] = org[0] + z * d0, org[1] + z * d1, org[2] + z * d2
-        ax, ay, az = vpos[vb, 0] - vpos[va, 0], vpos[vb, 1] - vpos[va, 1], vpos[vb, 2] - vpos[va, 2]
-        bx, by, bz = vpos[vc, 0] - vpos[va, 0], vpos[vc, 1] - vpos[va, 1], vpos[vc, 2] - vpos[va, 2]
-        gx, gy, gz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-        gl = math.sqrt(gx * gx + gy * gy + gz * gz) + 1e-30
-        dl = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        cosi = (gx * d0 + gy * d1 + gz * d2) / (gl * dl)
-        side = -1.0 / gl if cosi > 0 else 1.0 / gl  # the geometric normal, turned towards the camera
-        gx, gy, gz = side * gx, side * gy, side * gz
+        gx, gy, gz = face[i, 0], face[i, 1], face[i, 2]
+        cosi = (gx * d0 + gy * d1 + gz * d2) / math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if cosi > 0:  # the geometric normal, turned towards the camera
+            gx, gy, gz = -gx, -gy, -gz
         geo[i, 0], geo[i, 1], geo[i, 2] = gx, gy, gz
         n0 = w0 * vnorm[va, 0] + u * vnorm[vb, 0] + v * vnorm[vc, 0]
         n1 = w0 * vnorm[va, 1] + u * vnorm[vb, 1] + v * vnorm[vc, 1]
