@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "mine_o3d"
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
-SINGLETONS = {("mine_o3d.sensors.render", "_RENDERER")}  # Open3D allows one renderer per process
+SINGLETONS = {("mine_o3d.sensors.render", "_RENDERER"),  # Open3D allows one renderer per process
+              ("mine_o3d.dataset.writers.png", "_encoder")}  # one pool of PNG-encoding threads per process
 
 
 def modules() -> dict[str, Path]:
@@ -119,7 +120,7 @@ def _mutable(value) -> bool:
     return isinstance(value, (list, dict, set, bytearray))
 
 
-def test_no_module_level_mutable_state_but_the_renderer():
+def test_no_module_level_mutable_state_but_the_process_singletons():
     found = []
     for name in modules():
         module = importlib.import_module(name)
