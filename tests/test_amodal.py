@@ -179,8 +179,8 @@ def test_amodal_needs_the_coco_annotations():
 
 @pytest.mark.parametrize("camera", [{}, {"supersample": 2}, {"distortion": LENS}], ids=["pinhole", "ss2", "lens"])
 def test_the_rays_of_any_samples_are_the_labels_rays_bit_for_bit(camera):
-    from mine_o3d.products.amodal import pose_matrix, rays_of
     from mine_o3d.sensors.raycast import grid_directions
+    from mine_o3d.sensors.rays import pose_rays
 
     cfg = parse_config(amodal_config(3, **camera))
     work = SceneWork.build(cfg, 0)
@@ -193,7 +193,7 @@ def test_the_rays_of_any_samples_are_the_labels_rays_bit_for_bit(camera):
         full = lab.rays(pose).numpy().reshape(lab.rows, lab.cols, 6)  # one band at this size: the whole grid
         for _ in range(10):
             pick = rng.random((lab.rows, lab.cols)) < rng.uniform(0.001, 0.5)
-            assert np.array_equal(rays_of(dirs[pick], pose_matrix(pose, lab.origin)).numpy(), full[pick])
+            assert np.array_equal(pose_rays(dirs[pick], pose, lab.origin).numpy(), full[pick])
 
 
 def test_stats_count_the_visible_fractions_per_class(tmp_path):

@@ -134,3 +134,39 @@ def test_supersampled_depth_back_projects_onto_the_mesh(s):
         assert np.all(a.normals[~hit] == 0)
         n_depth += hit.sum()
     assert n_depth > 0.5 * w * h * 3  # most pixels keep depth
+
+
+def test_pose_rays_are_the_matmul_of_the_homogeneous_directions_bit_for_bit():
+    """pose_rays (one compiled pass) gives the bits of Open3D's matmul [x, y, 1, 1] · [[0, Rᵀ], [o, 0]] (the
+    labels' rays as they were made), signed zeros included: random poses, axis-aligned ones (exact zeros in
+    R and o) and directions with zero and negative-zero components."""
+    from mine_o3d.sensors.rays import pose_rays
+
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(-1.5, 1.5, (4000, 2)).astype(np.float32)
+    xy[:50] = 0.0
+    xy[50:100] = -0.0
+    xy[100:150, 0] = -0.0
+    origin = np.array([1000.0, -250.0, 3.0])
+    poses = []
+    for _ in range(40):
+        q, _r = np.linalg.qr(rng.normal(size=(3, 3)))
+        p = np.eye(4)
+        p[:3, :3], p[:3, 3] = q * np.sign(np.linalg.det(q)), origin + rng.normal(size=3) * 60
+        poses.append(p)
+    neg = -np.eye(3)  # −0 off the diagonal
+    neg[0, 0] = 1.0
+    for rot in (np.eye(3), neg, np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])):
+        for at in (origin, origin + np.array([0.0, 5.0, 0.0])):  # at the local origin: o = 0
+            p = np.eye(4)
+            p[:3, :3], p[:3, 3] = rot, at
+            poses.append(p)
+    hom = o3d.core.Tensor(np.concatenate([xy, np.ones((len(xy), 2), np.float32)], axis=1))
+    for p in poses:
+        m = np.zeros((4, 6), np.float32)
+        m[3, :3] = p[:3, 3] - origin
+        m[:3, 3:] = p[:3, :3].T
+        want = hom.matmul(o3d.core.Tensor(m)).numpy()
+        got = pose_rays(xy, p, origin).numpy()
+        assert got.dtype == np.float32 and got.shape == (len(xy), 6)
+        assert np.array_equal(got.view(np.uint32), want.view(np.uint32))

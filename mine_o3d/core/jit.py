@@ -1,5 +1,5 @@
 """The Numba options every compiled kernel of mine_o3d is built with (mine_o3d/scene/trajectory.py,
-mine_o3d/sensors/: shading, sampling, lidar, flow_kernels, depth), and the number of threads their parallel
+mine_o3d/sensors/: shading, sampling, rays, lidar, flow_kernels, depth), and the number of threads their parallel
 loops take (the process's raycast threads: a helper process of a local run gets its share of the cores)."""
 
 from __future__ import annotations

@@ -98,28 +98,6 @@ def bounds_of(q: np.ndarray, starts: np.ndarray, edges: np.ndarray, edge_piece: 
         return lo - MARGIN * (1 + np.abs(lo)), hi + MARGIN * (1 + np.abs(hi)), ok
 
 
-def pose_matrix(pose: np.ndarray, origin: np.ndarray):
-    """M = [[0, Rᵀ], [o, 0]] (4, 6) float32 as an Open3D tensor: [x, y, 1, 1] · M is the ray (origin o, relative
-    to ``origin``, and direction R·(x, y, 1)), as the labels' rays are made (mine_o3d/sensors/raycast.py)."""
-    import open3d as o3d
-
-    m = np.zeros((4, 6), np.float32)
-    m[3, :3] = pose[:3, 3] - origin  # float64 difference, then float32
-    m[:3, 3:] = pose[:3, :3].T
-    return o3d.core.Tensor(m)
-
-
-def rays_of(xy: np.ndarray, m):
-    """(n, 6) rays of float32 directions ``xy`` (n, 2) (z = 1) for the pose matrix ``m`` (:func:`pose_matrix`):
-    one Open3D matmul, whose every row is the labels' ray for the same direction bit for bit, whatever rows
-    are cast together (tests/test_amodal.py checks it)."""
-    import open3d as o3d
-
-    h = np.ones((len(xy), 4), np.float32)
-    h[:, :2] = xy
-    return o3d.core.Tensor(h).matmul(m)
-
-
 class Pieces(NamedTuple):
     """Every piece (:func:`pieces_of`) of every instance as flat arrays: the hulls' points (k, 3) in the local
     frame, the start of each piece's run of them (p,), their edges (e, 2) as indices into the points and the
@@ -188,6 +166,8 @@ class Amodal(Product):
         return self._scenes[i]
 
     def capture(self, work, f: int) -> dict:
+        from ..sensors.rays import pose_rays
+
         if self._shapes is None:
             self._setup(work)
         lab, pose, s = work.labeller, work.traj.world_from_camera[f], work.labeller.supersample
@@ -206,7 +186,7 @@ class Amodal(Product):
                 wanted.append((i, w, (dirs if mask.all() else dirs[mask]).reshape(-1, 2)))
         if not wanted:
             return {"amodal": out}
-        rays = rays_of(np.concatenate([xy for *_, xy in wanted]), pose_matrix(pose, lab.origin))
+        rays = pose_rays(np.concatenate([xy for *_, xy in wanted]), pose, lab.origin)  # the labels' ray bits
         n = 0
         for i, ((r0, r1, c0, c1), mask), xy in wanted:  # each instance's rays against the instance alone
             hit = self._alone(work, i).occluded(rays[n : n + len(xy)], work.threads, tfar=far)

@@ -23,6 +23,7 @@ from ..core._cv import LUT16
 from ..core.types import Intrinsics, Labels, Scene
 from ..scene.segments import SegmentPlan
 from .lens import Lens
+from .rays import pose_rays
 
 INVALID_ID = o3d.t.geometry.RaycastingScene.INVALID_ID
 
@@ -105,7 +106,8 @@ class Labeller:
         # Large grids are cast in bands of rows so that rays and results stay
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
-        self._whole = self._homogeneous(0, self.rows) if self.band_rows == self.rows else None
+        self._whole = None  # the whole grid's (x, y) when it is one band (a pinhole's: made from _x and _y)
+        self._whole = self._grid_xy(0, self.rows) if self.band_rows == self.rows and lens is None else None
 
     def _build(self, objects: list[int], tri_sel: dict | None) -> None:
         """A RaycastingScene of ``objects`` (indices), all of each object's
@@ -152,37 +154,24 @@ class Labeller:
         self.window = (lo, hi)
         self.rebuilds += 1
 
-    def _homogeneous(self, row0: int, rows: int) -> o3d.core.Tensor:
-        """(rows·cols, 4) float32 [x, y, 1, 1]: camera-frame directions (z = 1)
-        of grid rows ``row0 … row0 + rows``, and a 1 that picks up the origin."""
-        h = np.ones((rows, self.cols, 4), np.float32)
+    def _grid_xy(self, row0: int, rows: int) -> np.ndarray:
+        """(rows, cols, 2) float32 camera-frame directions (x, y) (z = 1) of grid rows ``row0 … row0 + rows``."""
         if self._xy is not None:
-            h[..., :2] = self._xy[row0 : row0 + rows]
-        else:
-            h[..., 0] = self._x[None, :]
-            h[..., 1] = self._y[row0 : row0 + rows, None]
-        return o3d.core.Tensor(h.reshape(-1, 4))
+            return self._xy[row0 : row0 + rows]
+        if self._whole is not None and (row0, rows) == (0, self.rows):
+            return self._whole
+        h = np.empty((rows, self.cols, 2), np.float32)
+        h[..., 0] = self._x[None, :]
+        h[..., 1] = self._y[row0 : row0 + rows, None]
+        return h
 
     def rays(self, world_from_camera: np.ndarray, row0: int = 0, rows: int | None = None) -> o3d.core.Tensor:
-        """(rows·cols, 6) float32 rays in the local frame for this pose, for
-        grid rows ``row0 … row0 + rows`` (default: the first band), as an Open3D tensor.
-
-        One Open3D matmul [x, y, 1, 1] · M with M = [[0, Rᵀ], [o, 0]] gives
-        origin o and direction R·(x, y, 1) per ray (the origin exactly: it is
-        1·o plus zeros). Unlike numpy's strided writes it is one pass, and
-        unlike a numpy BLAS matmul it leaves no BLAS threads spinning against
-        the raycast's (bench/labels.py times rays and cast together).
-        """
+        """(rows·cols, 6) float32 rays in the local frame for this pose, for grid rows ``row0 … row0 + rows``
+        (default: the first band), as an Open3D tensor: origin o and direction R·(x, y, 1) per ray, made by
+        :func:`mine_o3d.sensors.rays.pose_rays` as every cast of camera directions makes them (one compiled
+        pass on the raycast's threads)."""
         rows = self.band_rows if rows is None else rows
-        hom = self._whole if self._whole is not None else self._homogeneous(row0, rows)
-        return hom.matmul(self._pose_matrix(world_from_camera))
-
-    def _pose_matrix(self, world_from_camera: np.ndarray) -> o3d.core.Tensor:
-        """M = [[0, Rᵀ], [o, 0]] (4, 6) float32 of :meth:`rays`, o relative to the local origin."""
-        m = np.zeros((4, 6), np.float32)
-        m[3, :3] = world_from_camera[:3, 3] - self.origin  # float64 difference, then float32
-        m[:3, 3:] = world_from_camera[:3, :3].T
-        return o3d.core.Tensor(m)
+        return pose_rays(self._grid_xy(row0, rows), world_from_camera, self.origin)
 
     def cast_raw(self, rays: o3d.core.Tensor, threads: int | None = None) -> dict:
         """Open3D's cast_rays on rays from :meth:`rays`, nothing else, on
@@ -290,11 +279,10 @@ class Labeller:
         h, w = self.out_rows, self.out_cols
         c_inst, c_depth = np.empty((h, w), np.uint16), np.empty((h, w), np.float32)
         c_nrm = np.empty((h, w, 3), np.float32) if normals is not None else None
-        band, m = max(1, MAX_RAYS_PER_CAST // w), self._pose_matrix(world_from_camera)
+        band = max(1, MAX_RAYS_PER_CAST // w)
         for r0 in range(0, h, band):
             d = self._centre_dirs[r0 : r0 + band]
-            hom = np.concatenate([d, np.ones((*d.shape[:2], 1), np.float32)], axis=-1).reshape(-1, 4)
-            ans = self.cast_raw(o3d.core.Tensor(hom).matmul(m))
+            ans = self.cast_raw(pose_rays(d[..., :2], world_from_camera, self.origin))
             n = d.shape[0]
             t_hit = ans["t_hit"].numpy().reshape(n, w)
             gid = ans["geometry_ids"].numpy().reshape(n, w)

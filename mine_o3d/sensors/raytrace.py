@@ -29,6 +29,7 @@ from ..scene.materials import STUFF, Look
 from . import shading
 from .blur import Buffers
 from .raycast import Labeller, grid_directions, raw_hits
+from .rays import pose_rays
 from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_set
 
 # Filament's camera as Open3D sets it up: a linear pixel is BRDF · illuminance (lux) · FILAMENT_EXPOSURE,
@@ -64,8 +65,6 @@ class RayRenderer:
         self.shared = (labeller.cols, labeller.rows) == (intr.width, intr.height) and labeller.supersample == 1
         dirs = grid_directions(intr, intr.width, intr.height, lens).astype(np.float32)
         self.dxy = np.ascontiguousarray(dirs[..., :2].reshape(-1, 2))
-        self._hom = None if self.shared else o3d.core.Tensor(
-            np.concatenate([dirs, np.ones((*dirs.shape[:2], 1), np.float32)], axis=-1).reshape(-1, 4))
         self.reach = float(np.linalg.norm(dirs, axis=-1).max()) * (labeller.max_range or 1e4)
         self.relief_strength, self.shadows = float(cfg.render.relief), bool(cfg.render.shadows)
         self.antialias, self.lens, self._sub_dxy = int(cfg.render.antialias), lens, None
@@ -165,7 +164,7 @@ class RayRenderer:
             if self.lab.hits is None:
                 raise RuntimeError("the labeller keeps no hits: make it with keep_hits=True and cast first")
             return self.lab.hits
-        ans = self.lab.cast_raw(self._hom.matmul(self.lab._pose_matrix(world_from_camera)))
+        ans = self.lab.cast_raw(pose_rays(self.dxy, world_from_camera, self.lab.origin))
         return raw_hits(ans)
 
     def render(self, world_from_camera: np.ndarray) -> np.ndarray:
@@ -234,8 +233,7 @@ class RayRenderer:
         rows = (r[:, None, None] * s + a[None, :, None]).repeat(s, axis=2)
         cols = (c[:, None, None] * s + a[None, None, :]).repeat(s, axis=1)
         dxy = np.ascontiguousarray(self._sub_dxy[rows.reshape(-1), cols.reshape(-1)])
-        hom = np.concatenate([dxy, np.ones((len(dxy), 2), np.float32)], axis=1)
-        ans = self.lab.cast_raw(o3d.core.Tensor(hom).matmul(self.lab._pose_matrix(world_from_camera)))
+        ans = self.lab.cast_raw(pose_rays(dxy, world_from_camera, self.lab.origin))
         shaded = self._shade(raw_hits(ans), dxy, 1.0 / (self.intr.fx * s), rot, org, None)
         mean = shaded.reshape(len(edges), s * s, 3).astype(np.float32).mean(axis=1)
         out[edges] = np.rint(mean).astype(np.uint8)
