@@ -211,3 +211,21 @@ def test_stats_count_the_visible_fractions_per_class(tmp_path):
     c["outputs"]["amodal"] = False
     run(parse_config(c), tmp_path / "off")
     assert "visible_fraction" not in compute(tmp_path / "off")  # without amodal masks, stats are as they were
+
+
+@pytest.mark.parametrize("camera", [{}, {"supersample": 2}], ids=["pinhole", "ss2"])
+def test_the_masks_do_not_depend_on_the_chunks_the_rays_are_cast_in(monkeypatch, camera):
+    from mine_o3d.sensors import raycast
+
+    work = SceneWork.build(parse_config(amodal_config(3, **camera)), 0)
+    work.start()
+    amodal = next(p for p in work.products if p.name == "amodal")
+    whole = [amodal.capture(work, f)["amodal"] for f in range(3)]
+    assert sum(int(m.size) for w in whole for _, _, m in w.values()) > 10 * 97
+    for chunk in (97, 1):  # chunks that cut through instances' rays; chunks that end where every instance does
+        monkeypatch.setattr(raycast, "MAX_RAYS_PER_CAST", chunk)
+        for f, want in enumerate(whole):
+            got = amodal.capture(work, f)["amodal"]
+            assert got.keys() == want.keys()
+            for i, (r0, c0, m) in want.items():
+                assert got[i][:2] == (r0, c0) and np.array_equal(got[i][2], m)

@@ -11,7 +11,8 @@ its first frame in view and kept for the variation. Only the rays that can
 reach it are asked: those whose direction lies inside the bounds seen from the
 camera of one of its pieces' convex hulls (slabs of PIECE_M along its longest
 axis; exact, also for a hull reaching behind the camera), bounds found for
-every piece of every instance in one pass, the rays of all made in one product.
+every piece of every instance in one pass, the rays of all made together (the
+labels' ray bits) in chunks of at most MAX_RAYS_PER_CAST, as the labels' bands.
 A cell is in the mask when the instance is the majority of its samples there
 (ties to the miss, as the labels' rule gives), or when it is the cell's
 visible label: with supersampling a label can win a cell with half of its
@@ -166,6 +167,7 @@ class Amodal(Product):
         return self._scenes[i]
 
     def capture(self, work, f: int) -> dict:
+        from ..sensors.raycast import MAX_RAYS_PER_CAST
         from ..sensors.rays import pose_rays
 
         if self._shapes is None:
@@ -186,11 +188,19 @@ class Amodal(Product):
                 wanted.append((i, w, (dirs if mask.all() else dirs[mask]).reshape(-1, 2)))
         if not wanted:
             return {"amodal": out}
-        rays = pose_rays(np.concatenate([xy for *_, xy in wanted]), pose, lab.origin)  # the labels' ray bits
-        n = 0
-        for i, ((r0, r1, c0, c1), mask), xy in wanted:  # each instance's rays against the instance alone
-            hit = self._alone(work, i).occluded(rays[n : n + len(xy)], work.threads, tfar=far)
-            n += len(xy)
+        ends = np.cumsum([len(xy) for *_, xy in wanted])
+        every, hits = np.concatenate([xy for *_, xy in wanted]), np.empty(int(ends[-1]), bool)
+        for a in range(0, len(every), MAX_RAYS_PER_CAST):  # rays (the labels' ray bits) in bounded chunks
+            b = min(a + MAX_RAYS_PER_CAST, len(every))
+            rays = pose_rays(every[a:b], pose, lab.origin)
+            for k in range(int(np.searchsorted(ends, a, side="right")), len(wanted)):
+                lo, hi = max(a, int(ends[k]) - len(wanted[k][2])), min(b, int(ends[k]))
+                if lo >= hi:
+                    break
+                # each instance's rays against the instance alone
+                hits[lo:hi] = self._alone(work, wanted[k][0]).occluded(rays[lo - a : hi - a], work.threads, tfar=far)
+        for (i, ((r0, r1, c0, c1), mask), xy), end in zip(wanted, ends):
+            hit = hits[end - len(xy) : end]
             if len(xy) != mask.size:
                 hit, sparse = np.zeros(mask.shape, bool), hit
                 hit[mask] = sparse
