@@ -307,3 +307,10 @@ def test_preflight_needs_no_torch_and_leaves_a_resume_its_weights(rgb_dataset, t
                       f"rc = main(['--dataset', {str(rgb_dataset)!r}, '--out', {str(tmp_path / 'x')!r}, "
                       "'--iterations', '5']); print(rc, 'torch' in sys.modules)")
     assert r.stdout.split() == ["2", "False"], (r.stdout, r.stderr)  # the bad flag was found without torch
+    r = in_subprocess("-c", "import sys; from mine_o3d.train.__main__ import main\ntry:\n    "
+                      f"main(['--dataset', {str(rgb_dataset)!r}, '--out', {str(tmp_path / 'y')!r}, '--device', 'gpu0'])"
+                      "\nexcept SystemExit as e:\n    print(e.code, 'torch' in sys.modules)")
+    assert r.stdout.split() == ["2", "False"], (r.stdout, r.stderr)  # a bad device, found without torch
+    assert r.stderr.count("\n") == 1 and "--device" in r.stderr and "cuda[:N]" in r.stderr, r.stderr
+    flags = ["--dataset", str(rgb_dataset), "--out", str(tmp_path / "z"), "--device", "cuda:1"]
+    assert build_parser().parse_args(flags).device == "cuda:1"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -60,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
            "are several scenes)")
     a("--val-fraction", type=fraction, default=29 / 329, help="share of the images held out (Kilian et al.: 29 of 329)")
     a("--seed", type=seed_int, default=0, help="seed of the split, the initialisation and the shuffling")
-    a("--device", default="auto", help="torch device: auto (CUDA when present), cpu, cuda, cuda:N")
+    a("--device", type=device_arg, default="auto", help="torch device: auto (CUDA when present), cpu, cuda, cuda:N")
     a("--max-iters", type=positive_int, default=None, help="stop each epoch after this many iterations (quick runs)")
     a("--light", action="store_true", help="fewer proposals (200 per image, 64 boxes sampled) for quick runs on a CPU")
     a("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
@@ -70,6 +71,14 @@ def build_parser() -> argparse.ArgumentParser:
            "predictions.json, images.json and overlays/")
     a("--score-thr", type=fraction, default=0.5, help="--predict: the lowest score drawn on the overlays")
     return p
+
+
+def device_arg(text: str) -> str:
+    """--device, checked before torch is imported: auto, cpu, mps, cuda or cuda:N (whether CUDA is there is
+    asked of torch later)."""
+    if re.fullmatch(r"auto|cpu|mps|cuda(:\d+)?", text) is None:
+        raise argparse.ArgumentTypeError(f"expected auto, cpu or cuda[:N], got {text!r}")
+    return text
 
 
 def run_predict(args) -> int:
