@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..core.buffers import Buffers
 from ..core.types import Intrinsics
 
 MAX_BLUR_SAMPLES = 12  # samples along the longest streak, one per pixel of it up to this many (12 px)
@@ -25,24 +26,6 @@ BLUR_BAND_ROWS = 48  # the number of samples is chosen per band of this many row
 def per_channel(v: float) -> tuple[float, float, float, float]:
     """A scalar for every channel: OpenCV reads a bare number as (v, 0, 0, 0) in min and max."""
     return (float(v),) * 4
-
-
-class Buffers:
-    """Work arrays kept from frame to frame, by name and dtype: a fresh
-    640×480×3 float32 array costs its page faults on every frame. A name asked
-    with a shape gets the start of the largest array it has been given, so a
-    name whose size changes from frame to frame (the shadow rays of the
-    ray-shaded renderer) keeps one array too."""
-
-    def __init__(self):
-        self._arrays: dict[tuple, np.ndarray] = {}
-
-    def __call__(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        key, size = (name, np.dtype(dtype).str), int(np.prod(shape))
-        a = self._arrays.get(key)
-        if a is None or a.size < size:
-            a = self._arrays[key] = np.empty(size, dtype)
-        return a[:size].reshape(shape)
 
 
 @dataclass(frozen=True)

@@ -57,11 +57,11 @@ from concurrent.futures import ThreadPoolExecutor
 import cv2
 import numpy as np
 
+from ..core.buffers import Buffers
 from ..core.seeds import STREAM_CAMERA, frame_rng
 from ..core.types import Intrinsics
 from ..scene.lighting import CAP_LAMP_COLOR, CAP_LAMP_INNER_DEG, CAP_LAMP_OUTER_DEG
 from .blur import (
-    Buffers,
     Motion,
     blur_streaks,
     exposed,

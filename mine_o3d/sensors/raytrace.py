@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
+from ..core.buffers import Buffers
 from ..core.geometry import vertex_normals
 from ..core.jit import use_threads
 from ..core.o3d_convert import projected_uvs
@@ -27,7 +28,6 @@ from ..core.types import Intrinsics, Scene
 from ..scene.lighting import Lighting, scene_appearance
 from ..scene.materials import STUFF, Look
 from . import shading
-from .blur import Buffers
 from .raycast import Labeller, grid_directions, raw_hits
 from .rays import pose_rays
 from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_set
