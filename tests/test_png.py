@@ -126,3 +126,45 @@ def test_bytes_do_not_depend_on_the_process(tmp_path):
         out, _ = p.communicate(timeout=120)
         assert p.returncode == 0
         assert json.loads(out) == here
+
+
+def test_a_frame_writes_its_pngs_on_its_share_of_the_cores(tmp_path):
+    """Frame.png encodes in the pool where the process has two cores or more, in the caller's thread where it
+    has one (a local run's helper); the files and their digests are the same either way."""
+    from concurrent.futures import Future
+
+    from mine_o3d.dataset.writers.png import encode_threads, encoder
+    from mine_o3d.products import Frame, SceneInfo
+
+    img = np.random.default_rng(3).integers(0, 65535, (61, 83), dtype=np.uint16)
+    got = {}
+    try:
+        for n in (1, 2, 0):
+            encode_threads(n)
+            assert (encoder() is None) == (n == 1)
+            frame = Frame(0, 0.0, {}, SceneInfo(tmp_path, "s", 0, 83, 61))
+            out = frame.png(f"x{n}.png", img, 1)
+            assert isinstance(out[f"x{n}.png"], Future) == (n != 1) and len(frame.pending) == (n != 1)
+            digest = out[f"x{n}.png"] if n == 1 else out[f"x{n}.png"].result()
+            got[n] = (digest, (tmp_path / f"x{n}.png").read_bytes())
+    finally:
+        encode_threads(0)
+    assert got[1] == got[2] == got[0] and got[1][0] == hashlib.sha256(got[1][1]).hexdigest()
+
+
+def test_a_helper_with_one_raycast_thread_encodes_in_its_own_thread():
+    from mine_o3d.config import parse_config
+    from mine_o3d.dataset.writers.png import encoder
+    from mine_o3d.run.work import SceneWork
+
+    from .helpers import tiny_config
+
+    work = SceneWork.build(parse_config(tiny_config(2)), 0, threads=1)
+    try:
+        assert encoder() is None
+        work.threads = 2
+        assert encoder() is not None
+        work.threads = 1
+        assert encoder() is None
+    finally:
+        work.threads = 0  # every core again, for the kernels too

@@ -91,8 +91,11 @@ class Frame:
     def png(self, rel: str, image: np.ndarray, level: int) -> dict:
         """Write ``image`` as PNG at ``rel`` (relative to the dataset root) in the encoding threads (the
         caller leaves ``image`` as it is until the frame is committed); returns ``{rel: future sha256}``,
-        which the frame's commit waits for."""
-        job = encoder().submit(write_png, self.info.tmp / rel, image, level)
+        which the frame's commit waits for (``{rel: sha256}`` where the process encodes in one thread)."""
+        pool = encoder()
+        if pool is None:
+            return {rel: write_png(self.info.tmp / rel, image, level)}
+        job = pool.submit(write_png, self.info.tmp / rel, image, level)
         self.pending.append(job)
         return {rel: job}
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from ..config import Config
 from ..core.jit import use_threads
 from ..dataset.records import record_path
+from ..dataset.writers.png import encode_threads
 from ..products import LABEL_MAPS, RGB_MAPS, Frame, SceneInfo, needs_of, products_for
 from ..scene.variation import Variation, build_variation
 from ..sensors.lens import lens_of
@@ -61,6 +62,7 @@ class SceneWork:
         self.lens = lens_of(cfg, self.intr)  # None for a pinhole; its tables are made once, on first use
         self._threads = threads
         use_threads(threads)
+        encode_threads(threads)
         self.products = tuple(p(cfg, self.info(None)) for p in products_for(cfg, extra))
         self.needs = needs_of(self.products)
         self.labeller: Labeller | None = None
@@ -114,6 +116,7 @@ class SceneWork:
     def threads(self, n: int) -> None:
         self._threads = n
         use_threads(n)  # the compiled kernels (flow, LiDAR, depth sensor, renderer) take the same share
+        encode_threads(n)  # and so do the PNG encoders
         if self.labeller is not None:
             self.labeller.threads = n
 

@@ -22,7 +22,9 @@ whatever process runs it (tests/test_png.py checks fresh processes).
 A frame's PNGs are encoded and written in :func:`encoder` threads while the
 frame's other files are made (:meth:`mine_o3d.products.Frame.png`): numpy's
 filter, libdeflate and sha256 let go of the GIL, so two maps are compressed at
-once on two cores; the bytes do not depend on which thread made them.
+once on two cores; a process that casts on one core (a local run's helper)
+encodes in its own thread (:func:`encode_threads`). The bytes do not depend on
+which thread made them.
 """
 
 from __future__ import annotations
@@ -46,18 +48,26 @@ LEVELS = (0, 1, 2, 3)
 # fastest, its default, its slowest before the near-optimal parsers (10–12)
 LIBDEFLATE_LEVEL = MappingProxyType({0: 0, 1: 1, 2: 6, 3: 9})
 _COLOUR_TYPE = MappingProxyType({1: 0, 3: 2, 4: 6})  # channels → PNG colour type (grey, RGB, RGBA)
-ENCODE_THREADS = 2  # PNGs of a frame encoded at once (the machines this runs on have two cores and more)
-_encoder: list[ThreadPoolExecutor] = []
+ENCODE_THREADS = 2  # PNGs of a frame encoded at once, at most (a frame has a few)
+_encoder: dict = {"threads": ENCODE_THREADS}  # this process's share, and its pool once started ("pool")
 
 
-def encoder() -> ThreadPoolExecutor:
-    """This process's PNG-encoding threads, started on first use."""
-    if not _encoder:
-        _encoder.append(ThreadPoolExecutor(ENCODE_THREADS, thread_name_prefix="png"))
-    return _encoder[0]
+def encode_threads(n: int) -> None:
+    """Encode PNGs on ``n`` threads (0: ENCODE_THREADS; 1: in the caller's thread, no pool): a helper
+    process of a local run that casts on one core writes on one too."""
+    _encoder["threads"] = ENCODE_THREADS if n <= 0 else min(n, ENCODE_THREADS)
 
 
-os.register_at_fork(after_in_child=_encoder.clear)  # a forked child has none of its parent's threads
+def encoder() -> ThreadPoolExecutor | None:
+    """This process's PNG-encoding threads (started on first use), or None where they are one: the caller's."""
+    if _encoder["threads"] <= 1:
+        return None
+    if "pool" not in _encoder:
+        _encoder["pool"] = ThreadPoolExecutor(ENCODE_THREADS, thread_name_prefix="png")
+    return _encoder["pool"]
+
+
+os.register_at_fork(after_in_child=lambda: _encoder.pop("pool", None))  # a forked child has none of its threads
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
