@@ -10,7 +10,8 @@ engine and process count, each run a fresh process (Open3D allows one offscreen 
 ``--workers auto`` (the walk's default). It writes
 the ``rgb-engines`` block of docs/performance.md (run seconds, frames/s, speed-up, per-stage ms/frame,
 shadow rays) and the strip docs/images/rgb-engines.jpg: five frames of the walk, the Filament path's
-above the ray-shaded ones, as each dataset holds them. ``--rounds`` repeats the runs interleaved and
+above the ray-shaded ones, as each dataset holds them. ``--rounds`` repeats the runs interleaved (each
+round in another order, so that no run always follows the same one) and
 keeps each configuration's fastest (a shared machine's other load only ever slows a run down).
 
 ``filament`` renders the bundled scene at the configured image size with Open3D's offscreen renderer
@@ -114,8 +115,8 @@ def walk(args) -> None:
     best: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         outs = {}
-        for _ in range(args.rounds):
-            for engine, workers in RUNS:
+        for k in range(args.rounds):  # each round in another order: no run always follows the same one
+            for engine, workers in RUNS[k % len(RUNS):] + RUNS[:k % len(RUNS)]:
                 out = Path(tmp) / f"{engine}-{workers}"
                 got = walk_once(args.trajectory, out, engine, workers, args.frames)
                 outs.setdefault(engine, out)
@@ -133,12 +134,32 @@ def walk(args) -> None:
                      f"{base / got['run_s']:.2f}", f"{1000 * sec.get('frame_loop', 0) / n:.0f}",
                      *[f"{1000 * sec.get(s, 0.0) / n:.1f}" for s in STAGES]])
     note = (f"{args.frames} frames of `{args.trajectory}` with every output and camera effect it asks for, each run "
-            f"a fresh process, the fastest of {args.rounds} interleaved round(s). Stage times are summed over the "
-            "processes (with two, each stage's share of both). The ray-shaded engine alone on every 10th pose: "
+            f"a fresh process, the fastest of {args.rounds} interleaved round(s), each in another order. Stage times "
+            "are summed over the processes (with two, each stage's share of both). The ray-shaded engine alone on "
+            "every 10th pose: "
             f"{alone[1]['ms']:.0f} ms a frame (median), {alone[1]['rays']:,.0f} shadow rays; with "
             f"`render.antialias: 2` {alone[2]['ms']:.0f} ms, {alone[2]['edges']:,.0f} pixels anti-aliased "
             f"({alone[2]['rays']:,.0f} shadow rays). Strip: `docs/images/rgb-engines.jpg`.")
-    publish("rgb-engines", "### RGB engines in the whole walk", note + "\n\n" + table(header, rows))
+    publish("rgb-engines", "### RGB engines in the whole walk", note + "\n\n" + table(header, rows) + "\n\n"
+            + target_note(best, base, args.frames))
+
+
+def target_note(best: dict, base: float, frames: int, target: float = 2.5) -> str:
+    """What ``target`` × Filament's frames/s leaves for the ray-shaded render stage: the whole run may take
+    Filament's run / target; the one-process ray-shaded runs take what they take less their render stage."""
+    rest, render = [], []
+    for (engine, _workers), got in best.items():
+        if engine == "raycast" and got["processes"] == 1:
+            r = got["seconds"].get("render", 0.0)
+            rest.append(got["run_s"] - r)
+            render.append(1000 * r / got["frames"])
+    if not rest:
+        return ""
+    budget = base / target
+    left = [1000 * max(budget - x, 0.0) / frames for x in rest]
+    return (f"{target}× Filament's frames/s asks for the whole run in {budget:.1f} s; the one-process ray-shaded runs "
+            f"take {min(rest):.1f}–{max(rest):.1f} s without their render stage, which leaves {min(left):.0f}–"
+            f"{max(left):.0f} ms a frame for it, against {min(render):.0f}–{max(render):.0f} ms measured.")
 
 
 def filament(args) -> None:
