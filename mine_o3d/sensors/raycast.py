@@ -107,7 +107,8 @@ class Labeller:
         # bounded (~56 bytes a ray): 4096x4096 goes in 16 bands of 1 Mray.
         self.band_rows = max(1, min(self.rows, MAX_RAYS_PER_CAST // self.cols))
         self._whole = None  # the whole grid's (x, y) when it is one band (a pinhole's: made from _x and _y)
-        self._whole = self._grid_xy(0, self.rows) if self.band_rows == self.rows and lens is None else None
+        if self.band_rows == self.rows and lens is None:
+            self._whole = self._grid_xy(0, self.rows)
 
     def _build(self, objects: list[int], tri_sel: dict | None) -> None:
         """A RaycastingScene of ``objects`` (indices), all of each object's

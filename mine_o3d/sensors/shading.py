@@ -42,8 +42,8 @@ def surface(gid, prim, puv, t_hit, face, dxy, rot, org, max_range, prim_base, pr
             relief_set, relief_lod, inv_tile, pix_angle, pos, nrm, geo, base, rough, metal, hit):
     """Per ray i: ``hit[i]``, and where it hit, its point, shading normal (facing the camera), geometric
     normal (``face``, the raycaster's unit triangle normal, turned towards the camera), linear base colour,
-    roughness and metallic. tex and relief_set: (data, offset, width, height,
-    levels) of a TextureSet (tex's texels sRGB codes, decoded by the table ``srgb``; relief_set's floats).
+    roughness and metallic. tex and relief_set: (data, offset, width, height, levels) of a TextureSet (tex's
+    texels sRGB codes, decoded by the table ``srgb``; relief_set's floats).
     Levels of detail are log2 of texels a pixel covers, sums of the pixel's own (metres) and per-table
     terms: tri_lod (a triangle's UV units per metre), tex_lod and relief_lod (a texture's level-0 texels
     per UV unit; a relief tile's per metre); inv_tile: relief tiles per metre (of UV)."""
@@ -275,6 +275,13 @@ def shadow_rays(flat, lamps, pos, geo, lamp_pos, housing, rays):
 
 
 @njit(inline="always", **JIT)
+def _specular(noh, nol, nov, vis_v, a2):
+    """GGX distribution × Smith-correlated visibility: a²/(π dd²) · 0.5/(nol·vis_v + nov·vis_l), dd from n·h."""
+    dd = noh * noh * (a2 - 1.0) + 1.0
+    return 0.5 * a2 / (math.pi * dd * dd * (nol * vis_v + nov * math.sqrt(nol * nol * (1.0 - a2) + a2)))
+
+
+@njit(inline="always", **JIT)
 def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, a2, kd, f0, metal, ir, ig, ib):
     """(r, g, b) light of a source of intensity (ir, ig, ib) (already × attenuation) at (lx, ly, lz) from
     the point (distance² d2), through Filament's standard model. Per pixel, not per light: the unit vector
@@ -289,9 +296,7 @@ def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, 
     ihl = 1.0 / (math.sqrt(h0 * h0 + h1 * h1 + h2 * h2) + 1e-30)
     noh = max((n0 * h0 + n1 * h1 + n2 * h2) * ihl, 0.0)
     loh = max((l0 * h0 + l1 * h1 + l2 * h2) * ihl, 0.0)
-    dd = noh * noh * (a2 - 1.0) + 1.0
-    # GGX distribution × Smith-correlated visibility: a²/(π dd²) · 0.5/(nol·vis_v + nov·vis_l)
-    spec = 0.5 * a2 / (math.pi * dd * dd * (nol * vis_v + nov * math.sqrt(nol * nol * (1.0 - a2) + a2)))
+    spec = _specular(noh, nol, nov, vis_v, a2)
     q = 1.0 - loh
     fw = q * q * q * q * q
     e = nol * inv * inv
@@ -304,8 +309,7 @@ def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, 
 def _brdf_eye(nol, nov, vis_v, vd2, br, bg, bb, a2, kd, f0, metal, ir, ig, ib):
     """:func:`_brdf_light` of a source at the camera (the cap lamp; nol = n·v > 0), where l = v: the half
     vector is v, so n·h = n·l and l·h = 1 (no Fresnel rise)."""
-    dd = nol * nol * (a2 - 1.0) + 1.0
-    spec = 0.5 * a2 / (math.pi * dd * dd * (nol * vis_v + nov * math.sqrt(nol * nol * (1.0 - a2) + a2)))
+    spec = _specular(nol, nol, nov, vis_v, a2)
     e = nol / vd2
     return ((br * kd + spec * (f0 + br * metal)) * ir * e, (bg * kd + spec * (f0 + bg * metal)) * ig * e,
             (bb * kd + spec * (f0 + bb * metal)) * ib * e)
