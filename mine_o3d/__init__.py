@@ -4,13 +4,17 @@ Artificial Intelligence 7:1453931). See docs/conventions.md for the frames and
 units and docs/architecture.md for the stages.
 
 The public names are imported on first use (a module ``__getattr__``), so
-``import mine_o3d.<module>`` loads only what that module needs."""
+``import mine_o3d.<module>`` loads only what that module needs; Open3D's machine-learning package,
+which mine_o3d does not use, is loaded when it is first used (mine_o3d/core/open3d_ml.py)."""
 
 from __future__ import annotations
 
 import importlib
 from types import MappingProxyType
 
+from .core.open3d_ml import defer_open3d_ml
+
+defer_open3d_ml()
 __version__ = "0.1.0"
 
 # public name → the module that defines it

@@ -1,5 +1,6 @@
 """The asset reader process (started by mine_o3d.library.reader, run as a
-script: it imports nothing of mine_o3d).
+script: it imports nothing of mine_o3d but the standard-library module that
+defers Open3D-ML, mine_o3d/core/open3d_ml.py, loaded by its path).
 
 Open3D's C++ readers can crash on a malformed file (a PLY face naming a
 vertex that does not exist is a segmentation fault), so asset files are read
@@ -27,6 +28,17 @@ import re  # noqa: E402
 import tempfile  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+
+def _defer_open3d_ml() -> None:
+    """Open3D-ML loaded on first use, as in every process of mine_o3d (this process never uses it)."""
+    import importlib.util
+
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "core", "open3d_ml.py")
+    spec = importlib.util.spec_from_file_location("_mine_o3d_open3d_ml", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.defer_open3d_ml()
 
 
 def _albedo(material):
@@ -96,6 +108,7 @@ def _said(text: str) -> str:
 
 
 def main() -> None:
+    _defer_open3d_ml()
     reply = os.fdopen(os.dup(1), "w", encoding="utf-8")
     quiet = os.open(os.devnull, os.O_WRONLY)
     for line in sys.stdin:
