@@ -43,13 +43,14 @@ AMBIENT_PER_UNIT = (9.40e-6, 9.85e-6, 1.013e-5)
 LAMP_RADIUS_M = 25.0  # the tunnel lamps' reach (Filament's falloff window), as the Filament path sets it
 LAMP_HOUSING_M = 0.2  # a shadow ray ends this far short of its lamp: what the lamp is mounted on casts none
 CAP_RADIUS_M = 40.0  # the cap lamp's
-# a lamp gets no shadow ray where its light is below MIN_LIGHT or REL_LIGHT × the cap lamp's and the
-# ambient's there (then it lights the pixel as if unoccluded: a shadow that faint does not show)
+# a lamp gets no shadow ray where its light is below MIN_LIGHT or REL_LIGHT × the cap lamp's there (then it
+# lights the pixel as if unoccluded: a shadow that faint does not show)
 MIN_LIGHT = 0.5 / 255
 REL_LIGHT = 0.04
 EDGE_DEPTH_STEP = 0.05  # anti-aliasing: neighbours whose z-depths differ by more than this share are an edge
-# The cap lamp's beam: (outer, inner half-angle in degrees, weight) of each smoothstep² profile it sums: a
-# hard-edged hot spot and a dim wide spill, the pool of light an LED cap lamp throws
+# The cap lamp's beam: (outer, inner half-angle in degrees, weight) of each of Filament's spot profiles it sums
+# (a ramp in cos θ from the outer to the inner cone, squared): a hard-edged hot spot and a dim wide spill, the
+# pool of light an LED cap lamp throws
 CAP_BEAM = ((24.0, 19.0, 1.0), (40.0, 24.0, 0.18))
 
 

@@ -34,6 +34,9 @@ MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
 # averages of 64² texels and more, an albedo factor of about 1 (the tile's mean) and slopes of about 0
 RELIEF_FADE = 6.0
 INV_PI = 1.0 / math.pi
+# Filament's floor on a punctual light's distance²: the light occupies a volume of 1 cm (a surface closer than
+# that is lit as at 1 cm, not without bound)
+MIN_D2 = 1e-4
 
 
 @njit(parallel=True, **JIT)
@@ -124,7 +127,7 @@ DARK, LIT, ASK, SEEN, HIDDEN = 0, 1, 2, 3, 4
 def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lamp_pos, lamp_int, r2, min_light,
                rel_light, need):
     """need[i, l] (DARK, LIT or ASK): a lamp asks for a shadow ray where its light exceeds ``min_light`` and
-    ``rel_light`` × the light of the ambient and the cap lamp there (both as Lambert bounds)."""
+    ``rel_light`` × the cap lamp's light there (both as Lambert bounds)."""
     cap_min = min(cap_int[0], cap_int[1], cap_int[2])
     lamp_max = np.empty(lamp_pos.shape[0], np.float64)
     for j in range(lamp_pos.shape[0]):
@@ -142,7 +145,7 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
         ivl = 1.0 / math.sqrt(vd2)
         cos_t = -(vx * cap_dir[0] + vy * cap_dir[1] + vz * cap_dir[2]) * ivl
         nov = max((vx * nrm[i, 0] + vy * nrm[i, 1] + vz * nrm[i, 2]) * ivl, 0.0)
-        other = peak * INV_PI * cap_min * _beam(cos_t, cap_cones) * nov / vd2
+        other = peak * INV_PI * cap_min * _beam(cos_t, cap_cones) * nov / max(vd2, MIN_D2)
         floor = max(min_light, rel_light * other)
         for j in range(lamp_pos.shape[0]):
             lx, ly, lz = lamp_pos[j, 0] - pos[i, 0], lamp_pos[j, 1] - pos[i, 1], lamp_pos[j, 2] - pos[i, 2]
@@ -152,7 +155,7 @@ def lamp_needs(pos, nrm, base, rough, hit, org, cap_dir, cap_int, cap_cones, lam
             ndl = lx * nrm[i, 0] + ly * nrm[i, 1] + lz * nrm[i, 2]  # n·l × the distance
             if ndl <= 0.0:
                 continue
-            light = bound * lamp_max[j] * ndl * _window(d2, r2) / (d2 * math.sqrt(d2))
+            light = bound * lamp_max[j] * ndl * _window(d2, r2) / (max(d2, MIN_D2) * math.sqrt(d2))
             need[i, j] = ASK if light > floor else LIT
 
 
@@ -299,7 +302,7 @@ def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, 
     spec = _specular(noh, nol, nov, vis_v, a2)
     q = 1.0 - loh
     fw = q * q * q * q * q
-    e = nol * inv * inv
+    e = nol * inv * inv if d2 >= MIN_D2 else nol / MIN_D2
     fr, fg, fb = f0 + br * metal, f0 + bg * metal, f0 + bb * metal
     return ((br * kd + spec * (fr + (1.0 - fr) * fw)) * ir * e, (bg * kd + spec * (fg + (1.0 - fg) * fw)) * ig * e,
             (bb * kd + spec * (fb + (1.0 - fb) * fw)) * ib * e)
@@ -310,7 +313,7 @@ def _brdf_eye(nol, nov, vis_v, vd2, br, bg, bb, a2, kd, f0, metal, ir, ig, ib):
     """:func:`_brdf_light` of a source at the camera (the cap lamp; nol = n·v > 0), where l = v: the half
     vector is v, so n·h = n·l and l·h = 1 (no Fresnel rise)."""
     spec = _specular(nol, nol, nov, vis_v, a2)
-    e = nol / vd2
+    e = nol / max(vd2, MIN_D2)
     return ((br * kd + spec * (f0 + br * metal)) * ir * e, (bg * kd + spec * (f0 + bg * metal)) * ig * e,
             (bb * kd + spec * (f0 + bb * metal)) * ib * e)
 
@@ -326,7 +329,9 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
           ambient, unlit, out):
     """out[i] (uint8 RGB): the 8-bit linear light of pixel i (0 where its ray hit nothing). cap_cones:
     (k, 3) rows (cos outer, cos inner, weight) of the cap lamp's beam, a sum of Filament-style spot
-    profiles (weight · smoothstep², from outside ``outer`` to inside ``inner``)."""
+    profiles (weight · a ramp in cos θ from ``outer`` to ``inner``, squared). The ambient is the same from every
+    side: the diffuse albedo, and half of F0 for the specular part (a fixed share where Filament integrates its
+    prefiltered light)."""
     for i in prange(pos.shape[0]):
         if not hit[i]:
             out[i, 0], out[i, 1], out[i, 2] = 0, 0, 0
