@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 
 import numpy as np
 import pytest
@@ -231,11 +232,46 @@ def cap_light(p, n, lk, color, intensity):
     return punctual(p, n, lk, np.zeros(3), cd, CAP_RADIUS_M, spot_dir=AXIS_X)
 
 
-def ambient_response(lk: Look, ambient: float) -> np.ndarray:
-    """The renderer's uniform ambient (test_the_ambient_term): ambient × AMBIENT_PER_UNIT × ((1 − m) base + F0/2),
-    the same for every position, normal and view."""
+@functools.lru_cache(maxsize=None)
+def _lobe_table(roughness: float, f0: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(n·v grid, (41, 3) E at each) for a lobe of ``roughness`` and F0 ``f0`` (see lobe_share)."""
+    a = max(roughness**2, 0.002)
+    k = 480
+    theta = (np.arange(k) + 0.5) * (np.pi / 2) / k
+    phi = (np.arange(2 * k) + 0.5) * (2 * np.pi) / (2 * k)
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    ldir = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1)
+    d_omega = np.sin(th) * (np.pi / 2 / k) * (2 * np.pi / (2 * k))
+    grid = np.linspace(1e-4, 1.0, 41)
+    table = []
+    for c in grid:
+        v = np.array([np.sqrt(1.0 - c * c), 0.0, c])
+        h = unit(ldir + v)
+        nol, noh, voh = ldir[..., 2], np.clip(h[..., 2], 0, 1), np.clip(dot(h, v), 0, 1)
+        w = d_ggx(noh, a) * v_smith_ggx_correlated(c, nol, a) * nol * d_omega
+        fc = (1.0 - voh) ** 5
+        table.append([float((w * (f + (1.0 - f) * fc)).sum()) for f in f0])
+    return grid, np.asarray(table)
+
+
+def lobe_share(nov, lk: Look) -> np.ndarray:
+    """(..., 3) E: the share of light that is the same from every side which the specular lobe reflects towards
+    a viewer at n·v = ``nov``, ∫ D · V · F · n·l over the hemisphere of light directions (a midpoint rule on a
+    fine grid of polar angles and azimuths, tabled over n·v and interpolated)."""
     base, m = srgb_to_linear(lk.albedo[0, 0]), lk.metallic
-    return ambient * np.asarray(AMBIENT_PER_UNIT) * ((1 - m) * base + 0.5 * (0.04 * (1 - m) + base * m))
+    grid, table = _lobe_table(float(lk.roughness), tuple(float(f) for f in 0.04 * (1.0 - m) + base * m))
+    x = np.clip(np.asarray(nov, np.float64), 1e-4, 1.0)
+    return np.stack([np.interp(x, grid, table[:, ch]) for ch in range(3)], -1)
+
+
+def ambient_response(p, n, lk: Look, ambient: float) -> np.ndarray:
+    """(..., 3) ambient light alone: ambient × AMBIENT_PER_UNIT (a white rough wall's pixel per unit, measured on
+    Filament) × Filament's split of light from every side between its lobes: the specular lobe reflects E
+    (lobe_share) and the diffuse albedo (1 − metallic) · base the rest, (1 − E)."""
+    base, m = srgb_to_linear(lk.albedo[0, 0]), lk.metallic
+    nov = np.maximum(dot(n, unit(-p)), 1e-4)
+    e = lobe_share(nov, lk)
+    return ambient * np.asarray(AMBIENT_PER_UNIT) * ((1 - m) * base * (1 - e) + e)
 
 
 def facing(quad: Quad, p) -> np.ndarray:
@@ -374,11 +410,10 @@ def test_the_cap_lamp_beam(rig, distance):
 
 
 def test_the_ambient_term(rig):
-    """Ambient light alone: a uniform term, ambient × AMBIENT_PER_UNIT per channel times the surface's
-    response to light from every side, the same at any distance and angle. The renderer's response is the
-    diffuse albedo (1 − metallic) · base (AMBIENT_PER_UNIT is a white Lambertian wall's pixel per unit) plus
-    half of F0 for the specular part (raytrace/shading: a fixed share, not Filament's DFG integral): checked on
-    a white wall and on a tilted coloured metal panel in front of it, within 1 code."""
+    """Ambient light alone, the same from every side: ambient × AMBIENT_PER_UNIT per channel times the share
+    each lobe returns (ambient_response: E by the specular lobe, from the grazing rise of a wall seen at 51° to
+    a metal's near-mirror reflection; (1 − E) of the diffuse albedo), on a white rough wall and on a tilted
+    coloured metal panel in front of it, within 1 code."""
     origin = rig[1].scene.local_origin
     amb = 3.0e4
     wall, panel = wall_at(8.0), Quad((3.0, -0.5, 0.0), tuple(unit(np.array([1.0, 1.0, 0.0]))), (0.0, 0.0, 1.0),
@@ -386,14 +421,18 @@ def test_the_ambient_term(rig):
     looks = {WALL_ID: look(), BOX_ID: look((230, 120, 60), 0.4, 1.0)}
     got = render(rig, [(WALL_ID, "wall", wall), (BOX_ID, "pipe", panel)], looks, lighting(origin, ambient=amb))
     rays = pixel_rays(rig)
-    t_wall, _ = hit_plane(rays, wall)
-    t_panel, _ = hit_plane(rays, panel)
+    t_wall, p_wall = hit_plane(rays, wall)
+    t_panel, p_panel = hit_plane(rays, panel)
     on_panel = t_panel < t_wall
     edge = _grow(on_panel, 1) & _grow(~on_panel, 1)  # a pixel on the panel's outline may go either way: left out
-    for mask, lk in ((~on_panel & ~edge, looks[WALL_ID]), (on_panel & ~edge, looks[BOX_ID])):
+    for mask, lk, quad, p in ((~on_panel & ~edge, looks[WALL_ID], wall, p_wall),
+                              (on_panel & ~edge, looks[BOX_ID], panel, p_panel)):
         assert mask.sum() > 100
-        assert_close(got, np.broadcast_to(to8(ambient_response(lk, amb)), got.shape), mask)
+        p = np.where(mask[..., None], p, 1.0)
+        assert_close(got, to8(ambient_response(p, facing(quad, p), lk, amb)), mask)
     assert 50 < got[~on_panel & ~edge].min()
+    metal = got[on_panel & ~edge].astype(float).mean(0)
+    assert metal[0] > 2 * metal[2]  # the metal's ambient is its own colour (F0 = base)
 
 
 def _in_box(o, d, lo, hi, t_max):
@@ -439,7 +478,7 @@ def test_a_box_casts_a_shadow(rig, cap, ambient):
     length = np.linalg.norm(to_lamp, axis=-1)
     shadow = _in_box(p, to_lamp / length[..., None], lo, hi, length - LAMP_HOUSING_M)
     n = facing(wall, p)
-    other = cap_light(p, n, lk, color, cap) + ambient_response(lk, ambient)
+    other = cap_light(p, n, lk, color, cap) + ambient_response(p, n, lk, ambient)
     lit = other + lamp_light(p, n, lk, *lamp)
     keep = ~_grow(sees_box, 2)
     inside, outside = ~_grow(~shadow, 2) & keep, ~_grow(shadow, 2) & keep
@@ -509,7 +548,7 @@ def test_extreme_inputs(rig, case):
     seen = t <= max_range
     p = np.where(seen[..., None], p, 1.0)
     n = facing(wall, p)
-    lin = ambient_response(lk, light.ambient)
+    lin = ambient_response(p, n, lk, light.ambient)
     lin = lin + cap_light(p, n, lk, light.cap_lamp_color, light.cap_lamp_intensity)
     for lamp in light.lamps:
         lin = lin + lamp_light(p, n, lk, lamp.position - rig[1].scene.local_origin, lamp.color, lamp.intensity)
@@ -520,8 +559,8 @@ def test_extreme_inputs(rig, case):
     assert_close(got, want, sure)
     if case == "beyond-max-range":
         assert not seen.any()
-    elif case == "black-metal":
-        assert (want == 0).all()
+    elif case == "black-metal":  # no diffuse, F0 = 0: only Schlick's rise towards grazing reflects
+        assert want.max() <= 3
     else:
         assert seen.sum() > 100 and want.max() > 100
 

@@ -30,7 +30,7 @@ from ..scene.materials import STUFF, Look
 from . import shading
 from .raycast import Labeller, grid_directions, raw_hits
 from .rays import pose_rays
-from .textures import RELIEF_TILE_M, linear_albedo, relief, srgb_table, texture_set
+from .textures import RELIEF_TILE_M, dfg_table, linear_albedo, relief, srgb_table, texture_set
 
 # Filament's camera as Open3D sets it up: a linear pixel is BRDF · illuminance (lux) · FILAMENT_EXPOSURE,
 # a point light of intensity I (Open3D's units) gives I / 4π candela, a spot light I / π (measured on a
@@ -136,6 +136,7 @@ class RayRenderer:
         self.lamp_int = np.asarray([np.asarray(lamp.color) * lamp.intensity * k for lamp in lt.lamps],
                                    np.float32).reshape(-1, 3)
         self.ambient = np.asarray(AMBIENT_PER_UNIT, np.float32) * np.float32(lt.ambient)
+        self.dfg = dfg_table()
         self.cap_cones = np.asarray([(np.cos(np.radians(o)), np.cos(np.radians(i)), w) for o, i, w in CAP_BEAM],
                                     np.float32)
 
@@ -215,7 +216,7 @@ class RayRenderer:
             need.fill(shading.DARK)
         out = np.empty((n, 3), np.uint8)
         shading.shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap, self.cap_cones,
-                      np.float32(CAP_RADIUS_M**2), lp, li, r2, need, self.ambient, bool(lt.unlit), out)
+                      np.float32(CAP_RADIUS_M**2), lp, li, r2, need, self.ambient, self.dfg, bool(lt.unlit), out)
         return out
 
     def _smooth_edges(self, out: np.ndarray, h: dict, world_from_camera, rot, org) -> None:

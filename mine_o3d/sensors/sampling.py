@@ -1,7 +1,8 @@
 """Texture sampling for the ray-shaded renderer's kernels (mine_o3d/sensors/shading.py), compiled by Numba
 and inlined into them: bilinear taps with wrap-around on power-of-two levels, 8-bit sRGB texels decoded
 through a table, float texels as they are, and the mip level of a ray's footprint
-(mine_o3d/sensors/textures.py makes the levels)."""
+(mine_o3d/sensors/textures.py makes the levels), and a bilinear lookup in a small 2-D table (the specular
+lobe's share of the ambient light)."""
 
 from __future__ import annotations
 
@@ -81,3 +82,16 @@ def nearest_level(data, offset, width, height, levels, t, s, tt, lod):
     lv = l0 + 1 if a > 0.5 else l0
     w, h = width[t, lv], height[t, lv]
     return _bilinear_float(data, offset[t, lv], w, h, s * w, tt * h)
+
+
+@njit(inline="always", **JIT)
+def table2(table, y, x):
+    """The bilinear sample (a, b) of a (rows, columns, 2) table spanning [0, 1] along each axis (at least 2
+    × 2), at y along the rows and x along the columns, each clamped to [0, 1]."""
+    nr, nc = table.shape[0] - 1, table.shape[1] - 1
+    fy, fx = min(max(y, 0.0), 1.0) * nr, min(max(x, 0.0), 1.0) * nc
+    r, c = min(int(fy), nr - 1), min(int(fx), nc - 1)
+    ay, ax = fy - r, fx - c
+    w00, w01, w10, w11 = (1 - ay) * (1 - ax), (1 - ay) * ax, ay * (1 - ax), ay * ax
+    return (table[r, c, 0] * w00 + table[r, c + 1, 0] * w01 + table[r + 1, c, 0] * w10 + table[r + 1, c + 1, 0] * w11,
+            table[r, c, 1] * w00 + table[r, c + 1, 1] * w01 + table[r + 1, c, 1] * w10 + table[r + 1, c + 1, 1] * w11)

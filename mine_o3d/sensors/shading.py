@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..core.jit import JIT
-from .sampling import nearest_level, trilinear
+from .sampling import nearest_level, table2, trilinear
 
 MISS = np.uint32(0xFFFFFFFF)  # Open3D's INVALID_ID
 # a pixel wider than 2^RELIEF_FADE = 64 relief texels (25 cm) skips the relief: its mip levels there are
@@ -326,12 +326,12 @@ def _to8(x):
 
 @njit(parallel=True, **JIT)
 def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, cap_r2, lamp_pos, lamp_int, r2, need,
-          ambient, unlit, out):
+          ambient, dfg, unlit, out):
     """out[i] (uint8 RGB): the 8-bit linear light of pixel i (0 where its ray hit nothing). cap_cones:
     (k, 3) rows (cos outer, cos inner, weight) of the cap lamp's beam, a sum of Filament-style spot
     profiles (weight · a ramp in cos θ from ``outer`` to ``inner``, squared). The ambient is the same from every
-    side: the diffuse albedo, and half of F0 for the specular part (a fixed share where Filament integrates its
-    prefiltered light)."""
+    side and lit as Filament lights its image-based light: the lobe reflects E = F0 · A + B of it (``dfg``:
+    textures.dfg_table's (A, B) by roughness and n·v) and the diffuse albedo takes the rest, (1 − E)."""
     for i in prange(pos.shape[0]):
         if not hit[i]:
             out[i, 0], out[i, 1], out[i, 2] = 0, 0, 0
@@ -350,11 +350,13 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
         m = metal[i]
         f0 = 0.04 * (1.0 - m)
         kd = (1.0 - m) * INV_PI
-        r = ambient[0] * (br * (1.0 - m) + 0.5 * (f0 + br * m))
-        g = ambient[1] * (bg * (1.0 - m) + 0.5 * (f0 + bg * m))
-        b = ambient[2] * (bb * (1.0 - m) + 0.5 * (f0 + bb * m))
         ndv = n0 * v0 + n1 * v1 + n2 * v2
         nov = max(ndv, 1e-4)
+        sa, sb = table2(dfg, rough[i], nov)
+        er, eg, eb = (f0 + br * m) * sa + sb, (f0 + bg * m) * sa + sb, (f0 + bb * m) * sa + sb
+        r = ambient[0] * (br * (1.0 - m) * (1.0 - er) + er)
+        g = ambient[1] * (bg * (1.0 - m) * (1.0 - eg) + eg)
+        b = ambient[2] * (bb * (1.0 - m) * (1.0 - eb) + eb)
         vis_v = math.sqrt(nov * nov * (1.0 - a2) + a2)
         beam = _beam(-(v0 * cap_dir[0] + v1 * cap_dir[1] + v2 * cap_dir[2]), cap_cones)
         if beam > 0.0 and ndv > 0.0:

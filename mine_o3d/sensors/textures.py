@@ -10,6 +10,7 @@ the height's slope along the tile's two axes (metres per metre), which tilts the
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -17,6 +18,8 @@ import numpy as np
 
 from ..scene.materials import fractal_noise
 
+DFG_SIZE = 32  # cells of the specular lobe's table along roughness and along n·v
+DFG_SAMPLES = 1024  # half vectors per cell
 RELIEF_SIZE = 512  # texels along a relief tile's side
 RELIEF_TILE_M = 2.0  # metres a relief tile covers: 3.9 mm texels, repeating every 2 m
 
@@ -82,6 +85,41 @@ def texture_set(images: list[np.ndarray], srgb: bool = False) -> TextureSet:
             at += lv.shape[0] * lv.shape[1]
             levels[t] = k + 1
     return TextureSet(np.ascontiguousarray(np.concatenate(parts)), offset, width, height, levels)
+
+
+@functools.lru_cache(maxsize=1)
+def dfg_table(size: int = DFG_SIZE, samples: int = DFG_SAMPLES) -> np.ndarray:
+    """(size, size, 2) float32 (A, B): the share E = F0 · A + B of light that is the same from every side
+    which the GGX lobe reflects (the split-sum terms of Karis 2013, "Real Shading in Unreal Engine 4", which
+    Filament bakes for its image-based light), at perceptual roughness j / (size − 1) (row j; α = max(
+    roughness², 0.002), as the kernels clamp it) and n·v = i / (size − 1) (column i, at least 1e-4). A
+    Hammersley set of GGX half vectors, Filament's Smith-GGX correlated visibility and Schlick's Fresnel
+    weight (1 − v·h)⁵: A = mean((1 − Fc) · Gv), B = mean(Fc · Gv), Gv = 4 V n·l v·h / n·h."""
+    k = np.arange(samples)
+    bits = k.astype(np.uint32)
+    rev = np.zeros(samples, np.float64)
+    for b in range(32):  # the radical inverse in base 2
+        rev += ((bits >> b) & 1) * 2.0 ** -(b + 1)
+    xi, phi = (k + 0.5) / samples, 2.0 * np.pi * rev
+    grid = np.linspace(0.0, 1.0, size)
+    nov = np.maximum(grid, 1e-4)[None, :]  # (1, size): every n·v at once
+    v = np.stack([np.sqrt(1.0 - nov[0] ** 2), np.zeros(size), nov[0]], -1)  # (size, 3)
+    out = np.zeros((size, size, 2), np.float64)
+    for j, rough in enumerate(grid):
+        a2 = max(rough * rough, 0.002) ** 2
+        cos_h = np.sqrt((1.0 - xi) / (1.0 + (a2 - 1.0) * xi))
+        sin_h = np.sqrt(1.0 - cos_h * cos_h)
+        h = np.stack([sin_h * np.cos(phi), sin_h * np.sin(phi), cos_h], -1)  # (samples, 3)
+        voh = h @ v.T  # (samples, size)
+        noh = cos_h[:, None]
+        nol = 2.0 * voh * noh - nov
+        ok = (nol > 0.0) & (voh > 0.0)
+        nol, voh = np.where(ok, nol, 1.0), np.where(ok, voh, 0.0)
+        vis = 0.5 / (nol * np.sqrt(nov * nov * (1.0 - a2) + a2) + nov * np.sqrt(nol * nol * (1.0 - a2) + a2))
+        gv = np.where(ok, 4.0 * vis * nol * voh / noh, 0.0)
+        fc = (1.0 - voh) ** 5
+        out[j, :, 0], out[j, :, 1] = ((1.0 - fc) * gv).sum(0) / samples, (fc * gv).sum(0) / samples
+    return out.astype(np.float32)
 
 
 def power_of_two(n: int) -> int:
