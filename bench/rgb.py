@@ -159,7 +159,8 @@ def target_note(best: dict, base: float, frames: int, target: float = 2.5) -> st
     left = [1000 * max(budget - x, 0.0) / frames for x in rest]
     return (f"{target}× Filament's frames/s asks for the whole run in {budget:.1f} s; the one-process ray-shaded runs "
             f"take {min(rest):.1f}–{max(rest):.1f} s without their render stage, which leaves {min(left):.0f}–"
-            f"{max(left):.0f} ms a frame for it, against {min(render):.0f}–{max(render):.0f} ms measured.")
+            f"{max(left):.0f} ms a frame for it, against {min(render):.0f}–{max(render):.0f} ms measured. With no "
+            f"render stage at all they would be {base / max(rest):.2f}–{base / min(rest):.2f}× Filament's frames/s.")
 
 
 def filament(args) -> None:
