@@ -30,7 +30,26 @@ def test_mine_o3d_imports_open3d_without_open3d_ml_which_loads_when_first_used()
         "print(open3d.ml.datasets.SemanticKITTI.__name__, 'sklearn' in sys.modules, type(open3d.ml).__name__)\n"
         "import open3d.ml.contrib\n"
         "print(callable(open3d.ml.contrib.subsample))")
-    assert got == ["False", "_LazyModule", "SemanticKITTI", "True", "module", "True"], got
+    assert got == ["False", "_Deferred", "SemanticKITTI", "True", "module", "True"], got
+
+
+def test_threads_that_touch_open3d_ml_at_once_all_see_it_whole():
+    """Four threads read open3d.ml at the same moment: one runs its code, the others wait for it (the standard
+    library's LazyLoader shows the others a half-made module before Python 3.12.3)."""
+    got = _python(
+        "import sys, threading, mine_o3d, open3d\n"
+        "errors, start = [], threading.Barrier(4)\n"
+        "def touch():\n"
+        "    start.wait()\n"
+        "    try:\n"
+        "        open3d.ml.datasets.SemanticKITTI\n"
+        "    except BaseException as err:\n"
+        "        errors.append(type(err).__name__)\n"
+        "threads = [threading.Thread(target=touch) for _ in range(4)]\n"
+        "[t.start() for t in threads]\n"
+        "[t.join() for t in threads]\n"
+        "print(len(errors), 'sklearn' in sys.modules)")
+    assert got == ["0", "True"], got
 
 
 @pytest.mark.parametrize("order, env", [("open3d, mine_o3d", {}),
