@@ -87,9 +87,10 @@ def nearest_level(data, offset, width, height, levels, t, s, tt, lod):
 @njit(inline="always", **JIT)
 def table2(table, y, x):
     """The bilinear sample (a, b) of a (rows, columns, 2) table spanning [0, 1] along each axis (at least 2
-    × 2), at y along the rows and x along the columns, each clamped to [0, 1]."""
+    × 2), at y along the rows and x along the columns, each clamped to [0, 1] (NaN to 0)."""
     nr, nc = table.shape[0] - 1, table.shape[1] - 1
-    fy, fx = min(max(y, 0.0), 1.0) * nr, min(max(x, 0.0), 1.0) * nc
+    y, x = (y if y > 0.0 else 0.0), (x if x > 0.0 else 0.0)  # NaN too: the first row or column
+    fy, fx = (y if y < 1.0 else 1.0) * nr, (x if x < 1.0 else 1.0) * nc
     r, c = min(int(fy), nr - 1), min(int(fx), nc - 1)
     ay, ax = fy - r, fx - c
     w00, w01, w10, w11 = (1 - ay) * (1 - ax), (1 - ay) * ax, ay * (1 - ax), ay * ax

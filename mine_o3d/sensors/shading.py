@@ -36,7 +36,7 @@ RELIEF_FADE = 6.0
 INV_PI = 1.0 / math.pi
 # Filament's floor on a punctual light's distance²: the light occupies a volume of 1 cm (a surface closer than
 # that is lit as at 1 cm, not without bound)
-MIN_D2 = 1e-4
+MIN_D2 = np.float32(1e-4)  # float32, as the distances² it is compared with
 
 
 @njit(parallel=True, **JIT)
@@ -290,6 +290,8 @@ def _brdf_light(n0, n1, n2, v0, v1, v2, nov, vis_v, lx, ly, lz, d2, br, bg, bb, 
     the point (distance² d2), through Filament's standard model. Per pixel, not per light: the unit vector
     towards the camera (v0, v1, v2), ``nov`` = max(n·v, 1e-4), ``vis_v`` = √(nov²(1 − a²) + a²), a² and
     the diffuse and Fresnel factors kd = (1 − metal)/π, f0 = 0.04 (1 − metal)."""
+    if d2 <= 0.0:  # the light at the point: no direction to come from
+        return 0.0, 0.0, 0.0
     inv = 1.0 / math.sqrt(d2)
     l0, l1, l2 = lx * inv, ly * inv, lz * inv
     nol = n0 * l0 + n1 * l1 + n2 * l2
@@ -331,7 +333,7 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
     (k, 3) rows (cos outer, cos inner, weight) of the cap lamp's beam, a sum of Filament-style spot
     profiles (weight · a ramp in cos θ from ``outer`` to ``inner``, squared). The ambient is the same from every
     side and lit as Filament lights its image-based light: the lobe reflects E = F0 · A + B of it (``dfg``:
-    textures.dfg_table's (A, B) by roughness and n·v) and the diffuse albedo takes the rest, (1 − E)."""
+    textures.dfg_table's (A, B) by roughness and √(n·v)) and the diffuse albedo takes the rest, (1 − E)."""
     for i in prange(pos.shape[0]):
         if not hit[i]:
             out[i, 0], out[i, 1], out[i, 2] = 0, 0, 0
@@ -352,7 +354,7 @@ def shade(pos, nrm, base, rough, metal, hit, org, cap_dir, cap_int, cap_cones, c
         kd = (1.0 - m) * INV_PI
         ndv = n0 * v0 + n1 * v1 + n2 * v2
         nov = max(ndv, 1e-4)
-        sa, sb = table2(dfg, rough[i], nov)
+        sa, sb = table2(dfg, rough[i], math.sqrt(nov))
         er, eg, eb = (f0 + br * m) * sa + sb, (f0 + bg * m) * sa + sb, (f0 + bb * m) * sa + sb
         r = ambient[0] * (br * (1.0 - m) * (1.0 - er) + er)
         g = ambient[1] * (bg * (1.0 - m) * (1.0 - eg) + eg)

@@ -19,7 +19,7 @@ import numpy as np
 from ..scene.materials import fractal_noise
 
 DFG_SIZE = 32  # cells of the specular lobe's table along roughness and along n·v
-DFG_SAMPLES = 1024  # half vectors per cell
+DFG_SAMPLES = 2048  # half vectors per cell
 RELIEF_SIZE = 512  # texels along a relief tile's side
 RELIEF_TILE_M = 2.0  # metres a relief tile covers: 3.9 mm texels, repeating every 2 m
 
@@ -92,7 +92,8 @@ def dfg_table(size: int = DFG_SIZE, samples: int = DFG_SAMPLES) -> np.ndarray:
     """(size, size, 2) float32 (A, B): the share E = F0 · A + B of light that is the same from every side
     which the GGX lobe reflects (the split-sum terms of Karis 2013, "Real Shading in Unreal Engine 4", which
     Filament bakes for its image-based light), at perceptual roughness j / (size − 1) (row j; α = max(
-    roughness², 0.002), as the kernels clamp it) and n·v = i / (size − 1) (column i, at least 1e-4). A
+    roughness², 0.002), as the kernels clamp it) and n·v = (i / (size − 1))² (column i, at least 1e-4: the
+    columns closer together towards grazing, where the terms change fastest; look up at √(n·v)). A
     Hammersley set of GGX half vectors, Filament's Smith-GGX correlated visibility and Schlick's Fresnel
     weight (1 − v·h)⁵: A = mean((1 − Fc) · Gv), B = mean(Fc · Gv), Gv = 4 V n·l v·h / n·h."""
     k = np.arange(samples)
@@ -102,7 +103,7 @@ def dfg_table(size: int = DFG_SIZE, samples: int = DFG_SAMPLES) -> np.ndarray:
         rev += ((bits >> b) & 1) * 2.0 ** -(b + 1)
     xi, phi = (k + 0.5) / samples, 2.0 * np.pi * rev
     grid = np.linspace(0.0, 1.0, size)
-    nov = np.maximum(grid, 1e-4)[None, :]  # (1, size): every n·v at once
+    nov = np.maximum(grid * grid, 1e-4)[None, :]  # (1, size): every n·v at once, denser towards grazing
     v = np.stack([np.sqrt(1.0 - nov[0] ** 2), np.zeros(size), nov[0]], -1)  # (size, 3)
     out = np.zeros((size, size, 2), np.float64)
     for j, rough in enumerate(grid):
