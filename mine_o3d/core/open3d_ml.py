@@ -1,5 +1,5 @@
 """Open3D-ML, Open3D's machine-learning package, loaded on first use: mine_o3d does not use it, and
-``import open3d`` would import it, with scikit-learn and SciPy's statistics and pandas, in every process
+``import open3d`` would import it, with scikit-learn, SciPy's statistics and pandas, in every process
 mine_o3d starts.
 
 That is more than half of the time ``import open3d`` takes (``python bench/startup.py``), paid by a walk,
