@@ -31,7 +31,8 @@ IMPORT = ("import sys, time\nt = time.perf_counter()\n{first}import open3d\n"
 
 def _python(code: str, *args: str, eager: bool = False) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    env.pop("MINE_O3D_EAGER_OPEN3D_ML", None)
+    for name in ("MINE_O3D_EAGER_OPEN3D_ML", "OPEN3D_ML_ROOT"):  # Open3D prints a line when the latter is set
+        env.pop(name, None)
     if eager:
         env["MINE_O3D_EAGER_OPEN3D_ML"] = "1"
     argv = [sys.executable, *(("-c", code) if code else ()), *args]

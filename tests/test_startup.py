@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _python(code: str, **env: str) -> list[str]:
-    environ = {k: v for k, v in os.environ.items() if k != "MINE_O3D_EAGER_OPEN3D_ML"} | env
+    environ = {k: v for k, v in os.environ.items() if k not in ("MINE_O3D_EAGER_OPEN3D_ML", "OPEN3D_ML_ROOT")} | env
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, env=environ,
                        check=True)
     return r.stdout.split()
