@@ -249,8 +249,7 @@ def _lobe_table(roughness: float, f0: tuple) -> tuple[np.ndarray, np.ndarray]:
         h = unit(ldir + v)
         nol, noh, voh = ldir[..., 2], np.clip(h[..., 2], 0, 1), np.clip(dot(h, v), 0, 1)
         w = d_ggx(noh, a) * v_smith_ggx_correlated(c, nol, a) * nol * d_omega
-        fc = (1.0 - voh) ** 5
-        table.append([float((w * (f + (1.0 - f) * fc)).sum()) for f in f0])
+        table.append([float((w * f_schlick(voh, f)).sum()) for f in f0])
     return grid, np.asarray(table)
 
 
