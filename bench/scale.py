@@ -1,17 +1,22 @@
-"""Throughput and scale, labels only: frames/s against tunnel length (with
-culling), speed-up with 1 and 2 workers, and RSS over a long run.
+"""Throughput and scale: frames/s against tunnel length (with culling), speed-up
+with 1 and 2 workers and RSS over a long run (labels only), and many scene
+variations of a few frames each (labels only and RGB).
 
     python bench/scale.py lengths [--lengths 100,1000,10000] [--frames 150] [--quick]
     python bench/scale.py workers [--frames 400] [--quick]
     python bench/scale.py rss [--frames 10000] [--quick]
+    python bench/scale.py variations [--variations 6] [--frames 10] [--rounds 2] [--quick]
 
 Tunnels are generated: a gently winding, climbing centreline with control
 points every 50 m and the bundled trajectory's equipment mix per 100 m. Each
 subcommand prints its table and writes it to its own block of
-docs/performance.md (``scale-lengths``, ``scale-workers``, ``scale-rss``), so
-the long ones (the 10 km tunnel, the 10,000-frame walk) can be run alone.
-``--quick`` runs a small version of each: 100 m and 1 km, 60 frames; 60
-frames; 300 frames.
+docs/performance.md (``scale-lengths``, ``scale-workers``, ``scale-rss``,
+``scale-variations``), so the long ones (the 10 km tunnel, the 10,000-frame
+walk) can be run alone. ``variations`` runs the bundled trajectory itself with
+``variations`` and ``trajectory.frames`` set, in one process, where each
+variation's set-up (its scene, raycasting scene, looks and lights) is a large
+share of the run. ``--quick`` runs a small version of each: 100 m and 1 km, 60
+frames; 60 frames; 300 frames; 2 variations of 4 frames.
 """
 
 from __future__ import annotations
@@ -121,7 +126,39 @@ def cmd_rss(args) -> None:
                    "peak RSS MB"], [row]))
 
 
-QUICK = {"lengths": {"lengths": "100,1000", "frames": 60}, "workers": {"frames": 60}, "rss": {"frames": 300}}
+def cmd_variations(args) -> None:
+    base = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
+    base["variations"], base["trajectory"]["frames"] = args.variations, args.frames
+    rows = []
+    for name, rgb in (("labels only", False), ("RGB (render.engine: raycast)", True)):
+        c = copy.deepcopy(base)
+        c["outputs"]["rgb"] = rgb
+        best = None
+        for _ in range(args.rounds):  # the fastest: a shared machine's other load only slows a run down
+            t0 = time.perf_counter()
+            with tempfile.TemporaryDirectory() as tmp:
+                s = run(parse_config(c), Path(tmp) / "o", workers=1)
+            took = time.perf_counter() - t0
+            best = (took, s.seconds) if best is None or took < best[0] else best
+        took, sec = best
+        setup = sum(sec.get(k, 0.0) for k in ("scene", "raycast_setup", "render_setup"))
+        frames = args.variations * args.frames
+        rows.append([name, f"{took:.1f}", f"{sec['scene']:.1f}", f"{setup / args.variations:.2f}",
+                     f"{frames / (took - setup):.1f}",
+                     f"{frames / took:.2f}"])
+        print(" | ".join(rows[-1]), flush=True)
+    publish("scale-variations",
+            f"### Many variations of a few frames ({args.variations} × {args.frames} frames of "
+            "trajectories/tunnel.yaml, one process)",
+            f"The fastest of {args.rounds} run(s) of each. Set-up: a variation's scene build, raycasting scene "
+            "(culling stretches, BVH) and, with RGB, looks, lights and the renderer's tables; frames/s without it: "
+            "the frames over the run's seconds less those.\n\n"
+            + table(["outputs", "run s", "scene builds s (all)", "set-up s per variation",
+                     "frames/s without set-up", "frames/s, whole run"], rows))
+
+
+QUICK = {"lengths": {"lengths": "100,1000", "frames": 60}, "workers": {"frames": 60}, "rss": {"frames": 300},
+         "variations": {"variations": 2, "frames": 4, "rounds": 1}}
 
 
 def main() -> None:
@@ -134,13 +171,17 @@ def main() -> None:
     b.add_argument("--frames", type=int, default=400)
     c = sub.add_parser("rss")
     c.add_argument("--frames", type=int, default=10000)
-    for s in (a, b, c):
+    d = sub.add_parser("variations")
+    d.add_argument("--variations", type=int, default=6)
+    d.add_argument("--frames", type=int, default=10)
+    d.add_argument("--rounds", type=int, default=2)
+    for s in (a, b, c, d):
         s.add_argument("--quick", action="store_true", help="a small version: a check that it runs")
     args = ap.parse_args()
     if args.quick:
         for k, v in QUICK[args.cmd].items():
             setattr(args, k, v)
-    {"lengths": cmd_lengths, "workers": cmd_workers, "rss": cmd_rss}[args.cmd](args)
+    {"lengths": cmd_lengths, "workers": cmd_workers, "rss": cmd_rss, "variations": cmd_variations}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -56,6 +56,28 @@ def test_two_workers_give_identical_bytes(tmp_path):
     assert [k for k in a if a[k] != b[k]] == []
 
 
+def test_one_process_builds_each_variation_once_and_writes_the_bytes_of_two(tmp_path, monkeypatch):
+    """With every frame made in this process, a variation's frames are made from the build that staged it (no
+    second build of the scene), one variation at a time, and the dataset is the one two processes make (which
+    stage every variation first)."""
+    from mine_o3d.run import work
+
+    d = cfg_frames(6)
+    d["variations"] = 3
+    cfg = parse_config(d)
+    two = local.create(2, rgb=False, wait_for_helpers=True)
+    run(cfg, tmp_path / "two", backend=two)
+    built, real = [], work.build_variation
+    monkeypatch.setattr(work, "build_variation", lambda c, v, *a, **k: built.append(v) or real(c, v, *a, **k))
+    one = local.create(1, rgb=False)
+    assert one.in_process and not two.in_process
+    s = run(cfg, tmp_path / "one", backend=one)
+    assert built == [0, 1, 2] and s.frames == 18
+    a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
+    assert a.keys() == b.keys() and len(a) > 3 * 6
+    assert [k for k in a if a[k] != b[k]] == []
+
+
 def test_helper_error_reaches_the_caller(tmp_path):
     """An error in a helper process is raised here, as itself."""
     good = cfg_frames(8)

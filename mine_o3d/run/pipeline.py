@@ -4,7 +4,9 @@ Data flows one way: config → scene variations → poses → labels (+ RGB) →
 annotations → files. Only the outputs the config asks for are computed and
 written. The run reads top to bottom: stage the output directory, write each
 variation's scene files, hand the frames still to make to a backend
-(:mod:`mine_o3d.run.backends`), merge the records into the COCO files, write the
+(:mod:`mine_o3d.run.backends`; one that makes them in this process gets each
+variation's as soon as it is staged, with the build that staged it, so that no
+variation is built twice), merge the records into the COCO files, write the
 manifest (and the statistics and previews), list every file in files.sha256,
 rename the staging directory into place.
 """
@@ -56,26 +58,34 @@ class _Staged:
     instances: Counter
     todo: list  # [(variation, frames still to make)]
     files: set  # files written so far, relative to the staging directory
-    first: SceneWork | None  # variation 0, kept for a backend that makes frames in this process
 
 
-def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer,
-                      bar, extra: tuple) -> _Staged:
-    st = _Staged([], Counter(), [], set(), None)
-    for v in range(cfg.variations):
-        w = SceneWork.build(cfg, v, config_path, extra=extra)  # the raycaster starts only if frames are made
-        timer.merge(w.timer.take())
-        t0 = time.perf_counter()
-        st.files.update(w.write_scene_files(tmp))
-        timer.add("scene_files", t0)
-        st.names.append(w.scene.name)
-        st.instances.update(o.class_name for o in w.scene.objects if w.scene.classes.by_name[o.class_name].isthing)
-        frames = [f for f in range(len(w.traj.times)) if not (resume and frame_done(tmp, w.scene.name, f, key))]
-        bar.update(len(w.traj.times) - len(frames))
-        st.todo.append((v, frames))
-        if v == 0:
-            st.first = w
-    return st
+def _stage_variation(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer, bar,
+                     extra: tuple, v: int, st: _Staged) -> SceneWork:
+    """Build variation ``v``, write its scene files and note in ``st`` its name, its instances and the frames
+    still to make; returns its SceneWork (the raycaster not started)."""
+    w = SceneWork.build(cfg, v, config_path, extra=extra)  # the raycaster starts only if frames are made
+    timer.merge(w.timer.take())
+    t0 = time.perf_counter()
+    st.files.update(w.write_scene_files(tmp))
+    timer.add("scene_files", t0)
+    st.names.append(w.scene.name)
+    st.instances.update(o.class_name for o in w.scene.objects if w.scene.classes.by_name[o.class_name].isthing)
+    frames = [f for f in range(len(w.traj.times)) if not (resume and frame_done(tmp, w.scene.name, f, key))]
+    bar.update(len(w.traj.times) - len(frames))
+    st.todo.append((v, frames))
+    return w
+
+
+def _make_frames(maker, job: backends.Job, units: list, first, timer: Timer, bar, makers: set) -> None:
+    """Hand the units with frames to make to ``maker`` (none: no backend is started); ``first``: the SceneWork
+    of the first unit's variation, built already, or None."""
+    t0 = time.perf_counter()
+    todo = [u for u in units if u[1]]
+    for res in maker.make(job, todo, bar.update, first=first) if todo else ():
+        timer.merge(res["seconds"])
+        makers.update([res["pid"]] if res["frames"] else [])
+    timer.add("frame_loop", t0)
 
 
 def _finish(tmp: Path, cfg: Config, config_path: str | None, st: _Staged, timer: Timer, stats: bool) -> tuple:
@@ -130,16 +140,20 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
     stage = StagedDir(out, overwrite, run=marker, resume=resume, keep=keep)
     with stage as tmp:
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
-        st = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products))
-        t0 = time.perf_counter()
         job = backends.Job(cfg, resolved_dict(cfg), tmp, config_path, key, lock_fd=stage.fd,
                            products=tuple(map(reference, products)))
-        makers = set()
-        for res in maker.make(job, [u for u in st.todo if u[1]], bar.update, first=st.first):
-            timer.merge(res["seconds"])
-            makers.update([res["pid"]] if res["frames"] else [])
-        st.first = None
-        timer.add("frame_loop", t0)
+        st, makers, extra = _Staged([], Counter(), [], set()), set(), tuple(products)
+        first = None  # variation 0's build, kept for a backend that makes frames in this process
+        for v in range(cfg.variations):
+            w = _stage_variation(tmp, cfg, config_path, key, resume, timer, bar, extra, v, st)
+            if getattr(maker, "in_process", False):  # its frames made now, from the build that staged it
+                _make_frames(maker, job, st.todo[-1:], w, timer, bar, makers)
+            elif v == 0:
+                first = w
+            w = None  # this scene goes before the next is built
+        if not getattr(maker, "in_process", False):  # every variation staged: the frames handed out
+            _make_frames(maker, job, st.todo, first, timer, bar, makers)
+        first = None
         bar.close()
         ann_counts, counts, files = _finish(tmp, cfg, config_path, st, timer, stats)
         stage.keep_only(files)  # exactly the files of this run

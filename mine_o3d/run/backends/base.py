@@ -50,6 +50,9 @@ class Job:
 
 class Backend(Protocol):
     processes: int  # processes (or tasks in flight) that make frames
+    # optional, False when absent: every frame is made in this process, in the order given, so the run hands
+    # over one variation's units at a time, each with its build (``first``), as soon as it is staged
+    in_process: bool
 
     def check(self, cfg: Config) -> None:
         """Fail early (before anything is written) if this backend cannot make these frames."""

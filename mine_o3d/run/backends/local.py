@@ -77,6 +77,12 @@ class LocalBackend:
     def __init__(self, processes: int, *, adaptive: bool = False, wait_for_helpers: bool = False):
         self.processes, self.adaptive, self.wait_for_helpers = processes, adaptive, wait_for_helpers
 
+    @property
+    def in_process(self) -> bool:
+        """Whether every frame is made in this process, in order (then the run makes a variation's frames
+        from the build that wrote its scene files, one variation at a time)."""
+        return self.processes == 1
+
     def check(self, cfg) -> None:
         if cfg.filament:  # the renderer starts here: fails early, with the fix in the message
             from ...sensors.render import get_renderer, render_size
