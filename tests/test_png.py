@@ -152,6 +152,40 @@ def test_a_frame_writes_its_pngs_on_its_share_of_the_cores(tmp_path):
     assert got[1] == got[2] == got[0] and got[1][0] == hashlib.sha256(got[1][1]).hexdigest()
 
 
+def test_an_interrupt_while_a_frame_waits_for_its_pngs_is_raised_once_they_are_written(tmp_path):
+    """A KeyboardInterrupt that arrives while finish_frame waits for the PNG threads (here from a timer signal,
+    as Ctrl-C's would) is raised only once every file is written."""
+    import signal
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mine_o3d.run.frame import wait_all
+
+    gate, path = threading.Event(), tmp_path / "late.bin"
+
+    def slow_write():
+        gate.wait(5.0)  # released only when the interrupt arrives, and still writing a while after it
+        time.sleep(0.2)
+        path.write_bytes(b"x" * 1000)
+
+    def interrupt(signum, frame):
+        gate.set()
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        with ThreadPoolExecutor(1) as pool:
+            job = pool.submit(slow_write)
+            signal.setitimer(signal.ITIMER_REAL, 0.05)
+            with pytest.raises(KeyboardInterrupt):
+                wait_all([job])
+            assert job.done() and path.read_bytes() == b"x" * 1000
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def test_a_helper_with_one_raycast_thread_encodes_in_its_own_thread():
     from mine_o3d.config import parse_config
     from mine_o3d.dataset.writers.png import encoder

@@ -23,6 +23,21 @@ from ..dataset.writers.png import write_bytes
 from ..products import Frame
 
 
+def wait_all(futures) -> None:
+    """Wait until every one of ``futures`` is done, even through a KeyboardInterrupt (Ctrl-C, or any exception
+    a signal handler raises) meanwhile: that is raised once they are, so that no file is left half-written
+    behind the interrupted run (the PNG threads would go on writing while it unwinds)."""
+    stop = None
+    while True:
+        try:
+            wait(futures)
+            break
+        except KeyboardInterrupt as err:
+            stop = err
+    if stop is not None:
+        raise stop
+
+
 def finish_frame(products, key: str, frame: Frame, timer) -> None:
     """Write ``frame``'s files, product by product (each timed in its stage through ``timer.add(stage, t0)``),
     then its record, which commits the frame: what the products put in it (COCO entries without ids, given in
@@ -37,7 +52,7 @@ def finish_frame(products, key: str, frame: Frame, timer) -> None:
             digests.update(p.write(frame))
             t0 = timer.add(p.stage, t0)
     finally:  # no file of the frame is still being written once this returns or raises
-        wait(frame.pending)
+        wait_all(frame.pending)
         t0 = timer.add("write_maps", t0)
     frame.record["sha256"] = {rel: d.result() if isinstance(d, Future) else d for rel, d in digests.items()}
     frame.record["config_hash"] = key
