@@ -22,7 +22,10 @@ unlit ID pass against the raycast instance map). ``--quick`` renders 200 frames.
 ``calibrate`` measures, with Open3D's renderer in the dataset's view, the constants the ray-shaded engine
 takes Filament's units from (mine_o3d/sensors/raytrace.py): the linear pixel of a white Lambertian wall
 5 m from a point light of 2·10⁷ (``FILAMENT_EXPOSURE``) and of six walls facing ±x, ±y, ±z under the
-indirect light alone (``AMBIENT_PER_UNIT``, their mean), and writes the ``rgb-calibration`` block.
+indirect light alone (``AMBIENT_PER_UNIT``, their mean), and writes the ``rgb-calibration`` block. It
+then lights white metal walls (metallic 1) of several roughnesses, seen head-on and at 50°, by a point
+light at the camera, and writes the ``rgb-metals`` block: Filament's pixel against the ray-shaded
+engine's (its own ``shading.shade`` on the same point, normal and light), the specular lobe alone.
 """
 
 from __future__ import annotations
@@ -210,18 +213,21 @@ def filament(args) -> None:
             table(header, [row]))
 
 
+def _frame(z):
+    """A rotation whose third column is the unit vector ``z``."""
+    up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], 1)
+
+
 def _wall_pixel(r, rendering, normal, *, ambient=0.0, point=0.0) -> np.ndarray:
     """Linear RGB (0–1) at the image centre of a white rough wall 5 m in front of the camera, facing it
     along world ``normal``, under ``ambient`` indirect light and a point light of ``point`` at the camera."""
     import open3d as o3d
 
     n = np.asarray(normal, np.float64)
-
-    def frame(z):
-        up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        x = np.cross(up, z)
-        x /= np.linalg.norm(x)
-        return np.stack([x, np.cross(z, x), z], 1)
+    frame = _frame
 
     wall = o3d.geometry.TriangleMesh.create_box(20, 20, 0.01)
     wall.translate([-10, -10, 0])
@@ -250,6 +256,89 @@ def _wall_pixel(r, rendering, normal, *, ambient=0.0, point=0.0) -> np.ndarray:
     return img[16, 16] / 255.0
 
 
+METAL_ROUGHNESS = (0.25, 0.4, 0.6, 0.8, 1.0)
+METAL_TILT_DEG = (0.0, 50.0)
+
+
+def _metal_pixels(r, rendering, roughness: float, tilt_deg: float) -> tuple[float, float, float]:
+    """(Filament's pixel, the ray-shaded engine's pixel, n·v), 0–255, at the image centre of a white metal
+    wall (metallic 1) 5 m ahead, its normal ``tilt_deg`` from the view axis, lit by a point light at the camera
+    only (no indirect light): intensities chosen so that the ray-shaded pixel is about 80/255."""
+    import open3d as o3d
+
+    from mine_o3d.sensors import raytrace, shading
+    from mine_o3d.sensors.textures import dfg_table
+
+    th = np.radians(tilt_deg)
+    n = np.array([0.0, np.sin(th), -np.cos(th)])  # facing the camera, which looks along +z
+    c = np.array([0.0, 0.0, 5.0])
+    k = np.array([[16.0, 0, 16], [0, 16, 16], [0, 0, 1]])
+    d = np.array([0.5 / 16, 0.5 / 16, 1.0])  # pixel (16, 16)'s centre ray
+    p = d * (n @ c) / (n @ d)
+
+    def ours(intensity: float) -> float:
+        one = lambda *v: np.asarray([v], np.float32)  # noqa: E731
+        out = np.zeros((1, 3), np.uint8)
+        shading.shade(one(*p), one(*n), one(1, 1, 1), np.float32([roughness]), np.float32([1.0]), np.array([True]),
+                      np.zeros(3, np.float32), np.float32([0, 0, 1]), np.zeros(3, np.float32),
+                      np.float32([[0.0, 1.0, 0.0]]), np.float32(1600.0), np.zeros((1, 3), np.float32),
+                      np.full((1, 3), intensity * raytrace.FILAMENT_EXPOSURE / (4 * np.pi), np.float32),
+                      np.float32(raytrace.LAMP_RADIUS_M**2), np.full((1, 1), shading.LIT, np.uint8),
+                      np.zeros(3, np.float32), dfg_table(), False, out)
+        return float(out[0].mean())
+
+    intensity = 1.0e7
+    for _ in range(8):  # about 80/255: Filament brighter by up to 2.5× still below saturation
+        got = ours(intensity)
+        if 70.0 <= got <= 90.0:
+            break
+        intensity *= 80.0 / got if 0.0 < got < 255.0 else (0.05 if got >= 255.0 else 20.0)
+    a, b = _frame(n) @ np.diag([20.0, 20.0, 1.0]), c
+    corners = [b + a @ np.array([sx, sy, 0.0]) for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    wall = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.array(corners)),
+                                     o3d.utility.Vector3iVector(np.array([[0, 1, 2], [0, 2, 3]])))
+    if np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ n < 0:  # wound to face the camera
+        wall.triangles = o3d.utility.Vector3iVector(np.array([[0, 2, 1], [0, 3, 2]]))
+    wall.compute_vertex_normals()
+    wall.triangle_uvs = o3d.utility.Vector2dVector(np.zeros((6, 2)))
+    mat = rendering.MaterialRecord()
+    mat.shader, mat.base_roughness, mat.base_metallic = "defaultLit", roughness, 1.0
+    mat.albedo_img = o3d.geometry.Image(np.full((4, 4, 3), 255, np.uint8))
+    rs = r.scene
+    rs.clear_geometry()
+    rs.add_geometry("wall", wall, mat)
+    rs.scene.enable_indirect_light(False)
+    rs.scene.add_point_light("p", [1.0, 1.0, 1.0], [0.0, 0.0, 0.0], intensity, raytrace.LAMP_RADIUS_M, False)
+    r.setup_camera(k, np.eye(4), 32, 32)
+    r.scene.camera.set_projection(k, 0.001, 1000.0, 32.0, 32.0)
+    img = np.asarray(r.render_to_image()).astype(np.float64)
+    rs.scene.remove_light("p")
+    return float(img[16, 16].mean()), ours(intensity), float(-(n @ p) / np.linalg.norm(p))
+
+
+def metals(r, rendering) -> None:
+    from mine_o3d.sensors.sampling import table2
+    from mine_o3d.sensors.textures import dfg_table
+
+    rows = []
+    for rough in METAL_ROUGHNESS:
+        for tilt in METAL_TILT_DEG:
+            fil, ours, nov = _metal_pixels(r, rendering, rough, tilt)
+            e = sum(table2(dfg_table(), rough, np.sqrt(nov)))
+            rows.append([f"{rough:.2f}", f"{nov:.2f}", f"{fil:.0f}", f"{ours:.0f}", f"{fil / ours:.2f}",
+                         f"{1 / e:.2f}"])
+    note = ("A white metal wall (metallic 1, albedo 1) 5 m ahead, lit only by a point light at the camera, Open3D's "
+            "renderer in the dataset's view against the ray-shaded engine's shading.shade on the same point, normal "
+            "and light; 8-bit pixels (±1 code). The ray-shaded engine's specular lobe is Filament's single-scattering "
+            "one; Filament adds its multiple-scattering energy compensation, 1 + F0 (1/E − 1) with E the lobe's "
+            "directional albedo, which its paper gives and the last column evaluates from the ray-shaded engine's "
+            "own table. Filament's measured gain lies between 1 and that: rough metals come out darker in the "
+            "ray-shaded engine, by Filament's ratio (the bundled equipment's metallic is at most 0.5, its F0 and "
+            "so the gain far smaller).")
+    publish("rgb-metals", "### Rough metals: Filament against the ray-shaded engine", note + "\n\n" + table(
+        ["roughness", "n·v", "Filament", "ray-shaded", "ratio", "1/E (paper's gain at F0 = 1)"], rows))
+
+
 def calibrate(args) -> None:
     from mine_o3d.sensors import raytrace
     from mine_o3d.sensors.render import get_renderer
@@ -272,6 +361,7 @@ def calibrate(args) -> None:
             "its rounding (a pixel of 68/255 is ±0.7 %).")
     publish("rgb-calibration", "### Filament's units, as the ray-shaded engine takes them",
             note + "\n\n" + table(["constant", "measured", "in raytrace.py"], rows))
+    metals(r._r, rendering)
 
 
 def main() -> None:
