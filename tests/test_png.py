@@ -152,37 +152,49 @@ def test_a_frame_writes_its_pngs_on_its_share_of_the_cores(tmp_path):
     assert got[1] == got[2] == got[0] and got[1][0] == hashlib.sha256(got[1][1]).hexdigest()
 
 
-def test_an_interrupt_while_a_frame_waits_for_its_pngs_is_raised_once_they_are_written(tmp_path):
-    """A KeyboardInterrupt that arrives while finish_frame waits for the PNG threads (here from a timer signal,
-    as Ctrl-C's would) is raised only once every file is written."""
+@pytest.mark.parametrize("interrupts", [1, 2])
+def test_an_interrupt_while_a_frame_waits_for_its_pngs_is_raised_once_they_are_written(interrupts, tmp_path,
+                                                                                       monkeypatch):
+    """A KeyboardInterrupt that arrives while finish_frame waits for the PNG threads (a signal handler raises it,
+    as Python's own does for Ctrl-C; sent from within the wait) is raised only once every file is written; a
+    second one is raised at once."""
     import signal
     import threading
     import time
     from concurrent.futures import ThreadPoolExecutor
 
-    from mine_o3d.run.frame import wait_all
+    from mine_o3d.run import frame as frame_mod
 
-    gate, path = threading.Event(), tmp_path / "late.bin"
+    gate, path, sent = threading.Event(), tmp_path / "late.bin", []
 
     def slow_write():
         gate.wait(5.0)  # released only when the interrupt arrives, and still writing a while after it
-        time.sleep(0.2)
+        time.sleep(0.3)
         path.write_bytes(b"x" * 1000)
 
     def interrupt(signum, frame):
         gate.set()
         raise KeyboardInterrupt
 
+    real_wait = frame_mod.wait
+
+    def wait_interrupted(futures):  # the signal lands inside wait_all's own waits, never before them
+        if len(sent) < interrupts:
+            sent.append(1)
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGALRM)
+        return real_wait(futures)
+
     old = signal.signal(signal.SIGALRM, interrupt)
+    monkeypatch.setattr(frame_mod, "wait", wait_interrupted)
     try:
         with ThreadPoolExecutor(1) as pool:
             job = pool.submit(slow_write)
-            signal.setitimer(signal.ITIMER_REAL, 0.05)
             with pytest.raises(KeyboardInterrupt):
-                wait_all([job])
-            assert job.done() and path.read_bytes() == b"x" * 1000
+                frame_mod.wait_all([job])
+            assert job.done() == (interrupts == 1) and len(sent) == interrupts
+            job.result(5.0)
+        assert path.read_bytes() == b"x" * 1000
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
 
 

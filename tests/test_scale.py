@@ -56,25 +56,87 @@ def test_two_workers_give_identical_bytes(tmp_path):
     assert [k for k in a if a[k] != b[k]] == []
 
 
-def test_one_process_builds_each_variation_once_and_writes_the_bytes_of_two(tmp_path, monkeypatch):
-    """With every frame made in this process, a variation's frames are made from the build that staged it (no
-    second build of the scene), one variation at a time, and the dataset is the one two processes make (which
-    stage every variation first)."""
-    from mine_o3d.run import work
-
+def _three_variations() -> dict:
     d = cfg_frames(6)
     d["variations"] = 3
-    cfg = parse_config(d)
-    two = local.create(2, rgb=False, wait_for_helpers=True)
-    run(cfg, tmp_path / "two", backend=two)
+    return d
+
+
+def _count_builds(monkeypatch) -> list:
+    """The variations built from now on, in order (mine_o3d.run.work's build_variation, spied)."""
+    from mine_o3d.run import work
+
     built, real = [], work.build_variation
     monkeypatch.setattr(work, "build_variation", lambda c, v, *a, **k: built.append(v) or real(c, v, *a, **k))
+    return built
+
+
+@pytest.mark.parametrize("budget", [None, 0])
+def test_one_process_keeps_the_staged_builds_for_the_frames_and_writes_the_bytes_of_two(budget, tmp_path,
+                                                                                          monkeypatch):
+    """Every variation is built before any frame; made in this process, a variation's frames come from the build
+    that staged it while the kept builds fit pipeline.KEEP_BUILDS_BYTES (with none, variation 0's alone, as two
+    processes keep), and the dataset is the one two processes make."""
+    from mine_o3d.run import pipeline
+
+    cfg = parse_config(_three_variations())
+    two = local.create(2, rgb=False, wait_for_helpers=True)
+    run(cfg, tmp_path / "two", backend=two)
+    if budget is not None:
+        monkeypatch.setattr(pipeline, "KEEP_BUILDS_BYTES", budget)
+    built = _count_builds(monkeypatch)
     one = local.create(1, rgb=False)
     assert one.in_process and not two.in_process
     s = run(cfg, tmp_path / "one", backend=one)
-    assert built == [0, 1, 2] and s.frames == 18
+    assert built == ([0, 1, 2] if budget is None else [0, 1, 2, 1, 2]) and s.frames == 18
     a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
     assert a.keys() == b.keys() and len(a) > 3 * 6
+    assert [k for k in a if a[k] != b[k]] == []
+
+
+def test_a_variation_that_cannot_be_built_fails_the_run_before_any_frame(tmp_path, monkeypatch):
+    """The build of variation 2 fails: in one process too, the run stops before it has made a frame, and leaves
+    nothing under OUT."""
+    from mine_o3d.core.errors import PlacementError
+    from mine_o3d.run import work
+
+    real, made = work.build_variation, []
+
+    def build(c, v, *a, **k):
+        if v == 2:
+            raise PlacementError("objects: no room for the heat exchanger; lower its count")
+        return real(c, v, *a, **k)
+
+    monkeypatch.setattr(work, "build_variation", build)
+    monkeypatch.setattr(work.SceneWork, "make_frames", lambda self, *a, **k: made.append(self.v))
+    with pytest.raises(PlacementError, match="no room"):
+        run(parse_config(_three_variations()), tmp_path / "out", workers=1)
+    assert made == [] and not (tmp_path / "out").exists()
+
+
+class _StopsInVariation(local.LocalBackend):
+    """One process that is interrupted (as by Ctrl-C) after ``n`` frames of variation ``v``."""
+
+    def __init__(self, v: int, n: int):
+        super().__init__(1)
+        self.v, self.n = v, n
+
+    def make(self, job, todo, on_frames, first=None):
+        for u, frames in todo:
+            if u == self.v:
+                yield from super().make(job, [(u, frames[: self.n])], on_frames, first)
+                raise KeyboardInterrupt
+        yield from super().make(job, todo, on_frames, first)
+
+
+def test_an_interrupted_one_process_run_resumes_to_the_same_bytes(tmp_path):
+    cfg = parse_config(_three_variations())
+    run(cfg, tmp_path / "full", workers=1)
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg, tmp_path / "again", backend=_StopsInVariation(1, 2))
+    run(cfg, tmp_path / "again", resume=True)
+    a, b = tree_bytes(tmp_path / "full"), tree_bytes(tmp_path / "again")
+    assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []
 
 

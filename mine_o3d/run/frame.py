@@ -24,18 +24,15 @@ from ..products import Frame
 
 
 def wait_all(futures) -> None:
-    """Wait until every one of ``futures`` is done, even through a KeyboardInterrupt (Ctrl-C, or any exception
-    a signal handler raises) meanwhile: that is raised once they are, so that no file is left half-written
-    behind the interrupted run (the PNG threads would go on writing while it unwinds)."""
-    stop = None
-    while True:
-        try:
-            wait(futures)
-            break
-        except KeyboardInterrupt as err:
-            stop = err
-    if stop is not None:
-        raise stop
+    """Wait until every one of ``futures`` is done, even through a KeyboardInterrupt (Ctrl-C) meanwhile: that is
+    raised once they are, so that no file is left half-written behind the interrupted run (the PNG threads
+    would go on writing while it unwinds). A second KeyboardInterrupt is raised at once (a write that hangs
+    stops nobody)."""
+    try:
+        wait(futures)
+    except KeyboardInterrupt:
+        wait(futures)
+        raise
 
 
 def finish_frame(products, key: str, frame: Frame, timer) -> None:

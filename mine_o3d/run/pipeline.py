@@ -4,9 +4,9 @@ Data flows one way: config → scene variations → poses → labels (+ RGB) →
 annotations → files. Only the outputs the config asks for are computed and
 written. The run reads top to bottom: stage the output directory, write each
 variation's scene files, hand the frames still to make to a backend
-(:mod:`mine_o3d.run.backends`; one that makes them in this process gets each
-variation's as soon as it is staged, with the build that staged it, so that no
-variation is built twice), merge the records into the COCO files, write the
+(:mod:`mine_o3d.run.backends`; one that makes them all in this process gets them
+variation by variation, each with the build that staged it while those kept fit
+a memory budget, so that a variation is not built twice), merge the records into the COCO files, write the
 manifest (and the statistics and previews), list every file in files.sha256,
 rename the staging directory into place.
 """
@@ -50,6 +50,9 @@ def config_key(cfg: Config) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
+KEEP_BUILDS_BYTES = 256 << 20  # scene builds kept from staging for their frames (keep_budget), besides variation 0's
+
+
 @dataclass
 class _Staged:
     """What the run knows once every variation's scene files are written."""
@@ -75,6 +78,30 @@ def _stage_variation(tmp: Path, cfg: Config, config_path: str | None, key: str, 
     bar.update(len(w.traj.times) - len(frames))
     st.todo.append((v, frames))
     return w
+
+
+def keep_budget() -> int:
+    """Bytes of scene builds (their estimated arrays, SceneWork.nbytes) a run keeps from staging for making
+    their frames: KEEP_BUILDS_BYTES, at most an eighth of the memory available."""
+    from .backends.base import available_memory
+
+    mem = available_memory()
+    return KEEP_BUILDS_BYTES if mem is None else min(KEEP_BUILDS_BYTES, mem // 8)
+
+
+def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer, bar,
+                      extra: tuple, st: _Staged, budget: int) -> dict:
+    """Stage every variation in order; returns {variation: SceneWork} of the builds kept for making frames:
+    variation 0's, and those after it while their SceneWork.nbytes add up to at most ``budget`` (only those
+    with frames still to make)."""
+    kept, held = {}, 0
+    for v in range(cfg.variations):
+        w = _stage_variation(tmp, cfg, config_path, key, resume, timer, bar, extra, v, st)
+        if st.todo[-1][1] and (v == 0 or held + w.nbytes <= budget):
+            kept[v] = w
+            held += w.nbytes if v else 0
+        w = None  # a build not kept goes before the next is made
+    return kept
 
 
 def _make_frames(maker, job: backends.Job, units: list, first, timer: Timer, bar, makers: set) -> None:
@@ -142,18 +169,20 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         bar = tqdm(total=cfg.variations * cfg.trajectory.frames, unit="frame", disable=not progress, dynamic_ncols=True)
         job = backends.Job(cfg, resolved_dict(cfg), tmp, config_path, key, lock_fd=stage.fd,
                            products=tuple(map(reference, products)))
-        st, makers, extra = _Staged([], Counter(), [], set()), set(), tuple(products)
-        first = None  # variation 0's build, kept for a backend that makes frames in this process
-        for v in range(cfg.variations):
-            w = _stage_variation(tmp, cfg, config_path, key, resume, timer, bar, extra, v, st)
-            if getattr(maker, "in_process", False):  # its frames made now, from the build that staged it
-                _make_frames(maker, job, st.todo[-1:], w, timer, bar, makers)
-            elif v == 0:
-                first = w
-            w = None  # this scene goes before the next is built
-        if not getattr(maker, "in_process", False):  # every variation staged: the frames handed out
+        st, makers = _Staged([], Counter(), [], set()), set()
+        in_process = getattr(maker, "in_process", False)
+        # every variation is built (and its scene files written) before any frame: a variation that cannot be
+        # built fails the run at once; the builds are kept for the frames, within keep_budget(), where they are
+        # made in this process (else variation 0's alone, for a backend that makes frames here too)
+        kept = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products), st,
+                                 keep_budget() if in_process else 0)
+        if in_process:  # variation by variation, each from its kept build or built again
+            for v, frames in st.todo:
+                _make_frames(maker, job, [(v, frames)], kept.pop(v, None), timer, bar, makers)
+        else:
+            first = kept.pop(0, None)
             _make_frames(maker, job, st.todo, first, timer, bar, makers)
-        first = None
+            first = None
         bar.close()
         ann_counts, counts, files = _finish(tmp, cfg, config_path, st, timer, stats)
         stage.keep_only(files)  # exactly the files of this run

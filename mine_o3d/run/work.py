@@ -12,6 +12,8 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from ..config import Config
 from ..core.jit import use_threads
 from ..dataset.records import record_path
@@ -77,6 +79,17 @@ class SceneWork:
         work = cls(cfg, build_variation(cfg, v, config_path), threads=threads, extra=extra)
         work.timer.add("scene", t0)
         return work
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of this build's arrays (meshes, asset files' textures, the walk): what keeping it costs, about
+        (its process's memory grows by some 10 % more)."""
+        arrays = [a for o in self.scene.objects for a in (o.mesh.vertices, o.mesh.triangles, o.mesh.uvs)]
+        for o in self.scene.objects:
+            if o.texture is not None:
+                arrays += [p.albedo for p in o.texture.paints] + [o.texture.triangle_paint]
+        arrays += [self.traj.world_from_camera, self.traj.times, self.traj.stations]
+        return sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
 
     def info(self, tmp: Path | None) -> SceneInfo:
         """What this scene's products share, for a run staged in ``tmp``."""

@@ -50,8 +50,8 @@ class Job:
 
 class Backend(Protocol):
     processes: int  # processes (or tasks in flight) that make frames
-    # optional, False when absent: every frame is made in this process, in the order given, so the run hands
-    # over one variation's units at a time, each with its build (``first``), as soon as it is staged
+    # optional, False when absent: every frame is made in this process, in the order given; the run then hands
+    # over one variation's units at a time, each with the build that staged it (``first``) where it was kept
     in_process: bool
 
     def check(self, cfg: Config) -> None:

@@ -79,8 +79,8 @@ class LocalBackend:
 
     @property
     def in_process(self) -> bool:
-        """Whether every frame is made in this process, in order (then the run makes a variation's frames
-        from the build that wrote its scene files, one variation at a time)."""
+        """Whether every frame is made in this process, in order (then the run hands over one variation's
+        frames at a time, with the build that wrote its scene files where it kept it)."""
         return self.processes == 1
 
     def check(self, cfg) -> None:
