@@ -178,7 +178,7 @@ def test_an_interrupt_while_a_frame_waits_for_its_pngs_is_raised_once_they_are_w
 
     real_wait = frame_mod.wait
 
-    def wait_interrupted(futures):  # the signal lands inside wait_all's own waits, never before them
+    def wait_interrupted(futures):  # the handler runs here, as pthread_kill returns: inside wait_all's try
         if len(sent) < interrupts:
             sent.append(1)
             signal.pthread_kill(threading.main_thread().ident, signal.SIGALRM)
@@ -196,6 +196,44 @@ def test_an_interrupt_while_a_frame_waits_for_its_pngs_is_raised_once_they_are_w
         assert path.read_bytes() == b"x" * 1000
     finally:
         signal.signal(signal.SIGALRM, old)
+
+
+def test_a_wait_interrupted_while_it_holds_a_futures_lock_does_not_hang(monkeypatch):
+    """concurrent.futures.wait takes the futures' locks one by one: an interrupt in between leaves one held, so
+    that the PNG thread cannot set its result. wait_all lets it go before it waits again."""
+    import threading
+    import time
+    from concurrent.futures import Future
+
+    from mine_o3d.run import frame as frame_mod
+
+    real_wait, calls, out = frame_mod.wait, [], {}
+
+    def wait_interrupted(futures):
+        calls.append(1)
+        if len(calls) == 1:
+            futures[0]._condition.acquire()  # as an interrupted _AcquireFutures.__enter__ leaves it
+            raise KeyboardInterrupt
+        return real_wait(futures)
+
+    monkeypatch.setattr(frame_mod, "wait", wait_interrupted)
+    job = Future()
+
+    def png_thread():  # daemons both: should the wait hang, nothing holds up the test run's exit
+        time.sleep(0.2)
+        job.set_result("sha")
+
+    def waiter():
+        try:
+            frame_mod.wait_all([job])
+        except KeyboardInterrupt:
+            out["done"] = job.done()
+
+    threads = [threading.Thread(target=f, daemon=True) for f in (png_thread, waiter)]
+    for t in threads:
+        t.start()
+    threads[1].join(10.0)
+    assert not threads[1].is_alive() and out == {"done": True}
 
 
 def test_a_helper_with_one_raycast_thread_encodes_in_its_own_thread():

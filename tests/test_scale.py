@@ -107,11 +107,15 @@ def test_a_variation_that_cannot_be_built_fails_the_run_before_any_frame(tmp_pat
             raise PlacementError("objects: no room for the heat exchanger; lower its count")
         return real(c, v, *a, **k)
 
+    def make_frames(self, tmp, frames, key, on_frame=None):
+        made.append(self.v)
+        return {"frames": 0, "seconds": {}, "pid": 0}
+
     monkeypatch.setattr(work, "build_variation", build)
-    monkeypatch.setattr(work.SceneWork, "make_frames", lambda self, *a, **k: made.append(self.v))
+    monkeypatch.setattr(work.SceneWork, "make_frames", make_frames)
     with pytest.raises(PlacementError, match="no room"):
         run(parse_config(_three_variations()), tmp_path / "out", workers=1)
-    assert made == [] and not (tmp_path / "out").exists()
+    assert made == [] and list(tmp_path.iterdir()) == []  # no OUT, no staging folder
 
 
 class _StopsInVariation(local.LocalBackend):
@@ -129,12 +133,24 @@ class _StopsInVariation(local.LocalBackend):
         yield from super().make(job, todo, on_frames, first)
 
 
-def test_an_interrupted_one_process_run_resumes_to_the_same_bytes(tmp_path):
+def test_an_interrupted_one_process_run_resumes_to_the_same_bytes(tmp_path, monkeypatch):
+    """Interrupted after two frames of variation 1, the resumed one-process run makes only the frames left and
+    writes the bytes of a run that was not interrupted."""
+    from mine_o3d.run import work
+
     cfg = parse_config(_three_variations())
     run(cfg, tmp_path / "full", workers=1)
     with pytest.raises(KeyboardInterrupt):
         run(cfg, tmp_path / "again", backend=_StopsInVariation(1, 2))
+    made, real = [], work.SceneWork.make_frames
+
+    def make_frames(self, tmp, frames, *a, **k):
+        made.append((self.v, list(frames)))
+        return real(self, tmp, frames, *a, **k)
+
+    monkeypatch.setattr(work.SceneWork, "make_frames", make_frames)
     run(cfg, tmp_path / "again", resume=True)
+    assert [(v, f) for v, fs in made for f in fs] == [(1, f) for f in range(2, 6)] + [(2, f) for f in range(6)]
     a, b = tree_bytes(tmp_path / "full"), tree_bytes(tmp_path / "again")
     assert a.keys() == b.keys()
     assert [k for k in a if a[k] != b[k]] == []

@@ -24,13 +24,17 @@ from ..products import Frame
 
 
 def wait_all(futures) -> None:
-    """Wait until every one of ``futures`` is done, even through a KeyboardInterrupt (Ctrl-C) meanwhile: that is
-    raised once they are, so that no file is left half-written behind the interrupted run (the PNG threads
-    would go on writing while it unwinds). A second KeyboardInterrupt is raised at once (a write that hangs
-    stops nobody)."""
+    """Wait until every one of ``futures`` is done, even through a KeyboardInterrupt (Ctrl-C) or another exception
+    raised meanwhile (a signal handler's): that is raised once they are, so that no file is left half-written
+    behind the interrupted run (the PNG threads would go on writing while it unwinds). A second one is raised at
+    once (a write that hangs stops nobody)."""
     try:
         wait(futures)
-    except KeyboardInterrupt:
+    except BaseException:
+        for f in futures:  # a wait interrupted while it took the futures' locks one by one leaves some held
+            owned = getattr(f._condition, "_is_owned", None)
+            while owned is not None and owned():
+                f._condition.release()
         wait(futures)
         raise
 

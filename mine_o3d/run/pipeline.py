@@ -91,15 +91,16 @@ def keep_budget() -> int:
 
 def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer, bar,
                       extra: tuple, st: _Staged, budget: int) -> dict:
-    """Stage every variation in order; returns {variation: SceneWork} of the builds kept for making frames:
-    variation 0's, and those after it while their SceneWork.nbytes add up to at most ``budget`` (only those
-    with frames still to make)."""
+    """Stage every variation in order; returns {variation: SceneWork} of the builds kept for making frames (only
+    of variations with frames still to make): variation 0's, and each later one that still fits ``budget``
+    with those kept before it (SceneWork.nbytes)."""
     kept, held = {}, 0
     for v in range(cfg.variations):
         w = _stage_variation(tmp, cfg, config_path, key, resume, timer, bar, extra, v, st)
-        if st.todo[-1][1] and (v == 0 or held + w.nbytes <= budget):
+        size = w.nbytes if v else 0  # variation 0's is kept whatever the budget
+        if st.todo[-1][1] and held + size <= budget:
             kept[v] = w
-            held += w.nbytes if v else 0
+            held += size
         w = None  # a build not kept goes before the next is made
     return kept
 

@@ -82,14 +82,17 @@ class SceneWork:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of this build's arrays (meshes, asset files' textures, the walk): what keeping it costs, about
-        (its process's memory grows by some 10 % more)."""
+        """Bytes of this build's arrays (meshes, asset files' textures, the walk), each array counted once: what
+        keeping it costs, about (its process's memory grows by some 10 % more; arrays it shares with the asset
+        library are counted too)."""
         arrays = [a for o in self.scene.objects for a in (o.mesh.vertices, o.mesh.triangles, o.mesh.uvs)]
         for o in self.scene.objects:
             if o.texture is not None:
                 arrays += [p.albedo for p in o.texture.paints] + [o.texture.triangle_paint]
         arrays += [self.traj.world_from_camera, self.traj.times, self.traj.stations]
-        return sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
+        owners = {id(a.base if a.base is not None else a): a.base if a.base is not None else a
+                  for a in arrays if isinstance(a, np.ndarray)}
+        return sum(a.nbytes for a in owners.values())
 
     def info(self, tmp: Path | None) -> SceneInfo:
         """What this scene's products share, for a run staged in ``tmp``."""
