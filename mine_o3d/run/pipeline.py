@@ -2,13 +2,14 @@
 
 Data flows one way: config → scene variations → poses → labels (+ RGB) →
 annotations → files. Only the outputs the config asks for are computed and
-written. The run reads top to bottom: stage the output directory, write each
-variation's scene files, hand the frames still to make to a backend
-(:mod:`mine_o3d.run.backends`; one that makes them all in this process gets them
-variation by variation, each with the build that staged it while those kept fit
-a memory budget, so that a variation is not built twice), merge the records into the COCO files, write the
-manifest (and the statistics and previews), list every file in files.sha256,
-rename the staging directory into place.
+written. The run reads top to bottom: stage the output directory, build every
+variation and write its scene files, hand the frames still to make to a backend
+(:mod:`mine_o3d.run.backends`; one that makes them all in this process gets
+them variation by variation, each with the build that staged it while the
+builds kept fit a memory budget, so that a variation is not built twice), merge
+the records into the COCO files, write the manifest (and the statistics and
+previews), list every file in files.sha256, rename the staging directory into
+place.
 """
 
 from __future__ import annotations
