@@ -170,10 +170,10 @@ class Interrupted:
     def check(self, cfg):
         pass
 
-    def make(self, job, todo, on_frames, first=None):
+    def make(self, job, todo, on_frames, built=None):
         from mine_o3d.run.backends import local
 
-        yield from local.create(1, rgb=self.rgb).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, first)
+        yield from local.create(1, rgb=self.rgb).make(job, [(v, fs[: self.n]) for v, fs in todo], on_frames, built)
         raise KeyboardInterrupt
 
 

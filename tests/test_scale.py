@@ -71,27 +71,30 @@ def _count_builds(monkeypatch) -> list:
     return built
 
 
-@pytest.mark.parametrize("budget", [None, 0])
-def test_one_process_keeps_the_staged_builds_for_the_frames_and_writes_the_bytes_of_two(budget, tmp_path,
-                                                                                          monkeypatch):
-    """Every variation is built before any frame; made in this process, a variation's frames come from the build
-    that staged it while the kept builds fit pipeline.KEEP_BUILDS_BYTES (with none, variation 0's alone, as two
-    processes keep), and the dataset is the one two processes make."""
+def test_staged_builds_are_kept_for_the_frames_this_process_makes_and_the_bytes_do_not_change(tmp_path,
+                                                                                            monkeypatch):
+    """Every variation is built before any frame; where this process makes frames (alone, or beside a helper),
+    it makes them from the builds that staged the variations while those fit pipeline.KEEP_BUILDS_BYTES, and
+    builds again past it (with a budget of 0, all but variation 0's). The dataset is the same each way."""
     from mine_o3d.run import pipeline
 
     cfg = parse_config(_three_variations())
-    two = local.create(2, rgb=False, wait_for_helpers=True)
-    run(cfg, tmp_path / "two", backend=two)
-    if budget is not None:
-        monkeypatch.setattr(pipeline, "KEEP_BUILDS_BYTES", budget)
-    built = _count_builds(monkeypatch)
-    one = local.create(1, rgb=False)
-    assert one.in_process and not two.in_process
-    s = run(cfg, tmp_path / "one", backend=one)
-    assert built == ([0, 1, 2] if budget is None else [0, 1, 2, 1, 2]) and s.frames == 18
-    a, b = tree_bytes(tmp_path / "one"), tree_bytes(tmp_path / "two")
-    assert a.keys() == b.keys() and len(a) > 3 * 6
-    assert [k for k in a if a[k] != b[k]] == []
+    trees, builds = {}, {}
+    for name, processes, budget in (("ref", 2, 0), ("one", 1, None), ("one, budget 0", 1, 0), ("two", 2, None)):
+        with monkeypatch.context() as m:
+            if budget is not None:
+                m.setattr(pipeline, "KEEP_BUILDS_BYTES", budget)
+            built = _count_builds(m)  # in this process only: a helper builds in its own
+            backend = local.create(processes, rgb=False, wait_for_helpers=processes > 1)
+            s = run(cfg, tmp_path / name, backend=backend)
+        assert s.frames == 18 and s.processes == processes
+        trees[name], builds[name] = tree_bytes(tmp_path / name), built
+    assert builds["one"] == builds["two"] == [0, 1, 2] and builds["one, budget 0"] == [0, 1, 2, 1, 2]
+    ref = trees.pop("ref")
+    assert len(ref) > 3 * 6
+    for name, tree in trees.items():
+        assert tree.keys() == ref.keys(), name
+        assert [k for k in tree if tree[k] != ref[k]] == [], name
 
 
 def test_a_variation_that_cannot_be_built_fails_the_run_before_any_frame(tmp_path, monkeypatch):
@@ -125,12 +128,10 @@ class _StopsInVariation(local.LocalBackend):
         super().__init__(1)
         self.v, self.n = v, n
 
-    def make(self, job, todo, on_frames, first=None):
-        for u, frames in todo:
-            if u == self.v:
-                yield from super().make(job, [(u, frames[: self.n])], on_frames, first)
-                raise KeyboardInterrupt
-        yield from super().make(job, todo, on_frames, first)
+    def make(self, job, todo, on_frames, built=None):
+        yield from super().make(job, [(u, fs if u < self.v else fs[: self.n]) for u, fs in todo if u <= self.v],
+                                on_frames, built)
+        raise KeyboardInterrupt
 
 
 def test_an_interrupted_one_process_run_resumes_to_the_same_bytes(tmp_path, monkeypatch):

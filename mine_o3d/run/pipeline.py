@@ -4,9 +4,9 @@ Data flows one way: config → scene variations → poses → labels (+ RGB) →
 annotations → files. Only the outputs the config asks for are computed and
 written. The run reads top to bottom: stage the output directory, build every
 variation and write its scene files, hand the frames still to make to a backend
-(:mod:`mine_o3d.run.backends`; one that makes them all in this process gets
-them variation by variation, each with the build that staged it while the
-builds kept fit a memory budget, so that a variation is not built twice), merge
+(:mod:`mine_o3d.run.backends`; where this process makes frames too, with the
+builds that staged the variations, those that fit a memory budget, so that this
+process does not build a variation twice), merge
 the records into the COCO files, write the manifest (and the statistics and
 previews), list every file in files.sha256, rename the staging directory into
 place.
@@ -106,12 +106,12 @@ def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str,
     return kept
 
 
-def _make_frames(maker, job: backends.Job, units: list, first, timer: Timer, bar, makers: set) -> None:
-    """Hand the units with frames to make to ``maker`` (none: no backend is started); ``first``: the SceneWork
-    of the first unit's variation, built already, or None."""
+def _make_frames(maker, job: backends.Job, units: list, built: dict, timer: Timer, bar, makers: set) -> None:
+    """Hand the units with frames to make to ``maker`` (none: no backend is started), with ``built``
+    ({variation: SceneWork} kept from staging)."""
     t0 = time.perf_counter()
     todo = [u for u in units if u[1]]
-    for res in maker.make(job, todo, bar.update, first=first) if todo else ():
+    for res in maker.make(job, todo, bar.update, built) if todo else ():
         timer.merge(res["seconds"])
         makers.update([res["pid"]] if res["frames"] else [])
     timer.add("frame_loop", t0)
@@ -172,19 +172,13 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         job = backends.Job(cfg, resolved_dict(cfg), tmp, config_path, key, lock_fd=stage.fd,
                            products=tuple(map(reference, products)))
         st, makers = _Staged([], Counter(), [], set()), set()
-        in_process = getattr(maker, "in_process", False)
-        # every variation is built (and its scene files written) before any frame: a variation that cannot be
-        # built fails the run at once; the builds are kept for the frames, within keep_budget(), where they are
-        # made in this process (else variation 0's alone, for a backend that makes frames here too)
-        kept = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products), st,
-                                 keep_budget() if in_process else 0)
-        if in_process:  # variation by variation, each from its kept build or built again
-            for v, frames in st.todo:
-                _make_frames(maker, job, [(v, frames)], kept.pop(v, None), timer, bar, makers)
-        else:
-            first = kept.pop(0, None)
-            _make_frames(maker, job, st.todo, first, timer, bar, makers)
-            first = None
+        # every variation is built (and its scene files written) before any frame, so that one that cannot be
+        # built fails the run at once; where this process makes frames too, the builds are kept for them within
+        # keep_budget() (else variation 0's alone)
+        built = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products), st,
+                                  keep_budget() if getattr(maker, "keeps_builds", False) else 0)
+        _make_frames(maker, job, st.todo, built, timer, bar, makers)
+        built = None
         bar.close()
         ann_counts, counts, files = _finish(tmp, cfg, config_path, st, timer, stats)
         stage.keep_only(files)  # exactly the files of this run

@@ -261,23 +261,31 @@ class SceneWork:
 
 
 class WorkCache:
-    """A process's SceneWork, one variation at a time: built on first use,
-    replaced when a unit of another variation comes."""
+    """A process's SceneWork, one variation at a time: built on first use (or taken from the builds the run
+    kept for it, :meth:`keep`), replaced when a unit of another variation comes."""
 
     def __init__(self, cfg: Config, config_path: str | None, *, threads: int = 0, extra: tuple = ()):
         self.cfg, self.config_path, self.extra = cfg, config_path, extra
         self._threads = threads
         self._work: SceneWork | None = None
+        self._kept: dict[int, SceneWork] = {}
 
-    def put(self, work: SceneWork) -> None:
-        """Keep ``work`` (already built, e.g. while its scene files were written)."""
-        work.threads = self._threads
-        self._work = work
+    def keep(self, built: dict[int, SceneWork] | None) -> None:
+        """Builds (already made, e.g. while their scene files were written) to use instead of building again.
+        Units come in variation order: a kept build is let go once a unit of a later variation comes."""
+        self._kept = dict(built or {})
 
     def get(self, v: int) -> SceneWork:
         if self._work is None or self._work.v != v:
             self._work = None  # let the last scene go before the next is built
-            self._work = SceneWork.build(self.cfg, v, self.config_path, threads=self._threads, extra=self.extra)
+            for u in [u for u in self._kept if u < v]:  # passed: made elsewhere, or done
+                del self._kept[u]
+            work = self._kept.pop(v, None)
+            if work is None:
+                work = SceneWork.build(self.cfg, v, self.config_path, threads=self._threads, extra=self.extra)
+            else:
+                work.threads = self._threads
+            self._work = work
         return self._work
 
     def set_threads(self, n: int) -> None:

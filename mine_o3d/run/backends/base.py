@@ -50,17 +50,18 @@ class Job:
 
 class Backend(Protocol):
     processes: int  # processes (or tasks in flight) that make frames
-    # optional, False when absent: every frame is made in this process, in the order given; the run then hands
-    # over one variation's units at a time, each with the build that staged it (``first``) where it was kept
-    in_process: bool
+    # optional, False when absent: this process makes frames too, so the run keeps the builds it staged the
+    # variations with (within a memory budget) and passes them as ``built``
+    keeps_builds: bool
 
     def check(self, cfg: Config) -> None:
         """Fail early (before anything is written) if this backend cannot make these frames."""
 
-    def make(self, job: Job, units: list[Unit], on_frames: Callable[[int], None], first=None) -> Iterator[dict]:
+    def make(self, job: Job, units: list[Unit], on_frames: Callable[[int], None], built=None) -> Iterator[dict]:
         """Make ``units``; yield each unit's result; call ``on_frames(n)`` as
-        frames are committed. ``first``: the SceneWork of the first unit's
-        variation when the run has built it already (a backend may use it)."""
+        frames are committed. ``built``: {variation: SceneWork} the run has
+        built already (variation 0's at least, when it has frames to make),
+        passed as the fourth argument; a backend may use them."""
 
 
 def usable_cores() -> int:

@@ -74,14 +74,10 @@ def worth_helpers(frames_left: int, seconds_per_frame: float) -> bool:
 
 
 class LocalBackend:
+    keeps_builds = True  # this process makes frames: the run keeps its staging builds for them (pipeline)
+
     def __init__(self, processes: int, *, adaptive: bool = False, wait_for_helpers: bool = False):
         self.processes, self.adaptive, self.wait_for_helpers = processes, adaptive, wait_for_helpers
-
-    @property
-    def in_process(self) -> bool:
-        """Whether every frame is made in this process, in order (then the run hands over one variation's
-        frames at a time, with the build that wrote its scene files where it kept it)."""
-        return self.processes == 1
 
     def check(self, cfg) -> None:
         if cfg.filament:  # the renderer starts here: fails early, with the fix in the message
@@ -89,10 +85,9 @@ class LocalBackend:
 
             get_renderer(*render_size(cfg))
 
-    def make(self, job: Job, todo: list[Unit], on_frames, first=None):
+    def make(self, job: Job, todo: list[Unit], on_frames, built=None):
         cache = WorkCache(job.cfg, job.config_path, extra=job.extra())
-        if first is not None:
-            cache.put(first)
+        cache.keep(built)  # this process's units take their variation's build from these where it is there
         units = split_units(todo, UNIT_FRAMES)
         if self.processes == 1:
             for v, frames in units:

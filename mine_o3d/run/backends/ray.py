@@ -65,7 +65,7 @@ class RayBackend:
                               "or use --backend local") from None
         return ray
 
-    def make(self, job: Job, todo: list[Unit], on_frames, first=None):
+    def make(self, job: Job, todo: list[Unit], on_frames, built=None):
         ray = self._ray()
         if not ray.is_initialized():
             ray.init(num_cpus=self.processes, include_dashboard=False, log_to_driver=False, configure_logging=False)
