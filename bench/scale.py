@@ -13,10 +13,11 @@ subcommand prints its table and writes it to its own block of
 docs/performance.md (``scale-lengths``, ``scale-workers``, ``scale-rss``,
 ``scale-variations``), so the long ones (the 10 km tunnel, the 10,000-frame
 walk) can be run alone. ``variations`` runs the bundled trajectory itself with
-``variations`` and ``trajectory.frames`` set, in one process, where each
-variation's set-up (its scene, raycasting scene, looks and lights) is a large
-share of the run. ``--quick`` runs a small version of each: 100 m and 1 km, 60
-frames; 60 frames; 300 frames; 2 variations of 4 frames.
+``variations`` and ``trajectory.frames`` set (labels only with ``--workers 1``
+and ``auto``, RGB with one process), where each variation's set-up (its scene,
+raycasting scene, looks and lights) is a large share of the run. ``--quick``
+runs a small version of each: 100 m and 1 km, 60 frames; 60 frames; 300
+frames; 2 variations of 4 frames.
 """
 
 from __future__ import annotations
@@ -130,30 +131,31 @@ def cmd_variations(args) -> None:
     base = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
     base["variations"], base["trajectory"]["frames"] = args.variations, args.frames
     rows = []
-    for name, rgb in (("labels only", False), ("RGB (render.engine: raycast)", True)):
+    for name, rgb, workers in (("labels only", False, 1), ("labels only", False, "auto"),
+                               ("RGB (render.engine: raycast)", True, 1)):
         c = copy.deepcopy(base)
         c["outputs"]["rgb"] = rgb
         best = None
         for _ in range(args.rounds):  # the fastest: a shared machine's other load only slows a run down
             t0 = time.perf_counter()
             with tempfile.TemporaryDirectory() as tmp:
-                s = run(parse_config(c), Path(tmp) / "o", workers=1)
+                s = run(parse_config(c), Path(tmp) / "o", workers=workers)
             took = time.perf_counter() - t0
-            best = (took, s.seconds) if best is None or took < best[0] else best
-        took, sec = best
+            best = (took, s.seconds, s.processes) if best is None or took < best[0] else best
+        took, sec, processes = best
         setup = sum(sec.get(k, 0.0) for k in ("scene", "raycast_setup", "render_setup"))
         frames = args.variations * args.frames
-        rows.append([name, f"{took:.1f}", f"{sec['scene']:.1f}", f"{setup / args.variations:.2f}",
-                     f"{frames / (took - setup):.1f}",
+        rows.append([name, str(workers), str(processes), f"{took:.1f}", f"{sec['scene']:.1f}",
+                     f"{setup / args.variations:.2f}", f"{frames / (took - setup):.1f}" if processes == 1 else "–",
                      f"{frames / took:.2f}"])
         print(" | ".join(rows[-1]), flush=True)
     publish("scale-variations",
             f"### Many variations of a few frames ({args.variations} × {args.frames} frames of "
-            "trajectories/tunnel.yaml, one process)",
+            "trajectories/tunnel.yaml)",
             f"The fastest of {args.rounds} run(s) of each. Set-up: a variation's scene build, raycasting scene "
-            "(culling stretches, BVH) and, with RGB, looks, lights and the renderer's tables; frames/s without it: "
-            "the frames over the run's seconds less those.\n\n"
-            + table(["outputs", "run s", "scene builds s (all)", "set-up s per variation",
+            "(culling stretches, BVH) and, with RGB, looks, lights and the renderer's tables, summed over the "
+            "processes; frames/s without it (one process): the frames over the run's seconds less those.\n\n"
+            + table(["outputs", "--workers", "processes", "run s", "scene builds s", "set-up s per variation",
                      "frames/s without set-up", "frames/s, whole run"], rows))
 
 
