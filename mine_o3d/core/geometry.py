@@ -31,6 +31,12 @@ def readonly(a) -> np.ndarray:
     return a
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b of two 3-vectors: np.cross's value (its very products and differences), without its cost for
+    one pair (a placement makes thousands)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _unit(v: np.ndarray, axis: int = -1) -> np.ndarray:
     n = np.linalg.norm(v, axis=axis, keepdims=True)
     return v / np.where(n > 0, n, 1.0)

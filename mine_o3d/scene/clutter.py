@@ -22,7 +22,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ..core.geometry import readonly
+from ..core.geometry import cross3, readonly
 from ..core.types import OBB, Mesh
 from .colliders import WALKWAY
 from .placement import inside_tunnel
@@ -76,7 +76,7 @@ def _chunks(path: np.ndarray, t: np.ndarray, n: np.ndarray, half_yz: tuple[float
         x = ax / max(2 * half, 1e-12)
         y = n[i0] - (n[i0] @ x) * x
         y /= np.linalg.norm(y)
-        out.append(OBB(c, np.stack([x, y, np.cross(x, y)], -1), np.array([half + 0.02, half_yz[0] + 0.02,
+        out.append(OBB(c, np.stack([x, y, cross3(x, y)], -1), np.array([half + 0.02, half_yz[0] + 0.02,
                                                                               half_yz[1] + 0.02])))
     return out
 

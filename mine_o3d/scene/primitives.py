@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.geometry import cross3
 from ..core.types import OBB, Mesh
 
 
@@ -147,9 +148,9 @@ def place(axis_z: np.ndarray, center: np.ndarray) -> np.ndarray:
     z = np.asarray(axis_z, dtype=np.float64)
     z = z / np.linalg.norm(z)
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
+    x = cross3(helper, z)
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     m = np.eye(4)
     m[:3, :3] = np.stack([x, y, z], -1)
     m[:3, 3] = center
