@@ -106,3 +106,19 @@ def test_property_frames_stay_orthonormal(points):
     # turn (a near-cusp coarser than the spacing is rejected later by the bend check)
     resolved = np.sum(s.tangent[1:] * s.tangent[:-1], axis=1) > 0.5
     assert np.all(np.sum(s.normal[1:] * s.normal[:-1], axis=1)[resolved] > 0)
+
+
+def test_cross3_is_np_cross_to_the_bit():
+    """cross3 stands in for np.cross where a scene build crosses one pair at a time: the same value, bit for bit,
+    on random pairs over 16 decades and on extreme ones (zeros, signed zeros, subnormals, inf, NaN)."""
+    from mine_o3d.core.geometry import cross3
+
+    rng = np.random.default_rng(11)
+    pairs = [(rng.normal(size=3) * 10.0 ** rng.uniform(-8, 8), rng.normal(size=3) * 10.0 ** rng.uniform(-8, 8))
+             for _ in range(5000)]
+    odd = [0.0, -0.0, 5e-324, -1e308, 1e308, np.inf, -np.inf, np.nan, 1.0]
+    pairs += [(np.array(rng.choice(odd, 3)), np.array(rng.choice(odd, 3))) for _ in range(2000)]
+    with np.errstate(all="ignore"):
+        for a, b in pairs:
+            got, want = cross3(a, b), np.cross(a, b)
+            assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), (a, b)
