@@ -182,3 +182,34 @@ def test_exposure_varies_per_frame_and_scales_the_light():
     assert (fx.apply(grey, np.ones((6, 8)), None, rng) == 60).all()
     assert (fx.apply(grey, np.ones((6, 8)), None, rng, ev_offset=1.0) == 120).all()
     assert (fx.apply(grey, np.ones((6, 8)), None, rng, ev_offset=-1.0) == 30).all()
+
+
+def test_looks_and_the_ray_renderer_tables_are_the_same_on_one_thread_and_on_two():
+    """The looks' randomisation, the ray-shaded renderer's per-object tables (relief tiles and their shifts) and
+    texture pyramids are made in threads (core.jit.thread_map, as many as the process's kernels take): one
+    thread and two give the same arrays."""
+    from mine_o3d.core.jit import thread_map, use_threads
+    from mine_o3d.sensors.raycast import Labeller
+    from mine_o3d.sensors.raytrace import RayRenderer
+
+    d = copy.deepcopy(TINY)
+    d["randomise"] = copy.deepcopy(RANDOMISE)
+    d["tunnel"]["rock"] = copy.deepcopy(ROCK)
+    cfg = parse_config(d)
+    var = build_variation(cfg, 0)
+    got = []
+    try:
+        for n in (1, 2):
+            use_threads(n)
+            looks, _ = scene_appearance(cfg, var.scene, 0)
+            lab = Labeller(var.scene, var.intrinsics, cfg.grid, keep_hits=True)
+            rr = RayRenderer(cfg, var.scene, 0, lab, var.intrinsics)
+            got.append(([looks[k].albedo for k in sorted(looks)], list(rr.tex) + list(rr.relief) + [rr.mat["shift"]]))
+    finally:
+        use_threads(0)
+    (a_looks, a_tab), (b_looks, b_tab) = got
+    assert len(a_looks) == len(b_looks) and all(np.array_equal(x, y) for x, y in zip(a_looks, b_looks))
+    assert all(np.array_equal(x, y) for x, y in zip(a_tab, b_tab)) and a_tab[0].size > 0
+    assert thread_map(lambda x: 2 * x, range(5)) == [0, 2, 4, 6, 8]
+    with pytest.raises(ZeroDivisionError):
+        thread_map(lambda x: 1 // x, [1, 0, 2])

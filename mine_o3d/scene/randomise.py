@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from ..core.geometry import readonly
+from ..core.jit import thread_map
 from ..core.seeds import STREAM_RANDOMISE, STREAM_ROCK, rng_for
 from .materials import STUFF, Look, fractal_noise, rock_look, shotcrete_look
 
@@ -104,13 +105,13 @@ def randomise_looks(cfg, scene, variation: int, looks: dict[int, Look]) -> dict[
     rng = rng_for(cfg.seed, variation, STREAM_RANDOMISE, 1)
     wetness, hue = _u(rng, rnd.wetness), float(rng.uniform(-rnd.rock_hue_deg, rnd.rock_hue_deg))
     rock_value, floor_value = _u(rng, rnd.rock_value), _u(rng, rnd.floor_value)
-    out = {}
-    for o in scene.objects:
+
+    def one(o) -> Look:  # each object from its own stream (a thing's) or the variation's draws: in threads
         if o.class_name in STUFF:
-            out[o.id] = _stuff(looks[o.id], o.class_name, hue, rock_value, floor_value, wetness)
-        else:
-            out[o.id] = _thing(rnd, cfg.seed, variation, o.id, looks[o.id], wetness)
-    return out
+            return _stuff(looks[o.id], o.class_name, hue, rock_value, floor_value, wetness)
+        return _thing(rnd, cfg.seed, variation, o.id, looks[o.id], wetness)
+
+    return dict(zip((o.id for o in scene.objects), thread_map(one, scene.objects)))
 
 
 def section_looks(cfg, scene, variation: int, looks: dict[int, Look]) -> dict[int, Look]:

@@ -21,7 +21,7 @@ import open3d as o3d
 
 from ..core.buffers import Buffers
 from ..core.geometry import vertex_normals
-from ..core.jit import use_threads
+from ..core.jit import thread_map, use_threads
 from ..core.o3d_convert import projected_uvs
 from ..core.seeds import STREAM_SHADING, rng_for
 from ..core.types import Intrinsics, Scene
@@ -81,38 +81,34 @@ class RayRenderer:
     def _tables(self, scene: Scene, looks: dict[int, Look], rng_seed) -> None:
         table = srgb_table()
         vnorms, tris, uvs, grads, dens, mats = [], [], [], [], [], []
-        self.tri_base, vbase, textures, tex_of = [], 0, [], {}
+        self.tri_base, vbase, albedos, tex_of = [], 0, [], {}
         rel_images, self.mat = [], {"tex": [], "relief": [], "shift": [], "rough": [], "metal": []}
-        for obj in scene.objects:
+        for obj, (vn, (uv, gr, de), tile, shift) in zip(scene.objects,
+                                                          thread_map(lambda o: self._object_tables(o, rng_seed),
+                                                                     scene.objects)):
             m = obj.mesh
             self.tri_base.append(sum(len(t) for t in tris))
-            vnorms.append(vertex_normals(m.vertices, m.triangles))
+            vnorms.append(vn)
             tris.append(m.triangles + vbase)
             vbase += len(m.vertices)
-            uv, gr, de = triangle_uvs(m)
             uvs.append(uv)
             grads.append(gr)
             dens.append(de)
             relief_id = -1
-            if obj.class_name in STUFF and obj.texture is None and self.relief_strength > 0:
-                rng = rng_for(rng_seed[0], rng_seed[1], STREAM_SHADING, obj.id)
-                tile = relief(rng, obj.class_name)
-                tile[..., 1:] *= self.relief_strength  # the slopes: the normal's tilt
+            if tile is not None:
                 rel_images.append(tile)
                 relief_id = len(rel_images) - 1
-                shift = rng.random(2).astype(np.float32)
-            else:
-                shift = np.zeros(2, np.float32)
             tri_mat = np.zeros(len(m.triangles), np.int32)
             for look, keep in looks[obj.id].layers():
                 key = id(look.albedo)
                 if key not in tex_of:
-                    tex_of[key] = len(textures)
-                    textures.append(linear_albedo(look.albedo, table))
+                    tex_of[key] = len(albedos)
+                    albedos.append(look.albedo)
                 tri_mat[slice(None) if keep is None else keep] = len(self.mat["tex"])
                 for k, val in zip(self.mat, (tex_of[key], relief_id, shift, look.roughness, look.metallic)):
                     self.mat[k].append(val)
             mats.append(tri_mat)
+        textures = thread_map(lambda a: linear_albedo(a, table), albedos)
         self.tri_obj = np.repeat(np.arange(len(scene.objects), dtype=np.int64),
                                  [len(o.mesh.triangles) for o in scene.objects])
         self.vnorm = np.ascontiguousarray(np.concatenate(vnorms), np.float32)
@@ -126,6 +122,18 @@ class RayRenderer:
         self.relief = _as_tuple(texture_set(rel_images or [np.zeros((1, 1, 3), np.float32)]))
         self.tex_lod = np.log2(self.tex[2][:, 0]).astype(np.float32)  # level-0 widths: powers of two
         self.relief_lod = np.log2(self.relief[2][:, 0] / RELIEF_TILE_M).astype(np.float32)
+
+    def _object_tables(self, obj, rng_seed) -> tuple:
+        """One object's vertex normals, triangle_uvs and, for a tunnel surface with relief, its seeded relief
+        tile and the tile's shift (else None and zeros): each object on its own (in threads)."""
+        m = obj.mesh
+        tile, shift = None, np.zeros(2, np.float32)
+        if obj.class_name in STUFF and obj.texture is None and self.relief_strength > 0:
+            rng = rng_for(rng_seed[0], rng_seed[1], STREAM_SHADING, obj.id)
+            tile = relief(rng, obj.class_name)
+            tile[..., 1:] *= self.relief_strength  # the slopes: the normal's tilt
+            shift = rng.random(2).astype(np.float32)
+        return vertex_normals(m.vertices, m.triangles), triangle_uvs(m), tile, shift
 
     def _lights(self, scene: Scene) -> None:
         lt = self.lighting

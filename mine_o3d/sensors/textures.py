@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..core.jit import thread_map
 from ..scene.materials import fractal_noise
 
 DFG_SIZE = 32  # cells of the specular lobe's table along roughness and along n·v
@@ -74,15 +75,21 @@ def texture_set(images: list[np.ndarray], srgb: bool = False) -> TextureSet:
     images are linear light in [0, 1], filtered down in linear light and stored as 8-bit sRGB codes (what
     a GPU's sRGB textures hold: a quarter of the memory; the kernels decode each texel they read)."""
     n = len(images)
-    offset, width, height = (np.zeros((n, MAX_LEVELS), np.int64) for _ in range(3))
-    levels, parts, at = np.zeros(n, np.int64), [], 0
     for t, img in enumerate(images):
         if any(side & (side - 1) for side in img.shape[:2]):
             raise ValueError(f"texture {t} is {img.shape[1]}×{img.shape[0]}: the sides must be powers of two")
-        for k, lv in enumerate(pyramid(img)[:MAX_LEVELS]):
-            offset[t, k], height[t, k], width[t, k] = at, lv.shape[0], lv.shape[1]
-            parts.append(srgb_encode(lv.reshape(-1, 3)) if srgb else lv.reshape(-1, 3))
-            at += lv.shape[0] * lv.shape[1]
+
+    def levels_of(img: np.ndarray) -> list[tuple]:  # each texture's pyramid on its own: in threads
+        return [(lv.shape[0], lv.shape[1], srgb_encode(lv.reshape(-1, 3)) if srgb else lv.reshape(-1, 3))
+                for lv in pyramid(img)[:MAX_LEVELS]]
+
+    offset, width, height = (np.zeros((n, MAX_LEVELS), np.int64) for _ in range(3))
+    levels, parts, at = np.zeros(n, np.int64), [], 0
+    for t, pyr in enumerate(thread_map(levels_of, images)):
+        for k, (h, w, lv) in enumerate(pyr):
+            offset[t, k], height[t, k], width[t, k] = at, h, w
+            parts.append(lv)
+            at += h * w
             levels[t] = k + 1
     return TextureSet(np.ascontiguousarray(np.concatenate(parts)), offset, width, height, levels)
 
