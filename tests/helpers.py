@@ -163,6 +163,7 @@ class Interrupted:
     interrupted: the staging folder a Ctrl-C leaves, for ``--resume`` tests."""
 
     processes = 1
+    keeps_builds = True  # it makes its frames with the local backend, in this process
 
     def __init__(self, n: int, rgb: bool = False):
         self.n, self.rgb = n, rgb

@@ -184,6 +184,7 @@ def test_exposure_varies_per_frame_and_scales_the_light():
     assert (fx.apply(grey, np.ones((6, 8)), None, rng, ev_offset=-1.0) == 30).all()
 
 
+@pytest.mark.skipif(__import__("numba").config.NUMBA_NUM_THREADS < 2, reason="one Numba thread: nothing to compare")
 def test_looks_and_the_ray_renderer_tables_are_the_same_on_one_thread_and_on_two():
     """The looks' randomisation, the ray-shaded renderer's per-object tables (relief tiles and their shifts) and
     texture pyramids are made in threads (core.jit.thread_map, as many as the process's kernels take): one

@@ -97,6 +97,27 @@ def test_staged_builds_are_kept_for_the_frames_this_process_makes_and_the_bytes_
         assert [k for k in tree if tree[k] != ref[k]] == [], name
 
 
+def test_a_kept_build_is_let_go_once_its_frames_are_made(tmp_path, monkeypatch):
+    """The builds kept from staging do not pile up: when a one-process run makes variation 2's frames, the
+    SceneWorks of variations 0 and 1 (started: raycasting scene, renderer) are gone."""
+    import gc
+    import weakref
+
+    from mine_o3d.run import work
+
+    refs, alive, real = {}, {}, work.SceneWork.make_frames
+
+    def make_frames(self, *a, **k):
+        refs.setdefault(self.v, weakref.ref(self))
+        gc.collect()
+        alive[self.v] = sorted(v for v, r in refs.items() if r() is not None)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(work.SceneWork, "make_frames", make_frames)
+    run(parse_config(_three_variations()), tmp_path / "out", workers=1)
+    assert alive == {0: [0], 1: [1], 2: [2]}
+
+
 def test_a_variation_that_cannot_be_built_fails_the_run_before_any_frame(tmp_path, monkeypatch):
     """The build of variation 2 fails: in one process too, the run stops before it has made a frame, and leaves
     nothing under OUT."""

@@ -32,7 +32,7 @@ def readonly(a) -> np.ndarray:
 
 
 def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b of two 3-vectors: np.cross's value (its very products and differences), without its cost for
+    """a × b of two 1-D 3-vectors: np.cross's value (its very products and differences), without its cost for
     one pair (a placement makes thousands)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 

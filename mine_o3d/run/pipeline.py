@@ -91,15 +91,15 @@ def keep_budget() -> int:
 
 
 def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str, resume: bool, timer: Timer, bar,
-                      extra: tuple, st: _Staged, budget: int) -> dict:
+                      extra: tuple, st: _Staged, budget: int | None) -> dict:
     """Stage every variation in order; returns {variation: SceneWork} of the builds kept for making frames (only
-    of variations with frames still to make): variation 0's, and each later one that still fits ``budget``
-    with those kept before it (SceneWork.nbytes)."""
+    of variations with frames still to make; none with ``budget`` None): variation 0's, and each later one that
+    still fits ``budget`` with those kept before it (SceneWork.nbytes)."""
     kept, held = {}, 0
     for v in range(cfg.variations):
         w = _stage_variation(tmp, cfg, config_path, key, resume, timer, bar, extra, v, st)
         size = w.nbytes if v else 0  # variation 0's is kept whatever the budget
-        if st.todo[-1][1] and held + size <= budget:
+        if budget is not None and st.todo[-1][1] and held + size <= budget:
             kept[v] = w
             held += size
         w = None  # a build not kept goes before the next is made
@@ -108,7 +108,7 @@ def _stage_variations(tmp: Path, cfg: Config, config_path: str | None, key: str,
 
 def _make_frames(maker, job: backends.Job, units: list, built: dict, timer: Timer, bar, makers: set) -> None:
     """Hand the units with frames to make to ``maker`` (none: no backend is started), with ``built``
-    ({variation: SceneWork} kept from staging)."""
+    ({variation: SceneWork} kept from staging; the backend's from then on: it may empty it as it goes)."""
     t0 = time.perf_counter()
     todo = [u for u in units if u[1]]
     for res in maker.make(job, todo, bar.update, built) if todo else ():
@@ -174,11 +174,10 @@ def run(cfg: Config, out: str | Path, *, overwrite: bool = False, progress: bool
         st, makers = _Staged([], Counter(), [], set()), set()
         # every variation is built (and its scene files written) before any frame, so that one that cannot be
         # built fails the run at once; where this process makes frames too, the builds are kept for them within
-        # keep_budget() (else variation 0's alone)
-        built = _stage_variations(tmp, cfg, config_path, key, resume, timer, bar, tuple(products), st,
-                                  keep_budget() if getattr(maker, "keeps_builds", False) else 0)
-        _make_frames(maker, job, st.todo, built, timer, bar, makers)
-        built = None
+        # keep_budget(), and the backend lets each go once done with it (the dict is its own from here)
+        _make_frames(maker, job, st.todo, _stage_variations(
+            tmp, cfg, config_path, key, resume, timer, bar, tuple(products), st,
+            keep_budget() if getattr(maker, "keeps_builds", False) else None), timer, bar, makers)
         bar.close()
         ann_counts, counts, files = _finish(tmp, cfg, config_path, st, timer, stats)
         stage.keep_only(files)  # exactly the files of this run

@@ -271,9 +271,10 @@ class WorkCache:
         self._kept: dict[int, SceneWork] = {}
 
     def keep(self, built: dict[int, SceneWork] | None) -> None:
-        """Builds (already made, e.g. while their scene files were written) to use instead of building again.
-        Units come in variation order: a kept build is let go once a unit of a later variation comes."""
-        self._kept = dict(built or {})
+        """Builds (already made, e.g. while their scene files were written) to use instead of building again:
+        ``built`` itself, which this cache empties as it goes (so that no one else holds a build it is done
+        with). Units come in variation order: a kept build is let go once a unit of a later variation comes."""
+        self._kept = built if built is not None else {}
 
     def get(self, v: int) -> SceneWork:
         if self._work is None or self._work.v != v:

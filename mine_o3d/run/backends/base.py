@@ -51,7 +51,7 @@ class Job:
 class Backend(Protocol):
     processes: int  # processes (or tasks in flight) that make frames
     # optional, False when absent: this process makes frames too, so the run keeps the builds it staged the
-    # variations with (within a memory budget) and passes them as ``built``
+    # variations with (within a memory budget) and passes them as ``built`` (else an empty dict)
     keeps_builds: bool
 
     def check(self, cfg: Config) -> None:
@@ -60,8 +60,9 @@ class Backend(Protocol):
     def make(self, job: Job, units: list[Unit], on_frames: Callable[[int], None], built=None) -> Iterator[dict]:
         """Make ``units``; yield each unit's result; call ``on_frames(n)`` as
         frames are committed. ``built``: {variation: SceneWork} the run has
-        built already (variation 0's at least, when it has frames to make),
-        passed as the fourth argument; a backend may use them."""
+        built already (with ``keeps_builds``), passed as the fourth argument
+        and the backend's from then on: it may use them, and should let each
+        go (del built[v]) once it is done with it."""
 
 
 def usable_cores() -> int:
