@@ -14,8 +14,10 @@ docs/performance.md (``scale-lengths``, ``scale-workers``, ``scale-rss``,
 ``scale-variations``), so the long ones (the 10 km tunnel, the 10,000-frame
 walk) can be run alone. ``variations`` runs the bundled trajectory itself with
 ``variations`` and ``trajectory.frames`` set (labels only with ``--workers 1``
-and ``auto``, RGB with one process), where each variation's set-up (its scene,
-raycasting scene, looks and lights) is a large share of the run. ``--quick``
+and ``auto``, RGB with one process; with the staging builds kept for the
+frames and, against it, built again), each run a fresh process, where each
+variation's set-up (its scene, raycasting scene, looks and lights) is a large
+share of the run. ``--quick``
 runs a small version of each: 100 m and 1 km, 60 frames; 60 frames; 300
 frames; 2 variations of 4 frames.
 """
@@ -127,36 +129,73 @@ def cmd_rss(args) -> None:
                    "peak RSS MB"], [row]))
 
 
+VARIATIONS_CHILD = """
+import json, resource, sys, tempfile, time
+from pathlib import Path
+import yaml
+from mine_o3d.config import parse_config
+from mine_o3d.run import pipeline
+cfg, workers, budget = yaml.safe_load(sys.argv[1]), sys.argv[2], sys.argv[3]
+if budget != "default":
+    pipeline.KEEP_BUILDS_BYTES = int(budget)
+t0 = time.perf_counter()
+with tempfile.TemporaryDirectory() as tmp:
+    s = pipeline.run(parse_config(cfg), Path(tmp) / "o", workers=workers if workers == "auto" else int(workers))
+print(json.dumps({"run_s": time.perf_counter() - t0, "seconds": s.seconds, "processes": s.processes,
+                  "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+"""
+
+
+def _variations_once(cfg: dict, workers, budget) -> dict:
+    """One run in a fresh interpreter (its own peak memory); its summary."""
+    import json
+    import subprocess
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    res = subprocess.run([sys.executable, "-c", VARIATIONS_CHILD, yaml.safe_dump(cfg), str(workers), str(budget)],
+                         capture_output=True, text=True, env=env, cwd=ROOT, check=False)
+    if res.returncode:
+        raise SystemExit(f"the run failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def cmd_variations(args) -> None:
     base = yaml.safe_load((ROOT / "trajectories" / "tunnel.yaml").read_text())
     base["variations"], base["trajectory"]["frames"] = args.variations, args.frames
-    rows = []
-    for name, rgb, workers in (("labels only", False, 1), ("labels only", False, "auto"),
-                               ("RGB (render.engine: raycast)", True, 1)):
-        c = copy.deepcopy(base)
-        c["outputs"]["rgb"] = rgb
-        best = None
-        for _ in range(args.rounds):  # the fastest: a shared machine's other load only slows a run down
-            t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory() as tmp:
-                s = run(parse_config(c), Path(tmp) / "o", workers=workers)
-            took = time.perf_counter() - t0
-            best = (took, s.seconds, s.processes) if best is None or took < best[0] else best
-        took, sec, processes = best
+    rgb = "RGB (render.engine: raycast)"
+    runs = [("labels only", False, 1, "default"), ("labels only", False, 1, 0),
+            ("labels only", False, "auto", "default"), (rgb, True, 1, "default"), (rgb, True, 1, 0)]
+    best: dict = {}
+    for r in range(args.rounds):  # interleaved, each round in another order; the fastest of each kept
+        for k in range(len(runs)):
+            name, with_rgb, workers, budget = runs[(k + r) % len(runs)]
+            c = copy.deepcopy(base)
+            c["outputs"]["rgb"] = with_rgb
+            got = _variations_once(c, workers, budget)
+            key = (name, workers, budget)
+            if key not in best or got["run_s"] < best[key]["run_s"]:
+                best[key] = got
+    rows, frames = [], args.variations * args.frames
+    for name, _, workers, budget in runs:
+        got = best[(name, workers, budget)]
+        took, sec, processes = got["run_s"], got["seconds"], got["processes"]
         setup = sum(sec.get(k, 0.0) for k in ("scene", "raycast_setup", "render_setup"))
-        frames = args.variations * args.frames
-        rows.append([name, str(workers), str(processes), f"{took:.1f}", f"{sec['scene']:.1f}",
+        kept = "none (built again)" if budget == 0 else "within the budget"
+        rows.append([name, str(workers), kept, str(processes), f"{took:.1f}", f"{sec['scene']:.1f}",
                      f"{setup / args.variations:.2f}", f"{frames / (took - setup):.1f}" if processes == 1 else "–",
-                     f"{frames / took:.2f}"])
+                     f"{frames / took:.2f}", f"{got['rss_mb']:.0f}"])
         print(" | ".join(rows[-1]), flush=True)
     publish("scale-variations",
             f"### Many variations of a few frames ({args.variations} × {args.frames} frames of "
             "trajectories/tunnel.yaml)",
-            f"The fastest of {args.rounds} run(s) of each. Set-up: a variation's scene build, raycasting scene "
+            f"Each run a fresh process, the fastest of {args.rounds} interleaved round(s). Staging builds kept for "
+            "the frames: within the budget (pipeline.KEEP_BUILDS_BYTES), or none beyond variation 0's (a budget of "
+            "0: each variation built again for its frames). Set-up: a variation's scene build, raycasting scene "
             "(culling stretches, BVH) and, with RGB, looks, lights and the renderer's tables, summed over the "
-            "processes; frames/s without it (one process): the frames over the run's seconds less those.\n\n"
-            + table(["outputs", "--workers", "processes", "run s", "scene builds s", "set-up s per variation",
-                     "frames/s without set-up", "frames/s, whole run"], rows))
+            "processes; frames/s without it (one process): the frames over the run's seconds less those; peak RSS: "
+            "the run's process (not its helpers).\n\n"
+            + table(["outputs", "--workers", "builds kept", "processes", "run s", "scene builds s",
+                     "set-up s per variation", "frames/s without set-up", "frames/s, whole run", "peak RSS MB"], rows))
 
 
 QUICK = {"lengths": {"lengths": "100,1000", "frames": 60}, "workers": {"frames": 60}, "rss": {"frames": 300},
