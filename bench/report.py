@@ -14,6 +14,7 @@ import fcntl
 import os
 import platform
 import shlex
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -107,3 +108,28 @@ def publish(name: str, title: str, body: str, path: Path = PERFORMANCE_MD) -> No
     print(body, flush=True)
     update_section(name, f"{title}\n\n{provenance()}\n\n{body}", path)
     print(f"wrote block '{name}' of {path}")
+
+
+def fresh_python(code: str, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run ``code`` (``python -c``; empty: ``args`` alone, e.g. ``-m module``) with ``args`` in a fresh
+    interpreter, in the repository root and importing its mine_o3d; ``env``: variables to set (None: to
+    remove). Exits with the end of its error output if it fails."""
+    environ = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    for name, value in (env or {}).items():
+        if value is None:
+            environ.pop(name, None)
+        else:
+            environ[name] = value
+    argv = [sys.executable, *(("-c", code) if code else ()), *args]
+    res = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, env=environ, check=False)
+    if res.returncode:
+        raise SystemExit(f"{(code or ' '.join(args)).strip().splitlines()[0]} …: exit {res.returncode}\n"
+                         f"{res.stderr[-3000:]}")
+    return res
+
+
+def fresh_json(code: str, *args: str) -> dict:
+    """The JSON object that :func:`fresh_python`'s run of ``code`` prints last."""
+    import json
+
+    return json.loads(fresh_python(code, *args).stdout.strip().splitlines()[-1])

@@ -31,16 +31,12 @@ engine's (its own ``shading.shade`` on the same point, normal and light), the sp
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
-from report import publish, table
+from report import fresh_json, publish, table
 
 ROOT = Path(__file__).resolve().parents[1]
 STRIP = ROOT / "docs/images/rgb-engines.jpg"
@@ -62,12 +58,7 @@ print(json.dumps({"run_s": time.perf_counter() - t0, "frames": s.frames, "second
 
 def walk_once(traj: str, out: Path, engine: str, workers, frames: int) -> dict:
     """One whole walk in a fresh interpreter; its summary."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    res = subprocess.run([sys.executable, "-c", CHILD, traj, str(out), engine, str(workers), str(frames)],
-                         capture_output=True, text=True, env=env, cwd=ROOT, check=False)
-    if res.returncode:
-        raise SystemExit(f"the {engine} walk failed:\n{res.stderr[-3000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    return fresh_json(CHILD, traj, str(out), engine, str(workers), str(frames))
 
 
 def render_alone(traj: str, frames: int) -> dict:

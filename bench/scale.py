@@ -40,7 +40,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from report import publish, table  # noqa: E402
+from report import fresh_json, publish, table  # noqa: E402
 
 from mine_o3d.config import parse_config  # noqa: E402
 from mine_o3d.run.pipeline import run  # noqa: E402
@@ -148,15 +148,7 @@ print(json.dumps({"run_s": time.perf_counter() - t0, "seconds": s.seconds, "proc
 
 def _variations_once(cfg: dict, workers, budget) -> dict:
     """One run in a fresh interpreter (its own peak memory); its summary."""
-    import json
-    import subprocess
-
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    res = subprocess.run([sys.executable, "-c", VARIATIONS_CHILD, yaml.safe_dump(cfg), str(workers), str(budget)],
-                         capture_output=True, text=True, env=env, cwd=ROOT, check=False)
-    if res.returncode:
-        raise SystemExit(f"the run failed:\n{res.stderr[-3000:]}")
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    return fresh_json(VARIATIONS_CHILD, yaml.safe_dump(cfg), str(workers), str(budget))
 
 
 def cmd_variations(args) -> None:

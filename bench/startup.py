@@ -15,14 +15,13 @@ process and in its asset reader process). It writes the ``startup`` block of doc
 from __future__ import annotations
 
 import argparse
-import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from report import publish, table
+from report import fresh_python, publish, table
 
 ROOT = Path(__file__).resolve().parents[1]
 IMPORT = ("import sys, time\nt = time.perf_counter()\n{first}import open3d\n"
@@ -30,16 +29,8 @@ IMPORT = ("import sys, time\nt = time.perf_counter()\n{first}import open3d\n"
 
 
 def _python(code: str, *args: str, eager: bool = False) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    for name in ("MINE_O3D_EAGER_OPEN3D_ML", "OPEN3D_ML_ROOT"):  # Open3D prints a line when the latter is set
-        env.pop(name, None)
-    if eager:
-        env["MINE_O3D_EAGER_OPEN3D_ML"] = "1"
-    argv = [sys.executable, *(("-c", code) if code else ()), *args]
-    res = subprocess.run(argv, capture_output=True, text=True, cwd=ROOT, env=env, check=False)
-    if res.returncode:
-        raise SystemExit(f"{(code or ' '.join(args)).splitlines()[0]} …: exit {res.returncode}\n{res.stderr[-2000:]}")
-    return res
+    # Open3D prints a line of its own when OPEN3D_ML_ROOT is set
+    return fresh_python(code, *args, env={"MINE_O3D_EAGER_OPEN3D_ML": "1" if eager else None, "OPEN3D_ML_ROOT": None})
 
 
 def import_s(first: str) -> tuple[float, bool]:
