@@ -22,8 +22,8 @@ def use_threads(n: int) -> None:
 def thread_map(fn, items) -> list:
     """``[fn(x) for x in items]``, in as many threads as this thread's parallel kernels take (use_threads, which
     sets it for the thread that calls it: call this from that one): for set-up work whose numpy and OpenCV
-    calls let go of the GIL. Each item is computed on its own and the results
-    come in order, so any number of threads gives the same ones; the first error is raised."""
+    calls let go of the GIL. Each item is computed on its own and the results come in order, so any number
+    of threads gives the same ones; the first error is raised."""
     from concurrent.futures import ThreadPoolExecutor
 
     from numba import get_num_threads

@@ -4,10 +4,9 @@ Data flows one way: config → scene variations → poses → labels (+ RGB) →
 annotations → files. Only the outputs the config asks for are computed and
 written. The run reads top to bottom: stage the output directory, build every
 variation and write its scene files, hand the frames still to make to a backend
-(:mod:`mine_o3d.run.backends`; where this process makes frames too, with the
-builds that staged the variations, those that fit a memory budget, so that this
-process does not build a variation twice), merge
-the records into the COCO files, write the manifest (and the statistics and
+(:mod:`mine_o3d.run.backends`), with the staging builds where this process makes
+frames too (those that fit a memory budget: it builds none twice), merge the
+records into the COCO files, write the manifest (and the statistics and
 previews), list every file in files.sha256, rename the staging directory into
 place.
 """

@@ -83,9 +83,8 @@ class RayRenderer:
         vnorms, tris, uvs, grads, dens, mats = [], [], [], [], [], []
         self.tri_base, vbase, albedos, tex_of = [], 0, [], {}
         rel_images, self.mat = [], {"tex": [], "relief": [], "shift": [], "rough": [], "metal": []}
-        for obj, (vn, (uv, gr, de), tile, shift) in zip(scene.objects,
-                                                          thread_map(lambda o: self._object_tables(o, rng_seed),
-                                                                     scene.objects)):
+        per_object = thread_map(lambda o: self._object_tables(o, rng_seed), scene.objects)
+        for obj, (vn, (uv, gr, de), tile, shift) in zip(scene.objects, per_object):
             m = obj.mesh
             self.tri_base.append(sum(len(t) for t in tris))
             vnorms.append(vn)
